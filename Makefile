@@ -1,0 +1,34 @@
+# Two commands: `make run` (local service with demo airspace) and `make test` (the whole suite).
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+HOST ?= 127.0.0.1
+PORT ?= 8000
+AIRSPACE ?= scenarios/demo-city.geojson
+export DATABASE_URL ?= postgresql://postgres@127.0.0.1:5432/uam
+
+.PHONY: run test lint openapi db deps migrate report clean
+
+deps:  ## install the Python package (editable, with dev tools) when something is missing
+	@$(PYTHON) -c "import app.settings, fastapi, procrastinate, geoalchemy2, bluesky, ruff, importlinter, pytest" \
+		2>/dev/null || PIP_BREAK_SYSTEM_PACKAGES=1 $(PYTHON) -m pip install -q -e '.[dev]'
+
+db:  ## local PostgreSQL + PostGIS (installs the Debian packages when missing)
+	@bash scripts/setup_postgis.sh
+
+migrate: deps db
+	$(PYTHON) -m app migrate
+
+run: migrate  ## migrations, demo airspace, API + worker in the foreground (Ctrl-C stops both)
+	@bash scripts/run_local.sh "$(PYTHON)" "$(HOST)" "$(PORT)" "$(AIRSPACE)"
+
+lint: deps
+	$(PYTHON) -m ruff check .
+	lint-imports
+
+test: lint db  ## ruff, import contracts, then pytest against a real PostGIS (throwaway database)
+	$(PYTHON) -m pytest
+
+openapi: deps  ## regenerate openapi/openapi.json from the app
+	$(PYTHON) -m app openapi --output openapi/openapi.json
+
+report:
+	@echo "report: not written yet"

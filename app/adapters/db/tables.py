@@ -1,0 +1,154 @@
+"""SQLAlchemy Core tables (GeoAlchemy2 geometry), mirroring the Alembic migrations.
+
+Geometry is WGS84 lon/lat (SRID 4326); times are ``timestamptz`` / ``tstzrange``; altitudes are metres
+(W84). The migrations in ``migrations/versions`` are the schema's truth; these tables are how the code
+addresses it (a test compares the two).
+"""
+
+from __future__ import annotations
+
+from geoalchemy2 import Geometry
+from sqlalchemy import (
+    BigInteger,
+    CheckConstraint,
+    Column,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    SmallInteger,
+    Table,
+    Text,
+    text,
+)
+from sqlalchemy.dialects.postgresql import JSONB, TSTZRANGE, UUID
+
+metadata = MetaData()
+
+#: One row (id = 1): the airspace lock (``SELECT ... FOR UPDATE``) and the change sequence. Every
+#: change that planning must see (operations, volumes, constraints) is written under this row lock and
+#: stamps its rows with ``seq + 1``, so sequence numbers grow in commit order.
+airspace_state = Table(
+    "airspace_state",
+    metadata,
+    Column("id", SmallInteger, primary_key=True),
+    Column("seq", BigInteger, nullable=False, server_default=text("0")),
+    Column("airspace_version", Integer, nullable=False, server_default=text("0")),
+    Column("airspace_id", Integer, ForeignKey("airspaces.id"), nullable=True),
+    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    CheckConstraint("id = 1", name="airspace_state_singleton"),
+)
+
+airspaces = Table(
+    "airspaces",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("name", Text, nullable=False),
+    Column("description", Text, nullable=False, server_default=text("''")),
+    Column("scenario", JSONB, nullable=False),
+    Column("clearance_m", Float, nullable=False),
+    Column("bounds", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("imported_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+)
+
+nfzs = Table(
+    "nfzs",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("airspace_id", Integer, ForeignKey("airspaces.id", ondelete="CASCADE"), nullable=False),
+    Column("nfz_id", Text, nullable=False),
+    Column("name", Text, nullable=False),
+    Column("polygon", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("altitude_lower_m", Float),
+    Column("altitude_upper_m", Float),
+    Column("during", TSTZRANGE),
+)
+
+vertiports = Table(
+    "vertiports",
+    metadata,
+    Column("airspace_id", Integer, ForeignKey("airspaces.id", ondelete="CASCADE"), primary_key=True),
+    Column("vertiport_id", Text, primary_key=True),
+    Column("name", Text, nullable=False),
+    Column("location", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+)
+
+#: Temporary NFZs with a time window. Deleting one keeps the row (``deleted_at``) and bumps ``seq``
+#: so that every process notices.
+constraints = Table(
+    "constraints",
+    metadata,
+    Column("id", UUID(as_uuid=True), primary_key=True),
+    Column("name", Text, nullable=False),
+    Column("owner", Text, nullable=False),
+    Column("polygon", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("altitude_lower_m", Float),
+    Column("altitude_upper_m", Float),
+    Column("during", TSTZRANGE, nullable=False),
+    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    Column("deleted_at", DateTime(timezone=True)),
+    Column("seq", BigInteger, nullable=False),
+)
+
+operations = Table(
+    "operations",
+    metadata,
+    Column("id", UUID(as_uuid=True), primary_key=True),
+    Column("owner", Text, nullable=False),
+    Column("state", Text, nullable=False),
+    Column("ovn", Text, nullable=False),
+    Column("version", Integer, nullable=False, server_default=text("1")),
+    Column("priority", Integer, nullable=False, server_default=text("0")),
+    Column("intent", JSONB, nullable=False),
+    Column("origin_ref", Text),
+    Column("destination_ref", Text),
+    Column("origin", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+    Column("destination", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+    Column("earliest_departure", DateTime(timezone=True), nullable=False),
+    Column("latest_departure", DateTime(timezone=True), nullable=False),
+    Column("cruise_speed_mps", Float, nullable=False),
+    Column("aircraft_type", Text, nullable=False),
+    Column("altitude_lower_m", Float, nullable=False),
+    Column("altitude_upper_m", Float, nullable=False),
+    Column("monte_carlo", JSONB, nullable=False),
+    Column("route", Geometry("LINESTRING", srid=4326, spatial_index=False)),
+    Column("route_times", JSONB),
+    Column("departure", DateTime(timezone=True)),
+    Column("arrival", DateTime(timezone=True)),
+    Column("length_m", Float),
+    Column("job_id", BigInteger),
+    Column("job_stage", Text),
+    Column("job_progress", Integer, nullable=False, server_default=text("0")),
+    Column("replans", Integer, nullable=False, server_default=text("0")),
+    Column("rejection_reason", Text),
+    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    Column("decided_at", DateTime(timezone=True)),
+    Column("deadline_at", DateTime(timezone=True), nullable=False),
+    Column("seq", BigInteger, nullable=False),
+    Index("operations_seq_idx", "seq"),
+    Index("operations_state_idx", "state"),
+    Index("operations_job_idx", "job_id"),
+)
+
+#: Published OVs (kind ``contract``) and provisional corridors (kind ``reservation``).
+volumes = Table(
+    "volumes",
+    metadata,
+    Column("id", BigInteger, primary_key=True, autoincrement=True),
+    Column("operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), nullable=False),
+    Column("kind", Text, nullable=False),
+    Column("ordinal", Integer, nullable=False),
+    Column("footprint", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("during", TSTZRANGE, nullable=False),
+    Column("altitude_lower_m", Float, nullable=False),
+    Column("altitude_upper_m", Float, nullable=False),
+    Column("ellipses", JSONB, nullable=False, server_default=text("'[]'::jsonb")),
+    Column("seq", BigInteger, nullable=False),
+    CheckConstraint("kind IN ('contract', 'reservation')", name="volumes_kind"),
+    CheckConstraint("altitude_lower_m < altitude_upper_m", name="volumes_altitudes"),
+    Index("volumes_4d_gist", "footprint", "during", "kind", postgresql_using="gist"),
+    Index("volumes_operation_idx", "operation_id"),
+)
