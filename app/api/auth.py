@@ -1,0 +1,473 @@
+"""Authentication: OAuth2 bearer JWTs (RS256) and scope checks for the FastAPI routes.
+
+Tokens are verified with PyJWT against a configured PEM public key (``AUTH_PUBLIC_KEY_FILE``) or a JWKS
+file (``AUTH_JWKS_FILE``, the key picked by the token's ``kid``). A token must be RS256-signed, unexpired
+(``exp``, with ``AUTH_LEEWAY_S`` of clock skew), for our audience (``aud`` = ``AUTH_AUDIENCE``), from
+``AUTH_ISSUER`` when one is set, and carry ``sub``. Scopes come from the ``scope`` claim (space
+separated, as in RFC 8693 / the F3548 ecosystem) or ``scp`` (a list).
+
+Scopes:
+
+* ``utm.strategic_coordination``: another USS calling the F3548 USS-to-USS endpoints (ASTM F3548-21).
+* ``uam.operations.write``: an operator submitting, modifying and cancelling its own operations.
+* ``uam.operations.read``: reading operations, contracts, jobs and volumes.
+* ``uam.airspace.write``: an airspace manager importing the airspace and managing constraints.
+
+Modes (``AUTH_MODE``):
+
+* ``jwt`` (the default): production. A public key or JWKS file is required; the process refuses to start
+  without one.
+* ``dev``: development only, chosen explicitly (``make run`` does). Tokens are still required and still
+  verified, but against a local RSA key pair generated once into ``AUTH_DEV_KEY_DIR`` (default
+  ``$XDG_CACHE_HOME/uam-deconfliction`` or ``~/.cache/uam-deconfliction``), so anyone on this machine can
+  mint one with ``python -m app token``. A loud warning is logged at start-up.
+
+Failures are RFC 9457 problem+json: 401 (with ``WWW-Authenticate: Bearer``) for a missing, malformed,
+tampered, expired or wrong-audience token, 403 for a valid token without the required scope or for a
+principal that does not own the resource.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import logging
+import os
+import time
+import uuid
+from collections.abc import Awaitable, Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import jwt
+from cryptography.hazmat.primitives import serialization
+from cryptography.hazmat.primitives.asymmetric import rsa
+from fastapi import Depends, FastAPI, Request
+from fastapi.responses import JSONResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+log = logging.getLogger(__name__)
+
+SCOPE_STRATEGIC_COORDINATION = "utm.strategic_coordination"
+SCOPE_OPERATIONS_WRITE = "uam.operations.write"
+SCOPE_OPERATIONS_READ = "uam.operations.read"
+SCOPE_AIRSPACE_WRITE = "uam.airspace.write"
+OPERATOR_SCOPES: tuple[str, ...] = (SCOPE_OPERATIONS_WRITE, SCOPE_OPERATIONS_READ)
+ALL_SCOPES: tuple[str, ...] = (
+    SCOPE_STRATEGIC_COORDINATION,
+    SCOPE_OPERATIONS_WRITE,
+    SCOPE_OPERATIONS_READ,
+    SCOPE_AIRSPACE_WRITE,
+)
+ALGORITHM = "RS256"
+DEV_PRIVATE_KEY = "dev-private.pem"
+DEV_PUBLIC_KEY = "dev-public.pem"
+
+
+def _default_dev_key_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "uam-deconfliction"
+
+
+class AuthSettings(BaseSettings):
+    """Bearer-token verification (``AUTH_*``)."""
+
+    model_config = SettingsConfigDict(env_prefix="AUTH_")
+
+    mode: Literal["jwt", "dev"] = Field("jwt", description="'jwt' (production) or 'dev' (local dev key)")
+    public_key_file: Path | None = Field(None, description="PEM RSA public key that signs tokens")
+    jwks_file: Path | None = Field(None, description="JWKS file with the token-signing keys")
+    audience: str = Field("uam-deconfliction", description="required 'aud' claim")
+    issuer: str | None = Field(None, description="required 'iss' claim, when set")
+    leeway_s: float = Field(30.0, ge=0, le=300, description="clock skew allowed on exp/nbf/iat, seconds")
+    dev_key_dir: Path = Field(default_factory=_default_dev_key_dir, description="dev mode key pair folder")
+    dev_token_ttl_s: int = Field(12 * 3600, gt=0, description="lifetime of minted dev tokens, seconds")
+
+
+@dataclass(frozen=True)
+class Principal:
+    """The authenticated caller: ``subject`` (the token's ``sub``) and its granted scopes."""
+
+    subject: str
+    scopes: frozenset[str] = field(default_factory=frozenset)
+    claims: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def has(self, scope: str) -> bool:
+        return scope in self.scopes
+
+
+class AuthError(Exception):
+    """Authentication (401) or authorisation (403) failure, rendered as problem+json."""
+
+    def __init__(self, status: int, detail: str, error: str | None = None) -> None:
+        super().__init__(detail)
+        self.status = status
+        self.detail = detail
+        self.error = error  # RFC 6750 error code for WWW-Authenticate
+
+    @property
+    def title(self) -> str:
+        return "Unauthorized" if self.status == 401 else "Forbidden"
+
+    def headers(self) -> dict[str, str]:
+        if self.status == 401:
+            value = 'Bearer realm="uam-deconfliction"'
+            if self.error:
+                value += f', error="{self.error}", error_description="{self.detail}"'
+            return {"WWW-Authenticate": value}
+        if self.error:
+            return {"WWW-Authenticate": f'Bearer error="{self.error}"'}
+        return {}
+
+    def problem(self) -> dict[str, Any]:
+        return {"type": "about:blank", "title": self.title, "status": self.status, "detail": self.detail}
+
+
+def unauthorized(detail: str, error: str | None = "invalid_token") -> AuthError:
+    return AuthError(401, detail, error)
+
+
+def forbidden(detail: str, error: str | None = None) -> AuthError:
+    return AuthError(403, detail, error)
+
+
+# -------------------------------------------------------------------- keys
+
+
+class KeyStore:
+    """Public keys that may sign tokens: one PEM key, or the RSA keys of a JWKS file (by ``kid``)."""
+
+    def __init__(self, keys: dict[str | None, Any]) -> None:
+        if not keys:
+            raise ValueError("no signing keys")
+        self._keys = keys
+
+    @classmethod
+    def from_pem(cls, pem: bytes) -> KeyStore:
+        key = serialization.load_pem_public_key(pem)
+        if not isinstance(key, rsa.RSAPublicKey):
+            raise ValueError("the public key is not an RSA key")
+        return cls({None: key})
+
+    @classmethod
+    def from_pem_file(cls, path: Path) -> KeyStore:
+        try:
+            return cls.from_pem(Path(path).read_bytes())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"cannot load AUTH_PUBLIC_KEY_FILE {path}: {exc}") from None
+
+    @classmethod
+    def from_jwks(cls, text: str) -> KeyStore:
+        try:
+            jwks = jwt.PyJWKSet.from_json(text)
+        except (jwt.PyJWKSetError, json.JSONDecodeError, ValueError) as exc:
+            raise ValueError(f"invalid JWKS: {exc}") from None
+        keys = {k.key_id: k.key for k in jwks.keys if k.key_type == "RSA"}
+        if not keys:
+            raise ValueError("the JWKS holds no RSA key")
+        return cls(keys)
+
+    @classmethod
+    def from_jwks_file(cls, path: Path) -> KeyStore:
+        try:
+            return cls.from_jwks(Path(path).read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"cannot load AUTH_JWKS_FILE {path}: {exc}") from None
+
+    def key_for(self, kid: str | None) -> Any:
+        if None in self._keys and len(self._keys) == 1:
+            return self._keys[None]  # a single configured PEM key signs every token
+        if kid is None:
+            if len(self._keys) == 1:
+                return next(iter(self._keys.values()))
+            raise unauthorized("the token has no 'kid' and several keys are configured")
+        if kid not in self._keys:
+            raise unauthorized(f"unknown signing key id {kid!r}")
+        return self._keys[kid]
+
+
+class TokenVerifier:
+    """Verifies RS256 bearer tokens and turns them into a :class:`Principal`."""
+
+    def __init__(
+        self,
+        keys: KeyStore,
+        audience: str,
+        issuer: str | None = None,
+        leeway_s: float = 30.0,
+        mode: str = "jwt",
+    ) -> None:
+        self.keys = keys
+        self.audience = audience
+        self.issuer = issuer
+        self.leeway_s = leeway_s
+        self.mode = mode
+
+    def verify(self, token: str) -> Principal:
+        """Raise :class:`AuthError` (401) unless ``token`` is valid; return its principal."""
+        try:
+            header = jwt.get_unverified_header(token)
+        except jwt.DecodeError:
+            raise unauthorized("malformed token") from None
+        if header.get("alg") != ALGORITHM:
+            raise unauthorized(f"token algorithm must be {ALGORITHM}")
+        key = self.keys.key_for(header.get("kid"))
+        try:
+            claims = jwt.decode(
+                token,
+                key,
+                algorithms=[ALGORITHM],
+                audience=self.audience,
+                issuer=self.issuer,
+                leeway=self.leeway_s,
+                options={"require": ["exp", "sub", "aud"]},
+            )
+        except jwt.ExpiredSignatureError:
+            raise unauthorized("token expired") from None
+        except jwt.InvalidAudienceError:
+            raise unauthorized(f"token audience is not {self.audience!r}") from None
+        except jwt.InvalidIssuerError:
+            raise unauthorized("token issuer is not accepted") from None
+        except jwt.InvalidSignatureError:
+            raise unauthorized("token signature is invalid") from None
+        except jwt.MissingRequiredClaimError as exc:
+            raise unauthorized(f"token lacks the {exc.claim!r} claim") from None
+        except jwt.ImmatureSignatureError:
+            raise unauthorized("token is not valid yet") from None
+        except jwt.InvalidTokenError as exc:
+            raise unauthorized(f"invalid token: {exc}") from None
+        subject = claims.get("sub")
+        if not isinstance(subject, str) or not subject:
+            raise unauthorized("token 'sub' must be a non-empty string")
+        return Principal(subject=subject, scopes=frozenset(_scopes(claims)), claims=claims)
+
+
+def _scopes(claims: dict[str, Any]) -> Iterable[str]:
+    scope = claims.get("scope")
+    if isinstance(scope, str):
+        yield from scope.split()
+    scp = claims.get("scp")
+    if isinstance(scp, str):
+        yield from scp.split()
+    elif isinstance(scp, list):
+        yield from (s for s in scp if isinstance(s, str))
+
+
+# -------------------------------------------------------------------- dev key pair and minting
+
+
+@dataclass(frozen=True)
+class DevKeyPair:
+    private_pem: bytes
+    public_pem: bytes
+    kid: str
+    private_path: Path
+    public_path: Path
+
+
+def ensure_dev_keypair(directory: Path) -> DevKeyPair:
+    """The local development RSA key pair in ``directory``, generated once (safe across processes)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True, mode=0o700)
+    priv_path = directory / DEV_PRIVATE_KEY
+    if not priv_path.exists():
+        key = rsa.generate_private_key(public_exponent=65537, key_size=2048)
+        pem = key.private_bytes(
+            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
+        )
+        _create_once(priv_path, pem, 0o600)
+    private_pem = priv_path.read_bytes()
+    private_key = serialization.load_pem_private_key(private_pem, password=None)
+    public_pem = private_key.public_key().public_bytes(
+        serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo
+    )
+    pub_path = directory / DEV_PUBLIC_KEY
+    if not pub_path.exists() or pub_path.read_bytes() != public_pem:
+        _create_once(pub_path, public_pem, 0o644, replace=True)
+    kid = "dev-" + hashlib.sha256(public_pem).hexdigest()[:16]
+    return DevKeyPair(private_pem, public_pem, kid, priv_path, pub_path)
+
+
+def _create_once(path: Path, data: bytes, mode: int, replace: bool = False) -> None:
+    """Write ``data`` to a temp file and link it into place; the first writer wins unless ``replace``."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        if replace:
+            os.replace(tmp, path)
+        else:
+            with contextlib.suppress(FileExistsError):  # another process created it first
+                os.link(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def mint_token(
+    private_pem: bytes,
+    subject: str,
+    scopes: Iterable[str],
+    audience: str,
+    ttl_s: float = 3600.0,
+    issuer: str | None = None,
+    kid: str | None = None,
+    now: float | None = None,
+    extra: dict[str, Any] | None = None,
+) -> str:
+    """An RS256 token for ``subject`` with ``scopes`` (space-separated ``scope`` claim)."""
+    issued = int(time.time() if now is None else now)
+    claims: dict[str, Any] = {
+        "sub": subject,
+        "aud": audience,
+        "scope": " ".join(scopes),
+        "iat": issued,
+        "nbf": issued,
+        "exp": issued + int(ttl_s),
+        "jti": uuid.uuid4().hex,
+    }
+    if issuer:
+        claims["iss"] = issuer
+    if extra:
+        claims.update(extra)
+    headers = {"kid": kid} if kid else None
+    return jwt.encode(claims, private_pem, algorithm=ALGORITHM, headers=headers)
+
+
+def mint_dev_token(
+    settings: AuthSettings, subject: str, scopes: Iterable[str] | None = None, ttl_s: float | None = None
+) -> str:
+    """A token signed by the local dev key (operator scopes when ``scopes`` is None)."""
+    pair = ensure_dev_keypair(settings.dev_key_dir)
+    return mint_token(
+        pair.private_pem,
+        subject,
+        OPERATOR_SCOPES if scopes is None else scopes,
+        audience=settings.audience,
+        ttl_s=settings.dev_token_ttl_s if ttl_s is None else ttl_s,
+        issuer=settings.issuer,
+        kid=pair.kid,
+    )
+
+
+DEV_MODE_WARNING = (
+    "\n" + "!" * 78 + "\n"
+    "!! AUTH_MODE=dev: DEVELOPMENT AUTHENTICATION. Tokens are checked against a local dev key\n"
+    "!! ({path}) that anyone on this machine can use to mint tokens\n"
+    "!! (python -m app token --subject NAME). Never expose this service like this.\n"
+    "!! For production set AUTH_MODE=jwt and AUTH_PUBLIC_KEY_FILE or AUTH_JWKS_FILE.\n" + "!" * 78
+)
+
+
+def build_verifier(settings: AuthSettings) -> TokenVerifier:
+    """The verifier for ``settings``; raises ValueError when production mode has no key configured.
+
+    Dev mode logs :data:`DEV_MODE_WARNING` (level WARNING) every time it is built, i.e. at start-up.
+    """
+    if settings.mode == "dev":
+        pair = ensure_dev_keypair(settings.dev_key_dir)
+        log.warning(DEV_MODE_WARNING.format(path=pair.private_path))
+        keys = KeyStore({pair.kid: serialization.load_pem_public_key(pair.public_pem)})
+    elif settings.jwks_file is not None:
+        keys = KeyStore.from_jwks_file(settings.jwks_file)
+    elif settings.public_key_file is not None:
+        keys = KeyStore.from_pem_file(settings.public_key_file)
+    else:
+        raise ValueError(
+            "AUTH_MODE=jwt needs AUTH_PUBLIC_KEY_FILE or AUTH_JWKS_FILE "
+            "(or AUTH_MODE=dev for local development with a generated key)"
+        )
+    return TokenVerifier(keys, settings.audience, settings.issuer, settings.leeway_s, mode=settings.mode)
+
+
+# -------------------------------------------------------------------- FastAPI wiring
+
+bearer_scheme = HTTPBearer(
+    auto_error=False,
+    scheme_name="BearerAuth",
+    description=(
+        "OAuth2 bearer JWT (RS256). Scopes: utm.strategic_coordination (USS-to-USS, ASTM F3548-21), "
+        "uam.operations.write, uam.operations.read, uam.airspace.write."
+    ),
+)
+
+PROBLEM_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "properties": {
+        "type": {"type": "string"},
+        "title": {"type": "string"},
+        "status": {"type": "integer"},
+        "detail": {"type": "string"},
+    },
+    "required": ["title", "status"],
+}
+AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {
+        "description": "Missing, malformed, expired, tampered or wrong-audience bearer token",
+        "content": {"application/problem+json": {"schema": PROBLEM_SCHEMA}},
+    },
+    403: {
+        "description": "The token lacks the required scope, or the caller does not own the resource",
+        "content": {"application/problem+json": {"schema": PROBLEM_SCHEMA}},
+    },
+}
+
+
+def install_auth(app: FastAPI, verifier: TokenVerifier) -> None:
+    """Attach ``verifier`` to the app and render :class:`AuthError` as problem+json."""
+    app.state.token_verifier = verifier
+    app.add_exception_handler(AuthError, auth_error_handler)
+
+
+async def auth_error_handler(_request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, AuthError)
+    return JSONResponse(
+        exc.problem(), status_code=exc.status, headers=exc.headers(), media_type="application/problem+json"
+    )
+
+
+def _verifier(request: Request) -> TokenVerifier:
+    verifier = getattr(request.app.state, "token_verifier", None)
+    if verifier is None:
+        raise RuntimeError("authentication is not installed on this app (call install_auth)")
+    return verifier
+
+
+async def authenticate(
+    request: Request, credentials: HTTPAuthorizationCredentials | None = Depends(bearer_scheme)
+) -> Principal:
+    """Dependency: the verified principal of the request's bearer token (401 without one)."""
+    if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
+        raise AuthError(401, "a bearer token is required (Authorization: Bearer <JWT>)")
+    principal = _verifier(request).verify(credentials.credentials)
+    request.state.principal = principal
+    return principal
+
+
+def require_scopes(*scopes: str, any_of: bool = False) -> Callable[..., Awaitable[Principal]]:
+    """Dependency factory: a principal holding every one of ``scopes`` (or at least one with ``any_of``).
+
+    Use as ``principal: Principal = Depends(require_scopes(SCOPE_OPERATIONS_WRITE))``.
+    """
+    needed = tuple(scopes)
+
+    async def dependency(principal: Principal = Depends(authenticate)) -> Principal:
+        held = principal.scopes
+        ok = any(s in held for s in needed) if any_of else all(s in held for s in needed)
+        if needed and not ok:
+            joiner = " or " if any_of else " and "
+            raise forbidden(f"this endpoint requires scope {joiner.join(needed)}", error="insufficient_scope")
+        return principal
+
+    dependency.__name__ = "require_" + "_".join(s.replace(".", "_") for s in needed)
+    return dependency
+
+
+def ensure_owner(principal: Principal, owner: str) -> None:
+    """403 unless ``principal`` is ``owner`` (only the owner may modify or cancel its operation)."""
+    if principal.subject != owner:
+        raise forbidden("only the owner of this operation may change it")
