@@ -73,8 +73,11 @@ class WorkerSettings(BaseSettings):
     heartbeat_s: float = Field(5.0, gt=0)
     stalled_after_s: float = Field(20.0, gt=0, description="a worker silent this long is dead")
     janitor_interval_s: float = Field(5.0, gt=0)
-    contract_timeout_s: float = Field(900.0, gt=0, description="a planned operation older than this is rejected")
+    contract_timeout_s: float = Field(
+        900.0, gt=0, description="a planned operation older than this is rejected"
+    )
     max_attempts: int = Field(3, ge=1, description="job attempts (stalled-job retries) before rejection")
+    shutdown_timeout_s: float = Field(10.0, gt=0, description="graceful stop: wait this long for the job")
 
 
 class MonteCarloDefaults(BaseSettings):

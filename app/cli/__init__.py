@@ -14,6 +14,7 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = (
     "app.cli.route",
     "app.cli.token",
+    "app.cli.service",
 )
 
 

@@ -21,8 +21,12 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    for table in ("procrastinate_events", "procrastinate_periodic_defers", "procrastinate_jobs",
-                  "procrastinate_workers"):
+    for table in (
+        "procrastinate_events",
+        "procrastinate_periodic_defers",
+        "procrastinate_jobs",
+        "procrastinate_workers",
+    ):
         op.execute(f"DROP TABLE IF EXISTS {table} CASCADE")
     op.execute("DROP TYPE IF EXISTS procrastinate_job_to_defer_v1 CASCADE")
     op.execute("DROP TYPE IF EXISTS procrastinate_job_event_type CASCADE")

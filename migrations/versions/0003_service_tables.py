@@ -127,5 +127,13 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    for table in ("volumes", "operations", "constraints", "vertiports", "nfzs", "airspace_state", "airspaces"):
+    for table in (
+        "volumes",
+        "operations",
+        "constraints",
+        "vertiports",
+        "nfzs",
+        "airspace_state",
+        "airspaces",
+    ):
         op.execute(f"DROP TABLE IF EXISTS {table} CASCADE")

@@ -21,4 +21,6 @@ def make_engine(settings: DatabaseSettings) -> Engine:
 
 def listen_connection(settings: DatabaseSettings) -> psycopg.Connection:
     """An autocommit psycopg connection, for LISTEN/NOTIFY."""
-    return psycopg.connect(settings.url, autocommit=True, connect_timeout=int(max(1, settings.connect_timeout_s)))
+    return psycopg.connect(
+        settings.url, autocommit=True, connect_timeout=int(max(1, settings.connect_timeout_s))
+    )

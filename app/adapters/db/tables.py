@@ -138,7 +138,9 @@ volumes = Table(
     "volumes",
     metadata,
     Column("id", BigInteger, primary_key=True, autoincrement=True),
-    Column("operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), nullable=False),
+    Column(
+        "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), nullable=False
+    ),
     Column("kind", Text, nullable=False),
     Column("ordinal", Integer, nullable=False),
     Column("footprint", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),

@@ -1,0 +1,40 @@
+"""Conversions between records and column values (WKT/WKB geometry, timestamps, ranges)."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from geoalchemy2 import WKBElement, WKTElement
+from geoalchemy2.shape import to_shape
+from shapely.geometry.base import BaseGeometry
+from sqlalchemy.dialects.postgresql import Range
+
+
+def to_dt(t: float | None) -> datetime | None:
+    return None if t is None else datetime.fromtimestamp(float(t), UTC)
+
+
+def from_dt(dt: datetime | None) -> float | None:
+    return None if dt is None else dt.timestamp()
+
+
+def geom(g: BaseGeometry) -> WKTElement:
+    return WKTElement(g.wkt, srid=4326)
+
+
+def shape(value: Any) -> BaseGeometry:
+    if isinstance(value, WKBElement | WKTElement):
+        return to_shape(value)
+    raise TypeError(f"not a geometry column value: {value!r}")
+
+
+def trange(t0: float, t1: float) -> Range:
+    """A closed-open time range [t0, t1)."""
+    return Range(to_dt(t0), to_dt(t1), bounds="[)")
+
+
+def range_bounds(r: Range | None) -> tuple[float | None, float | None]:
+    if r is None:
+        return None, None
+    return from_dt(r.lower), from_dt(r.upper)

@@ -1,0 +1,522 @@
+"""Repositories: the only doors to the tables. Each works on the unit of work's connection."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from typing import Any
+from uuid import UUID
+
+from shapely.geometry import LineString, Point, Polygon
+from sqlalchemy import Connection, Row, and_, delete, func, insert, literal, select, text, update
+
+from app.adapters.db import tables as t
+from app.adapters.db.convert import from_dt, geom, range_bounds, shape, to_dt, trange
+from app.services.model import (
+    AirspaceState,
+    ConstraintRecord,
+    JobStatus,
+    OperationRecord,
+    OperationState,
+    RouteRecord,
+    StoredAirspace,
+    VolumeKind,
+    VolumeRecord,
+)
+
+
+class StateRepository:
+    """The airspace lock and the change sequence (table ``airspace_state``, one row)."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def lock(self) -> AirspaceState:
+        """Take the airspace lock (row lock until commit) and read the sequence."""
+        row = self.conn.execute(
+            select(t.airspace_state).where(t.airspace_state.c.id == 1).with_for_update()
+        ).one()
+        return AirspaceState(row.seq, row.airspace_version, row.airspace_id)
+
+    def peek(self) -> AirspaceState:
+        """Read the state without locking (for read-only use cases)."""
+        row = self.conn.execute(select(t.airspace_state).where(t.airspace_state.c.id == 1)).one()
+        return AirspaceState(row.seq, row.airspace_version, row.airspace_id)
+
+    def bump(self, new_airspace_id: int | None = None) -> int:
+        """Advance the sequence (caller holds the lock); with an airspace id, also the airspace version."""
+        values: dict[str, Any] = {"seq": t.airspace_state.c.seq + 1, "updated_at": func.now()}
+        if new_airspace_id is not None:
+            values["airspace_id"] = new_airspace_id
+            values["airspace_version"] = t.airspace_state.c.airspace_version + 1
+        return int(
+            self.conn.execute(
+                update(t.airspace_state)
+                .where(t.airspace_state.c.id == 1)
+                .values(**values)
+                .returning(t.airspace_state.c.seq)
+            ).scalar_one()
+        )
+
+
+class AirspaceRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def add(self, scenario: dict[str, Any], airspace: Any, clearance_m: float) -> int:
+        """Store a parsed :class:`app.domain.airspace.Airspace` and its source document."""
+        airspace_id = int(
+            self.conn.execute(
+                insert(t.airspaces)
+                .values(
+                    name=airspace.name,
+                    description=airspace.description,
+                    scenario=scenario,
+                    clearance_m=clearance_m,
+                    bounds=geom(airspace.bounds_wgs84),
+                )
+                .returning(t.airspaces.c.id)
+            ).scalar_one()
+        )
+        if airspace.nfzs:
+            self.conn.execute(
+                insert(t.nfzs),
+                [
+                    {
+                        "airspace_id": airspace_id,
+                        "nfz_id": z.id,
+                        "name": z.name,
+                        "polygon": geom(z.polygon_wgs84),
+                        "altitude_lower_m": z.altitude_lower_m,
+                        "altitude_upper_m": z.altitude_upper_m,
+                        "during": None
+                        if z.is_static
+                        else trange(
+                            z.time_start if z.time_start is not None else -62135596800.0,
+                            z.time_end if z.time_end is not None else 253402300799.0,
+                        ),
+                    }
+                    for z in airspace.nfzs
+                ],
+            )
+        if airspace.vertiports:
+            self.conn.execute(
+                insert(t.vertiports),
+                [
+                    {
+                        "airspace_id": airspace_id,
+                        "vertiport_id": v.id,
+                        "name": v.name,
+                        "location": geom(Point(v.lon, v.lat)),
+                    }
+                    for v in airspace.vertiports.values()
+                ],
+            )
+        return airspace_id
+
+    def get(self, airspace_id: int) -> StoredAirspace | None:
+        row = self.conn.execute(select(t.airspaces).where(t.airspaces.c.id == airspace_id)).one_or_none()
+        if row is None:
+            return None
+        return StoredAirspace(
+            row.id, row.name, row.scenario, row.clearance_m, from_dt(row.imported_at) or 0.0
+        )
+
+
+class ConstraintRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def add(self, rec: ConstraintRecord) -> None:
+        self.conn.execute(
+            insert(t.constraints).values(
+                id=rec.id,
+                name=rec.name,
+                owner=rec.owner,
+                polygon=geom(rec.polygon),
+                altitude_lower_m=rec.altitude_lower_m,
+                altitude_upper_m=rec.altitude_upper_m,
+                during=trange(rec.time_start, rec.time_end),
+                seq=rec.seq,
+            )
+        )
+
+    def delete(self, constraint_id: UUID, seq: int) -> bool:
+        result = self.conn.execute(
+            update(t.constraints)
+            .where(t.constraints.c.id == constraint_id, t.constraints.c.deleted_at.is_(None))
+            .values(deleted_at=func.now(), seq=seq)
+        )
+        return result.rowcount == 1
+
+    def get(self, constraint_id: UUID) -> ConstraintRecord | None:
+        row = self.conn.execute(
+            select(t.constraints).where(t.constraints.c.id == constraint_id)
+        ).one_or_none()
+        return None if row is None else _constraint(row)
+
+    def active(self) -> list[ConstraintRecord]:
+        rows = self.conn.execute(
+            select(t.constraints)
+            .where(t.constraints.c.deleted_at.is_(None))
+            .order_by(t.constraints.c.created_at)
+        )
+        return [_constraint(r) for r in rows]
+
+    def changed_since(self, seq: int) -> list[ConstraintRecord]:
+        rows = self.conn.execute(select(t.constraints).where(t.constraints.c.seq > seq))
+        return [_constraint(r) for r in rows]
+
+
+def _constraint(row: Row) -> ConstraintRecord:
+    t0, t1 = range_bounds(row.during)
+    return ConstraintRecord(
+        id=row.id,
+        name=row.name,
+        owner=row.owner,
+        polygon=shape(row.polygon),
+        time_start=float(t0 or 0.0),
+        time_end=float(t1 or 0.0),
+        altitude_lower_m=row.altitude_lower_m,
+        altitude_upper_m=row.altitude_upper_m,
+        created_at=from_dt(row.created_at) or 0.0,
+        deleted_at=from_dt(row.deleted_at),
+        seq=row.seq,
+    )
+
+
+class OperationRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def add(self, rec: OperationRecord) -> None:
+        self.conn.execute(insert(t.operations).values(**_operation_values(rec)))
+
+    def save(self, rec: OperationRecord) -> None:
+        values = _operation_values(rec)
+        values.pop("id")
+        values.pop("created_at")
+        values["updated_at"] = func.now()
+        self.conn.execute(update(t.operations).where(t.operations.c.id == rec.id).values(**values))
+
+    def set_job(self, operation_id: UUID, job_id: int) -> None:
+        self.conn.execute(
+            update(t.operations)
+            .where(t.operations.c.id == operation_id)
+            .values(job_id=job_id, job_stage="queued")
+        )
+
+    def set_stage(self, operation_id: UUID, stage: str, progress: int) -> None:
+        """Progress report of the contract job (no sequence bump: planning does not read it)."""
+        self.conn.execute(
+            update(t.operations)
+            .where(t.operations.c.id == operation_id)
+            .values(job_stage=stage, job_progress=progress)
+        )
+
+    def get(self, operation_id: UUID, for_update: bool = False) -> OperationRecord | None:
+        q = select(t.operations).where(t.operations.c.id == operation_id)
+        if for_update:
+            q = q.with_for_update()
+        row = self.conn.execute(q).one_or_none()
+        return None if row is None else _operation(row)
+
+    def get_by_job(self, job_id: int) -> OperationRecord | None:
+        row = self.conn.execute(select(t.operations).where(t.operations.c.job_id == job_id)).first()
+        return None if row is None else _operation(row)
+
+    def list(
+        self, state: OperationState | None = None, owner: str | None = None, limit: int = 100, offset: int = 0
+    ) -> list[OperationRecord]:
+        q = select(t.operations).order_by(t.operations.c.created_at.desc()).limit(limit).offset(offset)
+        if state is not None:
+            q = q.where(t.operations.c.state == state.value)
+        if owner is not None:
+            q = q.where(t.operations.c.owner == owner)
+        return [_operation(r) for r in self.conn.execute(q)]
+
+    def changed_since(self, seq: int) -> list[tuple[UUID, OperationState]]:
+        rows = self.conn.execute(
+            select(t.operations.c.id, t.operations.c.state).where(t.operations.c.seq > seq)
+        )
+        return [(r.id, OperationState(r.state)) for r in rows]
+
+    def live_ids(self) -> list[UUID]:
+        states = [s.value for s in OperationState if s.live]
+        return list(
+            self.conn.execute(select(t.operations.c.id).where(t.operations.c.state.in_(states))).scalars()
+        )
+
+    def overdue(self, now: float) -> list[UUID]:
+        rows = self.conn.execute(
+            select(t.operations.c.id).where(
+                t.operations.c.state == OperationState.PLANNED.value, t.operations.c.deadline_at < to_dt(now)
+            )
+        )
+        return list(rows.scalars())
+
+    def with_dead_jobs(self) -> list[tuple[UUID, str]]:
+        """Planned operations whose job ended without deciding them (failed, cancelled, aborted)."""
+        rows = self.conn.execute(
+            text(
+                "SELECT o.id, j.status::text AS status FROM operations o "
+                "JOIN procrastinate_jobs j ON j.id = o.job_id "
+                "WHERE o.state = :planned AND j.status IN ('failed', 'cancelled', 'aborted', 'succeeded')"
+            ),
+            {"planned": OperationState.PLANNED.value},
+        )
+        return [(r.id, r.status) for r in rows]
+
+    def count_by_state(self) -> dict[str, int]:
+        rows = self.conn.execute(select(t.operations.c.state, func.count()).group_by(t.operations.c.state))
+        return {r[0]: int(r[1]) for r in rows}
+
+
+def _operation_values(rec: OperationRecord) -> dict[str, Any]:
+    route = rec.route
+    return {
+        "id": rec.id,
+        "owner": rec.owner,
+        "state": rec.state.value,
+        "ovn": rec.ovn,
+        "version": rec.version,
+        "priority": rec.priority,
+        "intent": rec.intent,
+        "origin_ref": rec.origin_ref,
+        "destination_ref": rec.destination_ref,
+        "origin": geom(Point(*rec.origin_lonlat)),
+        "destination": geom(Point(*rec.destination_lonlat)),
+        "earliest_departure": to_dt(rec.earliest_departure),
+        "latest_departure": to_dt(rec.latest_departure),
+        "cruise_speed_mps": rec.cruise_speed_mps,
+        "aircraft_type": rec.aircraft_type,
+        "altitude_lower_m": rec.altitude_lower_m,
+        "altitude_upper_m": rec.altitude_upper_m,
+        "monte_carlo": rec.monte_carlo,
+        "route": None if route is None else geom(LineString(route.waypoints_wgs84)),
+        "route_times": None
+        if route is None
+        else {
+            "eta": route.eta,
+            "eta_early": route.eta_early,
+            "eta_late": route.eta_late,
+        },
+        "departure": to_dt(rec.departure),
+        "arrival": to_dt(rec.arrival),
+        "length_m": None if route is None else route.length_m,
+        "job_id": rec.job_id,
+        "job_stage": rec.job_stage,
+        "job_progress": rec.job_progress,
+        "replans": rec.replans,
+        "rejection_reason": rec.rejection_reason,
+        "created_at": to_dt(rec.created_at),
+        "decided_at": to_dt(rec.decided_at),
+        "deadline_at": to_dt(rec.deadline_at),
+        "seq": rec.seq,
+    }
+
+
+def _operation(row: Row) -> OperationRecord:
+    route = None
+    if row.route is not None and row.route_times is not None:
+        line = shape(row.route)
+        times = row.route_times
+        route = RouteRecord(
+            waypoints_wgs84=[[float(x), float(y)] for x, y in line.coords],
+            eta=list(times["eta"]),
+            eta_early=list(times["eta_early"]),
+            eta_late=list(times["eta_late"]),
+            departure=from_dt(row.departure) or float(times["eta"][0]),
+            length_m=float(row.length_m or 0.0),
+            cruise_speed_mps=row.cruise_speed_mps,
+        )
+    origin = shape(row.origin)
+    dest = shape(row.destination)
+    return OperationRecord(
+        id=row.id,
+        owner=row.owner,
+        state=OperationState(row.state),
+        ovn=row.ovn,
+        version=row.version,
+        priority=row.priority,
+        intent=row.intent,
+        origin_ref=row.origin_ref,
+        destination_ref=row.destination_ref,
+        origin_lonlat=(origin.x, origin.y),
+        destination_lonlat=(dest.x, dest.y),
+        earliest_departure=from_dt(row.earliest_departure) or 0.0,
+        latest_departure=from_dt(row.latest_departure) or 0.0,
+        cruise_speed_mps=row.cruise_speed_mps,
+        aircraft_type=row.aircraft_type,
+        altitude_lower_m=row.altitude_lower_m,
+        altitude_upper_m=row.altitude_upper_m,
+        monte_carlo=row.monte_carlo,
+        route=route,
+        departure=from_dt(row.departure),
+        arrival=from_dt(row.arrival),
+        job_id=row.job_id,
+        job_stage=row.job_stage,
+        job_progress=row.job_progress,
+        replans=row.replans,
+        rejection_reason=row.rejection_reason,
+        created_at=from_dt(row.created_at) or 0.0,
+        updated_at=from_dt(row.updated_at) or 0.0,
+        decided_at=from_dt(row.decided_at),
+        deadline_at=from_dt(row.deadline_at) or 0.0,
+        seq=row.seq,
+    )
+
+
+class VolumeRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def replace(self, operation_id: UUID, volumes: Sequence[VolumeRecord], seq: int) -> None:
+        """Delete the operation's volumes and store these instead."""
+        self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
+        if volumes:
+            self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
+
+    def delete_for(self, operation_id: UUID) -> None:
+        self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
+
+    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]:
+        ids = list(operation_ids)
+        out: dict[UUID, list[VolumeRecord]] = {i: [] for i in ids}
+        if not ids:
+            return out
+        rows = self.conn.execute(
+            select(t.volumes).where(t.volumes.c.operation_id.in_(ids)).order_by(t.volumes.c.ordinal)
+        )
+        for r in rows:
+            out[r.operation_id].append(_volume(r))
+        return out
+
+    def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]:
+        q = select(t.volumes).where(t.volumes.c.operation_id == operation_id).order_by(t.volumes.c.ordinal)
+        if kind is not None:
+            q = q.where(t.volumes.c.kind == kind.value)
+        return [_volume(r) for r in self.conn.execute(q)]
+
+    def query_4d_statement(
+        self,
+        area: Polygon,
+        time_start: float,
+        time_end: float,
+        altitude_lower_m: float,
+        altitude_upper_m: float,
+        kinds: Sequence[VolumeKind],
+        exclude_operation: UUID | None = None,
+        limit: int = 1000,
+    ):
+        """The 4D query: footprint intersects ``area`` (WGS84), time ranges and altitude bands overlap."""
+        area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
+        conds = [
+            func.ST_Intersects(t.volumes.c.footprint, area_geom),
+            t.volumes.c.during.op("&&")(trange(time_start, time_end)),
+            t.volumes.c.altitude_lower_m < altitude_upper_m,
+            t.volumes.c.altitude_upper_m > altitude_lower_m,
+            t.volumes.c.kind.in_([k.value for k in kinds]),
+        ]
+        if exclude_operation is not None:
+            conds.append(t.volumes.c.operation_id != exclude_operation)
+        return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(limit)
+
+    def query_4d(self, *args: Any, **kwargs: Any) -> list[VolumeRecord]:
+        return [_volume(r) for r in self.conn.execute(self.query_4d_statement(*args, **kwargs))]
+
+    def count(self) -> int:
+        return int(self.conn.execute(select(func.count()).select_from(t.volumes)).scalar_one())
+
+
+def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
+    return {
+        "operation_id": v.operation_id,
+        "kind": v.kind.value,
+        "ordinal": v.ordinal,
+        "footprint": geom(v.footprint),
+        "during": trange(v.time_start, v.time_end),
+        "altitude_lower_m": v.altitude_lower_m,
+        "altitude_upper_m": v.altitude_upper_m,
+        "ellipses": v.ellipses,
+        "seq": seq,
+    }
+
+
+def _volume(row: Row) -> VolumeRecord:
+    t0, t1 = range_bounds(row.during)
+    return VolumeRecord(
+        id=row.id,
+        operation_id=row.operation_id,
+        kind=VolumeKind(row.kind),
+        ordinal=row.ordinal,
+        footprint=shape(row.footprint),
+        time_start=float(t0 or 0.0),
+        time_end=float(t1 or 0.0),
+        altitude_lower_m=row.altitude_lower_m,
+        altitude_upper_m=row.altitude_upper_m,
+        ellipses=list(row.ellipses or []),
+    )
+
+
+class JobRepository:
+    """The procrastinate queue, addressed through its SQL API on *our* connection.
+
+    ``procrastinate_defer_jobs_v1`` is procrastinate's own (versioned) deferral function; calling it in
+    the use case's transaction makes "operation stored" and "job enqueued" one atomic fact, and its
+    insert trigger NOTIFYs the workers at commit.
+    """
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def defer(
+        self, task_name: str, queue: str, args: dict[str, Any], lock: str | None = None, priority: int = 0
+    ) -> int:
+        job_id = self.conn.execute(
+            text(
+                "SELECT unnest(procrastinate_defer_jobs_v1(ARRAY[ROW(:queue, :task, :priority, :lock, NULL, "
+                "CAST(:args AS jsonb), NULL)::procrastinate_job_to_defer_v1]))"
+            ),
+            {"queue": queue, "task": task_name, "priority": priority, "lock": lock, "args": json.dumps(args)},
+        ).scalar_one()
+        return int(job_id)
+
+    def status(self, job_id: int) -> JobStatus | None:
+        row = self.conn.execute(
+            text(
+                "SELECT j.id, j.status::text AS status, j.attempts, o.id AS operation_id, o.job_stage, "
+                "o.job_progress, o.state FROM procrastinate_jobs j "
+                "LEFT JOIN operations o ON o.job_id = j.id WHERE j.id = :id"
+            ),
+            {"id": job_id},
+        ).one_or_none()
+        if row is None:
+            return None
+        return JobStatus(
+            id=row.id,
+            status=row.status,
+            attempts=row.attempts,
+            operation_id=row.operation_id,
+            stage=row.job_stage,
+            progress=int(row.job_progress or 0),
+            operation_state=None if row.state is None else OperationState(row.state),
+        )
+
+    def cancel_pending(self, job_id: int) -> None:
+        """Cancel the job if no worker has taken it yet (a running job notices the state itself)."""
+        self.conn.execute(
+            text("UPDATE procrastinate_jobs SET status = 'cancelled' WHERE id = :id AND status = 'todo'"),
+            {"id": job_id},
+        )
+
+    def live_workers(self, within_s: float) -> int:
+        return int(
+            self.conn.execute(
+                text(
+                    "SELECT count(*) FROM procrastinate_workers "
+                    "WHERE last_heartbeat > now() - make_interval(secs => :s)"
+                ),
+                {"s": within_s},
+            ).scalar_one()
+        )

@@ -1,0 +1,77 @@
+"""Unit of work: one database transaction and the repositories bound to it."""
+
+from __future__ import annotations
+
+from types import TracebackType
+
+from sqlalchemy import Connection, Engine, text
+
+from app.adapters.db.repositories import (
+    AirspaceRepository,
+    ConstraintRepository,
+    JobRepository,
+    OperationRepository,
+    StateRepository,
+    VolumeRepository,
+)
+from app.services.model import AirspaceState
+
+NOTIFY_CHANNEL = "uam_operation_decided"
+
+
+class UnitOfWork:
+    """``with UnitOfWork(engine) as uow: ...`` commits on success and rolls back on an exception.
+
+    ``lock()`` takes the airspace lock for the rest of the transaction; ``next_seq()`` stamps changes
+    (it takes the lock itself when needed, and returns the same number for the whole transaction).
+    """
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+        self.conn: Connection | None = None
+        self._seq: int | None = None
+        self._locked: AirspaceState | None = None
+        self._notify: list[str] = []
+
+    def __enter__(self) -> UnitOfWork:
+        self.conn = self.engine.connect()
+        self.conn.begin()
+        c = self.conn
+        self.state = StateRepository(c)
+        self.airspaces = AirspaceRepository(c)
+        self.constraints = ConstraintRepository(c)
+        self.operations = OperationRepository(c)
+        self.volumes = VolumeRepository(c)
+        self.jobs = JobRepository(c)
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        assert self.conn is not None
+        try:
+            if exc_type is None:
+                for payload in self._notify:
+                    self.conn.execute(text("SELECT pg_notify(:c, :p)"), {"c": NOTIFY_CHANNEL, "p": payload})
+                self.conn.commit()
+            else:
+                self.conn.rollback()
+        finally:
+            self.conn.close()
+            self.conn = None
+
+    def lock(self) -> AirspaceState:
+        """Take the airspace lock (idempotent inside the transaction)."""
+        if self._locked is None:
+            self._locked = self.state.lock()
+        return self._locked
+
+    def next_seq(self, new_airspace_id: int | None = None) -> int:
+        self.lock()
+        if self._seq is None or new_airspace_id is not None:
+            self._seq = self.state.bump(new_airspace_id)
+        return self._seq
+
+    def notify_decided(self, operation_id: str) -> None:
+        """NOTIFY waiting clients at commit that this operation's contract was decided."""
+        self._notify.append(operation_id)

@@ -1,0 +1,101 @@
+"""Records -> response bodies (GeoJSON geometry, RFC 3339 times)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from shapely.geometry import mapping
+
+from app.api.schemas import JobLink, LineStringGeo, OperationOut, WaypointEta, t
+from app.services.model import ConstraintRecord, OperationRecord, OperationState, VolumeRecord
+
+
+def operation_out(op: OperationRecord) -> OperationOut:
+    href = f"/operations/{op.id}"
+    links = {"self": href}
+    job = None
+    if op.job_id is not None:
+        links["job"] = f"/jobs/{op.job_id}"
+        job = JobLink(id=op.job_id, href=links["job"], stage=op.job_stage, progress=op.job_progress)
+    contract = None
+    if op.state is OperationState.ACCEPTED:
+        contract = links["contract"] = f"{href}/contract"
+    route = etas = None
+    if op.route is not None:
+        r = op.route
+        route = LineStringGeo(coordinates=r.waypoints_wgs84)
+        etas = [
+            WaypointEta(lon=p[0], lat=p[1], eta=t(a), eta_early=t(b), eta_late=t(c))
+            for p, a, b, c in zip(r.waypoints_wgs84, r.eta, r.eta_early, r.eta_late, strict=True)
+        ]
+
+    def endpoint(ref: str | None, lonlat: tuple[float, float]) -> dict[str, Any]:
+        out: dict[str, Any] = {"lon": lonlat[0], "lat": lonlat[1]}
+        if ref is not None:
+            out["vertiport"] = ref
+        return out
+
+    return OperationOut(
+        id=str(op.id),
+        state=op.state.value,
+        owner=op.owner,
+        ovn=op.ovn,
+        priority=op.priority,
+        origin=endpoint(op.origin_ref, op.origin_lonlat),
+        destination=endpoint(op.destination_ref, op.destination_lonlat),
+        earliest_departure=t(op.earliest_departure),
+        latest_departure=t(op.latest_departure),
+        cruise_speed_mps=op.cruise_speed_mps,
+        aircraft_type=op.aircraft_type,
+        altitude_lower_m=op.altitude_lower_m,
+        altitude_upper_m=op.altitude_upper_m,
+        route=route,
+        departure=t(op.departure),
+        arrival=t(op.arrival),
+        etas=etas or [],
+        length_m=None if op.route is None else op.route.length_m,
+        replans=op.replans,
+        rejection_reason=op.rejection_reason,
+        created_at=t(op.created_at),
+        updated_at=t(op.updated_at),
+        decided_at=t(op.decided_at),
+        job=job,
+        contract=contract,
+        links=links,
+    )
+
+
+def volume_feature(v: VolumeRecord, ellipses: bool = False) -> dict[str, Any]:
+    props: dict[str, Any] = {
+        "operation_id": str(v.operation_id),
+        "kind": v.kind.value,
+        "ordinal": v.ordinal,
+        "time_start": t(v.time_start),
+        "time_end": t(v.time_end),
+        "altitude_lower_m": v.altitude_lower_m,
+        "altitude_upper_m": v.altitude_upper_m,
+    }
+    if ellipses:
+        props["ellipses"] = [{**e, "t": t(e["t"])} for e in v.ellipses]
+    return {"type": "Feature", "id": v.id, "geometry": mapping(v.footprint), "properties": props}
+
+
+def feature_collection(features: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
+    return {"type": "FeatureCollection", "features": features, **extra}
+
+
+def constraint_feature(c: ConstraintRecord) -> dict[str, Any]:
+    return {
+        "type": "Feature",
+        "id": str(c.id),
+        "geometry": mapping(c.polygon),
+        "properties": {
+            "name": c.name,
+            "owner": c.owner,
+            "time_start": t(c.time_start),
+            "time_end": t(c.time_end),
+            "altitude_lower_m": c.altitude_lower_m,
+            "altitude_upper_m": c.altitude_upper_m,
+            "created_at": t(c.created_at),
+        },
+    }

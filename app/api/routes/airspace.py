@@ -1,0 +1,204 @@
+"""/airspace, /volumes, /constraints, /jobs."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+from uuid import UUID
+
+from fastapi import APIRouter, Body, Depends, Query, Response
+from fastapi.responses import JSONResponse
+from shapely.geometry import Polygon, box, shape
+
+from app.api.deps import container
+from app.api.errors import PROBLEM_RESPONSES
+from app.api.render import constraint_feature, feature_collection, volume_feature
+from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
+from app.bootstrap import Container
+from app.services import constraints as uc
+from app.services.errors import InvalidInput
+from app.services.import_airspace import current_airspace, import_airspace
+from app.services.model import VolumeKind
+from app.services.query_volumes import VolumeQuery, get_job, query_volumes
+
+router = APIRouter(responses=PROBLEM_RESPONSES)
+GEOJSON = "application/geo+json"
+
+
+@router.put(
+    "/airspace",
+    response_model=AirspaceOut,
+    tags=["airspace"],
+    summary="Import a scenario GeoJSON; every validation problem is reported",
+)
+def put_airspace(
+    doc: dict[str, Any] = Body(..., description="scenario GeoJSON FeatureCollection"),
+    c: Container = Depends(container),
+) -> Any:
+    airspace_id, airspace = import_airspace(c.ctx, doc)
+    _, _, imported = current_airspace(c.ctx)
+    return AirspaceOut(
+        id=airspace_id,
+        name=airspace.name,
+        vertiports=sorted(airspace.vertiports),
+        nfzs=len(airspace.nfzs),
+        imported_at=t(imported),
+    )
+
+
+@router.get(
+    "/airspace",
+    tags=["airspace"],
+    summary="The scenario GeoJSON in force",
+    response_class=JSONResponse,
+    responses={200: {"content": {GEOJSON: {}}}},
+)
+def get_airspace(c: Container = Depends(container)) -> Any:
+    airspace_id, doc, imported = current_airspace(c.ctx)
+    return JSONResponse({**doc, "airspace_id": airspace_id, "imported_at": t(imported)}, media_type=GEOJSON)
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise InvalidInput("invalid volume query", [f"{what} must be comma-separated numbers"]) from None
+    if not all(math.isfinite(v) for v in vals):
+        raise InvalidInput("invalid volume query", [f"{what} must be finite numbers"])
+    return vals
+
+
+def _area(bbox: str | None, polygon: str | None) -> Polygon:
+    if (bbox is None) == (polygon is None):
+        raise InvalidInput("invalid volume query", ["give exactly one of bbox or polygon"])
+    if bbox is not None:
+        v = _floats(bbox, "bbox")
+        if len(v) != 4 or not (v[0] < v[2] and v[1] < v[3]):
+            raise InvalidInput("invalid volume query", ["bbox must be min_lon,min_lat,max_lon,max_lat"])
+        area = box(*v)
+    else:
+        v = _floats(polygon or "", "polygon")
+        if len(v) % 2 or len(v) < 6:
+            raise InvalidInput("invalid volume query", ["polygon must be lon,lat pairs (at least 3)"])
+        area = Polygon(list(zip(v[0::2], v[1::2], strict=True)))
+    minx, miny, maxx, maxy = area.bounds
+    if minx < -180 or maxx > 180 or miny < -90 or maxy > 90:
+        raise InvalidInput("invalid volume query", ["coordinates out of lon/lat range"])
+    return area
+
+
+@router.get(
+    "/volumes",
+    tags=["volumes"],
+    response_class=JSONResponse,
+    responses={200: {"content": {GEOJSON: {}}}},
+    summary="4D query: everyone's volumes intersecting an area, time range and altitude band",
+)
+def get_volumes(
+    bbox: str | None = Query(None, description="min_lon,min_lat,max_lon,max_lat (WGS84)"),
+    polygon: str | None = Query(None, description="lon,lat,lon,lat,... (WGS84, at least 3 vertices)"),
+    time_start: Any = Query(None, description="RFC 3339; default: unbounded"),
+    time_end: Any = Query(None, description="RFC 3339; default: unbounded"),
+    altitude_lower_m: float = Query(-1e6),
+    altitude_upper_m: float = Query(1e6),
+    kind: VolumeKind | None = Query(None, description="contract or reservation; default both"),
+    ellipses: bool = Query(False, description="include the ellipse data"),
+    limit: int = Query(1000, ge=1, le=10_000),
+    c: Container = Depends(container),
+) -> Any:
+    from app.domain.airspace import parse_time
+
+    try:
+        t0 = -62135596800.0 if time_start is None else parse_time(time_start)
+        t1 = 253402300799.0 if time_end is None else parse_time(time_end)
+    except ValueError as exc:
+        raise InvalidInput("invalid volume query", [f"time: {exc}"]) from None
+    q = VolumeQuery(
+        area=_area(bbox, polygon),
+        time_start=t0,
+        time_end=t1,
+        altitude_lower_m=altitude_lower_m,
+        altitude_upper_m=altitude_upper_m,
+        kinds=(kind,) if kind else tuple(VolumeKind),
+        limit=limit,
+    )
+    vols = query_volumes(c.ctx, q)
+    return JSONResponse(feature_collection([volume_feature(v, ellipses) for v in vols]), media_type=GEOJSON)
+
+
+@router.post(
+    "/constraints",
+    status_code=201,
+    tags=["constraints"],
+    response_class=JSONResponse,
+    responses={201: {"content": {GEOJSON: {}}}},
+    summary="Add a temporary NFZ with a time window; planning respects it from now on",
+)
+def post_constraint(body: ConstraintIn, response: Response, c: Container = Depends(container)) -> Any:
+    try:
+        poly = shape(body.geometry.model_dump())
+    except Exception as exc:  # shapely raises several types for malformed rings
+        raise InvalidInput("invalid constraint", [f"geometry: {exc}"]) from None
+    rec = uc.add_constraint(
+        c.ctx,
+        body.name,
+        poly,
+        body.time_start.timestamp(),
+        body.time_end.timestamp(),
+        body.altitude_lower_m,
+        body.altitude_upper_m,
+        body.owner,
+    )
+    return JSONResponse(
+        constraint_feature(rec),
+        status_code=201,
+        media_type=GEOJSON,
+        headers={"Location": f"/constraints/{rec.id}"},
+    )
+
+
+@router.get(
+    "/constraints",
+    tags=["constraints"],
+    response_class=JSONResponse,
+    responses={200: {"content": {GEOJSON: {}}}},
+    summary="Active constraints",
+)
+def get_constraints(c: Container = Depends(container)) -> Any:
+    feats = [constraint_feature(r) for r in uc.list_constraints(c.ctx)]
+    return JSONResponse(feature_collection(feats), media_type=GEOJSON)
+
+
+@router.get(
+    "/constraints/{constraint_id}",
+    tags=["constraints"],
+    response_class=JSONResponse,
+    responses={200: {"content": {GEOJSON: {}}}},
+)
+def get_constraint(constraint_id: UUID, c: Container = Depends(container)) -> Any:
+    return JSONResponse(constraint_feature(uc.get_constraint(c.ctx, constraint_id)), media_type=GEOJSON)
+
+
+@router.delete("/constraints/{constraint_id}", status_code=204, tags=["constraints"])
+def delete_constraint(constraint_id: UUID, c: Container = Depends(container)) -> Response:
+    uc.delete_constraint(c.ctx, constraint_id)
+    return Response(status_code=204)
+
+
+@router.get(
+    "/jobs/{job_id}",
+    response_model=JobOut,
+    tags=["jobs"],
+    summary="A contract job: state, stage and progress",
+)
+def get_job_route(job_id: int, c: Container = Depends(container)) -> Any:
+    job = get_job(c.ctx, job_id)
+    return JobOut(
+        id=job.id,
+        state=job.status,
+        stage=job.stage,
+        progress=job.progress,
+        attempts=job.attempts,
+        operation=None if job.operation_id is None else f"/operations/{job.operation_id}",
+        operation_state=None if job.operation_state is None else job.operation_state.value,
+    )

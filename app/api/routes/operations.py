@@ -1,0 +1,117 @@
+"""/operations: submit, list, read, cancel, contract."""
+
+from __future__ import annotations
+
+from typing import Any
+from uuid import UUID
+
+from fastapi import APIRouter, Depends, Query, Response
+from fastapi.responses import JSONResponse
+
+from app.adapters.db.notify import wait_until
+from app.api.deps import container
+from app.api.errors import PROBLEM_RESPONSES
+from app.api.render import feature_collection, operation_out, volume_feature
+from app.api.schemas import IntentIn, LonLat, OperationList, OperationOut, t
+from app.bootstrap import Container
+from app.services.cancel_operation import cancel_operation
+from app.services.errors import InvalidInput
+from app.services.model import Endpoint, Intent, OperationState
+from app.services.query_volumes import get_contract, get_operation, list_operations
+from app.services.submit_operation import submit_operation
+
+router = APIRouter(tags=["operations"], responses=PROBLEM_RESPONSES)
+
+
+def _endpoint(value: str | int | LonLat) -> Endpoint:
+    if isinstance(value, LonLat):
+        return Endpoint(lon=value.lon, lat=value.lat)
+    return Endpoint(vertiport=str(value))
+
+
+@router.post(
+    "/operations",
+    status_code=202,
+    response_model=OperationOut,
+    responses={201: {"model": OperationOut, "description": "decided (with ?wait=true, or rejected at once)"}},
+    summary="Submit an intent: plan it, reserve its corridor, enqueue its contract",
+)
+def post_operation(
+    body: IntentIn,
+    response: Response,
+    wait: bool = Query(False, description="answer only once the contract is decided"),
+    timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
+    c: Container = Depends(container),
+) -> Any:
+    api = c.settings.api
+    if timeout is not None and timeout > api.max_wait_s:
+        raise InvalidInput("invalid query", [f"timeout must be at most {api.max_wait_s:g} s"])
+    intent = Intent(
+        origin=_endpoint(body.origin),
+        destination=_endpoint(body.destination),
+        earliest_departure=body.earliest_departure.timestamp(),
+        latest_departure=body.latest_departure.timestamp(),
+        cruise_speed_mps=body.cruise_speed_mps,
+        owner=body.owner,
+        priority=body.priority,
+        aircraft_type=body.aircraft_type,
+        altitude_lower_m=body.altitude_lower_m,
+        altitude_upper_m=body.altitude_upper_m,
+        monte_carlo={} if body.monte_carlo is None else body.monte_carlo.model_dump(exclude_none=True),
+    )
+    op = submit_operation(c.ctx, intent)
+    if wait and op.state is OperationState.PLANNED:
+        holder: dict[str, Any] = {"op": op}
+
+        def decided() -> bool:
+            holder["op"] = get_operation(c.ctx, op.id)
+            return holder["op"].state.decided
+
+        wait_until(c.settings.database, str(op.id), decided, timeout or api.default_wait_s)
+        op = holder["op"]
+    response.headers["Location"] = f"/operations/{op.id}"
+    if op.state.decided:
+        response.status_code = 201
+    return operation_out(op)
+
+
+@router.get("/operations", response_model=OperationList, summary="List operations, newest first")
+def get_operations(
+    state: OperationState | None = None,
+    owner: str | None = Query(None, max_length=200),
+    limit: int = Query(100, ge=1, le=1000),
+    offset: int = Query(0, ge=0),
+    c: Container = Depends(container),
+) -> Any:
+    return OperationList(
+        operations=[operation_out(o) for o in list_operations(c.ctx, state, owner, limit, offset)]
+    )
+
+
+@router.get("/operations/{operation_id}", response_model=OperationOut, summary="One operation")
+def get_one(operation_id: UUID, c: Container = Depends(container)) -> Any:
+    return operation_out(get_operation(c.ctx, operation_id))
+
+
+@router.delete("/operations/{operation_id}", response_model=OperationOut, summary="Cancel; frees its volumes")
+def delete_one(operation_id: UUID, c: Container = Depends(container)) -> Any:
+    return operation_out(cancel_operation(c.ctx, operation_id))
+
+
+@router.get(
+    "/operations/{operation_id}/contract",
+    summary="The contract: a GeoJSON FeatureCollection of its OVs (footprint, times, altitudes, ellipses)",
+    response_class=JSONResponse,
+    responses={200: {"content": {"application/geo+json": {}}}},
+)
+def get_contract_route(operation_id: UUID, c: Container = Depends(container)) -> Any:
+    op, vols = get_contract(c.ctx, operation_id)
+    body = feature_collection(
+        [volume_feature(v, ellipses=True) for v in vols],
+        operation_id=str(op.id),
+        ovn=op.ovn,
+        state=op.state.value,
+        time_start=t(vols[0].time_start) if vols else None,
+        time_end=t(vols[-1].time_end) if vols else None,
+    )
+    return JSONResponse(body, media_type="application/geo+json")

@@ -1,0 +1,125 @@
+"""A process's cached view of the shared airspace, kept coherent with the database by a sequence.
+
+Every change planning must see is written under the airspace lock and stamped with the next value of
+``airspace_state.seq``; so sequence numbers grow in commit order. Holding the lock, a process reads the
+current ``seq`` and applies exactly the rows changed since the ``seq`` it has seen (operations whose
+volumes changed, constraints added or deleted). A new airspace version (``PUT /airspace``) rebuilds the
+view from scratch. Several API replicas and workers therefore plan against the same picture.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+from app.domain.airspace import Airspace, parse_scenario
+from app.services.conversions import constraint_nfz, obstacles
+from app.services.errors import NoAirspace
+from app.services.model import AirspaceState, ConstraintRecord
+from app.settings import PlanningSettings
+
+
+@dataclass
+class _Loaded:
+    version: int
+    base: Airspace
+    clearance_m: float
+
+
+class AirspaceView:
+    """Airspace + constraints + occupancy index + planner of one process (thread-safe)."""
+
+    def __init__(self, settings: PlanningSettings) -> None:
+        self.settings = settings
+        self.mutex = threading.RLock()
+        self._loaded: _Loaded | None = None
+        self._constraints: dict[Any, ConstraintRecord] = {}
+        self._seq = -1
+        self._index: Any = None
+        self._planner: Any = None
+        self._planner_key: tuple[int, frozenset[Any]] | None = None
+
+    # -- coherence ---------------------------------------------------------------------------------
+    def invalidate(self) -> None:
+        """Forget everything (after a failed transaction that may have touched the index)."""
+        with self.mutex:
+            self._loaded = None
+            self._seq = -1
+            self._index = None
+            self._planner = None
+            self._planner_key = None
+
+    def sync(self, uow: Any, state: AirspaceState) -> None:
+        """Bring the view up to ``state`` (the caller holds the airspace lock, or accepts a snapshot)."""
+        if state.airspace_id is None:
+            raise NoAirspace()
+        with self.mutex:
+            if self._loaded is None or self._loaded.version != state.airspace_version:
+                self._rebuild(uow, state)
+            elif state.seq != self._seq:
+                self._apply_changes(uow, state)
+
+    def _rebuild(self, uow: Any, state: AirspaceState) -> None:
+        from app.domain.occupancy import OccupancyIndex
+
+        stored = uow.airspaces.get(state.airspace_id)
+        base = parse_scenario(stored.scenario, stored.clearance_m)
+        self._loaded = _Loaded(state.airspace_version, base, stored.clearance_m)
+        self._constraints = {c.id: c for c in uow.constraints.active()}
+        self._index = OccupancyIndex(bin_s=self.settings.bin_s)
+        live = uow.operations.live_ids()
+        for op_id, records in uow.volumes.for_operations(live).items():
+            self._index.add(str(op_id), obstacles(str(op_id), records, base.frame))
+        self._planner = None
+        self._seq = state.seq
+
+    def _apply_changes(self, uow: Any, state: AirspaceState) -> None:
+        assert self._loaded is not None
+        frame = self._loaded.base.frame
+        for c in uow.constraints.changed_since(self._seq):
+            if c.deleted_at is None:
+                self._constraints[c.id] = c
+            else:
+                self._constraints.pop(c.id, None)
+        changed = uow.operations.changed_since(self._seq)
+        live = [op_id for op_id, st in changed if st.live]
+        for op_id, st in changed:
+            if not st.live:
+                self._index.remove(str(op_id))
+        for op_id, records in uow.volumes.for_operations(live).items():
+            self._index.add(str(op_id), obstacles(str(op_id), records, frame))
+        self._seq = state.seq
+
+    # -- what planning uses ------------------------------------------------------------------------
+    @property
+    def base_airspace(self) -> Airspace:
+        assert self._loaded is not None, "sync() first"
+        return self._loaded.base
+
+    @property
+    def airspace(self) -> Airspace:
+        """The airspace with the active constraints as time-windowed NFZs."""
+        base = self.base_airspace
+        frame = base.frame
+        return base.with_nfzs(constraint_nfz(c, frame) for c in self._constraints.values())
+
+    @property
+    def index(self) -> Any:
+        return self._index
+
+    @property
+    def seq(self) -> int:
+        return self._seq
+
+    def planner(self) -> Any:
+        """The planner for the current airspace and constraints (rebuilt only when they change)."""
+        from app.domain.planning import Planner, PlannerParams
+
+        assert self._loaded is not None
+        key = (self._loaded.version, frozenset(self._constraints))
+        if self._planner is None or self._planner_key != key:
+            params = PlannerParams(clearance_m=self._loaded.clearance_m)
+            self._planner = Planner(self.airspace, params)
+            self._planner_key = key
+        return self._planner

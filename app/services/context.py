@@ -1,0 +1,37 @@
+"""What every use case needs: a unit-of-work factory, the process's airspace view, the settings."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from app.services.airspace_view import AirspaceView
+from app.settings import Settings
+
+CONTRACT_TASK = "generate_contract"
+
+
+@dataclass
+class ServiceContext:
+    uow: Callable[[], Any]  # () -> UnitOfWork (context manager)
+    view: AirspaceView
+    settings: Settings
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[Any]:
+        """A unit of work holding the airspace lock, with the view synced to it.
+
+        The view's mutex is held for the whole transaction, and the view is invalidated when the
+        transaction fails, so the in-memory index never runs ahead of the database.
+        """
+        with self.view.mutex:
+            try:
+                with self.uow() as uow:
+                    state = uow.lock()
+                    self.view.sync(uow, state)
+                    yield uow
+            except BaseException:
+                self.view.invalidate()
+                raise

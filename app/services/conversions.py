@@ -1,0 +1,156 @@
+"""Domain objects <-> records: local-frame shapely/numpy inside, WGS84 records outside.
+
+Ellipse data is stored frame-free: the mean as WGS84 lon/lat, the covariance in local east/north m^2,
+so a later airspace with another local frame can still rebuild the ellipses.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+from uuid import UUID
+
+import numpy as np
+
+from app.domain.airspace import NoFlyZone
+from app.domain.geo import LocalFrame
+from app.domain.volumes import Contract, Ellipse, OperationalVolume
+from app.services.model import ConstraintRecord, RouteRecord, VolumeKind, VolumeRecord
+
+
+def route_record(route: Any, frame: LocalFrame) -> RouteRecord:
+    """A domain :class:`~app.domain.planning.route.Route` as a WGS84 record."""
+    return RouteRecord(
+        waypoints_wgs84=route.waypoints_wgs84(frame),
+        eta=[float(x) for x in route.eta],
+        eta_early=[float(x) for x in route.eta_early],
+        eta_late=[float(x) for x in route.eta_late],
+        departure=float(route.departure),
+        length_m=float(route.length_m),
+        cruise_speed_mps=float(route.cruise_speed_mps),
+    )
+
+
+def route_domain(rec: RouteRecord, frame: LocalFrame) -> Any:
+    """A stored route back in the local frame (a domain Route)."""
+    from app.domain.planning.route import Route
+
+    xy = np.asarray(rec.waypoints_wgs84, dtype=float)
+    x, y = frame.to_local(xy[:, 0], xy[:, 1])
+    return Route(
+        waypoints=np.column_stack([x, y]),
+        eta=np.asarray(rec.eta, dtype=float),
+        eta_early=np.asarray(rec.eta_early, dtype=float),
+        eta_late=np.asarray(rec.eta_late, dtype=float),
+        departure=rec.departure,
+        cruise_speed_mps=rec.cruise_speed_mps,
+        length_m=rec.length_m,
+        expanded=0,
+        seconds=0.0,
+    )
+
+
+def ellipse_to_json(e: Ellipse, frame: LocalFrame) -> dict[str, Any]:
+    lon, lat = frame.point_to_wgs84(*e.mean)
+    return {
+        "t": float(e.t),
+        "mean": [lon, lat],
+        "cov": [[float(v) for v in row] for row in e.cov],
+        "z": float(e.z),
+    }
+
+
+def ellipse_from_json(d: dict[str, Any], frame: LocalFrame) -> Ellipse:
+    x, y = frame.point_to_local(*d["mean"])
+    cov = d["cov"]
+    return Ellipse(
+        t=float(d["t"]),
+        mean=(x, y),
+        cov=((float(cov[0][0]), float(cov[0][1])), (float(cov[1][0]), float(cov[1][1]))),
+        z=float(d["z"]),
+    )
+
+
+def contract_records(operation_id: UUID, contract: Contract, frame: LocalFrame) -> list[VolumeRecord]:
+    return [
+        VolumeRecord(
+            operation_id=operation_id,
+            kind=VolumeKind.CONTRACT,
+            ordinal=k,
+            footprint=frame.geometry_to_wgs84(ov.footprint),
+            time_start=float(ov.time_start),
+            time_end=float(ov.time_end),
+            altitude_lower_m=float(ov.altitude_lower_m),
+            altitude_upper_m=float(ov.altitude_upper_m),
+            ellipses=[ellipse_to_json(e, frame) for e in ov.ellipses],
+        )
+        for k, ov in enumerate(contract.ovs)
+    ]
+
+
+def operational_volume(rec: VolumeRecord, frame: LocalFrame) -> OperationalVolume:
+    return OperationalVolume(
+        time_start=rec.time_start,
+        time_end=rec.time_end,
+        footprint=frame.geometry_to_local(rec.footprint),
+        altitude_lower_m=rec.altitude_lower_m,
+        altitude_upper_m=rec.altitude_upper_m,
+        ellipses=tuple(ellipse_from_json(d, frame) for d in rec.ellipses),
+    )
+
+
+def contract_domain(records: list[VolumeRecord], frame: LocalFrame) -> Contract:
+    return Contract(tuple(operational_volume(r, frame) for r in sorted(records, key=lambda r: r.ordinal)))
+
+
+def reservation_records(operation_id: UUID, obstacles: list[Any], frame: LocalFrame) -> list[VolumeRecord]:
+    """The planner's reservation obstacles (:class:`Obstacle4D`, local) as WGS84 volume records."""
+    return [
+        VolumeRecord(
+            operation_id=operation_id,
+            kind=VolumeKind.RESERVATION,
+            ordinal=k,
+            footprint=frame.geometry_to_wgs84(ob.footprint),
+            time_start=float(ob.time_start),
+            time_end=float(ob.time_end),
+            altitude_lower_m=float(ob.altitude_lower_m),
+            altitude_upper_m=float(ob.altitude_upper_m),
+        )
+        for k, ob in enumerate(obstacles)
+    ]
+
+
+def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> list[Any]:
+    """Occupancy obstacles (local frame) of one operation's stored volumes."""
+    from app.domain.occupancy import Obstacle4D, obstacles_from_contract
+
+    contract = [r for r in records if r.kind is VolumeKind.CONTRACT]
+    out: list[Any] = []
+    if contract:
+        out.extend(obstacles_from_contract(owner, contract_domain(contract, frame)))
+    for r in records:
+        if r.kind is VolumeKind.RESERVATION:
+            out.append(
+                Obstacle4D(
+                    owner=owner,
+                    footprint=frame.geometry_to_local(r.footprint),
+                    time_start=r.time_start,
+                    time_end=r.time_end,
+                    altitude_lower_m=r.altitude_lower_m,
+                    altitude_upper_m=r.altitude_upper_m,
+                )
+            )
+    return out
+
+
+def constraint_nfz(rec: ConstraintRecord, frame: LocalFrame) -> NoFlyZone:
+    """A temporary constraint as a time-windowed no-fly zone of the planner."""
+    return NoFlyZone(
+        id=f"constraint-{rec.id}",
+        name=rec.name,
+        polygon=frame.geometry_to_local(rec.polygon),
+        polygon_wgs84=rec.polygon,
+        altitude_lower_m=rec.altitude_lower_m,
+        altitude_upper_m=rec.altitude_upper_m,
+        time_start=rec.time_start,
+        time_end=rec.time_end,
+    )

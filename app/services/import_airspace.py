@@ -1,0 +1,38 @@
+"""Use case: import (replace) the airspace from a scenario GeoJSON document."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from app.domain.airspace import Airspace, ScenarioError, parse_scenario
+from app.services.context import ServiceContext
+from app.services.errors import InvalidInput, NoAirspace
+
+
+def import_airspace(ctx: ServiceContext, doc: Any) -> tuple[int, Airspace]:
+    """Validate (every problem reported at once) and store; planning uses it from the next request.
+
+    Operations already stored keep their volumes (WGS84), which stay obstacles in the new airspace.
+    """
+    clearance = ctx.settings.planning.clearance_m
+    try:
+        airspace = parse_scenario(doc, clearance)
+    except ScenarioError as exc:
+        raise InvalidInput("invalid scenario", exc.problems) from None
+    with ctx.view.mutex:
+        with ctx.uow() as uow:
+            uow.lock()
+            airspace_id = uow.airspaces.add(dict(doc), airspace, clearance)
+            uow.next_seq(new_airspace_id=airspace_id)
+        ctx.view.invalidate()
+    return airspace_id, airspace
+
+
+def current_airspace(ctx: ServiceContext) -> tuple[int, dict[str, Any], float]:
+    """(id, scenario document, import time) of the airspace in force."""
+    with ctx.uow() as uow:
+        state = uow.state.peek()
+        if state.airspace_id is None:
+            raise NoAirspace()
+        stored = uow.airspaces.get(state.airspace_id)
+    return stored.id, stored.scenario, stored.imported_at

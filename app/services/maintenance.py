@@ -1,0 +1,28 @@
+"""Use case run by every worker's janitor: no operation stays Planned for ever."""
+
+from __future__ import annotations
+
+import time
+
+from app.services.context import ServiceContext
+from app.services.lifecycle import end_operation
+from app.services.model import OperationState
+
+
+def reject_stuck(ctx: ServiceContext) -> int:
+    """Reject Planned operations past their deadline, or whose job ended without deciding them."""
+    with ctx.uow() as uow:
+        overdue = uow.operations.overdue(time.time())
+        dead = uow.operations.with_dead_jobs()
+    if not overdue and not dead:
+        return 0
+    reasons = {op_id: f"no contract within {ctx.settings.worker.contract_timeout_s:g} s" for op_id in overdue}
+    reasons.update({op_id: f"contract job ended ({status}) without a decision" for op_id, status in dead})
+    n = 0
+    with ctx.locked() as uow:
+        for op_id, reason in reasons.items():
+            op = uow.operations.get(op_id, for_update=True)
+            if op is not None and op.state is OperationState.PLANNED:
+                end_operation(uow, op, OperationState.REJECTED, reason)
+                n += 1
+    return n

@@ -1,0 +1,174 @@
+"""Records the use cases exchange with the repositories and the API (no ORM, no HTTP).
+
+Geometry in records is WGS84 lon/lat (shapely, degrees); times are POSIX seconds; altitudes metres W84.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+from uuid import UUID
+
+from shapely.geometry import Polygon
+
+
+class OperationState(StrEnum):
+    """The life of an operation. ``Planned``: route and reservation stored, contract pending."""
+
+    PLANNED = "Planned"
+    ACCEPTED = "Accepted"
+    REJECTED = "Rejected"
+    CANCELLED = "Cancelled"
+
+    @property
+    def live(self) -> bool:
+        """True while the operation occupies airspace (reservation or contract)."""
+        return self in (OperationState.PLANNED, OperationState.ACCEPTED)
+
+    @property
+    def decided(self) -> bool:
+        return self is not OperationState.PLANNED
+
+
+class VolumeKind(StrEnum):
+    CONTRACT = "contract"
+    RESERVATION = "reservation"
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """An origin or destination: a vertiport id, or a WGS84 lon/lat point."""
+
+    vertiport: str | None = None
+    lon: float | None = None
+    lat: float | None = None
+
+
+@dataclass(frozen=True)
+class Intent:
+    """What an operator asks for. Times POSIX seconds; speed m/s; altitudes metres W84."""
+
+    origin: Endpoint
+    destination: Endpoint
+    earliest_departure: float
+    latest_departure: float
+    cruise_speed_mps: float
+    owner: str = "anonymous"
+    priority: int = 0
+    aircraft_type: str | None = None
+    altitude_lower_m: float | None = None
+    altitude_upper_m: float | None = None
+    monte_carlo: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RouteRecord:
+    """A stored route: WGS84 waypoints and their ETAs (cruise, early, late) in POSIX seconds."""
+
+    waypoints_wgs84: list[list[float]]
+    eta: list[float]
+    eta_early: list[float]
+    eta_late: list[float]
+    departure: float
+    length_m: float
+    cruise_speed_mps: float
+
+
+@dataclass(frozen=True)
+class OperationRecord:
+    id: UUID
+    owner: str
+    state: OperationState
+    ovn: str
+    version: int
+    priority: int
+    intent: dict[str, Any]
+    origin_ref: str | None
+    destination_ref: str | None
+    origin_lonlat: tuple[float, float]
+    destination_lonlat: tuple[float, float]
+    earliest_departure: float
+    latest_departure: float
+    cruise_speed_mps: float
+    aircraft_type: str
+    altitude_lower_m: float
+    altitude_upper_m: float
+    monte_carlo: dict[str, Any]
+    route: RouteRecord | None
+    departure: float | None
+    arrival: float | None
+    job_id: int | None
+    job_stage: str | None
+    job_progress: int
+    replans: int
+    rejection_reason: str | None
+    created_at: float
+    updated_at: float
+    decided_at: float | None
+    deadline_at: float
+    seq: int
+
+
+@dataclass(frozen=True)
+class VolumeRecord:
+    """One stored volume. ``ellipses``: [{t, mean: [lon, lat], cov: [[m^2]] (local east/north), z}]."""
+
+    operation_id: UUID
+    kind: VolumeKind
+    ordinal: int
+    footprint: Polygon
+    time_start: float
+    time_end: float
+    altitude_lower_m: float
+    altitude_upper_m: float
+    ellipses: list[dict[str, Any]] = field(default_factory=list)
+    id: int | None = None
+
+
+@dataclass(frozen=True)
+class ConstraintRecord:
+    """A temporary NFZ (WGS84 polygon) with a time window and an optional altitude band."""
+
+    id: UUID
+    name: str
+    owner: str
+    polygon: Polygon
+    time_start: float
+    time_end: float
+    altitude_lower_m: float | None
+    altitude_upper_m: float | None
+    created_at: float
+    deleted_at: float | None
+    seq: int
+
+
+@dataclass(frozen=True)
+class AirspaceState:
+    """The locked singleton row: change sequence and the airspace in force."""
+
+    seq: int
+    airspace_version: int
+    airspace_id: int | None
+
+
+@dataclass(frozen=True)
+class StoredAirspace:
+    id: int
+    name: str
+    scenario: dict[str, Any]
+    clearance_m: float
+    imported_at: float
+
+
+@dataclass(frozen=True)
+class JobStatus:
+    """A contract job: procrastinate's status plus the stage and progress the task reports."""
+
+    id: int
+    status: str
+    attempts: int
+    operation_id: UUID | None
+    stage: str | None
+    progress: int
+    operation_state: OperationState | None

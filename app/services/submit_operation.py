@@ -1,0 +1,195 @@
+"""Use case: plan an intent under the airspace lock, store it with its reservation, enqueue its contract."""
+
+from __future__ import annotations
+
+import secrets
+import time
+import uuid
+from dataclasses import asdict
+from typing import Any
+
+from shapely.geometry import Point
+
+from app.services.context import CONTRACT_TASK, ServiceContext
+from app.services.conversions import reservation_records, route_record
+from app.services.errors import InvalidInput
+from app.services.model import Endpoint, Intent, OperationRecord, OperationState
+
+
+def new_ovn() -> str:
+    """An opaque OVN (changes on every modification of an operation)."""
+    return secrets.token_urlsafe(16)
+
+
+def resolve_endpoint(
+    airspace: Any, ep: Endpoint, which: str
+) -> tuple[str | None, tuple[float, float], tuple[float, float]]:
+    """(vertiport id or None, local xy in metres, WGS84 lon/lat) of an origin or destination."""
+    if ep.vertiport is not None:
+        try:
+            v = airspace.vertiport(ep.vertiport)
+        except KeyError as exc:
+            raise InvalidInput(f"{which}: {exc.args[0]}") from None
+        return v.id, v.xy, (v.lon, v.lat)
+    if ep.lon is None or ep.lat is None:
+        raise InvalidInput(f"{which}: give a vertiport id or lon/lat")
+    xy = airspace.frame.point_to_local(ep.lon, ep.lat)
+    pt = Point(xy)
+    if not airspace.bounds.contains(pt):
+        raise InvalidInput(f"{which}: ({ep.lon}, {ep.lat}) lies outside the operational bounds")
+    for z in airspace.static_nfzs:
+        if z.polygon.contains(pt):
+            raise InvalidInput(f"{which}: ({ep.lon}, {ep.lat}) lies inside no-fly zone {z.id!r}")
+    return None, xy, (ep.lon, ep.lat)
+
+
+def validate_intent(intent: Intent, ctx: ServiceContext) -> list[str]:
+    problems = []
+    if not intent.latest_departure >= intent.earliest_departure:
+        problems.append("latest_departure must not be before earliest_departure")
+    if not 0.5 <= intent.cruise_speed_mps <= 100.0:
+        problems.append("cruise_speed_mps must be between 0.5 and 100 m/s")
+    lo, hi = altitude_band(intent, ctx)
+    if not lo < hi:
+        problems.append("altitude_lower_m must be below altitude_upper_m")
+    return problems
+
+
+def altitude_band(intent: Intent, ctx: ServiceContext) -> tuple[float, float]:
+    p = ctx.settings.planning
+    lo = p.altitude_lower_m if intent.altitude_lower_m is None else intent.altitude_lower_m
+    hi = p.altitude_upper_m if intent.altitude_upper_m is None else intent.altitude_upper_m
+    return float(lo), float(hi)
+
+
+def plan_route(ctx: ServiceContext, origin_xy: Any, dest_xy: Any, op: Any, exclude: str | None = None) -> Any:
+    """Planner.schedule inside the departure window against the current occupancy (view synced)."""
+    index = ctx.view.index
+    if exclude is not None:
+        index.remove(exclude)
+    return ctx.view.planner().schedule(
+        origin_xy,
+        dest_xy,
+        op["earliest"],
+        op["latest"],
+        op["speed"],
+        occupancy=index,
+        altitude_band=op["band"],
+        step_s=ctx.settings.planning.step_s,
+    )
+
+
+def reservation(ctx: ServiceContext, operation_id: uuid.UUID, route: Any, band: tuple[float, float]) -> list:
+    from app.domain.occupancy import reservation_obstacles
+
+    obs = reservation_obstacles(
+        str(operation_id),
+        route,
+        ctx.settings.planning.reservation_width_m,
+        band,
+        ctx.settings.planning.window_s,
+    )
+    return reservation_records(operation_id, list(obs), ctx.view.base_airspace.frame)
+
+
+def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
+    """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route)."""
+    from app.domain.planning.route import NoRoute
+
+    now = time.time()
+    with ctx.locked() as uow:
+        airspace = ctx.view.airspace
+        problems = validate_intent(intent, ctx)
+        origin = dest = None
+        try:
+            origin = resolve_endpoint(airspace, intent.origin, "origin")
+        except InvalidInput as exc:
+            problems.append(exc.detail)
+        try:
+            dest = resolve_endpoint(airspace, intent.destination, "destination")
+        except InvalidInput as exc:
+            problems.append(exc.detail)
+        if problems or origin is None or dest is None:
+            raise InvalidInput("invalid intent", problems)
+        band = altitude_band(intent, ctx)
+        mc = {**_mc_defaults(ctx), **intent.monte_carlo}
+        aircraft_type = (
+            intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
+        )
+        op_id = uuid.uuid4()
+        plan_in = {
+            "earliest": intent.earliest_departure,
+            "latest": intent.latest_departure,
+            "speed": intent.cruise_speed_mps,
+            "band": band,
+        }
+        route = None
+        reason = None
+        try:
+            route = plan_route(ctx, origin[1], dest[1], plan_in)
+        except NoRoute as exc:
+            reason = f"no route: {exc.reason}"
+        seq = uow.next_seq()
+        rec = OperationRecord(
+            id=op_id,
+            owner=intent.owner,
+            state=OperationState.PLANNED if route is not None else OperationState.REJECTED,
+            ovn=new_ovn(),
+            version=1,
+            priority=intent.priority,
+            intent=_intent_json(intent),
+            origin_ref=origin[0],
+            destination_ref=dest[0],
+            origin_lonlat=origin[2],
+            destination_lonlat=dest[2],
+            earliest_departure=intent.earliest_departure,
+            latest_departure=intent.latest_departure,
+            cruise_speed_mps=intent.cruise_speed_mps,
+            aircraft_type=str(aircraft_type),
+            altitude_lower_m=band[0],
+            altitude_upper_m=band[1],
+            monte_carlo={**mc, "aircraft_type": str(aircraft_type)},
+            route=None if route is None else route_record(route, airspace.frame),
+            departure=None if route is None else float(route.departure),
+            arrival=None if route is None else float(route.arrival),
+            job_id=None,
+            job_stage=None,
+            job_progress=0,
+            replans=0,
+            rejection_reason=reason,
+            created_at=now,
+            updated_at=now,
+            decided_at=None if route is not None else now,
+            deadline_at=now + ctx.settings.worker.contract_timeout_s,
+            seq=seq,
+        )
+        uow.operations.add(rec)
+        if route is None:
+            return rec
+        uow.volumes.replace(op_id, reservation(ctx, op_id, route, band), seq)
+        job_id = uow.jobs.defer(
+            CONTRACT_TASK,
+            ctx.settings.worker.queue,
+            {"operation_id": str(op_id)},
+            lock=str(op_id),
+            priority=intent.priority,
+        )
+        uow.operations.set_job(op_id, job_id)
+        return OperationRecord(**{**rec.__dict__, "job_id": job_id, "job_stage": "queued"})
+
+
+def _mc_defaults(ctx: ServiceContext) -> dict[str, Any]:
+    d = ctx.settings.monte_carlo
+    out: dict[str, Any] = {
+        "aircraft": d.aircraft,
+        "aircraft_type": d.aircraft_type,
+        "initial_radius_m": d.initial_radius_m,
+    }
+    if d.seed is not None:
+        out["seed"] = d.seed
+    return out
+
+
+def _intent_json(intent: Intent) -> dict[str, Any]:
+    d = asdict(intent)
+    return {k: v for k, v in d.items() if v is not None}
