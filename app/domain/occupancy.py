@@ -1,0 +1,367 @@
+"""The planner's view of everyone else: a time-binned index of 4D obstacles (local metres, POSIX s).
+
+An :class:`Obstacle4D` is a footprint polygon with a time range and an altitude band, optionally with the
+Gaussian of the aircraft position (for the probabilistic term of the paper's equations 4-5). Sources:
+committed contracts (one obstacle per OV), provisional reservations of planned routes, temporary
+constraints and foreign intents. The :class:`OccupancyIndex` files each obstacle under every time bin
+of length ``bin_s`` (the paper's t_d) its time range touches, and builds per bin, lazily, numpy arrays of
+the obstacles (bounds, times, altitudes, Gaussians) and an STRtree.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import substring
+
+from app.domain.volumes import Contract
+
+MAX_BINS_PER_OBSTACLE = 10_000  # longer (or unbounded) obstacles are kept in an always-checked list
+
+
+@dataclass(frozen=True)
+class Obstacle4D:
+    """A footprint (local metres) occupied from ``time_start`` to ``time_end`` (POSIX s) between two
+    altitudes (metres). ``mean`` / ``cov`` (metres, m^2): the Gaussian of the aircraft position, if known."""
+
+    owner: str
+    footprint: Polygon
+    time_start: float
+    time_end: float
+    altitude_lower_m: float = -math.inf
+    altitude_upper_m: float = math.inf
+    mean: tuple[float, float] | None = None
+    cov: tuple[tuple[float, float], tuple[float, float]] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.time_end >= self.time_start:
+            raise ValueError(f"obstacle of {self.owner!r}: time_end before time_start")
+        if not self.altitude_upper_m >= self.altitude_lower_m:
+            raise ValueError(f"obstacle of {self.owner!r}: altitude_upper_m below altitude_lower_m")
+        if self.footprint.is_empty:
+            raise ValueError(f"obstacle of {self.owner!r}: empty footprint")
+
+    def overlaps(self, t0: float, t1: float, altitude_band: tuple[float, float] | None = None) -> bool:
+        """Time ranges overlap (closed intervals) and, if given, the altitude bands overlap."""
+        if not (self.time_start <= t1 and t0 <= self.time_end):
+            return False
+        if altitude_band is None:
+            return True
+        return self.altitude_lower_m <= altitude_band[1] and altitude_band[0] <= self.altitude_upper_m
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleArrays:
+    """Column arrays over a set of obstacles, for vectorised screening.
+
+    ``bounds`` (k, 4) minx, miny, maxx, maxy; ``gauss`` (k,) whether a Gaussian is known; ``mean`` (k, 2);
+    ``icov`` (k, 2, 2) inverse covariance (zeros without Gaussian); ``reach`` (k,) 6-sigma radius (m).
+    """
+
+    obstacles: tuple[Obstacle4D, ...]
+    geoms: np.ndarray
+    bounds: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    alt_lo: np.ndarray
+    alt_hi: np.ndarray
+    gauss: np.ndarray
+    mean: np.ndarray
+    icov: np.ndarray
+    reach: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    @staticmethod
+    def build(obstacles: Sequence[Obstacle4D]) -> ObstacleArrays:
+        obs = tuple(obstacles)
+        k = len(obs)
+        geoms = np.array([o.footprint for o in obs], dtype=object) if k else np.zeros(0, dtype=object)
+        bounds = shapely.bounds(geoms).reshape(-1, 4) if k else np.zeros((0, 4))
+        mean = np.zeros((k, 2))
+        icov = np.zeros((k, 2, 2))
+        reach = np.zeros(k)
+        gauss = np.zeros(k, dtype=bool)
+        for i, o in enumerate(obs):
+            if o.mean is not None and o.cov is not None:
+                cov = np.asarray(o.cov, dtype=float)
+                try:
+                    inv = np.linalg.inv(cov)
+                except np.linalg.LinAlgError:
+                    continue
+                gauss[i] = True
+                mean[i] = o.mean
+                icov[i] = inv
+                reach[i] = 6.0 * math.sqrt(max(float(np.linalg.eigvalsh(cov).max()), 0.0))
+        return ObstacleArrays(
+            obstacles=obs,
+            geoms=geoms,
+            bounds=bounds,
+            t0=np.array([o.time_start for o in obs], dtype=float),
+            t1=np.array([o.time_end for o in obs], dtype=float),
+            alt_lo=np.array([o.altitude_lower_m for o in obs], dtype=float),
+            alt_hi=np.array([o.altitude_upper_m for o in obs], dtype=float),
+            gauss=gauss,
+            mean=mean,
+            icov=icov,
+            reach=reach,
+        )
+
+
+class OccupancyIndex:
+    """Time-binned index of :class:`Obstacle4D` grouped by owner. Not thread-safe."""
+
+    def __init__(self, bin_s: float = 60.0) -> None:
+        if not bin_s > 0:
+            raise ValueError("bin_s must be > 0")
+        self.bin_s = float(bin_s)
+        self._obs: dict[int, Obstacle4D] = {}
+        self._by_owner: dict[str, list[int]] = {}
+        self._bins: dict[int, set[int]] = {}
+        self._long: set[int] = set()
+        self._next = 0
+        self._arrays: dict[int, tuple[list[int], ObstacleArrays]] = {}
+        self._trees: dict[int, tuple[list[int], shapely.STRtree]] = {}
+        self.version = 0
+
+    # ------------------------------------------------------------------ mutation
+    def _bin_range(self, t0: float, t1: float) -> range | None:
+        if not (math.isfinite(t0) and math.isfinite(t1)):
+            return None
+        b0, b1 = math.floor(t0 / self.bin_s), math.floor(t1 / self.bin_s)
+        if b1 - b0 + 1 > MAX_BINS_PER_OBSTACLE:
+            return None
+        return range(b0, b1 + 1)
+
+    def add(self, owner: str, obstacles: Iterable[Obstacle4D]) -> None:
+        """Set the obstacles of ``owner`` (replacing any it had)."""
+        new = list(obstacles)
+        self.remove(owner)
+        ids = []
+        for o in new:
+            oid = self._next
+            self._next += 1
+            self._obs[oid] = o
+            ids.append(oid)
+            rng = self._bin_range(o.time_start, o.time_end)
+            if rng is None:
+                self._long.add(oid)
+                self._arrays.clear()
+                self._trees.clear()
+                continue
+            for b in rng:
+                self._bins.setdefault(b, set()).add(oid)
+                self._arrays.pop(b, None)
+                self._trees.pop(b, None)
+        if ids:
+            self._by_owner[owner] = ids
+        self.version += 1
+
+    def remove(self, owner: str) -> None:
+        """Drop every obstacle of ``owner`` (no error if it has none)."""
+        ids = self._by_owner.pop(owner, None)
+        if not ids:
+            return
+        for oid in ids:
+            o = self._obs.pop(oid)
+            if oid in self._long:
+                self._long.discard(oid)
+                self._arrays.clear()
+                self._trees.clear()
+                continue
+            for b in self._bin_range(o.time_start, o.time_end) or ():
+                members = self._bins.get(b)
+                if members is not None:
+                    members.discard(oid)
+                    if not members:
+                        del self._bins[b]
+                self._arrays.pop(b, None)
+                self._trees.pop(b, None)
+        self.version += 1
+
+    def clear(self) -> None:
+        for owner in list(self._by_owner):
+            self.remove(owner)
+
+    # ------------------------------------------------------------------ inspection
+    def owners(self) -> set[str]:
+        return set(self._by_owner)
+
+    def __len__(self) -> int:
+        return len(self._obs)
+
+    def obstacles(self, owner: str | None = None) -> list[Obstacle4D]:
+        if owner is None:
+            return list(self._obs.values())
+        return [self._obs[i] for i in self._by_owner.get(owner, ())]
+
+    # ------------------------------------------------------------------ queries
+    def _ids_in(self, t0: float, t1: float) -> set[int]:
+        if math.isfinite(t0) and math.isfinite(t1) and (t1 - t0) / self.bin_s < 4 * len(self._bins) + 8:
+            ids: set[int] = set(self._long)
+            for b in range(math.floor(t0 / self.bin_s), math.floor(t1 / self.bin_s) + 1):
+                ids |= self._bins.get(b, set())
+            return ids
+        return set(self._obs)
+
+    def query(
+        self, t0: float, t1: float, altitude_band: tuple[float, float] | None = None
+    ) -> list[Obstacle4D]:
+        """Obstacles whose time range overlaps [t0, t1] and whose altitude band overlaps ``altitude_band``."""
+        return [
+            self._obs[i] for i in sorted(self._ids_in(t0, t1)) if self._obs[i].overlaps(t0, t1, altitude_band)
+        ]
+
+    def query_geometry(
+        self,
+        geom: BaseGeometry,
+        t0: float,
+        t1: float,
+        distance_m: float = 0.0,
+        altitude_band: tuple[float, float] | None = None,
+    ) -> list[Obstacle4D]:
+        """Obstacles overlapping [t0, t1] (and the altitude band) whose footprint lies within
+        ``distance_m`` of ``geom`` (intersecting when 0). Uses one STRtree per time bin."""
+        found: set[int] = set()
+        if math.isfinite(t0) and math.isfinite(t1):
+            bins = range(math.floor(t0 / self.bin_s), math.floor(t1 / self.bin_s) + 1)
+            if len(bins) > 4 * len(self._bins) + 8:
+                bins = sorted(self._bins)
+        else:
+            bins = sorted(self._bins)
+        for b in bins:
+            if b not in self._bins:
+                continue
+            ids, tree = self._tree(b)
+            hits = (
+                tree.query(geom, predicate="dwithin", distance=distance_m)
+                if distance_m > 0
+                else tree.query(geom, predicate="intersects")
+            )
+            found.update(ids[int(i)] for i in hits)
+        for oid in self._long:
+            o = self._obs[oid]
+            if (
+                shapely.dwithin(o.footprint, geom, distance_m)
+                if distance_m > 0
+                else o.footprint.intersects(geom)
+            ):
+                found.add(oid)
+        return [self._obs[i] for i in sorted(found) if self._obs[i].overlaps(t0, t1, altitude_band)]
+
+    def _tree(self, b: int) -> tuple[list[int], shapely.STRtree]:
+        cached = self._trees.get(b)
+        if cached is None:
+            ids = sorted(self._bins[b])
+            cached = (ids, shapely.STRtree([self._obs[i].footprint for i in ids]))
+            self._trees[b] = cached
+        return cached
+
+    def bin_arrays(self, b: int) -> ObstacleArrays:
+        """Column arrays of the obstacles filed under time bin ``b`` (built lazily, cached)."""
+        cached = self._arrays.get(b)
+        if cached is None:
+            ids = sorted(self._bins.get(b, ()))
+            cached = (ids, ObstacleArrays.build([self._obs[i] for i in ids]))
+            self._arrays[b] = cached
+        return cached[1]
+
+    def window_arrays(self, t0: float, t1: float) -> ObstacleArrays:
+        """Column arrays of every obstacle filed under a bin touched by [t0, t1] (no duplicates)."""
+        ids = sorted(self._ids_in(t0, t1))
+        return ObstacleArrays.build([self._obs[i] for i in ids])
+
+    def bins_of(self, t0: float, t1: float) -> list[int]:
+        """The non-empty bins touched by [t0, t1] (finite times)."""
+        return [
+            b for b in range(math.floor(t0 / self.bin_s), math.floor(t1 / self.bin_s) + 1) if b in self._bins
+        ]
+
+    def long_obstacles(self) -> list[Obstacle4D]:
+        """Obstacles too long (or unbounded) to bin; always checked."""
+        return [self._obs[i] for i in sorted(self._long)]
+
+
+# ---------------------------------------------------------------------- converters
+def obstacles_from_contract(owner: str, contract: Contract) -> list[Obstacle4D]:
+    """One obstacle per OV: its footprint, time range, altitude band and the Gaussian (mean, covariance) of
+    the ellipse sampled nearest the middle of the OV's window (none if the OV has no ellipses)."""
+    out = []
+    for ov in contract.ovs:
+        mean = cov = None
+        if ov.ellipses:
+            mid = 0.5 * (ov.time_start + ov.time_end)
+            e = min(ov.ellipses, key=lambda el: abs(el.t - mid))
+            mean = (float(e.mean[0]), float(e.mean[1]))
+            c = np.asarray(e.cov, dtype=float)
+            cov = ((float(c[0, 0]), float(c[0, 1])), (float(c[1, 0]), float(c[1, 1])))
+        out.append(
+            Obstacle4D(
+                owner=owner,
+                footprint=ov.footprint,
+                time_start=float(ov.time_start),
+                time_end=float(ov.time_end),
+                altitude_lower_m=float(ov.altitude_lower_m),
+                altitude_upper_m=float(ov.altitude_upper_m),
+                mean=mean,
+                cov=cov,
+            )
+        )
+    return out
+
+
+def reservation_obstacles(
+    owner: str,
+    route,
+    width_m: float,
+    altitude_band: tuple[float, float] | None,
+    window_s: float = 60.0,
+) -> list[Obstacle4D]:
+    """The provisional corridor of a planned route (a :class:`~app.domain.planning.Route`).
+
+    For each window [t, t + window_s) from departure to the latest arrival, the part of the route the
+    aircraft can be on (between the slowest and the fastest progress the ETA band allows), buffered by
+    ``width_m`` metres. ``altitude_band`` None means all altitudes.
+    """
+    if not width_m > 0 or not window_s > 0:
+        raise ValueError("width_m and window_s must be > 0")
+    wp = np.asarray(route.waypoints, dtype=float)
+    line = LineString(wp) if len(wp) >= 2 else LineString([wp[0], wp[0]])
+    total = float(route.length_m)
+    dep = float(route.departure)
+    end = float(route.eta_late[-1])
+    # progress bounds along the route from the ETA arrays (piecewise linear in time)
+    dist = (
+        np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(wp, axis=0).T))]) if len(wp) > 1 else np.zeros(1)
+    )
+    early, late = np.asarray(route.eta_early, dtype=float), np.asarray(route.eta_late, dtype=float)
+    lo_alt, hi_alt = altitude_band if altitude_band is not None else (-math.inf, math.inf)
+    out = []
+    t = dep
+    while t < end or not out:
+        t_end = min(t + window_s, end) if end > dep else dep + window_s
+        s_min = float(np.interp(t, late, dist)) if len(wp) > 1 else 0.0  # slowest aircraft at t
+        s_max = float(np.interp(t_end, early, dist)) if len(wp) > 1 else 0.0  # fastest at t_end
+        s_min, s_max = max(0.0, min(s_min, total)), max(0.0, min(s_max, total))
+        piece = substring(line, s_min, s_max) if s_max > s_min else line.interpolate(s_min)
+        out.append(
+            Obstacle4D(
+                owner=owner,
+                footprint=piece.buffer(width_m),
+                time_start=t,
+                time_end=t_end,
+                altitude_lower_m=lo_alt,
+                altitude_upper_m=hi_alt,
+            )
+        )
+        t += window_s
+        if t >= end:
+            break
+    return out

@@ -1,0 +1,232 @@
+"""The paper's A* on arcs (section IV-A), local metres.
+
+A node is a position with the heading of its incoming connection. Expanding a node generates
+``branches`` successors on the arc of radius r and total angle alpha centred on its heading (the start
+node: ``start_headings`` successors on the full circle), plus one *aimed* successor towards the
+heuristic's first target (goal or corner), clipped to r and generated only if that direction is within
+the turn limit. The aimed successor makes the search any-angle: with the exact heuristic it walks the
+shortest path corner to corner.
+
+Successors whose connection is invalid (crosses free-space edges, or conflicts in time) are put on the
+closed side at once: no node is created for them and no heuristic is evaluated (the paper caches their
+heuristic; not computing it at all is cheaper still). Successors within the merge radius of an existing
+node (same cell of a spatial hash with cell = merge radius) count as that node and replace it only with
+a lower f = g + h (positions differ by up to a cell, so f, not g, is the fair comparison); a closed node
+replaced that way is re-opened.
+
+With a consistent heuristic (the visibility one) exact h values are computed lazily: a new successor gets
+the lower bound max(h(parent) - |step|, |successor - goal|); the exact value is computed when it is popped
+(and it is re-queued if its f grew). The aimed successor inherits the exact h(parent) - |step|.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.domain.planning.deconflict import TimeChecker
+from app.domain.planning.params import PlannerParams
+from app.domain.planning.route import NoRoute
+from app.domain.planning.visibility import StaticGeometry
+
+Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class SearchResult:
+    path: np.ndarray  # (n, 2) local metres
+    expanded: int
+
+
+@dataclass
+class _Time:
+    checker: TimeChecker
+    departure: float
+    v_fast: float
+    v_slow: float
+
+
+def _angle_diff(a: float, b: float) -> float:
+    return (a - b + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def search(
+    geom: StaticGeometry,
+    evaluate: Evaluate,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    params: PlannerParams,
+    deadline: float,
+    consistent: bool,
+    timing: _Time | None = None,
+) -> SearchResult:
+    """Run the A*. Raises NoRoute when the open list empties or the deadline (perf_counter) passes."""
+    r = params.step_m
+    max_turn = params.max_turn_rad + 1e-9
+    cell = params.merge_radius_m
+    beta = params.beta
+    gx, gy = float(goal[0]), float(goal[1])
+    arc = (
+        np.linspace(-params.max_turn_rad, params.max_turn_rad, params.branches)
+        if params.branches > 1
+        else np.zeros(1)
+    )
+    circle = np.linspace(0.0, 2.0 * math.pi, params.start_headings, endpoint=False)
+
+    # node columns
+    xs: list[float] = []
+    ys: list[float] = []
+    head: list[float] = []
+    g: list[float] = []  # path cost (length + beta * delta), metres
+    dist: list[float] = []  # geometric length from the start, metres
+    parent: list[int] = []
+    h: list[float] = []
+    exact: list[bool] = []
+    target: list[tuple[float, float] | None] = []
+    alive: list[bool] = []
+    closed: list[bool] = []
+
+    cells: dict[object, int] = {}
+    heap: list[tuple[float, bool, float, int, int]] = []
+    counter = 0
+
+    def add(x, y, hd, gc, dc, par, hv, ex, tg, key) -> int:
+        nonlocal counter
+        nid = len(xs)
+        xs.append(x)
+        ys.append(y)
+        head.append(hd)
+        g.append(gc)
+        dist.append(dc)
+        parent.append(par)
+        h.append(hv)
+        exact.append(ex)
+        target.append(tg)
+        alive.append(True)
+        closed.append(False)
+        cells[key] = nid
+        counter += 1
+        heapq.heappush(heap, (round(gc + hv, 4), not ex, -dc, counter, nid))
+        return nid
+
+    h0, t0 = evaluate(np.array([start], dtype=float))
+    if not math.isfinite(h0[0]):
+        raise NoRoute("the destination cannot be reached from the origin through free space")
+    add(
+        float(start[0]), float(start[1]), math.nan, 0.0, 0.0, -1, float(h0[0]), True, tuple(t0[0]), ("start",)
+    )
+    goal_key = ("goal",)
+    expanded = 0
+    pops = 0
+    while heap:
+        pops += 1
+        if pops % 16 == 0 and time.perf_counter() > deadline:
+            raise NoRoute(
+                f"no route found within the time budget ({expanded} expansions)",
+                expanded=expanded,
+            )
+        f, _, _, _, nid = heapq.heappop(heap)
+        if not alive[nid] or closed[nid]:
+            continue
+        if not exact[nid] or target[nid] is None:
+            hv, tv = evaluate(np.array([[xs[nid], ys[nid]]]))
+            hval = float(hv[0])
+            if not math.isfinite(hval):
+                closed[nid] = True
+                continue
+            exact[nid] = True
+            target[nid] = (float(tv[0, 0]), float(tv[0, 1]))
+            if hval > h[nid] + 1e-6:
+                h[nid] = hval
+                counter += 1
+                heapq.heappush(heap, (round(g[nid] + hval, 4), False, -dist[nid], counter, nid))
+                continue
+            h[nid] = hval
+        if xs[nid] == gx and ys[nid] == gy:
+            path = []
+            cur = nid
+            while cur >= 0:
+                path.append((xs[cur], ys[cur]))
+                cur = parent[cur]
+            return SearchResult(np.array(path[::-1]), expanded)
+        closed[nid] = True
+        expanded += 1
+
+        px, py, ph = xs[nid], ys[nid], head[nid]
+        angles = circle if math.isnan(ph) else ph + arc
+        cand = np.column_stack([px + r * np.cos(angles), py + r * np.sin(angles)])
+        aimed = -1
+        tx, ty = target[nid]
+        dt = math.hypot(tx - px, ty - py)
+        if dt > 1e-9:
+            ang = math.atan2(ty - py, tx - px)
+            if math.isnan(ph) or abs(_angle_diff(ang, ph)) <= max_turn:
+                pt = (tx, ty) if dt <= r else (px + r * (tx - px) / dt, py + r * (ty - py) / dt)
+                cand = np.vstack([cand, pt])
+                aimed = len(cand) - 1
+        src = np.array([[px, py]])
+        ok = geom.segments_clear(np.repeat(src, len(cand), axis=0), cand)
+        steps = np.hypot(cand[:, 0] - px, cand[:, 1] - py)
+        delta = np.zeros(len(cand))
+        if timing is not None and ok.any():
+            idx = np.nonzero(ok)[0]
+            w0 = timing.departure + dist[nid] / timing.v_fast
+            w1 = timing.departure + (dist[nid] + steps[idx]) / timing.v_slow
+            tv_ok, dl = timing.checker.check(np.repeat(src, len(idx), axis=0), cand[idx], w0, w1)
+            ok[idx] = tv_ok
+            delta[idx] = dl
+        if not ok.any():
+            continue
+        idx = np.nonzero(ok)[0]
+        if consistent:
+            lb = np.maximum(h[nid] - steps[idx], np.hypot(cand[idx, 0] - gx, cand[idx, 1] - gy))
+            hs = lb
+            tgs: list[tuple[float, float] | None] = [None] * len(idx)
+            exs = [False] * len(idx)
+            for k, j in enumerate(idx):
+                if j == aimed:
+                    hs[k] = max(h[nid] - steps[j], 0.0)
+                    reached = dt <= r
+                    tgs[k] = None if reached else (tx, ty)
+                    exs[k] = True
+        else:
+            hs, tv = evaluate(cand[idx])
+            tgs = [(float(a), float(b)) for a, b in tv]
+            exs = [True] * len(idx)
+        for k, j in enumerate(idx):
+            hv = float(hs[k])
+            if not math.isfinite(hv):
+                continue
+            x, y = float(cand[j, 0]), float(cand[j, 1])
+            is_goal = j == aimed and dt <= r and tx == gx and ty == gy
+            if is_goal:
+                x, y = gx, gy
+                hv = 0.0
+                tgs[k] = (gx, gy)
+            if is_goal:
+                key: object = goal_key
+            elif j == aimed and dt <= r:
+                key = ("corner", x, y)  # corners are discrete points: merge only with themselves
+            else:
+                key = (math.floor(x / cell), math.floor(y / cell))
+            gc = g[nid] + float(steps[j]) + beta * float(delta[j])
+            dc = dist[nid] + float(steps[j])
+            hd = math.atan2(y - py, x - px)
+            fnew = gc + hv
+            old = cells.get(key)
+            if old is not None:
+                fold = g[old] + h[old]
+                better = fnew < fold - 1e-6 or (exs[k] and not exact[old] and fnew <= fold + 1e-6)
+                if not better:
+                    continue
+                alive[old] = False
+            add(x, y, hd, gc, dc, nid, hv, exs[k], tgs[k], key)
+    raise NoRoute(
+        f"no conflict-free route: the search exhausted the reachable airspace ({expanded} expansions)",
+        expanded=expanded,
+    )

@@ -1,0 +1,80 @@
+"""Planner parameters (lengths in metres, angles in degrees, speeds in m/s, times in seconds)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+HEURISTICS = ("visibility", "extreme_vertex")
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Tuning of the one-shot A* (paper section IV).
+
+    * ``clearance_m``: minimum distance from every NFZ and from the operational bounds.
+    * ``step_m``: arc radius r, the length of one expansion step.
+    * ``arc_angle_deg``: total arc angle alpha ahead of the current heading; the largest turn at a node is
+      alpha/2 (the start node expands over the full circle).
+    * ``branches``: number of successors spread evenly over the arc.
+    * ``merge_radius_m``: successors this close to an explored node count as the same node.
+    * ``heuristic``: ``"visibility"`` (exact obstacle-aware distance to goal, admissible) or
+      ``"extreme_vertex"`` (the paper's equation 3, weighted by ``omega``).
+    * ``beta``: weight in metres of the probabilistic term beta * delta (equations 4-5), added to the
+      path cost of a connection; delta in [0, 1] is the peak-normalised Gaussian density (see deconflict).
+    * ``separation_m``: minimum distance to other aircraft's volumes whose time and altitude overlap.
+    * ``speed_uncertainty_mps``: the ETA band: earliest at cruise + u, latest at cruise - u.
+    * ``time_budget_s``: the search gives up (NoRoute) after this much wall time.
+    * ``quad_segs``: polygon segments per quarter circle of the clearance buffer.
+    """
+
+    clearance_m: float = 50.0
+    step_m: float = 300.0
+    arc_angle_deg: float = 90.0
+    branches: int = 7
+    merge_radius_m: float = 60.0
+    heuristic: str = "visibility"
+    omega: float = 1.2
+    beta: float = 200.0
+    separation_m: float = 50.0
+    speed_uncertainty_mps: float = 1.0
+    time_budget_s: float = 2.0
+    quad_segs: int = 8
+    start_headings: int = 16
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not self.clearance_m >= 0:
+            problems.append("clearance_m must be >= 0")
+        if not self.step_m > 0:
+            problems.append("step_m must be > 0")
+        if not 0 < self.arc_angle_deg <= 360:
+            problems.append("arc_angle_deg must be in (0, 360]")
+        if self.branches < 1:
+            problems.append("branches must be >= 1")
+        if not self.merge_radius_m > 0:
+            problems.append("merge_radius_m must be > 0")
+        if self.heuristic not in HEURISTICS:
+            problems.append(f"heuristic must be one of {HEURISTICS}")
+        if not self.omega >= 1.0:
+            problems.append("omega must be >= 1")
+        if not self.beta >= 0:
+            problems.append("beta must be >= 0")
+        if not self.separation_m >= 0:
+            problems.append("separation_m must be >= 0")
+        if not self.speed_uncertainty_mps >= 0:
+            problems.append("speed_uncertainty_mps must be >= 0")
+        if not self.time_budget_s > 0:
+            problems.append("time_budget_s must be > 0")
+        if self.quad_segs < 1:
+            problems.append("quad_segs must be >= 1")
+        if self.start_headings < 3:
+            problems.append("start_headings must be >= 3")
+        if problems:
+            raise ValueError("invalid planner parameters: " + "; ".join(problems))
+
+    @property
+    def max_turn_rad(self) -> float:
+        """Largest heading change at a node (radians): alpha / 2."""
+        import math
+
+        return math.radians(self.arc_angle_deg) / 2.0

@@ -1,0 +1,227 @@
+"""The route planner: static geometry built once per airspace, one-shot time-aware A* per request.
+
+Frames and units: positions in the airspace's local frame (metres), times POSIX seconds, speeds m/s,
+altitudes metres.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Sequence
+
+import numpy as np
+
+from app.domain.airspace import Airspace
+from app.domain.occupancy import OccupancyIndex
+from app.domain.planning.astar import _Time, search
+from app.domain.planning.deconflict import TimeChecker, nfz_obstacles
+from app.domain.planning.heuristics import ExtremeVertexHeuristic, VisibilityHeuristic
+from app.domain.planning.params import PlannerParams
+from app.domain.planning.postprocess import rope_pull, turn_angles
+from app.domain.planning.route import NoRoute, Route, eta_profile
+from app.domain.planning.visibility import GoalTable, StaticGeometry
+
+_TABLE_CACHE = 64
+
+
+def _xy(value: Sequence[float], what: str) -> tuple[float, float]:
+    try:
+        x, y = float(value[0]), float(value[1])
+    except (TypeError, ValueError, IndexError) as exc:
+        raise ValueError(f"{what} must be an (x, y) pair of metres") from exc
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"{what} must be finite")
+    return x, y
+
+
+class Planner:
+    """Plans routes in one airspace. Builds and caches the buffered obstacles and the visibility graph at
+    construction, and the per-goal distance tables on first use. Not thread-safe."""
+
+    def __init__(self, airspace: Airspace, params: PlannerParams = PlannerParams()) -> None:
+        self.airspace = airspace
+        self.params = params
+        self.geom = StaticGeometry(
+            airspace.bounds, [z.polygon for z in airspace.static_nfzs], params.clearance_m, params.quad_segs
+        )
+        self._nfz_obstacles = nfz_obstacles(airspace.nfzs)
+        self._tables: OrderedDict[tuple[float, float], GoalTable] = OrderedDict()
+
+    # ------------------------------------------------------------------ static reference
+    def goal_table(self, dest_xy: Sequence[float]) -> GoalTable:
+        key = _xy(dest_xy, "destination")
+        table = self._tables.get(key)
+        if table is None:
+            table = self.geom.goal_table(key)
+            self._tables[key] = table
+            if len(self._tables) > _TABLE_CACHE:
+                self._tables.popitem(last=False)
+        else:
+            self._tables.move_to_end(key)
+        return table
+
+    def _check_endpoints(self, o: tuple[float, float], d: tuple[float, float]) -> None:
+        c = self.params.clearance_m
+        for name, p in (("origin", o), ("destination", d)):
+            if not self.geom.contains(p):
+                raise NoRoute(
+                    f"the {name} ({p[0]:.0f}, {p[1]:.0f}) m is outside the free airspace: inside an NFZ, "
+                    f"outside the bounds, or within the clearance ({c:g} m, buffered to "
+                    f"{self.geom.buffer_m:.2f} m) of one"
+                )
+        co, cd = self.geom.component_of(o), self.geom.component_of(d)
+        if co != cd:
+            raise NoRoute(
+                "the destination is unreachable: no-fly zones (with the clearance of "
+                f"{c:g} m) separate it from the origin"
+            )
+
+    def shortest_path(self, origin_xy: Sequence[float], dest_xy: Sequence[float]) -> np.ndarray:
+        """Exact shortest polyline (n, 2) among the buffered static NFZs (no turn limit, no time)."""
+        o, d = _xy(origin_xy, "origin"), _xy(dest_xy, "destination")
+        self._check_endpoints(o, d)
+        table = self.goal_table(d)
+        heur = VisibilityHeuristic(self.geom, table)
+        hv, tv = heur.evaluate(np.array([o]))
+        if not math.isfinite(hv[0]):
+            raise NoRoute("the destination is unreachable from the origin")
+        first = tv[0]
+        if np.allclose(first, d):
+            return np.array([o, d])
+        idx = int(np.argmin(np.hypot(*(self.geom.corner_xy - first).T)))
+        return np.array([o, *self.geom.path_to_goal(idx, table), d])
+
+    def shortest_length(self, origin_xy: Sequence[float], dest_xy: Sequence[float]) -> float:
+        """Exact visibility-graph shortest length (metres) with the same clearance; raises NoRoute."""
+        o, d = _xy(origin_xy, "origin"), _xy(dest_xy, "destination")
+        self._check_endpoints(o, d)
+        hv, _ = VisibilityHeuristic(self.geom, self.goal_table(d)).evaluate(np.array([o]))
+        if not math.isfinite(hv[0]):
+            raise NoRoute("the destination is unreachable from the origin")
+        return float(hv[0])
+
+    # ------------------------------------------------------------------ planning
+    def _checker(self, occupancy, altitude_band) -> TimeChecker | None:
+        checker = TimeChecker(
+            occupancy,
+            self._nfz_obstacles,
+            self.params.separation_m,
+            self.params.clearance_m,
+            altitude_band,
+            with_delta=self.params.beta > 0,
+        )
+        return None if checker.empty else checker
+
+    def plan(
+        self,
+        origin_xy: Sequence[float],
+        dest_xy: Sequence[float],
+        departure: float,
+        cruise_speed_mps: float,
+        occupancy: OccupancyIndex | None = None,
+        altitude_band: tuple[float, float] | None = None,
+        deadline: float | None = None,
+    ) -> Route:
+        """A conflict-free route departing at ``departure`` (POSIX s); raises NoRoute with the reason.
+
+        ``deadline`` (time.perf_counter() value) overrides the params' time budget.
+        """
+        t_start = time.perf_counter()
+        p = self.params
+        o, d = _xy(origin_xy, "origin"), _xy(dest_xy, "destination")
+        if not math.isfinite(float(departure)):
+            raise ValueError("departure must be a finite POSIX time")
+        v = float(cruise_speed_mps)
+        if not (math.isfinite(v) and v > p.speed_uncertainty_mps and v > 0):
+            raise ValueError(
+                f"cruise speed must exceed the speed uncertainty ({p.speed_uncertainty_mps:g} m/s), got {v:g}"
+            )
+        if altitude_band is not None and not altitude_band[0] <= altitude_band[1]:
+            raise ValueError("altitude_band must be (lower, upper) with lower <= upper")
+        self._check_endpoints(o, d)
+        if deadline is None:
+            deadline = t_start + p.time_budget_s
+        checker = self._checker(occupancy, altitude_band)
+        timing = (
+            _Time(checker, float(departure), v + p.speed_uncertainty_mps, v - p.speed_uncertainty_mps)
+            if checker is not None
+            else None
+        )
+        if o == d:
+            path = np.array([o, d])
+            expanded = 0
+        else:
+            table = self.goal_table(d)
+            if p.heuristic == "visibility":
+                heur = VisibilityHeuristic(self.geom, table)
+                consistent = True
+            else:
+                heur = ExtremeVertexHeuristic(self.geom, d, p.omega)
+                consistent = False
+                if not math.isfinite(VisibilityHeuristic(self.geom, table).evaluate(np.array([o]))[0][0]):
+                    raise NoRoute("the destination is unreachable from the origin")
+            try:
+                res = search(self.geom, heur.evaluate, o, d, p, deadline, consistent, timing)
+            except NoRoute as exc:
+                exc.seconds = time.perf_counter() - t_start
+                raise
+            expanded = res.expanded
+            path = rope_pull(res.path, self.geom, p.max_turn_rad, timing)
+            if not self._valid(path, timing):  # never return an unchecked shortcut
+                path = res.path
+                if not self._valid(path, timing):
+                    raise NoRoute("internal check failed: the search produced an invalid route", expanded)
+        _, eta, early, late = eta_profile(path, float(departure), v, p.speed_uncertainty_mps)
+        length = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+        return Route(
+            waypoints=path,
+            eta=eta,
+            eta_early=early,
+            eta_late=late,
+            departure=float(departure),
+            cruise_speed_mps=v,
+            length_m=length,
+            expanded=expanded,
+            seconds=time.perf_counter() - t_start,
+        )
+
+    def _valid(self, path: np.ndarray, timing: _Time | None) -> bool:
+        if len(path) >= 2 and not self.geom.segments_clear(path[:-1], path[1:]).all():
+            return False
+        if len(turn_angles(path)) and turn_angles(path).max() > self.params.max_turn_rad + 1e-6:
+            return False
+        if timing is not None and len(path) >= 2:
+            from app.domain.planning.postprocess import _legs_ok
+
+            return _legs_ok(path, 0.0, timing)
+        return True
+
+    def schedule(
+        self,
+        origin_xy: Sequence[float],
+        dest_xy: Sequence[float],
+        earliest: float,
+        latest: float,
+        cruise_speed_mps: float,
+        occupancy: OccupancyIndex | None = None,
+        altitude_band: tuple[float, float] | None = None,
+        step_s: float = 30.0,
+        budget_s: float | None = None,
+    ) -> Route:
+        """The route at the earliest feasible departure earliest + k * step_s <= latest (paper VI-C)."""
+        from app.domain.planning.schedule import schedule
+
+        return schedule(
+            self,
+            origin_xy,
+            dest_xy,
+            earliest,
+            latest,
+            cruise_speed_mps,
+            occupancy,
+            altitude_band,
+            step_s,
+            budget_s,
+        )

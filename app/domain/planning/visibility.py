@@ -1,0 +1,247 @@
+"""Static free space and its reduced visibility graph (local metres).
+
+Obstacles are the static NFZs buffered by ``clearance / cos(pi / (4 * quad_segs))`` and unioned: the
+buffer polygon's vertices lie on a circle of that radius, so its chords keep at least the clearance.
+The bounds are shrunk by the same amount. Free space is the shrunk bounds minus the obstacles, a
+(multi)polygon whose rings are the only edges a segment may not cross.
+
+Segment tests are vectorised in numpy against all free-space edges. Corners (reflex vertices of free
+space, i.e. convex corners of obstacles) are pushed ``EPS_M`` into free space so that segments between
+them never touch an edge. Shortest paths among obstacles bend only at such corners, along segments
+tangent to the obstacles there, so the graph over mutually visible tangent corner pairs gives exact
+shortest distances (all pairs precomputed once).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+from shapely.geometry import MultiPolygon, Point, Polygon
+from shapely.geometry.polygon import orient
+
+EPS_M = 0.01  # corners pushed this far into free space
+_CHUNK = 1 << 21  # max segment-edge pairs per numpy batch
+_EDGE_CHUNK = 16  # consecutive edges sharing one bounding box for culling
+
+
+def _cross(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+@dataclass(frozen=True)
+class Corner:
+    """A corner of free space: ``xy`` pushed into free space, ``prev``/``next`` its ring neighbours."""
+
+    xy: tuple[float, float]
+    prev: tuple[float, float]
+    next: tuple[float, float]
+
+
+class StaticGeometry:
+    """Free space for one clearance; segment visibility; exact shortest distances among static NFZs."""
+
+    def __init__(self, bounds: Polygon, nfz_polygons: list[Polygon], clearance_m: float, quad_segs: int = 8):
+        self.clearance_m = float(clearance_m)
+        self.quad_segs = int(quad_segs)
+        self.buffer_m = (
+            self.clearance_m / math.cos(math.pi / (4 * self.quad_segs)) if clearance_m > 0 else 0.0
+        )
+        buffered = [p.buffer(self.buffer_m, quad_segs=self.quad_segs) for p in nfz_polygons]
+        self.obstacles = shapely.union_all(buffered) if buffered else Polygon()
+        inner = bounds.buffer(-self.buffer_m, quad_segs=self.quad_segs) if self.buffer_m > 0 else bounds
+        free = inner.difference(self.obstacles) if not self.obstacles.is_empty else inner
+        parts = list(free.geoms) if isinstance(free, MultiPolygon) else ([free] if not free.is_empty else [])
+        parts = [orient(p, 1.0) for p in parts if isinstance(p, Polygon) and p.area > 0]
+        self.components: list[Polygon] = parts
+        self.free = MultiPolygon(parts) if len(parts) != 1 else parts[0]
+        shapely.prepare(self.free)
+        self._component_trees = [p for p in parts]
+        for p in self._component_trees:
+            shapely.prepare(p)
+
+        a_list, b_list, corners = [], [], []
+        for poly in parts:
+            for ring in [poly.exterior, *poly.interiors]:
+                xy = np.asarray(ring.coords)[:-1]
+                if len(xy) < 3:
+                    continue
+                nxt = np.roll(xy, -1, axis=0)
+                prv = np.roll(xy, 1, axis=0)
+                a_list.append(xy)
+                b_list.append(nxt)
+                # free space on the left of every ring (orient): a right turn is a reflex free-space vertex
+                turn = _cross(
+                    xy[:, 0] - prv[:, 0], xy[:, 1] - prv[:, 1], nxt[:, 0] - xy[:, 0], nxt[:, 1] - xy[:, 1]
+                )
+                for i in np.nonzero(turn < -1e-9)[0]:
+                    u1 = prv[i] - xy[i]
+                    u2 = nxt[i] - xy[i]
+                    bis = u1 / np.linalg.norm(u1) + u2 / np.linalg.norm(u2)
+                    n = np.linalg.norm(bis)
+                    if n < 1e-12:
+                        continue
+                    pushed = xy[i] - bis / n * EPS_M
+                    corners.append(Corner(tuple(pushed), tuple(prv[i]), tuple(nxt[i])))
+        self.edge_a = np.concatenate(a_list) if a_list else np.zeros((0, 2))
+        self.edge_b = np.concatenate(b_list) if b_list else np.zeros((0, 2))
+        self.corners = corners
+        self._edge_cols = (self.edge_a[:, 0], self.edge_a[:, 1], self.edge_b[:, 0], self.edge_b[:, 1])
+        e = len(self.edge_a)
+        nchunk = -(-e // _EDGE_CHUNK)
+        pad = nchunk * _EDGE_CHUNK - e
+        lo = np.minimum(self.edge_a, self.edge_b)
+        hi = np.maximum(self.edge_a, self.edge_b)
+        if e:
+            lo = np.vstack([lo, np.repeat(lo[-1:], pad, axis=0)]).reshape(nchunk, _EDGE_CHUNK, 2)
+            hi = np.vstack([hi, np.repeat(hi[-1:], pad, axis=0)]).reshape(nchunk, _EDGE_CHUNK, 2)
+            self._cmin, self._cmax = lo.min(axis=1), hi.max(axis=1)
+        else:
+            self._cmin = self._cmax = np.zeros((0, 2))
+        self.corner_xy = np.array([c.xy for c in corners], dtype=float).reshape(-1, 2)
+        self.corner_prev = np.array([c.prev for c in corners], dtype=float).reshape(-1, 2)
+        self.corner_next = np.array([c.next for c in corners], dtype=float).reshape(-1, 2)
+        self._build_graph()
+
+    # ------------------------------------------------------------------ point and segment tests
+    def contains(self, xy) -> bool:
+        """True when the point (local metres) lies in free space."""
+        return bool(self.free.contains(Point(float(xy[0]), float(xy[1]))))
+
+    def component_of(self, xy) -> int | None:
+        """Index of the free-space component containing the point, or None."""
+        pt = Point(float(xy[0]), float(xy[1]))
+        for i, comp in enumerate(self.components):
+            if comp.contains(pt):
+                return i
+        return None
+
+    def segments_clear(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Boolean (m,): segment p[i]->q[i] crosses or touches no free-space edge.
+
+        With p[i] in free space this means the whole segment lies in free space. Edges are culled by
+        the bounding boxes of chunks of ``_EDGE_CHUNK`` consecutive edges before the exact tests.
+        """
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        q = np.asarray(q, dtype=float).reshape(-1, 2)
+        m = len(p)
+        out = np.ones(m, dtype=bool)
+        e = len(self.edge_a)
+        if m == 0 or e == 0:
+            return out
+        lo = np.minimum(p, q)
+        hi = np.maximum(p, q)
+        step = max(1, _CHUNK // e)
+        for s in range(0, m, step):
+            slo, shi = lo[s : s + step], hi[s : s + step]
+            cmask = (
+                (slo[:, None, 0] <= self._cmax[None, :, 0])
+                & (shi[:, None, 0] >= self._cmin[None, :, 0])
+                & (slo[:, None, 1] <= self._cmax[None, :, 1])
+                & (shi[:, None, 1] >= self._cmin[None, :, 1])
+            ).any(axis=0)
+            if not cmask.any():
+                continue
+            emask = np.repeat(cmask, _EDGE_CHUNK)[:e]
+            ax, ay, bx, by = (c[emask] for c in self._edge_cols)
+            ex, ey = bx - ax, by - ay
+            px, py = p[s : s + step, 0:1], p[s : s + step, 1:2]
+            qx, qy = q[s : s + step, 0:1], q[s : s + step, 1:2]
+            dx, dy = qx - px, qy - py
+            d1 = dx * (ay - py) - dy * (ax - px)
+            d2 = dx * (by - py) - dy * (bx - px)
+            d3 = ex * (py - ay) - ey * (px - ax)
+            d4 = ex * (qy - ay) - ey * (qx - ax)
+            hit = (d1 * d2 <= 0) & (d3 * d4 <= 0)
+            out[s : s + step] = ~hit.any(axis=1)
+        return out
+
+    def segment_clear(self, p, q) -> bool:
+        return bool(self.segments_clear(np.asarray(p)[None], np.asarray(q)[None])[0])
+
+    def tangent_mask(self, pts: np.ndarray) -> np.ndarray:
+        """(m, V) boolean: the line from pts[i] to corner v is tangent to the obstacle at v."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        c = self.corner_xy[None]
+        d = c - pts[:, None]
+        s1 = _cross(
+            d[..., 0],
+            d[..., 1],
+            self.corner_prev[None, :, 0] - c[..., 0],
+            self.corner_prev[None, :, 1] - c[..., 1],
+        )
+        s2 = _cross(
+            d[..., 0],
+            d[..., 1],
+            self.corner_next[None, :, 0] - c[..., 0],
+            self.corner_next[None, :, 1] - c[..., 1],
+        )
+        return s1 * s2 >= 0
+
+    # ------------------------------------------------------------------ visibility graph
+    def _build_graph(self) -> None:
+        v = len(self.corner_xy)
+        self.dist = np.zeros((v, v))
+        self.pred = np.full((v, v), -9999, dtype=np.int32)
+        if v == 0:
+            return
+        tan = self.tangent_mask(self.corner_xy)
+        iu, ju = np.nonzero(np.triu(tan & tan.T, k=1))
+        ok = self.segments_clear(self.corner_xy[iu], self.corner_xy[ju])
+        iu, ju = iu[ok], ju[ok]
+        w = np.hypot(*(self.corner_xy[iu] - self.corner_xy[ju]).T)
+        graph = csr_matrix(
+            (np.concatenate([w, w]), (np.concatenate([iu, ju]), np.concatenate([ju, iu]))), shape=(v, v)
+        )
+        self.graph_edges = len(iu)
+        self.dist, self.pred = shortest_path(graph, method="D", directed=False, return_predecessors=True)
+
+    def visible_corners(self, xy) -> np.ndarray:
+        """Indices of corners visible from xy along a line tangent at the corner."""
+        pt = np.asarray(xy, dtype=float).reshape(1, 2)
+        cand = np.nonzero(self.tangent_mask(pt)[0])[0]
+        if len(cand) == 0:
+            return cand
+        ok = self.segments_clear(np.repeat(pt, len(cand), axis=0), self.corner_xy[cand])
+        return cand[ok]
+
+    def goal_table(self, goal_xy) -> GoalTable:
+        """Exact obstacle-aware distances from every corner to the goal (metres), and the next hop."""
+        g = np.asarray(goal_xy, dtype=float)
+        v = len(self.corner_xy)
+        dist_to_goal = np.full(v, np.inf)
+        via = np.full(v, -1, dtype=np.int64)
+        vis = self.visible_corners(g)
+        if len(vis) and v:
+            legs = np.hypot(*(self.corner_xy[vis] - g).T)
+            total = self.dist[vis] + legs[:, None]  # (k, V): corner -> vis[k] -> goal
+            best = np.argmin(total, axis=0)
+            dist_to_goal = total[best, np.arange(v)]
+            via = vis[best]
+        return GoalTable(g, dist_to_goal, via)
+
+    def path_to_goal(self, start_corner: int, table: GoalTable) -> list[tuple[float, float]]:
+        """Corner coordinates from ``start_corner`` along the shortest path to the goal (goal excluded)."""
+        last = int(table.via[start_corner])
+        chain = [last]
+        cur = last
+        while cur != start_corner:
+            cur = int(self.pred[start_corner, cur])
+            if cur < 0:
+                break
+            chain.append(cur)
+        return [tuple(self.corner_xy[i]) for i in reversed(chain)]
+
+
+@dataclass(frozen=True)
+class GoalTable:
+    """Per-goal table: ``dist[v]`` exact shortest distance (m) from corner v to the goal, ``via[v]`` the
+    last corner before the goal on that path (-1: unreachable)."""
+
+    goal: np.ndarray
+    dist: np.ndarray
+    via: np.ndarray
