@@ -49,25 +49,40 @@ def route_domain(rec: RouteRecord, frame: LocalFrame) -> Any:
     )
 
 
-def ellipse_to_json(e: Ellipse, frame: LocalFrame) -> dict[str, Any]:
-    lon, lat = frame.point_to_wgs84(*e.mean)
-    return {
-        "t": float(e.t),
-        "mean": [lon, lat],
-        "cov": [[float(v) for v in row] for row in e.cov],
-        "z": float(e.z),
-    }
+def ellipses_to_json(ellipses: tuple[Ellipse, ...], frame: LocalFrame) -> list[dict[str, Any]]:
+    """Ellipses (local frame) as JSON: WGS84 lon/lat mean, covariance in local m^2 (one projection call)."""
+    if not ellipses:
+        return []
+    means = np.array([e.mean for e in ellipses], dtype=float)
+    lon, lat = frame.to_wgs84(means[:, 0], means[:, 1])
+    return [
+        {
+            "t": float(e.t),
+            "mean": [float(a), float(b)],
+            "cov": [[float(v) for v in row] for row in e.cov],
+            "z": float(e.z),
+        }
+        for e, a, b in zip(ellipses, np.atleast_1d(lon), np.atleast_1d(lat), strict=True)
+    ]
 
 
-def ellipse_from_json(d: dict[str, Any], frame: LocalFrame) -> Ellipse:
-    x, y = frame.point_to_local(*d["mean"])
-    cov = d["cov"]
-    return Ellipse(
-        t=float(d["t"]),
-        mean=(x, y),
-        cov=((float(cov[0][0]), float(cov[0][1])), (float(cov[1][0]), float(cov[1][1]))),
-        z=float(d["z"]),
-    )
+def ellipses_from_json(items: list[dict[str, Any]], frame: LocalFrame) -> tuple[Ellipse, ...]:
+    if not items:
+        return ()
+    lonlat = np.array([d["mean"] for d in items], dtype=float)
+    x, y = frame.to_local(lonlat[:, 0], lonlat[:, 1])
+    out = []
+    for d, xi, yi in zip(items, np.atleast_1d(x), np.atleast_1d(y), strict=True):
+        c = d["cov"]
+        out.append(
+            Ellipse(
+                t=float(d["t"]),
+                mean=(float(xi), float(yi)),
+                cov=((float(c[0][0]), float(c[0][1])), (float(c[1][0]), float(c[1][1]))),
+                z=float(d["z"]),
+            )
+        )
+    return tuple(out)
 
 
 def contract_records(operation_id: UUID, contract: Contract, frame: LocalFrame) -> list[VolumeRecord]:
@@ -81,20 +96,20 @@ def contract_records(operation_id: UUID, contract: Contract, frame: LocalFrame) 
             time_end=float(ov.time_end),
             altitude_lower_m=float(ov.altitude_lower_m),
             altitude_upper_m=float(ov.altitude_upper_m),
-            ellipses=[ellipse_to_json(e, frame) for e in ov.ellipses],
+            ellipses=ellipses_to_json(ov.ellipses, frame),
         )
         for k, ov in enumerate(contract.ovs)
     ]
 
 
-def operational_volume(rec: VolumeRecord, frame: LocalFrame) -> OperationalVolume:
+def operational_volume(rec: VolumeRecord, frame: LocalFrame, with_ellipses: bool = True) -> OperationalVolume:
     return OperationalVolume(
         time_start=rec.time_start,
         time_end=rec.time_end,
         footprint=frame.geometry_to_local(rec.footprint),
         altitude_lower_m=rec.altitude_lower_m,
         altitude_upper_m=rec.altitude_upper_m,
-        ellipses=tuple(ellipse_from_json(d, frame) for d in rec.ellipses),
+        ellipses=ellipses_from_json(rec.ellipses, frame) if with_ellipses else (),
     )
 
 

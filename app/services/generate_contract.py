@@ -55,13 +55,15 @@ def find_conflicts(uow: Any, ctx: ServiceContext, op_id: UUID, contract: Any) ->
             limit=10_000,
         )
         for rec in candidates:
-            if str(rec.operation_id) not in found and ov.intersects(operational_volume(rec, frame)):
+            if str(rec.operation_id) not in found and ov.intersects(
+                operational_volume(rec, frame, with_ellipses=False)
+            ):
                 found.add(str(rec.operation_id))
     return sorted(found)
 
 
 def generate_contract(
-    ctx: ServiceContext, simulator: Any, operation_id: UUID, attempt: int = 0, progress: Any = None
+    ctx: ServiceContext, simulator: Any, operation_id: UUID, attempt: int = 0
 ) -> OperationState | None:
     """Decide one Planned operation. Returns its final state, or None when there was nothing to do."""
     from app.domain.contracting import generate_contract as fit_contract
@@ -87,7 +89,7 @@ def generate_contract(
             "operation %s: contract of %d OVs in %.1f s",
             operation_id,
             len(result.contract.ovs),
-            result.seconds,
+            result.seconds.get("total", 0.0),
         )
         with ctx.locked() as uow:
             op = uow.operations.get(operation_id, for_update=True)
