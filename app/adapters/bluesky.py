@@ -1,0 +1,473 @@
+"""The :class:`~app.domain.simulation.Simulator` implementation around headless BlueSky.
+
+BlueSky keeps its whole simulation in module-level singletons (``bs.traf``, ``bs.sim``) and takes
+~5 s to initialise, so each worker *process* initialises it once (``bs.init(mode="sim",
+detached=True)``, working directory in the cache directory, stdout silenced) and then serves any number
+of runs, calling ``bs.sim.reset()`` between them. One run flies every job it is given at once (one
+fleet of ``aircraft`` per job): BlueSky's cost per step is nearly independent of the number of aircraft.
+
+Hot paths, measured (BlueSky 1.1, 2 cores): a step costs ~1.3-1.6 ms for 100-500 aircraft; routes
+are built once per job on a template aircraft with ``Route.addwpt`` (~0.17 ms per waypoint) and
+copied to the others; re-injected aircraft are teleported and re-targeted with a vectorised
+equivalent of ``Route.direct`` (lat/lon waypoints, no altitude/speed constraints, fly-by turns),
+instead of ~0.12 ms per aircraft per chunk.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import multiprocessing as mp
+import os
+import sys
+import traceback
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.domain.geo import LocalFrame
+from app.domain.simulation import (
+    ARRIVED,
+    FleetState,
+    MonteCarloSettings,
+    SimulationJob,
+    Traces,
+    initial_fleet,
+    job_rng,
+    reinject,
+)
+
+
+class SimulatorError(RuntimeError):
+    """The BlueSky worker failed or died."""
+
+
+def default_cache_dir() -> Path:
+    """``$UAM_CACHE_DIR`` or ``~/.cache/uam-bluesky``: BlueSky's working directory (config, nav cache)."""
+    env = os.environ.get("UAM_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "uam-bluesky"
+
+
+# --- in the worker process ------------------------------------------------------------------------
+
+
+@dataclass
+class _Payload:
+    """A job as sent to a worker (plain data: the frame is rebuilt there)."""
+
+    waypoints_xy: np.ndarray
+    lon0: float
+    lat0: float
+    settings: MonteCarloSettings
+    cruise_speed_mps: float
+
+    @classmethod
+    def of(cls, job: SimulationJob) -> _Payload:
+        return cls(job.waypoints_xy, job.frame.lon0, job.frame.lat0, job.settings, job.cruise_speed_mps)
+
+
+class _Engine:
+    """BlueSky, initialised once in this process. Not thread-safe; one per process."""
+
+    def __init__(self, workdir: Path) -> None:
+        workdir.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            import bluesky as bs
+
+            bs.init(mode="sim", detached=True, workdir=str(workdir))
+            from bluesky.core import simtime
+            from bluesky.tools import aero, geo
+            from bluesky.traffic.route import Route
+        self.bs = bs
+        self.geo = geo
+        self.aero = aero
+        self.Route = Route
+        self.simtime = simtime
+        self._frames: dict[tuple[float, float], LocalFrame] = {}
+
+    def frame(self, lon0: float, lat0: float) -> LocalFrame:
+        key = (lon0, lat0)
+        if key not in self._frames:
+            self._frames[key] = LocalFrame(lon0, lat0)
+        return self._frames[key]
+
+    # -- runs --
+
+    def simulate(self, payloads: Sequence[_Payload]) -> list[Traces]:
+        jobs = [
+            SimulationJob(
+                p.waypoints_xy, self._lonlat(p), self.frame(p.lon0, p.lat0), p.settings, p.cruise_speed_mps
+            )
+            for p in payloads
+        ]
+        # Jobs share one run only if they share the global sim parameters (step, sampling, wind).
+        out: list[Traces | None] = [None] * len(jobs)
+        groups: dict[Any, list[int]] = {}
+        for i, j in enumerate(jobs):
+            s = j.settings
+            groups.setdefault((s.simdt_s, s.sample_s, s.chunk_s, s.wind, s.turbulence), []).append(i)
+        for idx in groups.values():
+            for i, tr in zip(idx, self._run([jobs[i] for i in idx]), strict=True):
+                out[i] = tr
+        return [t for t in out if t is not None]
+
+    def _lonlat(self, p: _Payload) -> np.ndarray:
+        lon, lat = self.frame(p.lon0, p.lat0).to_wgs84(p.waypoints_xy[:, 0], p.waypoints_xy[:, 1])
+        return np.column_stack([lon, lat])
+
+    def _run(self, jobs: list[SimulationJob]) -> list[Traces]:
+        bs = self.bs
+        s0 = jobs[0].settings
+        bs.settings.simdt = s0.simdt_s
+        with contextlib.redirect_stdout(io.StringIO()):
+            bs.sim.reset()
+            self.simtime.setdt(s0.simdt_s)
+        bs.sim.simdt = s0.simdt_s
+        bs.sim.setseed(int(s0.seed) % (2**32))
+        if s0.wind is not None:
+            lon, lat = jobs[0].waypoints_lonlat[0]
+            ve, vn = s0.wind.vector()
+            bs.traf.wind.addpointvne(float(lat), float(lon), vn, ve)
+        if s0.turbulence:
+            bs.traf.setnoise(True)
+
+        sizes = [j.settings.aircraft for j in jobs]
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        ntot = int(offsets[-1])
+        ids = [f"J{j}A{i}" for j, n in enumerate(sizes) for i in range(n)]
+        lat0 = np.concatenate(
+            [np.full(n, j.waypoints_lonlat[0, 1]) for j, n in zip(jobs, sizes, strict=True)]
+        )
+        lon0 = np.concatenate(
+            [np.full(n, j.waypoints_lonlat[0, 0]) for j, n in zip(jobs, sizes, strict=True)]
+        )
+        alts = np.concatenate([np.full(n, j.settings.altitude_m) for j, n in zip(jobs, sizes, strict=True)])
+        types = [j.settings.aircraft_type for j, n in zip(jobs, sizes, strict=True) for _ in range(n)]
+        with contextlib.redirect_stdout(io.StringIO()):
+            bs.traf.cre(ids, types, lat0, lon0, np.zeros(ntot), alts, np.full(ntot, 15.0))
+        unknown = {t for t in types if t.upper() not in self._rotor_types()}
+        if unknown:
+            raise SimulatorError(f"unknown aircraft type(s) for BlueSky OpenAP: {sorted(unknown)}")
+        bs.traf.swvnav[:] = False
+        bs.traf.swvnavspd[:] = False
+
+        rngs = [job_rng(j.settings) for j in jobs]
+        legs = []
+        for j, job in enumerate(jobs):
+            legs.append(self._build_routes(job, int(offsets[j]), sizes[j]))
+        states = [initial_fleet(job, rng) for job, rng in zip(jobs, rngs, strict=True)]
+        for j, job in enumerate(jobs):
+            self._apply(job, legs[j], np.arange(offsets[j], offsets[j + 1]), states[j])
+        with contextlib.redirect_stdout(io.StringIO()):
+            bs.sim.op()
+
+        steps_per_sample = round(s0.sample_s / s0.simdt_s)
+        samples_per_chunk = round(s0.chunk_s / s0.sample_s)
+        limits = [j.duration_limit_s() for j in jobs]
+        done = [False] * len(jobs)
+        rec: list[dict[str, list[np.ndarray]]] = [
+            {"t": [], "lat": [], "lon": [], "alt": [], "act": [], "tas": [], "chunk": []} for _ in jobs
+        ]
+        arrived = np.zeros(ntot, dtype=bool)
+        routes = bs.traf.ap.route
+        # The t = 0 sample: the initial fleet.
+        self._record(jobs, rec, offsets, done, 0.0, arrived, routes, 0)
+        t = 0.0
+        chunk = 0
+        while not all(done):
+            for k in range(samples_per_chunk):
+                for _ in range(steps_per_sample):
+                    bs.sim.step()
+                t = round((chunk * samples_per_chunk + k + 1) * s0.sample_s, 9)
+                if abs(bs.sim.simt - t) > 1e-6:
+                    raise SimulatorError(f"BlueSky clock at {bs.sim.simt} s, expected {t} s")
+                arrived |= ~bs.traf.swlnav
+                self._record(jobs, rec, offsets, done, t, arrived, routes, chunk)
+            for j, job in enumerate(jobs):
+                if done[j]:
+                    continue
+                sl = slice(offsets[j], offsets[j + 1])
+                if arrived[sl].all() or t >= limits[j]:
+                    done[j] = True
+                    continue
+                last = rec[j]
+                xy = job.to_local(last["lon"][-1], last["lat"][-1])
+                state = FleetState(xy, last["act"][-1].copy(), last["tas"][-1].copy())
+                new = reinject(job, state, rngs[j])
+                idx = np.arange(offsets[j], offsets[j + 1])
+                arrived[sl] = new.active == ARRIVED
+                self._apply(job, legs[j], idx, new)
+            chunk += 1
+        return [self._traces(job, r) for job, r in zip(jobs, rec, strict=True)]
+
+    def _rotor_types(self) -> set[str]:
+        coeff = self.bs.traf.perf.coeff
+        return {k.upper() for k in coeff.actypes_rotor} | {
+            k.upper() for k in getattr(coeff, "actypes_fixwing", [])
+        }
+
+    def _record(self, jobs, rec, offsets, done, t, arrived, routes, chunk) -> None:
+        bs = self.bs
+        iact = np.fromiter((r.iactwp for r in routes), dtype=np.int64, count=len(routes)) + 1
+        act = np.where(arrived, ARRIVED, iact)
+        for j, job in enumerate(jobs):
+            if done[j]:
+                continue
+            sl = slice(offsets[j], offsets[j + 1])
+            lat = bs.traf.lat[sl].copy()
+            lon = bs.traf.lon[sl].copy()
+            a = act[sl]
+            parked = a == ARRIVED
+            lon[parked], lat[parked] = job.waypoints_lonlat[-1]
+            r = rec[j]
+            r["t"].append(t)
+            r["lat"].append(lat)
+            r["lon"].append(lon)
+            r["alt"].append(bs.traf.alt[sl].copy())
+            r["act"].append(a)
+            r["tas"].append(np.where(parked, 0.0, bs.traf.tas[sl]))
+            r["chunk"].append(chunk)
+
+    def _traces(self, job: SimulationJob, r: dict[str, list]) -> Traces:
+        lat = np.array(r["lat"])
+        lon = np.array(r["lon"])
+        x, y = job.frame.to_local(lon.ravel(), lat.ravel())
+        return Traces(
+            t=np.array(r["t"], dtype=float),
+            x=np.asarray(x).reshape(lat.shape),
+            y=np.asarray(y).reshape(lat.shape),
+            alt=np.array(r["alt"]),
+            active=np.array(r["act"], dtype=np.int64),
+            tas=np.array(r["tas"]),
+            chunk=np.array(r["chunk"], dtype=np.int64),
+        )
+
+    # -- routes and teleporting --
+
+    def _build_routes(self, job: SimulationJob, first: int, n: int) -> dict[str, np.ndarray]:
+        """Route waypoints 1..n-1 of the job on every aircraft; returns per-leg guidance data."""
+        Route = self.Route
+        routes = self.bs.traf.ap.route
+        tmpl = routes[first]
+        name = self.bs.traf.id[first]
+        for lon, lat in job.waypoints_lonlat[1:]:
+            tmpl.addwpt(first, name, Route.wplatlon, float(lat), float(lon), -999.0, -999.0)
+        skip = {"acid"}
+        for i in range(first + 1, first + n):
+            r = routes[i]
+            for key, val in vars(tmpl).items():
+                if key in skip:
+                    continue
+                setattr(r, key, list(val) if isinstance(val, list) else val)
+        wlat = np.asarray(tmpl.wplat, dtype=float)
+        wlon = np.asarray(tmpl.wplon, dtype=float)
+        nwp = len(wlat)
+        next_qdr = np.full(nwp, -999.0)
+        if nwp > 1:
+            q, _ = self.geo.qdrdist(wlat[:-1], wlon[:-1], wlat[1:], wlon[1:])
+            next_qdr[:-1] = q
+        return {
+            "lat": wlat,
+            "lon": wlon,
+            "next_qdr": next_qdr,
+            "xtoalt": np.asarray(tmpl.wpxtoalt, dtype=float),
+            "toalt": np.asarray(tmpl.wptoalt, dtype=float),
+            "torta": np.asarray(tmpl.wptorta, dtype=float),
+            "xtorta": np.asarray(tmpl.wpxtorta, dtype=float),
+        }
+
+    def _apply(
+        self, job: SimulationJob, legs: dict[str, np.ndarray], idx: np.ndarray, st: FleetState
+    ) -> None:
+        """Teleport aircraft ``idx`` to ``st`` and point each at its active waypoint (vectorised DIRECT)."""
+        bs, geo, aero = self.bs, self.geo, self.aero
+        traf, actwp, ap = bs.traf, bs.traf.actwp, bs.traf.ap
+        lonlat = job.to_lonlat(st.xy)
+        fly = st.active != ARRIVED
+        k = np.where(fly, st.active - 1, len(legs["lat"]) - 1)  # route index (route holds wp 1..n-1)
+        alt = np.full(len(idx), job.settings.altitude_m)
+        tas = np.where(fly, st.speed, 0.0)
+        lat, lon = lonlat[:, 1], lonlat[:, 0]
+        traf.lat[idx] = lat
+        traf.lon[idx] = lon
+        traf.coslat[idx] = np.cos(np.radians(lat))
+        traf.alt[idx] = alt
+        traf.selalt[idx] = alt
+        traf.vs[idx] = 0.0
+        cas = aero.vtas2cas(tas, alt)
+        traf.tas[idx] = tas
+        traf.cas[idx] = cas
+        traf.gs[idx] = tas
+        traf.selspd[idx] = cas
+        traf.aptas[idx] = tas
+        ap.tas[idx] = tas
+        wlat, wlon = legs["lat"][k], legs["lon"][k]
+        qdr, dist_nm = geo.qdrdist(lat, lon, wlat, wlon)
+        qdr = np.asarray(qdr, dtype=float) % 360.0
+        traf.hdg[idx] = qdr
+        traf.trk[idx] = qdr
+        ap.trk[idx] = qdr
+        ap.qdr2wp[idx] = qdr
+        ap.dist2wp[idx] = np.asarray(dist_nm) * aero.nm
+        ap.dist2vs[idx] = -999.0
+        for i, kk in zip(idx.tolist(), k.tolist(), strict=True):
+            ap.route[i].iactwp = kk
+        actwp.lat[idx] = wlat
+        actwp.lon[idx] = wlon
+        actwp.flyby[idx] = 1.0
+        actwp.flyturn[idx] = False
+        actwp.turnbank[idx] = -999.0
+        actwp.turnhdgr[idx] = -999.0
+        actwp.nextturnlat[idx] = 0.0
+        actwp.nextturnlon[idx] = 0.0
+        actwp.nextturnspd[idx] = -999.0
+        actwp.nextturnrad[idx] = -999.0
+        actwp.nextturnhdgr[idx] = -999.0
+        actwp.nextturnidx[idx] = -999.0
+        actwp.xtoalt[idx] = legs["xtoalt"][k]
+        actwp.nextaltco[idx] = legs["toalt"][k]
+        actwp.torta[idx] = legs["torta"][k]
+        actwp.xtorta[idx] = legs["xtorta"][k]
+        actwp.nextspd[idx] = -999.0
+        actwp.spd[idx] = -999.0
+        actwp.spdcon[idx] = -999.0
+        actwp.oldturnspd[idx] = -999.0
+        actwp.turnfromlastwp[idx] = False
+        actwp.turntonextwp[idx] = False
+        nq = legs["next_qdr"][k]
+        actwp.next_qdr[idx] = nq
+        actwp.swlastwp[idx] = k == len(legs["lat"]) - 1
+        actwp.curlegdir[idx] = qdr
+        actwp.curleglen[idx] = ap.dist2wp[idx]
+        # Fly-by turn distance with the default bank angle (Route.direct -> ActiveWaypoint.calcturn).
+        bank = ap.bankdef[idx]
+        turnrad = tas**2 / (aero.g0 * np.tan(bank))
+        local_next = np.where(nq < -900.0, qdr, nq)
+        dq = (local_next % 360.0 - qdr % 360.0 + 180.0) % 360.0 - 180.0
+        actwp.turndist[idx] = np.abs(turnrad * np.tan(np.radians(0.5 * np.abs(dq))))
+        actwp.turnrad[idx] = turnrad
+        actwp.turnspd[idx] = tas
+        ap.turnphi[idx] = bank
+        traf.swlnav[idx] = fly
+        traf.swvnav[idx] = False
+        traf.swvnavspd[idx] = False
+
+
+def _worker_main(conn: Any, workdir: str) -> None:
+    """Worker process: silence stdout, initialise BlueSky once, then serve simulate requests."""
+    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - for the life of the process
+    try:
+        engine = _Engine(Path(workdir))
+    except Exception:  # pragma: no cover - reported to the parent
+        conn.send(("error", traceback.format_exc()))
+        return
+    conn.send(("ready", None))
+    while True:
+        try:
+            msg, payload = conn.recv()
+        except EOFError:
+            return
+        if msg == "close":
+            return
+        try:
+            conn.send(("ok", engine.simulate(payload)))
+        except Exception as exc:
+            conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+
+
+class BlueSkySimulator:
+    """Simulator port implementation: ``processes`` worker processes, each with BlueSky initialised once.
+
+    ``simulate(jobs)`` splits the jobs over the workers (each flies its share in one run) and returns
+    their traces in order. Use as a context manager or call :meth:`close`.
+    """
+
+    def __init__(self, processes: int = 1, cache_dir: Path | None = None) -> None:
+        if processes < 1:
+            raise ValueError("processes must be >= 1")
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        ctx = mp.get_context("spawn")
+        self._workers: list[tuple[Any, Any]] = []
+        self._ready = False
+        for w in range(processes):
+            parent, child = ctx.Pipe()
+            # Separate working directories: BlueSky writes its config and nav cache there.
+            wd = self.cache_dir / f"worker-{w}"
+            proc = ctx.Process(target=_worker_main, args=(child, str(wd)), daemon=True, name=f"bluesky-{w}")
+            proc.start()
+            child.close()
+            self._workers.append((proc, parent))
+
+    @property
+    def processes(self) -> int:
+        return len(self._workers)
+
+    def wait_ready(self) -> None:
+        """Block until every worker has initialised BlueSky."""
+        if self._ready:
+            return
+        for proc, conn in self._workers:
+            msg, detail = self._recv(proc, conn)
+            if msg != "ready":
+                raise SimulatorError(f"BlueSky worker failed to start: {detail}")
+        self._ready = True
+
+    def simulate(self, jobs: Sequence[SimulationJob]) -> list[Traces]:
+        if not jobs:
+            return []
+        self.wait_ready()
+        shares: list[list[int]] = [[] for _ in self._workers]
+        for i in range(len(jobs)):
+            shares[i % len(self._workers)].append(i)
+        busy = []
+        for (proc, conn), share in zip(self._workers, shares, strict=True):
+            if share:
+                conn.send(("simulate", [_Payload.of(jobs[i]) for i in share]))
+                busy.append((proc, conn, share))
+        out: list[Traces | None] = [None] * len(jobs)
+        errors = []
+        for proc, conn, share in busy:
+            msg, result = self._recv(proc, conn)
+            if msg != "ok":
+                errors.append(str(result))
+                continue
+            for i, tr in zip(share, result, strict=True):
+                out[i] = tr
+        if errors:
+            raise SimulatorError(errors[0].strip().splitlines()[0] if errors[0].strip() else "worker error")
+        return [t for t in out if t is not None]
+
+    def _recv(self, proc: Any, conn: Any) -> tuple[str, Any]:
+        while not conn.poll(1.0):
+            if not proc.is_alive():
+                raise SimulatorError(f"BlueSky worker {proc.name} died (exit code {proc.exitcode})")
+        try:
+            return conn.recv()
+        except EOFError as exc:
+            raise SimulatorError(f"BlueSky worker {proc.name} closed its pipe") from exc
+
+    def close(self) -> None:
+        for _proc, conn in self._workers:
+            with contextlib.suppress(OSError, BrokenPipeError):
+                conn.send(("close", None))
+        for proc, conn in self._workers:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=5)
+            conn.close()
+        self._workers = []
+
+    def __enter__(self) -> BlueSkySimulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        with contextlib.suppress(Exception):
+            if self._workers:
+                self.close()

@@ -1,0 +1,213 @@
+"""Contract assembly: Monte-Carlo traces -> ellipses -> operational volumes; the accuracy test.
+
+Frames and units: local metres inside, POSIX seconds for times, metres for altitudes.
+
+An OV covers one window ``[departure + k w, departure + (k + 1) w]`` (``w = window_s``, default 60 s;
+the last window ends at the last sample). Its ellipses are those of the samples in the window (the
+boundary samples belong to both neighbours). Its footprint is the union, over consecutive samples,
+of the convex hull of the two circumscribed ellipse polygons: it contains every ellipse of the window
+and the straight sweep between consecutive samples (where the aircraft are between two 1-s samples).
+Its altitude band is the sampled altitude range plus a margin.
+
+The accuracy test flies a fresh fleet (independent seed, added position and speed noise, see
+:meth:`MonteCarloSettings.for_accuracy`) and reports the share of its 1-s positions, while flying, that
+lie inside a valid OV: one whose time range contains the sample time, whose altitude band contains the
+altitude and whose footprint contains the position. Positions after the contract's end count as
+outside.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipse
+from app.domain.geo import LocalFrame
+from app.domain.simulation import (
+    MonteCarloSettings,
+    RouteLike,
+    SimulationJob,
+    Simulator,
+    Traces,
+)
+from app.domain.volumes import Contract, Ellipse, OperationalVolume
+
+POLYGON_VERTICES = 32
+
+
+@dataclass(frozen=True)
+class ContractResult:
+    """A contract and how it was made: ``seconds`` = {"simulate", "fit", "total"}; accuracy in [0, 1]."""
+
+    contract: Contract
+    seconds: dict[str, float]
+    accuracy: float | None
+    fits: tuple[EllipseFit, ...] = ()
+    traces: Traces | None = None
+    accuracy_traces: Traces | None = None
+
+
+def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: int) -> list[EllipseFit]:
+    """One ellipse per time sample (POSIX time departure + t), seeded random splits."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0x5EED]))
+    return [
+        fit_ellipse(departure + float(t), traces.points(k), rng, settings) for k, t in enumerate(traces.t)
+    ]
+
+
+def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> np.ndarray:
+    """(m, n, 2) vertices of polygons circumscribing each ellipse (local metres)."""
+    means = np.array([e.mean for e in ellipses], dtype=float)
+    covs = np.array([e.cov for e in ellipses], dtype=float)
+    z = np.array([e.z for e in ellipses], dtype=float)
+    evals, evecs = np.linalg.eigh(covs)
+    radii = z[:, None] * np.sqrt(np.maximum(evals, 0.0)) / np.cos(np.pi / n)
+    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    unit = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (n, 2)
+    local = unit[None, :, :] * radii[:, None, :]  # (m, n, 2) in eigen axes
+    return np.einsum("mij,mkj->mki", evecs, local) + means[:, None, :]
+
+
+def sweep_footprint(vertices: np.ndarray) -> shapely.Polygon:
+    """Union over consecutive samples of the convex hull of their ellipse polygons; (m, n, 2) vertices."""
+    if len(vertices) == 1:
+        return shapely.Polygon(vertices[0])
+    pairs = np.concatenate([vertices[:-1], vertices[1:]], axis=1)  # (m-1, 2n, 2)
+    hulls = shapely.convex_hull(shapely.multipoints(pairs))
+    geom = shapely.union_all(hulls)
+    if geom.geom_type != "Polygon":  # should not happen: consecutive hulls overlap
+        geom = shapely.convex_hull(geom)
+    return shapely.Polygon(geom.exterior)  # drop any tiny interior holes: the footprint stays conservative
+
+
+def build_contract(
+    traces: Traces,
+    departure: float,
+    fits: Sequence[EllipseFit],
+    window_s: float,
+    altitude_margin_m: float,
+) -> Contract:
+    """OVs per window from per-sample fits (see the module docstring)."""
+    if window_s <= 0:
+        raise ValueError("window_s must be > 0")
+    t = traces.t
+    ellipses = [f.ellipse for f in fits]
+    verts = ellipse_vertices(ellipses)
+    ovs = []
+    end = float(t[-1])
+    k = 0
+    while k * window_s < end or k == 0:
+        lo, hi = k * window_s, min((k + 1) * window_s, end)
+        sel = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
+        k += 1
+        if len(sel) == 0:
+            continue
+        footprint = sweep_footprint(verts[sel])
+        alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
+        ovs.append(
+            OperationalVolume(
+                time_start=departure + lo,
+                time_end=departure + hi,
+                footprint=footprint,
+                altitude_lower_m=alt_lo,
+                altitude_upper_m=alt_hi,
+                ellipses=tuple(ellipses[i] for i in sel),
+            )
+        )
+        if hi >= end:
+            break
+    return Contract(tuple(ovs))
+
+
+def contract_accuracy(contract: Contract, traces: Traces, departure: float) -> float:
+    """Share of the flying positions of ``traces`` that lie inside a valid OV for their time."""
+    flying = traces.flying
+    times = departure + traces.t
+    inside = np.zeros(traces.x.shape, dtype=bool)
+    for ov in contract.ovs:
+        rows = np.flatnonzero((times >= ov.time_start - 1e-9) & (times <= ov.time_end + 1e-9))
+        if len(rows) == 0:
+            continue
+        x, y, alt = traces.x[rows], traces.y[rows], traces.alt[rows]
+        ok = (alt >= ov.altitude_lower_m) & (alt <= ov.altitude_upper_m)
+        ok &= shapely.contains_xy(ov.footprint, x, y) | shapely.intersects_xy(ov.footprint.boundary, x, y)
+        inside[rows] |= ok
+    total = int(flying.sum())
+    return float(inside[flying].sum() / total) if total else 1.0
+
+
+def _jobs(
+    routes: Sequence[RouteLike], frame: LocalFrame, settings: MonteCarloSettings, check_accuracy: bool
+) -> list[SimulationJob]:
+    jobs = [SimulationJob.from_route(r, frame, settings) for r in routes]
+    if check_accuracy:
+        jobs += [SimulationJob.from_route(r, frame, settings.for_accuracy()) for r in routes]
+    return jobs
+
+
+def generate_contracts(
+    routes: Sequence[RouteLike],
+    frame: LocalFrame,
+    simulator: Simulator,
+    settings: MonteCarloSettings,
+    window_s: float = 60.0,
+    inclusion: float = 0.99,
+    check_accuracy: bool = False,
+    fit_settings: FitSettings | None = None,
+    keep_traces: bool = False,
+) -> list[ContractResult]:
+    """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
+
+    ``seconds["simulate"]`` is the batch's simulation wall time shared equally, ``"fit"`` each
+    contract's own fitting time, ``"total"`` their sum.
+    """
+    fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
+    t0 = time.perf_counter()
+    jobs = _jobs(routes, frame, settings, check_accuracy)
+    all_traces = simulator.simulate(jobs)
+    sim_s = (time.perf_counter() - t0) / max(1, len(routes))
+    results = []
+    n = len(routes)
+    for i, route in enumerate(routes):
+        t1 = time.perf_counter()
+        dep = float(route.departure)
+        fits = fit_samples(all_traces[i], dep, fs, settings.seed)
+        contract = build_contract(all_traces[i], dep, fits, window_s, fs.altitude_margin_m)
+        fit_s = time.perf_counter() - t1
+        acc = contract_accuracy(contract, all_traces[n + i], dep) if check_accuracy else None
+        results.append(
+            ContractResult(
+                contract=contract,
+                seconds={"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s},
+                accuracy=acc,
+                fits=tuple(fits),
+                traces=all_traces[i] if keep_traces else None,
+                accuracy_traces=all_traces[n + i] if (keep_traces and check_accuracy) else None,
+            )
+        )
+    return results
+
+
+def generate_contract(
+    route: RouteLike,
+    frame: LocalFrame,
+    simulator: Simulator,
+    settings: MonteCarloSettings,
+    window_s: float = 60.0,
+    inclusion: float = 0.99,
+    check_accuracy: bool = False,
+    fit_settings: FitSettings | None = None,
+    keep_traces: bool = False,
+) -> ContractResult:
+    """The contract of one route (see :func:`generate_contracts`).
+
+    With ``check_accuracy`` the accuracy fleet flies in the same simulator run and its time is
+    included in ``seconds["simulate"]``.
+    """
+    return generate_contracts(
+        [route], frame, simulator, settings, window_s, inclusion, check_accuracy, fit_settings, keep_traces
+    )[0]

@@ -1,0 +1,367 @@
+"""The Monte-Carlo plan of section V-A and the :class:`Simulator` port.
+
+Frames and units: positions are in the airspace's local frame (metres, x east, y north); times are
+seconds since the route's departure; speeds are true airspeeds in m/s; altitudes in metres.
+
+Run structure (the paper's section V-A)
+---------------------------------------
+``N`` aircraft start uniformly in a disc of radius ``initial_radius_m`` around the first waypoint,
+heading for waypoint 1, each with its own speed (``speed_mode="paper"``: uniform 13-17 m/s;
+``"cruise"``: uniform in cruise +- ``speed_spread_mps``). The fleet flies for ``chunk_s`` (t_d); the
+state is sampled every ``sample_s``. At each chunk end new uncertainty is injected: the fleet is
+replaced by a fresh one, **spawned in proportion to the active-waypoint distribution** (the paper's
+(25, 71, 4) example) by :func:`reinject`, and the simulation continues until every aircraft has passed
+the last waypoint.
+
+Re-injection rule (exact)
+~~~~~~~~~~~~~~~~~~~~~~~~~
+Let ``c_w`` be the number of flying aircraft whose active waypoint is ``w`` (and ``c_arr`` those that
+have arrived). For ``n_new`` new aircraft the counts are allocated by largest remainder,
+``m_w = floor(n_new c_w / N) (+1 for the largest fractional parts)``; with ``n_new == N`` (the
+default) ``m_w == c_w`` exactly. The ``m_w`` new aircraft of group ``w`` are spawned uniformly in a disc
+of radius ``reinjection_radius_m`` (default 15 m) around the centroid of group ``w`` and fly towards
+``w``; their along-track coordinate on the leg ``w-1 -> w`` is clipped to ``[0, L_w - 1 m]`` so that no
+one starts beyond its waypoint. Each gets a fresh speed draw. Arrived aircraft stay arrived (parked on
+the last waypoint).
+
+Why: the re-injected disc is the position uncertainty (navigation and flight-technical error) at each
+chunk boundary, and re-centring on the centroid is the schedule re-synchronisation. Speed uncertainty
+spreads the fleet *along track* by up to (v_max - v_min) t_d = 240 m within a 60-s chunk, which gives
+the ellipses their length; without re-centring that spread would grow with flight time (4 m/s x 800 s
+= 3.2 km) and no 60-s volume could be tight. *Cross-track* BlueSky's direct-to guidance makes the
+spread shrink towards each waypoint, so the width of the volumes is set by the re-injected disc: its
+radius is the main width (and area) knob. The departure disc (``initial_radius_m`` = 30 m, the
+paper's) only shapes the first chunk.
+
+The accuracy fleet (:meth:`MonteCarloSettings.for_accuracy`) is flown by the same rules with an
+independent seed and *added* uncertainty: Gaussian position noise on every spawn and Gaussian speed
+noise on top of every speed draw (so its speeds can leave the 13-17 m/s range).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from app.domain.geo import LocalFrame
+
+SPEED_MODES = ("paper", "cruise")
+PAPER_SPEED_RANGE_MPS = (13.0, 17.0)
+ARRIVED = -1  # active-waypoint marker of an aircraft that has passed the last waypoint
+
+
+class SimulationError(ValueError):
+    """Invalid Monte-Carlo input (route, settings)."""
+
+
+@dataclass(frozen=True)
+class Wind:
+    """A uniform wind: the direction it blows *from* (degrees true) and its speed (m/s)."""
+
+    from_deg: float
+    speed_mps: float
+
+    def vector(self) -> tuple[float, float]:
+        """(east, north) wind velocity in m/s (the air moves *towards* from_deg + 180)."""
+        th = np.radians(self.from_deg)
+        return float(-self.speed_mps * np.sin(th)), float(-self.speed_mps * np.cos(th))
+
+
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """Parameters of one Monte-Carlo contract simulation (metres, seconds, m/s)."""
+
+    aircraft: int = 100
+    aircraft_type: str = "AMZN"
+    initial_radius_m: float = 30.0
+    speed_mode: str = "paper"  # "paper": uniform 13-17 m/s; "cruise": cruise +- speed_spread_mps
+    speed_spread_mps: float = 1.0
+    altitude_m: float = 120.0
+    chunk_s: float = 60.0  # t_d
+    sample_s: float = 1.0
+    simdt_s: float = 0.5
+    seed: int = 0
+    wind: Wind | None = None
+    turbulence: bool = False
+    position_noise_m: float = 0.0  # added Gaussian noise on spawn positions (accuracy fleet)
+    speed_noise_mps: float = 0.0  # added Gaussian noise on spawn speeds (accuracy fleet)
+    max_duration_s: float | None = None  # default: long enough for the slowest aircraft plus 3 chunks
+    reinjection_radius_m: float | None = None  # disc radius at each chunk boundary; None: initial_radius_m
+
+    def reinjection_radius(self) -> float:
+        return (
+            self.initial_radius_m if self.reinjection_radius_m is None else float(self.reinjection_radius_m)
+        )
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.aircraft < 2:
+            problems.append("aircraft must be >= 2")
+        if self.speed_mode not in SPEED_MODES:
+            problems.append(f"speed_mode must be one of {SPEED_MODES}")
+        for name in (
+            "initial_radius_m",
+            "reinjection_radius_m",
+            "speed_spread_mps",
+            "position_noise_m",
+            "speed_noise_mps",
+        ):
+            if not getattr(self, name) >= 0.0:
+                problems.append(f"{name} must be >= 0")
+        for name in ("chunk_s", "sample_s", "simdt_s"):
+            if not getattr(self, name) > 0.0:
+                problems.append(f"{name} must be > 0")
+        if (
+            self.sample_s < self.simdt_s
+            or abs(self.sample_s / self.simdt_s - round(self.sample_s / self.simdt_s)) > 1e-9
+        ):
+            problems.append("sample_s must be a whole multiple of simdt_s")
+        if abs(self.chunk_s / self.sample_s - round(self.chunk_s / self.sample_s)) > 1e-9:
+            problems.append("chunk_s must be a whole multiple of sample_s")
+        if not np.isfinite(self.altitude_m):
+            problems.append("altitude_m must be finite")
+        if problems:
+            raise SimulationError("; ".join(problems))
+
+    def speed_bounds(self, cruise_speed_mps: float) -> tuple[float, float]:
+        """(low, high) of the uniform speed distribution in m/s."""
+        if self.speed_mode == "paper":
+            return PAPER_SPEED_RANGE_MPS
+        return max(0.5, cruise_speed_mps - self.speed_spread_mps), cruise_speed_mps + self.speed_spread_mps
+
+    def for_accuracy(self, position_noise_m: float = 3.0, speed_noise_mps: float = 0.3) -> MonteCarloSettings:
+        """The settings of the accuracy fleet: an independent seed and added uncertainty."""
+        return replace(
+            self,
+            seed=(self.seed * 7919 + 104_729) % (2**63),
+            position_noise_m=self.position_noise_m + position_noise_m,
+            speed_noise_mps=self.speed_noise_mps + speed_noise_mps,
+        )
+
+
+class RouteLike(Protocol):
+    """What the Monte-Carlo needs of a route: local-metre waypoints, departure (POSIX s), cruise speed."""
+
+    @property
+    def waypoints(self) -> np.ndarray: ...
+
+    @property
+    def departure(self) -> float: ...
+
+    @property
+    def cruise_speed_mps(self) -> float: ...
+
+
+def clean_waypoints(xy: np.ndarray, tol_m: float = 0.5) -> np.ndarray:
+    """Drop repeated and collinear (within ``tol_m``) interior waypoints of an (n, 2) local polyline."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(pts)):
+        raise SimulationError("route waypoints must be finite")
+    keep = [pts[0]]
+    for p in pts[1:]:
+        if np.hypot(*(p - keep[-1])) > 1e-6:
+            keep.append(p)
+    pts = np.array(keep)
+    if len(pts) < 2:
+        raise SimulationError("a route needs at least two distinct waypoints")
+    out = [pts[0]]
+    for i in range(1, len(pts) - 1):
+        a, b, c = out[-1], pts[i], pts[i + 1]
+        ac = c - a
+        lac = np.hypot(*ac)
+        off = abs(ac[0] * (b - a)[1] - ac[1] * (b - a)[0]) / lac if lac > 0 else np.hypot(*(b - a))
+        # Keep b unless it lies on the segment a-c within tolerance.
+        proj = float(np.dot(b - a, ac) / lac) if lac > 0 else -1.0
+        if off > tol_m or not (0.0 <= proj <= lac):
+            out.append(b)
+    out.append(pts[-1])
+    return np.array(out)
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationJob:
+    """One Monte-Carlo fleet to fly: a polyline in local metres (and WGS84 for the simulator)."""
+
+    waypoints_xy: np.ndarray  # (n, 2) local metres, cleaned
+    waypoints_lonlat: np.ndarray  # (n, 2) WGS84 degrees
+    frame: LocalFrame
+    settings: MonteCarloSettings
+    cruise_speed_mps: float
+    leg_u: np.ndarray = field(init=False, repr=False)  # (n-1, 2) unit vectors of legs w-1 -> w
+    leg_len: np.ndarray = field(init=False, repr=False)  # (n-1,) metres
+
+    def __post_init__(self) -> None:
+        d = np.diff(self.waypoints_xy, axis=0)
+        length = np.hypot(d[:, 0], d[:, 1])
+        object.__setattr__(self, "leg_len", length)
+        object.__setattr__(self, "leg_u", d / length[:, None])
+
+    @classmethod
+    def from_route(cls, route: RouteLike, frame: LocalFrame, settings: MonteCarloSettings) -> SimulationJob:
+        xy = clean_waypoints(np.asarray(route.waypoints, dtype=float))
+        cruise = float(route.cruise_speed_mps)
+        if not (np.isfinite(cruise) and cruise > 0):
+            raise SimulationError("cruise_speed_mps must be > 0")
+        lon, lat = frame.to_wgs84(xy[:, 0], xy[:, 1])
+        return cls(xy, np.column_stack([lon, lat]), frame, settings, cruise)
+
+    @property
+    def n_waypoints(self) -> int:
+        return len(self.waypoints_xy)
+
+    @property
+    def length_m(self) -> float:
+        return float(self.leg_len.sum())
+
+    def duration_limit_s(self) -> float:
+        """Simulated time after which the run stops even if some aircraft have not arrived."""
+        if self.settings.max_duration_s is not None:
+            return float(self.settings.max_duration_s)
+        lo, _ = self.settings.speed_bounds(self.cruise_speed_mps)
+        lo = max(0.5, lo - 3.0 * self.settings.speed_noise_mps)
+        return self.length_m / lo + 3.0 * self.settings.chunk_s
+
+    def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
+        lon, lat = self.frame.to_wgs84(xy[:, 0], xy[:, 1])
+        return np.column_stack([np.atleast_1d(lon), np.atleast_1d(lat)])
+
+    def to_local(self, lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
+        x, y = self.frame.to_local(lon, lat)
+        return np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
+
+
+@dataclass(frozen=True, eq=False)
+class FleetState:
+    """The fleet at a chunk boundary: positions (N, 2) local metres, active waypoint (N,) and speed (N,).
+
+    ``active[i]`` is the index into the job's waypoints the aircraft is flying to (1..n-1), or
+    :data:`ARRIVED`.
+    """
+
+    xy: np.ndarray
+    active: np.ndarray
+    speed: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.active)
+
+
+@dataclass(frozen=True, eq=False)
+class Traces:
+    """Sampled states S_t^N (equation 6) of one job; arrays are (T, N), times (T,) s after departure.
+
+    ``x``/``y`` local metres, ``alt`` metres, ``active`` active-waypoint index (:data:`ARRIVED` once
+    arrived; arrived aircraft are parked on the last waypoint), ``tas`` m/s, ``chunk`` (T,) the chunk
+    each sample belongs to (the boundary sample t_k closes chunk k-1).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    alt: np.ndarray
+    active: np.ndarray
+    tas: np.ndarray
+    chunk: np.ndarray
+
+    @property
+    def flying(self) -> np.ndarray:
+        return self.active != ARRIVED
+
+    def points(self, k: int) -> np.ndarray:
+        """(N, 2) local positions at sample k."""
+        return np.column_stack([self.x[k], self.y[k]])
+
+
+@runtime_checkable
+class Simulator(Protocol):
+    """Port: flies Monte-Carlo jobs and returns their sampled traces (one Traces per job, same order)."""
+
+    def simulate(self, jobs: Sequence[SimulationJob]) -> list[Traces]: ...
+
+
+# --- the plan -----------------------------------------------------------------------------------
+
+
+def job_rng(settings: MonteCarloSettings) -> np.random.Generator:
+    """The random stream of one job (initial fleet, then every re-injection, in order)."""
+    return np.random.default_rng(np.random.SeedSequence(int(settings.seed)))
+
+
+def _disc(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
+    """n points uniform in a disc of the given radius (metres), (n, 2)."""
+    r = radius * np.sqrt(rng.random(n))
+    th = 2.0 * np.pi * rng.random(n)
+    return np.column_stack([r * np.cos(th), r * np.sin(th)])
+
+
+def draw_speeds(job: SimulationJob, rng: np.random.Generator, n: int) -> np.ndarray:
+    lo, hi = job.settings.speed_bounds(job.cruise_speed_mps)
+    v = rng.uniform(lo, hi, n)
+    if job.settings.speed_noise_mps > 0:
+        v = v + rng.normal(0.0, job.settings.speed_noise_mps, n)
+    return np.maximum(v, 0.5)
+
+
+def initial_fleet(job: SimulationJob, rng: np.random.Generator) -> FleetState:
+    """N aircraft uniform in the initial-uncertainty disc around waypoint 0, flying to waypoint 1."""
+    s = job.settings
+    n = s.aircraft
+    xy = job.waypoints_xy[0] + _disc(rng, n, s.initial_radius_m)
+    if s.position_noise_m > 0:
+        xy = xy + rng.normal(0.0, s.position_noise_m, (n, 2))
+    return FleetState(xy, np.ones(n, dtype=np.int64), draw_speeds(job, rng, n))
+
+
+def allocate(counts: Sequence[int], n_new: int) -> np.ndarray:
+    """Largest-remainder allocation of ``n_new`` in proportion to ``counts`` (ties: lower index first)."""
+    c = np.asarray(counts, dtype=np.int64)
+    total = int(c.sum())
+    if total == 0:
+        return np.zeros_like(c)
+    exact = c * n_new / total
+    base = np.floor(exact).astype(np.int64)
+    rest = n_new - int(base.sum())
+    order = np.lexsort((np.arange(len(c)), -(exact - base)))
+    base[order[:rest]] += 1
+    return base
+
+
+def reinject(
+    job: SimulationJob, state: FleetState, rng: np.random.Generator, n_new: int | None = None
+) -> FleetState:
+    """The new fleet of the next chunk (the exact rule is in the module docstring)."""
+    s = job.settings
+    n_new = state.size if n_new is None else int(n_new)
+    groups = np.unique(state.active)
+    counts = np.array([(state.active == g).sum() for g in groups])
+    alloc = allocate(counts, n_new)
+    xy_out, act_out = [], []
+    last = job.waypoints_xy[-1]
+    for g, m in zip(groups, alloc, strict=True):
+        if m == 0:
+            continue
+        if g == ARRIVED:
+            xy_out.append(np.repeat(last[None, :], m, axis=0))
+            act_out.append(np.full(m, ARRIVED))
+            continue
+        members = np.flatnonzero(state.active == g)
+        start = job.waypoints_xy[g - 1]
+        u = job.leg_u[g - 1]
+        nrm = np.array([-u[1], u[0]])
+        centre = state.xy[members].mean(axis=0)
+        xy = centre + _disc(rng, m, s.reinjection_radius_m)
+        if s.position_noise_m > 0:
+            xy = xy + rng.normal(0.0, s.position_noise_m, (m, 2))
+        rel = xy - start
+        along = np.clip(rel @ u, 0.0, max(0.0, job.leg_len[g - 1] - 1.0))
+        cross = rel @ nrm
+        xy = start + along[:, None] * u + cross[:, None] * nrm
+        xy_out.append(xy)
+        act_out.append(np.full(m, g))
+    xy = np.concatenate(xy_out)
+    active = np.concatenate(act_out).astype(np.int64)
+    return FleetState(xy, active, draw_speeds(job, rng, len(active)))
