@@ -8,7 +8,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from app.api.errors import install_error_handlers
-from app.api.routes import airspace, health, operations
+from app.api.routes import airspace, health, map, operations
 from app.bootstrap import Container, build
 from app.settings import Settings
 
@@ -38,4 +38,5 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     app.include_router(operations.router)
     app.include_router(airspace.router)
     app.include_router(health.router)
+    app.include_router(map.router)  # the offline /map page (app/api/static)
     return app
