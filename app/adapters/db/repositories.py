@@ -8,7 +8,7 @@ from typing import Any
 from uuid import UUID
 
 from shapely.geometry import LineString, Point, Polygon
-from sqlalchemy import Connection, Row, and_, delete, func, insert, literal, select, text, update
+from sqlalchemy import Connection, Float, Row, and_, delete, func, insert, literal, select, text, update
 
 from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, range_bounds, shape, to_dt, trange
@@ -414,8 +414,8 @@ class VolumeRepository:
         conds = [
             func.ST_Intersects(t.volumes.c.footprint, area_geom),
             t.volumes.c.during.op("&&")(trange(time_start, time_end)),
-            t.volumes.c.altitude_lower_m < altitude_upper_m,
-            t.volumes.c.altitude_upper_m > altitude_lower_m,
+            t.volumes.c.altitude_lower_m < literal(float(altitude_upper_m), Float),
+            t.volumes.c.altitude_upper_m > literal(float(altitude_lower_m), Float),
             t.volumes.c.kind.in_([k.value for k in kinds]),
         ]
         if exclude_operation is not None:
