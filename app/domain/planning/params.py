@@ -31,7 +31,7 @@ class PlannerParams:
     step_m: float = 300.0
     arc_angle_deg: float = 90.0
     branches: int = 7
-    merge_radius_m: float = 60.0
+    merge_radius_m: float = 120.0
     heuristic: str = "visibility"
     omega: float = 1.2
     beta: float = 200.0

@@ -168,7 +168,7 @@ class Planner:
                 exc.seconds = time.perf_counter() - t_start
                 raise
             expanded = res.expanded
-            path = rope_pull(res.path, self.geom, p.max_turn_rad, timing)
+            path = rope_pull(res.path, self.geom, p.max_turn_rad, timing, beta=p.beta)
             if not self._valid(path, timing):  # never return an unchecked shortcut
                 path = res.path
                 if not self._valid(path, timing):

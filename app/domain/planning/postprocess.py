@@ -28,10 +28,31 @@ def _legs_ok(pts: np.ndarray, start_dist: float, timing: _Time) -> bool:
     return bool(ok.all())
 
 
+def _leg_costs(pts: np.ndarray, timing: _Time, beta: float) -> np.ndarray:
+    """beta * delta of each leg of pts flown from the start (metres)."""
+    steps = np.hypot(*np.diff(pts, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(steps)])
+    _, delta = timing.checker.check(
+        pts[:-1],
+        pts[1:],
+        timing.departure + cum[:-1] / timing.v_fast,
+        timing.departure + cum[1:] / timing.v_slow,
+    )
+    return beta * delta
+
+
 def rope_pull(
-    path: np.ndarray, geom: StaticGeometry, max_turn_rad: float, timing: _Time | None = None, passes: int = 2
+    path: np.ndarray,
+    geom: StaticGeometry,
+    max_turn_rad: float,
+    timing: _Time | None = None,
+    passes: int = 2,
+    beta: float = 0.0,
 ) -> np.ndarray:
-    """Shortened copy of ``path`` (n, 2); the first and last points are kept."""
+    """Shortened copy of ``path`` (n, 2); the first and last points are kept.
+
+    With ``beta`` > 0 a shortcut is taken only if its cost (length + beta * delta) does not exceed the
+    cost of the legs it replaces, so the probabilistic term's detours survive."""
     pts = np.asarray(path, dtype=float)
     tol = max_turn_rad + 1e-9
     for _ in range(passes):
@@ -42,6 +63,10 @@ def rope_pull(
         i = 0
         dist_i = 0.0
         heading_in: float | None = None
+        weighted = timing is not None and beta > 0
+        if weighted:
+            legs = np.hypot(*np.diff(pts, axis=0).T) + _leg_costs(pts, timing, beta)
+            cum_cost = np.concatenate([[0.0], np.cumsum(legs)])
         while i < n - 1:
             chosen = i + 1
             js = np.arange(n - 1, i + 1, -1)
@@ -59,6 +84,11 @@ def rope_pull(
                         np.vstack([pts[i : i + 1], pts[j:]]), dist_i, timing
                     ):
                         continue
+                    if weighted:
+                        short = np.vstack([pts[i], pts[j]])
+                        cost = float(np.hypot(*(pts[j] - pts[i]))) + float(_leg_costs(short, timing, beta)[0])
+                        if cost > cum_cost[j] - cum_cost[i] + 1e-6:
+                            continue
                     chosen = int(j)
                     break
             dist_i += float(np.hypot(*(pts[chosen] - pts[i])))

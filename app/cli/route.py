@@ -1,0 +1,112 @@
+"""``python -m app route``: plan one route between two vertiports of a scenario.
+
+``python -m app route --airspace FILE --from ID --to ID [--depart ISO8601] [--clearance M] --json``
+prints one JSON object (lengths in metres, times RFC 3339 UTC, waypoints [lon, lat] WGS84). With no route
+it prints ``{"error": "no_route", "reason": ...}`` and exits 3; bad input exits 2 with a one-line message.
+Without ``--airspace`` the project's demo city (scenarios/demo-city.geojson) is used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+DEMO_CITY = Path(__file__).resolve().parents[2] / "scenarios" / "demo-city.geojson"
+EXIT_NO_ROUTE = 3
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "route",
+        help="plan a route between two vertiports",
+        description="Plan a conflict-free route between two vertiports of a scenario GeoJSON.",
+    )
+    p.add_argument("--airspace", default=None, help=f"scenario GeoJSON (default: {DEMO_CITY.name})")
+    p.add_argument("--from", dest="origin", required=True, help="origin vertiport id")
+    p.add_argument("--to", dest="destination", required=True, help="destination vertiport id")
+    p.add_argument(
+        "--depart", default=None, help="departure time, RFC 3339 / ISO 8601 with zone (default: now)"
+    )
+    p.add_argument(
+        "--clearance", type=float, default=None, help="clearance from NFZs and bounds, metres (50)"
+    )
+    p.add_argument("--speed", type=float, default=15.0, help="cruise speed, m/s (15)")
+    p.add_argument(
+        "--heuristic", choices=("visibility", "extreme_vertex"), default="visibility", help="A* heuristic"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from app.cli import CliError
+    from app.domain.airspace import DEFAULT_CLEARANCE_M, ScenarioError, format_time, load_scenario, parse_time
+    from app.domain.planning import NoRoute, Planner, PlannerParams
+
+    clearance = DEFAULT_CLEARANCE_M if args.clearance is None else args.clearance
+    if not (math.isfinite(clearance) and 0 <= clearance <= 10_000):
+        raise CliError("--clearance must be between 0 and 10000 metres")
+    if not (math.isfinite(args.speed) and 2.0 < args.speed <= 200.0):
+        raise CliError("--speed must be between 2 and 200 m/s")
+    if args.depart is None:
+        departure = time.time()
+    else:
+        try:
+            departure = parse_time(args.depart)
+        except ValueError as exc:
+            raise CliError(f"--depart: {exc}") from None
+    path = Path(args.airspace) if args.airspace else DEMO_CITY
+    try:
+        airspace = load_scenario(path, clearance_m=clearance)
+    except ScenarioError as exc:
+        raise CliError(f"invalid scenario {path}: {exc}") from None
+    try:
+        origin = airspace.vertiport(args.origin)
+        dest = airspace.vertiport(args.destination)
+    except KeyError as exc:
+        raise CliError(str(exc.args[0])) from None
+    if origin.id == dest.id:
+        raise CliError("--from and --to must be different vertiports")
+    try:
+        planner = Planner(airspace, PlannerParams(clearance_m=clearance, heuristic=args.heuristic))
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    direct = math.hypot(dest.xy[0] - origin.xy[0], dest.xy[1] - origin.xy[1])
+    try:
+        route = planner.plan(origin.xy, dest.xy, departure, args.speed)
+    except NoRoute as exc:
+        if args.json:
+            print(json.dumps({"error": "no_route", "reason": exc.reason}))
+        else:
+            print(f"no route from {origin.id} to {dest.id}: {exc.reason}")
+        return EXIT_NO_ROUTE
+    out = {
+        "airspace": airspace.name,
+        "from": origin.id,
+        "to": dest.id,
+        "clearance_m": clearance,
+        "cruise_speed_mps": route.cruise_speed_mps,
+        "direct_m": round(direct, 2),
+        "length_m": round(route.length_m, 2),
+        "shortest_m": round(planner.shortest_length(origin.xy, dest.xy), 2),
+        "seconds": round(route.seconds, 6),
+        "expanded": route.expanded,
+        "departure": format_time(route.departure),
+        "arrival": format_time(route.arrival),
+        "waypoints": [[round(lon, 8), round(lat, 8)] for lon, lat in route.waypoints_wgs84(airspace.frame)],
+        "eta": [format_time(t) for t in route.eta],
+        "eta_early": [format_time(t) for t in route.eta_early],
+        "eta_late": [format_time(t) for t in route.eta_late],
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(
+            f"{origin.id} -> {dest.id}: {route.length_m / 1000:.3f} km (direct {direct / 1000:.3f} km), "
+            f"{len(route.waypoints)} waypoints, {route.expanded} expansions, {route.seconds * 1000:.1f} ms, "
+            f"arrival {out['arrival']}"
+        )
+    return 0
