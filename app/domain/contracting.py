@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipse
+from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipses
 from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     MonteCarloSettings,
@@ -54,9 +54,8 @@ class ContractResult:
 def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: int) -> list[EllipseFit]:
     """One ellipse per time sample (POSIX time departure + t), seeded random splits."""
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0x5EED]))
-    return [
-        fit_ellipse(departure + float(t), traces.points(k), rng, settings) for k, t in enumerate(traces.t)
-    ]
+    points = np.stack([traces.x, traces.y], axis=-1)
+    return fit_ellipses(departure + traces.t, points, rng, settings)
 
 
 def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> np.ndarray:
@@ -155,7 +154,7 @@ def generate_contracts(
     simulator: Simulator,
     settings: MonteCarloSettings,
     window_s: float = 60.0,
-    inclusion: float = 0.99,
+    inclusion: float = 0.995,
     check_accuracy: bool = False,
     fit_settings: FitSettings | None = None,
     keep_traces: bool = False,
@@ -198,7 +197,7 @@ def generate_contract(
     simulator: Simulator,
     settings: MonteCarloSettings,
     window_s: float = 60.0,
-    inclusion: float = 0.99,
+    inclusion: float = 0.995,
     check_accuracy: bool = False,
     fit_settings: FitSettings | None = None,
     keep_traces: bool = False,

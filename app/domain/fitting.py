@@ -41,7 +41,7 @@ class FittingError(ValueError):
 class FitSettings:
     """Parameters of the per-sample ellipse fit (x, split, bloating step, minimum sigma in metres)."""
 
-    inclusion: float = 0.99  # x
+    inclusion: float = 0.995  # x
     fit_fraction: float = 0.5
     min_fit_points: int = 15
     alpha_step: float = 0.05
@@ -123,12 +123,25 @@ def bloat_alpha(radius0: float, distances: np.ndarray, inclusion: float, step: f
     return alpha
 
 
-def fit_ellipse(t: float, points: np.ndarray, rng: np.random.Generator, settings: FitSettings) -> EllipseFit:
-    """The ellipse of one time sample ``t`` (POSIX s) from (n, 2) local positions in metres."""
+def fit_ellipse(
+    t: float,
+    points: np.ndarray,
+    rng: np.random.Generator | None,
+    settings: FitSettings,
+    split: tuple[np.ndarray, np.ndarray] | None = None,
+) -> EllipseFit:
+    """The ellipse of one time sample ``t`` (POSIX s) from (n, 2) local positions in metres.
+
+    The random split is drawn from ``rng`` unless ``split`` = (fit indices, validation indices) is given.
+    """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) == 0 or not np.all(np.isfinite(pts)):
         raise FittingError("a time sample needs at least one finite position")
-    fit_idx, val_idx = split_indices(len(pts), rng, settings)
+    if split is None:
+        if rng is None:
+            raise FittingError("fit_ellipse needs rng or split")
+        split = split_indices(len(pts), rng, settings)
+    fit_idx, val_idx = split
     fit, val = pts[fit_idx], pts[val_idx]
     mean, cov, evals = regularised_moments(fit, settings.min_sigma_m)
     x = settings.inclusion
@@ -166,6 +179,86 @@ def fit_ellipse(t: float, points: np.ndarray, rng: np.random.Generator, settings
         axes,
         rotation,
     )
+
+
+def fit_ellipses(
+    times: np.ndarray, points: np.ndarray, rng: np.random.Generator, settings: FitSettings
+) -> list[EllipseFit]:
+    """:func:`fit_ellipse` for every sample at once: ``points`` (T, N, 2) metres, ``times`` (T,) POSIX s.
+
+    Vectorised over the samples (the same equations; the splits come from one (T, N) draw of ``rng``).
+    With N < ``min_fit_points`` it falls back to the per-sample function.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 3 or pts.shape[2] != 2 or pts.shape[0] != len(times):
+        raise FittingError("points must be (T, N, 2) with T = len(times)")
+    if not np.all(np.isfinite(pts)):
+        raise FittingError("positions must be finite")
+    n_t, n = pts.shape[:2]
+    if n < settings.min_fit_points:
+        return [fit_ellipse(float(t), pts[k], rng, settings) for k, t in enumerate(times)]
+    m = max(settings.min_fit_points, math.ceil(settings.fit_fraction * n))
+    perm = np.argsort(rng.random((n_t, n)), axis=1, kind="stable")
+    fit_idx = np.sort(perm[:, :m], axis=1)
+    val_idx = np.sort(perm[:, m:], axis=1)
+    fit = np.take_along_axis(pts, fit_idx[:, :, None], axis=1)
+    val = np.take_along_axis(pts, val_idx[:, :, None], axis=1)
+    mean = fit.mean(axis=1)
+    d = fit - mean[:, None, :]
+    cov = np.einsum("tni,tnj->tij", d, d) / (m - 1)
+    evals, evecs = np.linalg.eigh(cov)
+    floored = evals.min(axis=1) < settings.min_sigma_m**2
+    evals = np.maximum(evals, settings.min_sigma_m**2)
+    cov = np.einsum("tij,tj,tkj->tik", evecs, evals, evecs)
+    cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
+    inv = np.linalg.inv(cov)
+    d_fit = np.sqrt(np.maximum(np.einsum("tni,tij,tnj->tn", d, inv, d), 0.0))
+    dv = val - mean[:, None, :]
+    d_val = np.sqrt(np.maximum(np.einsum("tni,tij,tnj->tn", dv, inv, dv), 0.0))
+    x = settings.inclusion
+    z0 = base_z(x)
+    threshold = np.quantile(d_fit, x, axis=1)
+    radius = np.maximum(z0, threshold)
+    step = settings.alpha_step
+    if d_val.shape[1]:
+        k = math.ceil(x * d_val.shape[1] - 1e-9)
+        need = np.sort(d_val, axis=1)[:, k - 1]
+        alpha = np.where(need <= radius, 0.0, np.ceil((need - radius) / step - 1e-12) * step)
+        while np.any(radius + alpha < need):
+            alpha = np.where(radius + alpha < need, alpha + step, alpha)
+        inc = np.mean(d_val <= (radius + alpha)[:, None], axis=1)
+    else:
+        radius = np.maximum(z0, d_fit.max(axis=1))
+        alpha = np.zeros(n_t)
+        inc = None
+    z = radius + alpha
+    ev2, vec2 = np.linalg.eigh(cov)
+    out = []
+    for k in range(n_t):
+        c = cov[k]
+        zk = float(z[k])
+        ell = Ellipse(
+            t=float(times[k]),
+            mean=(float(mean[k, 0]), float(mean[k, 1])),
+            cov=((float(c[0, 0]), float(c[0, 1])), (float(c[1, 0]), float(c[1, 1]))),
+            z=zk,
+        )
+        axes = (2 * zk * math.sqrt(ev2[k, 1]), 2 * zk * math.sqrt(ev2[k, 0]))
+        rotation = float(math.atan2(vec2[k, 1, 1], vec2[k, 0, 1]))
+        out.append(
+            EllipseFit(
+                ell,
+                float(alpha[k]),
+                float(threshold[k]),
+                None if inc is None else float(inc[k]),
+                m,
+                n - m,
+                bool(floored[k]) or inc is None,
+                axes,
+                rotation,
+            )
+        )
+    return out
 
 
 def altitude_band(alts: np.ndarray, margin_m: float) -> tuple[float, float]:

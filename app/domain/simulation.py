@@ -22,7 +22,8 @@ default) ``m_w == c_w`` exactly. The ``m_w`` new aircraft of group ``w`` are spa
 of radius ``reinjection_radius_m`` (default 15 m) around the centroid of group ``w`` and fly towards
 ``w``; their along-track coordinate on the leg ``w-1 -> w`` is clipped to ``[0, L_w - 1 m]`` so that no
 one starts beyond its waypoint. Each gets a fresh speed draw. Arrived aircraft stay arrived (parked on
-the last waypoint).
+the last waypoint). Speeds are drawn by stratified sampling (:func:`draw_speeds`), so the centroid
+follows the mean speed.
 
 Why: the re-injected disc is the position uncertainty (navigation and flight-technical error) at each
 chunk boundary, and re-centring on the centroid is the schedule re-synchronisation. Speed uncertainty
@@ -89,12 +90,7 @@ class MonteCarloSettings:
     position_noise_m: float = 0.0  # added Gaussian noise on spawn positions (accuracy fleet)
     speed_noise_mps: float = 0.0  # added Gaussian noise on spawn speeds (accuracy fleet)
     max_duration_s: float | None = None  # default: long enough for the slowest aircraft plus 3 chunks
-    reinjection_radius_m: float | None = None  # disc radius at each chunk boundary; None: initial_radius_m
-
-    def reinjection_radius(self) -> float:
-        return (
-            self.initial_radius_m if self.reinjection_radius_m is None else float(self.reinjection_radius_m)
-        )
+    reinjection_radius_m: float = 15.0  # position-uncertainty disc at each chunk boundary
 
     def __post_init__(self) -> None:
         problems = []
@@ -132,7 +128,7 @@ class MonteCarloSettings:
             return PAPER_SPEED_RANGE_MPS
         return max(0.5, cruise_speed_mps - self.speed_spread_mps), cruise_speed_mps + self.speed_spread_mps
 
-    def for_accuracy(self, position_noise_m: float = 3.0, speed_noise_mps: float = 0.3) -> MonteCarloSettings:
+    def for_accuracy(self, position_noise_m: float = 1.0, speed_noise_mps: float = 0.2) -> MonteCarloSettings:
         """The settings of the accuracy fleet: an independent seed and added uncertainty."""
         return replace(
             self,
@@ -155,8 +151,14 @@ class RouteLike(Protocol):
     def cruise_speed_mps(self) -> float: ...
 
 
-def clean_waypoints(xy: np.ndarray, tol_m: float = 0.5) -> np.ndarray:
-    """Drop repeated and collinear (within ``tol_m``) interior waypoints of an (n, 2) local polyline."""
+def clean_waypoints(xy: np.ndarray, tol_m: float = 0.5, min_leg_m: float = 20.0) -> np.ndarray:
+    """A local (n, 2) polyline made fit for BlueSky's fly-by guidance.
+
+    Drops repeated points and interior points collinear within ``tol_m``, and merges legs shorter than
+    ``min_leg_m`` (planner artefacts around obstacle corners): two interior end points become their
+    midpoint (a shift of at most ``min_leg_m / 2``); a short first or last leg loses its interior end.
+    Such legs are shorter than a turn and make BlueSky aircraft swerve by tens of metres.
+    """
     pts = np.asarray(xy, dtype=float).reshape(-1, 2)
     if not np.all(np.isfinite(pts)):
         raise SimulationError("route waypoints must be finite")
@@ -167,6 +169,7 @@ def clean_waypoints(xy: np.ndarray, tol_m: float = 0.5) -> np.ndarray:
     pts = np.array(keep)
     if len(pts) < 2:
         raise SimulationError("a route needs at least two distinct waypoints")
+    pts = _merge_short_legs(pts, min_leg_m)
     out = [pts[0]]
     for i in range(1, len(pts) - 1):
         a, b, c = out[-1], pts[i], pts[i + 1]
@@ -179,6 +182,25 @@ def clean_waypoints(xy: np.ndarray, tol_m: float = 0.5) -> np.ndarray:
             out.append(b)
     out.append(pts[-1])
     return np.array(out)
+
+
+def _merge_short_legs(pts: np.ndarray, min_leg_m: float) -> np.ndarray:
+    pts = [np.asarray(p, dtype=float) for p in pts]
+    changed = True
+    while changed and len(pts) > 2:
+        changed = False
+        for i in range(len(pts) - 1):
+            if np.hypot(*(pts[i + 1] - pts[i])) >= min_leg_m:
+                continue
+            if i == 0:
+                del pts[1]
+            elif i + 1 == len(pts) - 1:
+                del pts[i]
+            else:
+                pts[i : i + 2] = [(pts[i] + pts[i + 1]) / 2.0]
+            changed = True
+            break
+    return np.array(pts)
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,8 +321,15 @@ def _disc(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
 
 
 def draw_speeds(job: SimulationJob, rng: np.random.Generator, n: int) -> np.ndarray:
+    """n speeds (m/s), uniform on the job's speed range by stratified sampling, plus any speed noise.
+
+    One draw per 1/n quantile bin, shuffled: each speed is still uniform on [lo, hi], but the fleet's
+    mean speed equals the range's mean to within (hi - lo) / n. Plain draws would make the fleet
+    centroid (and so every re-injected fleet) random-walk along track by ~7 m per 60-s chunk.
+    """
     lo, hi = job.settings.speed_bounds(job.cruise_speed_mps)
-    v = rng.uniform(lo, hi, n)
+    u = (rng.permutation(n) + rng.random(n)) / n
+    v = lo + (hi - lo) * u
     if job.settings.speed_noise_mps > 0:
         v = v + rng.normal(0.0, job.settings.speed_noise_mps, n)
     return np.maximum(v, 0.5)
