@@ -62,6 +62,10 @@ class Planner:
             self._tables.move_to_end(key)
         return table
 
+    def clear_goal_cache(self) -> None:
+        """Forget the per-goal distance tables (the next plan to each goal is cold again)."""
+        self._tables.clear()
+
     def _check_endpoints(self, o: tuple[float, float], d: tuple[float, float]) -> None:
         c = self.params.clearance_m
         for name, p in (("origin", o), ("destination", d)):

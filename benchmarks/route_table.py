@@ -1,0 +1,179 @@
+"""The paper's Table I on the Washington DC airspace, beside our planner, the exact reference and OMPL's RRTs.
+
+Run: ``python benchmarks/route_table.py [--rrt-runs 5] [--rrt-time 1.0] [--no-rrt]``
+
+Columns (lengths km, times as stated):
+  pDir / direct the paper's direct distance / ours between the vertiports
+  paper A*/RRT  the paper's Table I (A* length and time on a 2020 MacBook Pro, RRT length)
+  ours          our A* route (visibility heuristic, default parameters), clearance 50 m
+  exact         the exact shortest length among the same buffered NFZs (visibility graph)
+  ratio         ours / exact
+  cold / warm   planning time in ms: cold = first plan to that goal (builds the goal's distance table),
+                warm = median of 5 further plans
+  EV            the paper's extreme-vertex heuristic (omega 1.2) in our A*: length and warm ms
+  RRT*/RRTC     OMPL RRT* (runs until --rrt-time) and RRTConnect (first path found): mean length and
+                mean time over --rrt-runs seeded runs, in the same free space, no simplification
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from app.domain.airspace import load_scenario  # noqa: E402
+from app.domain.planning import NoRoute, Planner, PlannerParams  # noqa: E402
+
+DC = ROOT / ".." / "shared" / "scenarios" / "washington-dc.geojson"
+PAPER = {  # route: (direct km, A* km, A* s, RRT km, RRT s)
+    ("0", "2"): (10.01, 12.39, 10.04, 14.83, 1.86),
+    ("6", "4"): (12.48, 13.04, 7.08, 23.98, 6.74),
+    ("4", "5"): (8.39, 9.06, 3.89, 12.11, 1.28),
+    ("8", "1"): (9.48, 10.79, 13.08, 13.73, 1.90),
+    ("0", "9"): (9.19, 9.88, 3.07, 13.43, 1.61),
+}
+PAPER_ASTAR_HERE_MEAN_S = 3.6  # the issue: the paper's A* takes 1.4-6.2 s (mean 3.6 s) on this machine
+SPEED = 15.0
+DEPART = 1_767_261_600.0  # 2026-01-01T10:00:00Z
+
+
+def timed_plan(planner: Planner, o, d, warm_runs: int = 5):
+    planner.clear_goal_cache()
+    cold = planner.plan(o, d, DEPART, SPEED)
+    warm = []
+    for _ in range(warm_runs):
+        r = planner.plan(o, d, DEPART, SPEED)
+        warm.append(r.seconds)
+    return cold, statistics.median(warm)
+
+
+def rrt_stats(planner: Planner, o, d, kind: str, runs: int, limit: float):
+    from app.domain.planning.rrt import rrt_plan
+
+    lengths, times, fails = [], [], 0
+    for seed in range(1, runs + 1):
+        res = rrt_plan(planner.geom, o, d, kind, time_limit_s=limit, seed=seed)
+        if res is None:
+            fails += 1
+            continue
+        lengths.append(res.length_m)
+        times.append(res.seconds)
+    if not lengths:
+        return "  fail", "     -"
+    tag = f"{statistics.mean(lengths) / 1000:6.2f}" + ("*" if fails else " ")
+    return tag, f"{statistics.mean(times):6.2f}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rrt-runs", type=int, default=5)
+    ap.add_argument("--rrt-time", type=float, default=1.0, help="RRT* planning time and RRTConnect limit, s")
+    ap.add_argument("--no-rrt", action="store_true")
+    args = ap.parse_args()
+
+    airspace = load_scenario(DC)
+    t0 = time.perf_counter()
+    planner = Planner(airspace)
+    build = time.perf_counter() - t0
+    ev = Planner(airspace, PlannerParams(heuristic="extreme_vertex", omega=1.2))
+    g = planner.geom
+    print(
+        f"Airspace {airspace.name}: {len(airspace.nfzs)} NFZs, {len(airspace.vertiports)} vertiports, "
+        f"clearance {planner.params.clearance_m:g} m (buffer {g.buffer_m:.2f} m), cruise {SPEED:g} m/s"
+    )
+    print(
+        f"Planner build (buffers, free space, visibility graph): {build * 1000:.0f} ms; "
+        f"{len(g.corner_xy)} corners, {g.graph_edges} visibility edges"
+    )
+    p = planner.params
+    print(
+        f"A* parameters: r {p.step_m:g} m, alpha {p.arc_angle_deg:g} deg, {p.branches} branches, merge "
+        f"{p.merge_radius_m:g} m, heuristic {p.heuristic}"
+    )
+    vp = airspace.vertiports
+    have_rrt = not args.no_rrt
+    if have_rrt:
+        try:
+            import ompl  # noqa: F401
+        except ImportError as exc:
+            print(f"OMPL not importable ({exc}); RRT columns skipped. pip install '.[rrt]'")
+            have_rrt = False
+
+    print()
+    print("Table I (km, s) - paper beside ours")
+    hdr = (
+        f"{'route':>5} {'pDir':>5} {'direct':>6} | {'pA*':>6} {'pA* s':>6} {'pRRT':>6} | {'ours':>6} "
+        f"{'exact':>6} {'ratio':>6} {'cold':>6} {'warm':>6} {'exp':>4} | {'EV':>6} {'EVrat':>6} {'EV ms':>7}"
+    )
+    if have_rrt:
+        hdr += f" | {'RRT*':>7} {'RRT* s':>6} {'RRTC':>7} {'RRTC s':>6}"
+    print(hdr)
+    print("-" * len(hdr))
+    five_warm = []
+    for (a, b), (pd, pa, pat, prr, _prt) in PAPER.items():
+        o, d = vp[a].xy, vp[b].xy
+        cold, warm = timed_plan(planner, o, d)
+        five_warm.append(warm)
+        exact = planner.shortest_length(o, d)
+        direct = math.dist(o, d)
+        try:
+            evc, evw = timed_plan(ev, o, d, warm_runs=3)
+            ev_cols = f"{evc.length_m / 1000:6.2f} {evc.length_m / exact:6.3f} {evw * 1000:7.1f}"
+        except NoRoute:
+            ev_cols = f"{'fail':>6} {'-':>6} {'-':>7}"
+        line = (
+            f"{a + '-' + b:>5} {pd:5.2f} {direct / 1000:6.2f} | {pa:6.2f} {pat:6.2f} {prr:6.2f} | "
+            f"{cold.length_m / 1000:6.2f} {exact / 1000:6.2f} {cold.length_m / exact:6.3f} "
+            f"{cold.seconds * 1000:6.1f} {warm * 1000:6.1f} {cold.expanded:4d} | {ev_cols}"
+        )
+        if have_rrt:
+            s_len, s_t = rrt_stats(planner, o, d, "rrtstar", args.rrt_runs, args.rrt_time)
+            c_len, c_t = rrt_stats(planner, o, d, "rrtconnect", args.rrt_runs, args.rrt_time)
+            line += f" | {s_len} {s_t} {c_len} {c_t}"
+        print(line, flush=True)
+    print("(times: ours and EV in ms; paper and RRT in s; * = some RRT runs found no path in time)")
+    mean5 = statistics.mean(five_warm)
+    paper_mean = statistics.mean(v[2] for v in PAPER.values())
+    print(
+        f"Five routes: our mean warm time {mean5 * 1000:.1f} ms; speed-up vs the paper's A* on this machine "
+        f"(mean {PAPER_ASTAR_HERE_MEAN_S:g} s): {PAPER_ASTAR_HERE_MEAN_S / mean5:.0f}x; vs the paper's own "
+        f"Table I mean ({paper_mean:.2f} s): {paper_mean / mean5:.0f}x"
+    )
+
+    print()
+    print("All 45 pairs, both heuristics (lengths vs exact; times in ms)")
+    print(
+        f"{'heuristic':>15} {'solved':>6} {'max ratio':>9} {'mean ratio':>10} {'mean cold':>9} "
+        f"{'mean warm':>9} {'med warm':>8} {'max warm':>8} {'mean exp':>8}"
+    )
+    for name, pl in (("visibility", planner), ("extreme_vertex", ev)):
+        ratios, colds, warms, exps, solved = [], [], [], [], 0
+        for a, b in itertools.combinations(sorted(vp), 2):
+            o, d = vp[a].xy, vp[b].xy
+            try:
+                cold, warm = timed_plan(pl, o, d, warm_runs=3)
+            except NoRoute:
+                continue
+            solved += 1
+            ratios.append(cold.length_m / planner.shortest_length(o, d))
+            colds.append(cold.seconds)
+            warms.append(warm)
+            exps.append(cold.expanded)
+        print(
+            f"{name:>15} {solved:>3}/45 {max(ratios):9.4f} {statistics.mean(ratios):10.4f} "
+            f"{statistics.mean(colds) * 1000:9.1f} {statistics.mean(warms) * 1000:9.1f} "
+            f"{statistics.median(warms) * 1000:8.1f} {max(warms) * 1000:8.1f} {statistics.mean(exps):8.1f}",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
