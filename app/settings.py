@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from app.api.auth import AuthSettings  # AUTH_*: bearer tokens (issue 5)
+from app.api.limits import LimitSettings  # LIMITS_*: input limits (issue 5)
+from app.services.uss import UssSettings  # USS_*: the F3548 USS-to-USS side (issue 5)
+
 
 class DatabaseSettings(BaseSettings):
     """PostgreSQL + PostGIS. ``DATABASE_URL`` is a plain ``postgresql://`` URL (libpq form)."""
@@ -100,6 +104,9 @@ class Settings:
     planning: PlanningSettings = field(default_factory=PlanningSettings)
     worker: WorkerSettings = field(default_factory=WorkerSettings)
     monte_carlo: MonteCarloDefaults = field(default_factory=MonteCarloDefaults)
+    auth: AuthSettings = field(default_factory=AuthSettings)
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    uss: UssSettings = field(default_factory=UssSettings)
 
 
 def load_settings() -> Settings:
@@ -110,4 +117,7 @@ def load_settings() -> Settings:
         planning=PlanningSettings(),
         worker=WorkerSettings(),
         monte_carlo=MonteCarloDefaults(),
+        auth=AuthSettings(),
+        limits=LimitSettings(),
+        uss=UssSettings(),
     )

@@ -3,6 +3,9 @@
 # foreground. Ctrl-C (or SIGTERM) stops both.  Usage: run_local.sh PYTHON HOST PORT AIRSPACE
 set -euo pipefail
 PYTHON="$1"; HOST="$2"; PORT="$3"; AIRSPACE="$4"
+# Development authentication unless told otherwise: tokens from a local dev key (a loud warning at start).
+export AUTH_MODE="${AUTH_MODE:-dev}"
+export USS_BASE_URL="${USS_BASE_URL:-http://$HOST:$PORT}"
 
 if [ -f "$AIRSPACE" ]; then
     "$PYTHON" -m app import-airspace --if-empty "$AIRSPACE"
@@ -35,6 +38,10 @@ done
 echo
 echo "  UAM deconfliction service: http://$HOST:$PORT   (API docs: http://$HOST:$PORT/docs)"
 echo "  airspace: $AIRSPACE; Ctrl-C stops the API and the worker"
+if [ "$AUTH_MODE" = "dev" ]; then
+    echo "  AUTH_MODE=dev: get a token with  TOKEN=\$($PYTHON -m app token --subject alice | tail -n 1)"
+    echo "  and send it as  -H \"Authorization: Bearer \$TOKEN\""
+fi
 echo
 # Stay in the foreground until a child exits or Ctrl-C arrives.
 wait -n "${pids[@]}" || true

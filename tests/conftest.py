@@ -21,11 +21,15 @@ import psycopg
 import pytest
 from psycopg import sql
 
+# Tests of other concerns run without authentication (an explicit setting, never the default);
+# the auth tests (tests/unit/test_auth.py, tests/integration/test_uss*.py) choose their own mode.
+os.environ.setdefault("AUTH_MODE", "none")
+
 REPO = Path(__file__).resolve().parents[1]
 DC_SCENARIO = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
 SERVICE_TABLES = (
     "volumes, operations, constraints, procrastinate_events, procrastinate_periodic_defers, "
-    "procrastinate_jobs, procrastinate_workers"
+    "procrastinate_jobs, procrastinate_workers, foreign_intents, uss_subscriptions, uss_outbox"
 )
 
 

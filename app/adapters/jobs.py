@@ -66,6 +66,7 @@ async def _janitor(app: procrastinate.App, settings: Settings, runtime: dict[str
 
 async def _run(settings: Settings) -> None:
     from app.adapters.bluesky import BlueSkySimulator
+    from app.adapters.outbox_worker import run_outbox
     from app.bootstrap import build
 
     container = build(settings)
@@ -77,6 +78,7 @@ async def _run(settings: Settings) -> None:
             runtime["simulator"] = simulator
             async with app.open_async():
                 janitor = asyncio.create_task(_janitor(app, settings, runtime))
+                outbox = asyncio.create_task(run_outbox(container.engine, settings.uss, settings.auth))
                 try:
                     await app.run_worker_async(
                         queues=[w.queue],
@@ -89,6 +91,7 @@ async def _run(settings: Settings) -> None:
                     )
                 finally:
                     janitor.cancel()
+                    outbox.cancel()  # F3548 notifications (issue 5)
     finally:
         container.close()
 

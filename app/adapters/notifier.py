@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import random
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from email.utils import parsedate_to_datetime
 from typing import Any, Protocol
@@ -35,21 +35,6 @@ TokenProvider = Callable[[str], str | None]
 def notification_url(peer_base_url: str) -> str:
     """The F3548 notification endpoint of a peer (its base URL may not end in '/')."""
     return peer_base_url.rstrip("/") + NOTIFY_PATH
-
-
-def notification_payload(
-    operational_intent_id: str,
-    operational_intent: Mapping[str, Any] | None,
-    subscriptions: Sequence[tuple[str, int]],
-) -> dict[str, Any]:
-    """A ``PutOperationalIntentDetailsParameters`` dict; ``operational_intent`` None means deleted."""
-    body: dict[str, Any] = {
-        "operational_intent_id": operational_intent_id,
-        "subscriptions": [{"subscription_id": s, "notification_index": int(i)} for s, i in subscriptions],
-    }
-    if operational_intent is not None:
-        body["operational_intent"] = dict(operational_intent)
-    return body
 
 
 @dataclass(frozen=True)

@@ -5,12 +5,15 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 
+from app.api import routes_uss
+from app.api.auth import AIRSPACE_ACCESS, OPERATOR_ACCESS, install_auth, start_auth
 from app.api.errors import install_error_handlers
+from app.api.limits import BodySizeLimitMiddleware
 from app.api.routes import airspace, health, map, operations
 from app.bootstrap import Container, build
-from app.settings import Settings
+from app.settings import Settings, load_settings
 
 DESCRIPTION = """Strategic deconfliction for urban air mobility: one-shot A* routes through a shared
 airspace and Monte-Carlo ellipse operational-volume contracts. Submit an intent with `POST /operations`;
@@ -24,7 +27,8 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         own = container is None
-        app.state.container = container or build(settings)
+        start_auth(app)  # refuse to start without a key in production; warn loudly in dev modes
+        app.state.container = container or build(conf)
         try:
             yield
         finally:
@@ -35,8 +39,13 @@ def create_app(settings: Settings | None = None, container: Container | None = N
         title="UAM strategic deconfliction", version="0.1.0", description=DESCRIPTION, lifespan=lifespan
     )
     install_error_handlers(app)
-    app.include_router(operations.router)
-    app.include_router(airspace.router)
+    # Bearer-token auth (issue 5): every endpoint but health and the static map page needs a token.
+    conf = container.settings if container is not None else (settings or load_settings())
+    install_auth(app, conf.auth)
+    app.add_middleware(BodySizeLimitMiddleware, max_bytes=conf.limits.max_body_bytes)
+    app.include_router(operations.router, dependencies=[Depends(OPERATOR_ACCESS)])
+    app.include_router(airspace.router, dependencies=[Depends(AIRSPACE_ACCESS)])
+    app.include_router(routes_uss.router)
     app.include_router(health.router)
     app.include_router(map.router)  # the offline /map page (app/api/static)
     return app

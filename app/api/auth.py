@@ -21,6 +21,8 @@ Modes (``AUTH_MODE``):
   verified, but against a local RSA key pair generated once into ``AUTH_DEV_KEY_DIR`` (default
   ``$XDG_CACHE_HOME/uam-deconfliction`` or ``~/.cache/uam-deconfliction``), so anyone on this machine can
   mint one with ``python -m app token``. A loud warning is logged at start-up.
+* ``none``: no authentication at all (tests of other concerns): every request acts as the principal
+  ``anonymous`` with every scope. Also explicit only, with a loud warning at start-up.
 
 Failures are RFC 9457 problem+json: 401 (with ``WWW-Authenticate: Bearer``) for a missing, malformed,
 tampered, expired or wrong-audience token, 403 for a valid token without the required scope or for a
@@ -78,7 +80,9 @@ class AuthSettings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="AUTH_")
 
-    mode: Literal["jwt", "dev"] = Field("jwt", description="'jwt' (production) or 'dev' (local dev key)")
+    mode: Literal["jwt", "dev", "none"] = Field(
+        "jwt", description="'jwt' (production), 'dev' (local dev key) or 'none' (no authentication)"
+    )
     public_key_file: Path | None = Field(None, description="PEM RSA public key that signs tokens")
     jwks_file: Path | None = Field(None, description="JWKS file with the token-signing keys")
     audience: str = Field("uam-deconfliction", description="required 'aud' claim")
@@ -363,11 +367,23 @@ DEV_MODE_WARNING = (
 )
 
 
-def build_verifier(settings: AuthSettings) -> TokenVerifier:
-    """The verifier for ``settings``; raises ValueError when production mode has no key configured.
+NO_AUTH_WARNING = (
+    "\n" + "!" * 78 + "\n"
+    "!! AUTH_MODE=none: AUTHENTICATION IS OFF. Every request acts as 'anonymous' with every scope.\n"
+    "!! For tests and local experiments only. Production: AUTH_MODE=jwt with a key.\n" + "!" * 78
+)
+ANONYMOUS = "anonymous"
 
-    Dev mode logs :data:`DEV_MODE_WARNING` (level WARNING) every time it is built, i.e. at start-up.
+
+def build_verifier(settings: AuthSettings) -> TokenVerifier | None:
+    """The verifier for ``settings`` (None when authentication is off, ``AUTH_MODE=none``).
+
+    Raises ValueError when production mode has no key configured. Dev and none modes log a loud
+    warning (level WARNING) every time the verifier is built, i.e. at start-up.
     """
+    if settings.mode == "none":
+        log.warning(NO_AUTH_WARNING)
+        return None
     if settings.mode == "dev":
         pair = ensure_dev_keypair(settings.dev_key_dir)
         log.warning(DEV_MODE_WARNING.format(path=pair.private_path))
@@ -417,10 +433,30 @@ AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
-def install_auth(app: FastAPI, verifier: TokenVerifier) -> None:
-    """Attach ``verifier`` to the app and render :class:`AuthError` as problem+json."""
-    app.state.token_verifier = verifier
+def install_auth(app: FastAPI, source: TokenVerifier | AuthSettings | None) -> None:
+    """Render :class:`AuthError` as problem+json and attach the token verifier.
+
+    ``source`` is a verifier, None (authentication off), or :class:`AuthSettings`, from which the
+    verifier is built by :func:`start_auth` (call it in the app's lifespan, so that a misconfigured
+    production server refuses to start and dev mode warns at start-up) or else at the first request.
+    Building the OpenAPI document needs neither.
+    """
+    app.state.auth_installed = True
+    if isinstance(source, AuthSettings):
+        app.state.auth_settings = source
+        app.state.token_verifier = _PENDING
+    else:
+        app.state.token_verifier = source
     app.add_exception_handler(AuthError, auth_error_handler)
+
+
+_PENDING = object()
+
+
+def start_auth(app: FastAPI) -> None:
+    """Build the verifier from the installed :class:`AuthSettings` now (idempotent)."""
+    if getattr(app.state, "token_verifier", None) is _PENDING:
+        app.state.token_verifier = build_verifier(app.state.auth_settings)
 
 
 async def auth_error_handler(_request: Request, exc: Exception) -> JSONResponse:
@@ -430,20 +466,25 @@ async def auth_error_handler(_request: Request, exc: Exception) -> JSONResponse:
     )
 
 
-def _verifier(request: Request) -> TokenVerifier:
-    verifier = getattr(request.app.state, "token_verifier", None)
-    if verifier is None:
+def _verifier(request: Request) -> TokenVerifier | None:
+    if not getattr(request.app.state, "auth_installed", False):
         raise RuntimeError("authentication is not installed on this app (call install_auth)")
-    return verifier
+    start_auth(request.app)
+    return request.app.state.token_verifier
 
 
 async def authenticate(
     request: Request, credentials: HTTPAuthorizationCredentials | None = Depends(bearer_scheme)
 ) -> Principal:
     """Dependency: the verified principal of the request's bearer token (401 without one)."""
+    verifier = _verifier(request)
+    if verifier is None:  # AUTH_MODE=none
+        principal = Principal(ANONYMOUS, frozenset(ALL_SCOPES))
+        request.state.principal = principal
+        return principal
     if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
         raise AuthError(401, "a bearer token is required (Authorization: Bearer <JWT>)")
-    principal = _verifier(request).verify(credentials.credentials)
+    principal = verifier.verify(credentials.credentials)
     request.state.principal = principal
     return principal
 
@@ -467,7 +508,31 @@ def require_scopes(*scopes: str, any_of: bool = False) -> Callable[..., Awaitabl
     return dependency
 
 
+def require_method_scopes(read: Iterable[str], write: Iterable[str]) -> Callable[..., Awaitable[Principal]]:
+    """Router-wide dependency: GET/HEAD/OPTIONS need any of ``read``, other methods any of ``write``."""
+    read_s, write_s = tuple(read), tuple(write)
+
+    async def dependency(request: Request, principal: Principal = Depends(authenticate)) -> Principal:
+        needed = read_s if request.method in ("GET", "HEAD", "OPTIONS") else write_s
+        if not any(s in principal.scopes for s in needed):
+            raise forbidden(f"this request requires scope {' or '.join(needed)}", error="insufficient_scope")
+        return principal
+
+    return dependency
+
+
 def ensure_owner(principal: Principal, owner: str) -> None:
     """403 unless ``principal`` is ``owner`` (only the owner may modify or cancel its operation)."""
     if principal.subject != owner:
         raise forbidden("only the owner of this operation may change it")
+
+
+#: Router-wide access rules (app.api.app): reading needs any operator, airspace or USS scope; changing
+#: operations needs uam.operations.write, changing the airspace or constraints uam.airspace.write.
+OPERATOR_ACCESS = require_method_scopes(
+    read=(SCOPE_OPERATIONS_READ, SCOPE_OPERATIONS_WRITE), write=(SCOPE_OPERATIONS_WRITE,)
+)
+AIRSPACE_ACCESS = require_method_scopes(
+    read=(SCOPE_OPERATIONS_READ, SCOPE_OPERATIONS_WRITE, SCOPE_AIRSPACE_WRITE, SCOPE_STRATEGIC_COORDINATION),
+    write=(SCOPE_AIRSPACE_WRITE,),
+)

@@ -193,6 +193,19 @@ def from_operational_volume(ov: OperationalVolume, frame: LocalFrame) -> Volume4
     )
 
 
+def from_polygon_wgs84(
+    polygon: Polygon, altitude_lower: float, altitude_upper: float, time_start: float, time_end: float
+) -> Volume4D:
+    """A Volume4D from a lon/lat (degrees) shapely polygon's exterior ring."""
+    return Volume4D(
+        outline=_open_ring((float(x), float(y)) for x, y, *_ in polygon.exterior.coords),
+        altitude_lower=altitude_lower,
+        altitude_upper=altitude_upper,
+        time_start=time_start,
+        time_end=time_end,
+    )
+
+
 from_f3548 = Volume4D.from_f3548
 
 

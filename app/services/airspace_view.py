@@ -17,6 +17,7 @@ from app.domain.airspace import Airspace, parse_scenario
 from app.services.conversions import constraint_nfz, obstacles
 from app.services.errors import NoAirspace
 from app.services.model import AirspaceState, ConstraintRecord
+from app.services.uss import sync_foreign
 from app.settings import PlanningSettings
 
 
@@ -71,6 +72,7 @@ class AirspaceView:
         live = uow.operations.live_ids()
         for op_id, records in uow.volumes.for_operations(live).items():
             self._index.add(str(op_id), obstacles(str(op_id), records, base.frame))
+        sync_foreign(uow, self._index, base.frame, None)  # other USSs' intents (issue 5)
         self._planner = None
         self._seq = state.seq
 
@@ -89,6 +91,7 @@ class AirspaceView:
                 self._index.remove(str(op_id))
         for op_id, records in uow.volumes.for_operations(live).items():
             self._index.add(str(op_id), obstacles(str(op_id), records, frame))
+        sync_foreign(uow, self._index, frame, self._seq)
         self._seq = state.seq
 
     # -- what planning uses ------------------------------------------------------------------------

@@ -17,6 +17,7 @@ from app.services.conversions import contract_records, operational_volume, route
 from app.services.lifecycle import accept_operation, end_operation, replanned
 from app.services.model import OperationRecord, OperationState, VolumeKind
 from app.services.submit_operation import plan_route, reservation
+from app.services.uss import foreign_conflicts
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +60,8 @@ def find_conflicts(uow: Any, ctx: ServiceContext, op_id: UUID, contract: Any) ->
                 operational_volume(rec, frame, with_ellipses=False)
             ):
                 found.add(str(rec.operation_id))
+    op = uow.operations.get(op_id)  # other USSs' intents, under the F3548 priority rule (issue 5)
+    found.update(foreign_conflicts(uow, frame, contract, op.priority if op is not None else 0))
     return sorted(found)
 
 

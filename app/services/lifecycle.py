@@ -6,6 +6,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
+from app.services import uss
 from app.services.model import OperationRecord, OperationState, RouteRecord
 
 
@@ -16,6 +17,7 @@ def end_operation(
     from app.services.submit_operation import new_ovn
 
     seq = uow.next_seq()
+    uss.on_operation_ending(uow, op)  # F3548 deletion notifications to subscribers (same transaction)
     uow.volumes.delete_for(op.id)
     now = time.time()
     ended = replace(
@@ -54,6 +56,7 @@ def accept_operation(uow: Any, op: OperationRecord, volumes: list, seq: int) -> 
         seq=seq,
     )
     uow.operations.save(accepted)
+    uss.on_operation_published(uow, accepted, volumes)  # F3548 notifications (same transaction)
     uow.notify_decided(str(op.id))
     return accepted
 

@@ -222,13 +222,14 @@ def test_jwks_file_picks_the_key_by_kid(tmp_path, keys):
         verifier.verify(tok(keys))
 
 
-def test_production_mode_without_a_key_refuses_to_start(tmp_path):
+def test_production_mode_without_a_key_refuses_to_start(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="AUTH_PUBLIC_KEY_FILE"):
         build_verifier(AuthSettings(mode="jwt"))
     bad = tmp_path / "bad.pem"
     bad.write_text("garbage")
     with pytest.raises(ValueError, match="cannot load"):
         build_verifier(AuthSettings(mode="jwt", public_key_file=bad))
+    monkeypatch.delenv("AUTH_MODE", raising=False)
     assert AuthSettings().mode == "jwt"  # production is the default
 
 

@@ -13,16 +13,11 @@ from implicitdict import ImplicitDict
 from shapely.geometry import box
 from uas_standards.astm.f3548.v21.api import PutOperationalIntentDetailsParameters
 
-from app.adapters.notifier import (
-    NOTIFY_PATH,
-    Notifier,
-    RetryPolicy,
-    notification_payload,
-    notification_url,
-)
+from app.adapters.notifier import NOTIFY_PATH, Notifier, RetryPolicy, notification_url
 from app.domain.geo import LocalFrame
 from app.domain.volume4d import f3548_time, from_operational_volume
 from app.domain.volumes import OperationalVolume
+from app.services.uss import notification_payload
 
 T0 = 1_800_000_000.0
 

@@ -14,6 +14,7 @@ from app.adapters.db.repositories import (
     StateRepository,
     VolumeRepository,
 )
+from app.adapters.db.uss_repositories import ForeignIntentRepository, OutboxWriter, SubscriptionRepository
 from app.services.model import AirspaceState
 
 NOTIFY_CHANNEL = "uam_operation_decided"
@@ -43,6 +44,9 @@ class UnitOfWork:
         self.operations = OperationRepository(c)
         self.volumes = VolumeRepository(c)
         self.jobs = JobRepository(c)
+        self.foreign_intents = ForeignIntentRepository(c)  # F3548 side (issue 5)
+        self.subscriptions = SubscriptionRepository(c)
+        self.outbox = OutboxWriter(c)
         return self
 
     def __exit__(

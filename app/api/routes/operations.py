@@ -9,6 +9,7 @@ from fastapi import APIRouter, Depends, Query, Response
 from fastapi.responses import JSONResponse
 
 from app.adapters.db.notify import wait_until
+from app.api.auth import Principal, authenticate, ensure_owner
 from app.api.deps import container
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import feature_collection, operation_out, volume_feature
@@ -42,6 +43,7 @@ def post_operation(
     wait: bool = Query(False, description="answer only once the contract is decided"),
     timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
     c: Container = Depends(container),
+    principal: Principal = Depends(authenticate),
 ) -> Any:
     api = c.settings.api
     if timeout is not None and timeout > api.max_wait_s:
@@ -52,7 +54,7 @@ def post_operation(
         earliest_departure=body.earliest_departure.timestamp(),
         latest_departure=body.latest_departure.timestamp(),
         cruise_speed_mps=body.cruise_speed_mps,
-        owner=body.owner,
+        owner=principal.subject,  # the token's subject owns the operation (body "owner" is ignored)
         priority=body.priority,
         aircraft_type=body.aircraft_type,
         altitude_lower_m=body.altitude_lower_m,
@@ -94,8 +96,14 @@ def get_one(operation_id: UUID, c: Container = Depends(container)) -> Any:
 
 
 @router.delete("/operations/{operation_id}", response_model=OperationOut, summary="Cancel; frees its volumes")
-def delete_one(operation_id: UUID, c: Container = Depends(container)) -> Any:
-    return operation_out(cancel_operation(c.ctx, operation_id))
+def delete_one(
+    operation_id: UUID,
+    ovn: str | None = Query(None, max_length=200, description="the OVN you last saw: 409 when it is stale"),
+    c: Container = Depends(container),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    ensure_owner(principal, get_operation(c.ctx, operation_id).owner)  # 403 for another operator
+    return operation_out(cancel_operation(c.ctx, operation_id, owner=principal.subject, ovn=ovn))
 
 
 @router.get(

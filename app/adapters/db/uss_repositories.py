@@ -1,0 +1,286 @@
+"""Repositories of the USS-to-USS side: foreign intents, peer subscriptions, the notification outbox."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+from uuid import UUID
+
+from shapely.geometry import Polygon
+from sqlalchemy import Connection, Engine, Row, and_, delete, func, insert, literal, select, text, update
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+from app.adapters.db.convert import geom, range_bounds, shape, trange
+from app.adapters.db.uss_tables import foreign_intents as fi
+from app.adapters.db.uss_tables import uss_outbox as ob
+from app.adapters.db.uss_tables import uss_subscriptions as sub
+from app.adapters.notifier import OutboxItem
+from app.services.uss_model import ForeignIntentRecord, SubscriptionRecord
+
+
+class ForeignIntentRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def get(self, intent_id: UUID, for_update: bool = False) -> ForeignIntentRecord | None:
+        q = select(fi).where(fi.c.id == intent_id)
+        if for_update:
+            q = q.with_for_update()
+        row = self.conn.execute(q).one_or_none()
+        return None if row is None else _foreign(row)
+
+    def upsert(self, rec: ForeignIntentRecord, seq: int) -> None:
+        values = {
+            "id": rec.id,
+            "manager": rec.manager,
+            "uss_base_url": rec.uss_base_url,
+            "ovn": rec.ovn,
+            "version": rec.version,
+            "state": rec.state,
+            "priority": rec.priority,
+            "during": trange(rec.time_start, rec.time_end),
+            "extent": geom(rec.extent),
+            "volumes": rec.volumes,
+            "seq": seq,
+            "deleted_at": None,
+        }
+        stmt = pg_insert(fi).values(**values)
+        update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
+        update_cols["updated_at"] = func.now()
+        self.conn.execute(stmt.on_conflict_do_update(index_elements=[fi.c.id], set_=update_cols))
+
+    def mark_deleted(self, intent_id: UUID, seq: int) -> bool:
+        result = self.conn.execute(
+            update(fi)
+            .where(fi.c.id == intent_id, fi.c.deleted_at.is_(None))
+            .values(deleted_at=func.now(), updated_at=func.now(), seq=seq)
+        )
+        return result.rowcount == 1
+
+    def live(self) -> list[ForeignIntentRecord]:
+        rows = self.conn.execute(select(fi).where(fi.c.deleted_at.is_(None)).order_by(fi.c.id))
+        return [_foreign(r) for r in rows]
+
+    def changed_since(self, seq: int) -> list[ForeignIntentRecord]:
+        return [_foreign(r) for r in self.conn.execute(select(fi).where(fi.c.seq > seq))]
+
+    def overlapping(self, area: Polygon, time_start: float, time_end: float) -> list[ForeignIntentRecord]:
+        """Live foreign intents whose extent meets ``area`` (WGS84) during [time_start, time_end)."""
+        area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
+        rows = self.conn.execute(
+            select(fi).where(
+                fi.c.deleted_at.is_(None),
+                func.ST_Intersects(fi.c.extent, area_geom),
+                fi.c.during.op("&&")(trange(time_start, time_end)),
+            )
+        )
+        return [_foreign(r) for r in rows]
+
+
+def _foreign(row: Row) -> ForeignIntentRecord:
+    t0, t1 = range_bounds(row.during)
+    return ForeignIntentRecord(
+        id=row.id,
+        manager=row.manager,
+        uss_base_url=row.uss_base_url,
+        ovn=row.ovn,
+        version=row.version,
+        state=row.state,
+        priority=row.priority,
+        time_start=float(t0 or 0.0),
+        time_end=float(t1 or 0.0),
+        extent=shape(row.extent),
+        volumes=list(row.volumes or []),
+        deleted=row.deleted_at is not None,
+        seq=row.seq,
+    )
+
+
+class SubscriptionRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def get(self, subscription_id: UUID, for_update: bool = False) -> SubscriptionRecord | None:
+        q = select(sub).where(sub.c.id == subscription_id)
+        if for_update:
+            q = q.with_for_update()
+        row = self.conn.execute(q).one_or_none()
+        return None if row is None else _subscription(row)
+
+    def save(self, rec: SubscriptionRecord) -> None:
+        values = {
+            "id": rec.id,
+            "owner": rec.owner,
+            "uss_base_url": rec.uss_base_url,
+            "extents": rec.extents,
+            "area": geom(rec.area),
+            "during": trange(rec.time_start, rec.time_end),
+            "altitude_lower_m": rec.altitude_lower_m,
+            "altitude_upper_m": rec.altitude_upper_m,
+            "notify_for_operational_intents": rec.notify_for_operational_intents,
+            "notification_index": rec.notification_index,
+            "version": rec.version,
+        }
+        stmt = pg_insert(sub).values(**values)
+        update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
+        update_cols["updated_at"] = func.now()
+        self.conn.execute(stmt.on_conflict_do_update(index_elements=[sub.c.id], set_=update_cols))
+
+    def delete(self, subscription_id: UUID) -> None:
+        self.conn.execute(delete(sub).where(sub.c.id == subscription_id))
+
+    def matching(
+        self, footprint: Polygon, time_start: float, time_end: float, lower_m: float, upper_m: float
+    ) -> list[SubscriptionRecord]:
+        """Subscriptions (for operational intents) whose 4D area meets this volume (WGS84, s, m)."""
+        area_geom = func.ST_GeomFromText(literal(footprint.wkt), 4326)
+        rows = self.conn.execute(
+            select(sub).where(
+                sub.c.notify_for_operational_intents.is_(True),
+                func.ST_Intersects(sub.c.area, area_geom),
+                sub.c.during.op("&&")(trange(time_start, time_end)),
+                sub.c.altitude_lower_m < upper_m,
+                sub.c.altitude_upper_m > lower_m,
+            )
+        )
+        return [_subscription(r) for r in rows]
+
+    def next_notification_index(self, subscription_id: UUID) -> int:
+        return int(
+            self.conn.execute(
+                update(sub)
+                .where(sub.c.id == subscription_id)
+                .values(notification_index=sub.c.notification_index + 1)
+                .returning(sub.c.notification_index)
+            ).scalar_one()
+        )
+
+
+def _subscription(row: Row) -> SubscriptionRecord:
+    t0, t1 = range_bounds(row.during)
+    return SubscriptionRecord(
+        id=row.id,
+        owner=row.owner,
+        uss_base_url=row.uss_base_url,
+        extents=dict(row.extents),
+        area=shape(row.area),
+        time_start=float(t0 or 0.0),
+        time_end=float(t1 or 0.0),
+        altitude_lower_m=row.altitude_lower_m,
+        altitude_upper_m=row.altitude_upper_m,
+        notify_for_operational_intents=row.notify_for_operational_intents,
+        notification_index=row.notification_index,
+        version=row.version,
+    )
+
+
+class OutboxWriter:
+    """Adds notifications to the outbox inside the caller's transaction."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def add(
+        self, subscription_id: UUID | None, peer_base_url: str, intent_id: UUID, payload: dict[str, Any]
+    ) -> None:
+        self.conn.execute(
+            insert(ob).values(
+                subscription_id=subscription_id,
+                peer_base_url=peer_base_url,
+                operational_intent_id=intent_id,
+                payload=payload,
+            )
+        )
+
+
+class OutboxStore:
+    """The delivery side of the outbox (implements :class:`app.adapters.notifier.Outbox`).
+
+    Each call is its own short transaction. ``claim_due`` leases rows by pushing ``next_attempt_at``
+    ahead (``FOR UPDATE SKIP LOCKED``, so several workers share the work), and only the oldest pending
+    notification of each (peer, intent) is due, so a peer receives one intent's changes in order.
+    """
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+
+    def claim_due(self, limit: int, lease_s: float) -> list[OutboxItem]:
+        older = ob.alias("older")
+        pending = and_(ob.c.delivered_at.is_(None), ob.c.failed_at.is_(None))
+        first_of_its_intent = ~(
+            select(older.c.id)
+            .where(
+                older.c.peer_base_url == ob.c.peer_base_url,
+                older.c.operational_intent_id == ob.c.operational_intent_id,
+                older.c.id < ob.c.id,
+                older.c.delivered_at.is_(None),
+                older.c.failed_at.is_(None),
+            )
+            .exists()
+        )
+        due = (
+            select(ob.c.id)
+            .where(pending, ob.c.next_attempt_at <= func.now(), first_of_its_intent)
+            .order_by(ob.c.id)
+            .limit(limit)
+            .with_for_update(skip_locked=True)
+        )
+        with self.engine.begin() as conn:
+            rows = conn.execute(
+                update(ob)
+                .where(ob.c.id.in_(due.scalar_subquery()))
+                .values(next_attempt_at=func.now() + text(f"interval '{float(lease_s)} seconds'"))
+                .returning(ob.c.id, ob.c.peer_base_url, ob.c.payload, ob.c.attempts)
+            ).all()
+        return [OutboxItem(r.id, r.peer_base_url, dict(r.payload), r.attempts) for r in sorted(rows)]
+
+    def mark_delivered(self, item_id: int, status: int | None) -> None:
+        with self.engine.begin() as conn:
+            conn.execute(
+                update(ob)
+                .where(ob.c.id == item_id)
+                .values(
+                    delivered_at=func.now(), attempts=ob.c.attempts + 1, last_status=status, last_error=None
+                )
+            )
+
+    def mark_retry(self, item_id: int, attempts: int, delay_s: float, error: str | None) -> None:
+        with self.engine.begin() as conn:
+            conn.execute(
+                update(ob)
+                .where(ob.c.id == item_id)
+                .values(
+                    attempts=attempts,
+                    next_attempt_at=to_dt_now_plus(delay_s),
+                    last_error=(error or "")[:1000],
+                )
+            )
+
+    def mark_failed(self, item_id: int, attempts: int, error: str | None) -> None:
+        with self.engine.begin() as conn:
+            conn.execute(
+                update(ob)
+                .where(ob.c.id == item_id)
+                .values(attempts=attempts, failed_at=func.now(), last_error=(error or "")[:1000])
+            )
+
+    def counts(self) -> dict[str, int]:
+        """Numbers of pending, delivered and failed notifications."""
+        with self.engine.connect() as conn:
+            row = conn.execute(
+                select(
+                    func.count().filter(and_(ob.c.delivered_at.is_(None), ob.c.failed_at.is_(None))),
+                    func.count().filter(ob.c.delivered_at.is_not(None)),
+                    func.count().filter(ob.c.failed_at.is_not(None)),
+                )
+            ).one()
+        return {"pending": int(row[0]), "delivered": int(row[1]), "failed": int(row[2])}
+
+    def items_for(self, intent_ids: Sequence[UUID]) -> list[Row]:
+        with self.engine.connect() as conn:
+            return list(conn.execute(select(ob).where(ob.c.operational_intent_id.in_(list(intent_ids)))))
+
+
+def to_dt_now_plus(delay_s: float) -> Any:
+    """``now() + delay`` computed by the database (one clock for every worker)."""
+    return func.now() + text(f"interval '{float(delay_s)} seconds'")

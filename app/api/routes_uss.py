@@ -1,0 +1,161 @@
+"""The ASTM F3548-21 USS-to-USS surface (scope ``utm.strategic_coordination`` on every endpoint).
+
+* ``GET /uss/v1/operational_intents/{entityid}``: details of one of our published (Accepted) intents.
+* ``POST /uss/v1/operational_intents``: a peer's notification of its intent (created, updated, or deleted
+  when ``operational_intent`` is absent); stored, it becomes an obstacle for our planner. 204.
+* ``POST /dss/v1/operational_intent_references/query``: references of our intents meeting a 4D area, in
+  the shape of the DSS's query.
+* ``PUT/DELETE /subscriptions/{subscription_id}``: a peer's area of interest; we then notify its
+  ``uss_base_url`` of our intents meeting the area (through the outbox, delivered by the worker).
+
+Handlers stay thin: validation is in :mod:`app.api.f3548_models` and :mod:`app.api.limits`, the work in
+:mod:`app.services.uss`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+from uuid import UUID
+
+from fastapi import APIRouter, Depends, Query, Response
+
+from app.api import f3548_models as m
+from app.api.auth import AUTH_RESPONSES, SCOPE_STRATEGIC_COORDINATION, Principal, forbidden, require_scopes
+from app.api.deps import container
+from app.api.errors import PROBLEM_RESPONSES
+from app.api.limits import LimitError, check_area, check_time_window
+from app.bootstrap import Container
+from app.domain.volume4d import Volume4D
+from app.services import uss
+from app.services.errors import InvalidInput
+
+router = APIRouter(tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES})
+uss_principal = require_scopes(SCOPE_STRATEGIC_COORDINATION)
+
+
+def _volume(v: m.Volume4D, where: str) -> Volume4D:
+    return Volume4D.from_f3548(v.model_dump(exclude_none=True))
+
+
+def _check_area(c: Container, v: Volume4D, where: str) -> None:
+    try:
+        check_area(v.polygon_wgs84(), c.settings.limits.max_area_km2, where)
+    except LimitError as exc:
+        raise InvalidInput(str(exc)) from None
+
+
+def _check_intent_volumes(c: Container, body: m.PutOperationalIntentDetailsParameters) -> None:
+    oi = body.operational_intent
+    if oi is None:
+        return
+    now = time.time()
+    lim = c.settings.limits
+    for name in ("volumes", "off_nominal_volumes"):
+        for k, v in enumerate(getattr(oi.details, name)):
+            where = f"operational_intent.details.{name}[{k}]"
+            if v.time_start is None or v.time_end is None:
+                raise InvalidInput(f"{where}: time_start and time_end are required")
+            if v.volume.altitude_lower is None or v.volume.altitude_upper is None:
+                raise InvalidInput(f"{where}: altitude_lower and altitude_upper are required")
+            vol = _volume(v, where)
+            try:
+                check_time_window(vol.time_start, vol.time_end, now, lim.max_plan_horizon_days, where)
+            except LimitError as exc:
+                raise InvalidInput(str(exc)) from None
+            _check_area(c, vol, where)
+
+
+@router.get(
+    "/uss/v1/operational_intents/{entityid}",
+    response_model=m.GetOperationalIntentDetailsResponse,
+    response_model_exclude_none=True,
+    summary="Details of one of our operational intents (F3548 getOperationalIntentDetails)",
+)
+def get_operational_intent_details(
+    entityid: UUID, _p: Principal = Depends(uss_principal), c: Container = Depends(container)
+) -> Any:
+    return uss.get_operational_intent(c.ctx, entityid)
+
+
+@router.post(
+    "/uss/v1/operational_intents",
+    status_code=204,
+    response_class=Response,
+    summary="A peer USS notifies us of its operational intent (F3548 notifyOperationalIntentDetailsChanged)",
+)
+def notify_operational_intent_details_changed(
+    body: m.PutOperationalIntentDetailsParameters,
+    p: Principal = Depends(uss_principal),
+    c: Container = Depends(container),
+) -> Response:
+    _check_intent_volumes(c, body)
+    try:
+        uss.receive_notification(c.ctx, p.subject, body.model_dump(exclude_none=True))
+    except uss.NotManager as exc:
+        raise forbidden(exc.detail) from None
+    return Response(status_code=204)
+
+
+@router.post(
+    "/dss/v1/operational_intent_references/query",
+    response_model=m.QueryOperationalIntentReferenceResponse,
+    response_model_exclude_none=True,
+    summary="References of our operational intents meeting a 4D area (in the shape of the DSS query)",
+)
+def query_operational_intent_references(
+    body: m.QueryOperationalIntentReferenceParameters,
+    _p: Principal = Depends(uss_principal),
+    c: Container = Depends(container),
+) -> Any:
+    if body.area_of_interest is None:
+        raise InvalidInput("area_of_interest is required")
+    area = _volume(body.area_of_interest, "area_of_interest")
+    _check_area(c, area, "area_of_interest")
+    return uss.query_references(c.ctx, area)
+
+
+@router.put(
+    "/subscriptions/{subscription_id}",
+    response_model=m.PutSubscriptionResponse,
+    response_model_exclude_none=True,
+    summary="Create or replace a peer's subscription (area of interest and base URL to notify)",
+)
+def put_subscription(
+    subscription_id: UUID,
+    body: m.PutSubscriptionParameters,
+    version: int | None = Query(
+        None, ge=1, le=2**31 - 1, description="the current version, to update safely"
+    ),
+    p: Principal = Depends(uss_principal),
+    c: Container = Depends(container),
+) -> Any:
+    area = _volume(body.extents, "extents")
+    _check_area(c, area, "extents")
+    if (
+        math.isfinite(area.time_start)
+        and area.time_start > time.time() + c.settings.limits.max_plan_horizon_days * 86400
+    ):
+        raise InvalidInput("extents.time_start is beyond the plan horizon")
+    try:
+        return uss.put_subscription(
+            c.ctx, p.subject, subscription_id, body.model_dump(exclude_none=True), version
+        )
+    except uss.NotManager as exc:
+        raise forbidden(exc.detail) from None
+
+
+@router.delete(
+    "/subscriptions/{subscription_id}",
+    response_model=m.DeleteSubscriptionResponse,
+    response_model_exclude_none=True,
+    summary="Delete a peer's subscription",
+)
+def delete_subscription(
+    subscription_id: UUID, p: Principal = Depends(uss_principal), c: Container = Depends(container)
+) -> Any:
+    try:
+        return uss.delete_subscription(c.ctx, p.subject, subscription_id)
+    except uss.NotManager as exc:
+        raise forbidden(exc.detail) from None
