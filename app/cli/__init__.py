@@ -13,6 +13,7 @@ from collections.abc import Sequence
 # Each module registers its own sub-commands; keep this list in the order of the help text.
 COMMAND_MODULES: tuple[str, ...] = (
     "app.cli.route",
+    "app.cli.contract",
     "app.cli.token",
     "app.cli.service",
 )
