@@ -47,6 +47,8 @@ def validate_intent(intent: Intent, ctx: ServiceContext) -> list[str]:
     problems = []
     if not intent.latest_departure >= intent.earliest_departure:
         problems.append("latest_departure must not be before earliest_departure")
+    if intent.latest_departure < time.time():  # input limits (issue 5)
+        problems.append("latest_departure is in the past")
     if not 0.5 <= intent.cruise_speed_mps <= 100.0:
         problems.append("cruise_speed_mps must be between 0.5 and 100 m/s")
     lo, hi = altitude_band(intent, ctx)
