@@ -236,6 +236,7 @@
       lo = Math.min(lo, parseT(f.properties.time_start)); hi = Math.max(hi, parseT(f.properties.time_end));
     }
     for (const op of state.operations) {
+      if (op.state !== "Planned" && op.state !== "Accepted") continue; // the slider spans live operations
       const d = parseT(op.departure), a = parseT(op.arrival);
       if (Number.isFinite(d)) lo = Math.min(lo, d);
       if (Number.isFinite(a)) hi = Math.max(hi, a);
@@ -306,6 +307,16 @@
     }, 50);
   }
 
+  function jump(dir) {
+    // to the previous / next time at which a volume starts (volumes may be days apart)
+    const starts = [...new Set(state.volumes.map((f) => Math.round(parseT(f.properties.time_start))))].sort((a, b) => a - b);
+    const t = state.t;
+    const target = dir > 0 ? starts.find((s) => s > t + 0.5) : starts.reverse().find((s) => s < t - 0.5);
+    if (target === undefined) return;
+    $("slider").value = target - state.tMin;
+    setTime(target);
+  }
+
   // ------------------------------------------------------------------ selection and details
 
   function escapeHtml(v) {
@@ -368,7 +379,8 @@
     const unit = Math.max(state.view[2] / px, state.view[3] / py); // metres per screen pixel
     for (const c of document.querySelectorAll(".vertiport circle")) c.setAttribute("r", 5 * unit);
     for (const t of document.querySelectorAll(".vertiport text")) {
-      t.setAttribute("font-size", 12 * unit);
+      t.style.fontSize = 12 * unit + "px";
+      t.style.strokeWidth = 3 * unit + "px";
       t.setAttribute("dx", 7 * unit);
       t.setAttribute("dy", 4 * unit);
     }
@@ -408,6 +420,8 @@
   function setupControls() {
     $("slider").addEventListener("input", () => setTime(state.tMin + Number($("slider").value)));
     $("play").addEventListener("click", togglePlay);
+    $("prev").addEventListener("click", () => jump(-1));
+    $("next").addEventListener("click", () => jump(+1));
     $("reload").addEventListener("click", loadAll);
     $("show-all-routes").addEventListener("change", (ev) => document.body.classList.toggle("hide-dead", !ev.target.checked));
     $("token-btn").addEventListener("click", () => {
