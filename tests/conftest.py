@@ -120,12 +120,12 @@ class Processes:
         env.update(extra)
         return env
 
-    def api(self) -> str:
-        port = free_port()
+    def api(self, port: int | None = None, **env: str) -> str:
+        port = port or free_port()
         log = open(self.tmp / f"api-{port}.log", "w")  # noqa: SIM115 (closed with the process)
         p = subprocess.Popen(
             [sys.executable, "-m", "app", "serve", "--port", str(port), "--log-level", "warning"],
-            env=self._env(),
+            env=self._env(**env),
             cwd=REPO,
             stdout=log,
             stderr=subprocess.STDOUT,
