@@ -10,7 +10,8 @@ Hot paths, measured (BlueSky 1.1, 2 cores): a step costs ~1.3-1.6 ms for 100-500
 are built once per job on a template aircraft with ``Route.addwpt`` (~0.17 ms per waypoint) and
 copied to the others; re-injected aircraft are teleported and re-targeted with a vectorised
 equivalent of ``Route.direct`` (lat/lon waypoints, no altitude/speed constraints, fly-by turns),
-instead of ~0.12 ms per aircraft per chunk.
+instead of ~0.12 ms per aircraft per chunk; ``bs.sim.reset()`` skips the navigation-database reload
+(0.4 s) because our runs leave it untouched.
 """
 
 from __future__ import annotations
@@ -69,6 +70,10 @@ class _Payload:
         return cls(job.waypoints_xy, job.frame.lon0, job.frame.lat0, job.settings, job.cruise_speed_mps)
 
 
+def _no_op() -> None:
+    return None
+
+
 class _Engine:
     """BlueSky, initialised once in this process. Not thread-safe; one per process."""
 
@@ -81,6 +86,9 @@ class _Engine:
             from bluesky.core import simtime
             from bluesky.tools import aero, geo
             from bluesky.traffic.route import Route
+        # Our runs never modify the navigation database (only lat/lon waypoints), so the reset that
+        # bs.sim.reset() triggers, a 0.4-s reload of the nav pickles, is skipped.
+        bs.navdb.reset = _no_op
         self.bs = bs
         self.geo = geo
         self.aero = aero
@@ -269,7 +277,10 @@ class _Engine:
         if nwp > 1:
             q, _ = self.geo.qdrdist(wlat[:-1], wlon[:-1], wlat[1:], wlon[1:])
             next_qdr[:-1] = q
+        all_lon, all_lat = job.waypoints_lonlat[:, 0], job.waypoints_lonlat[:, 1]
+        leg_qdr, _ = self.geo.qdrdist(all_lat[:-1], all_lon[:-1], all_lat[1:], all_lon[1:])
         return {
+            "leg_qdr": np.asarray(leg_qdr, dtype=float) % 360.0,
             "lat": wlat,
             "lon": wlon,
             "next_qdr": next_qdr,
@@ -307,9 +318,12 @@ class _Engine:
         wlat, wlon = legs["lat"][k], legs["lon"][k]
         qdr, dist_nm = geo.qdrdist(lat, lon, wlat, wlon)
         qdr = np.asarray(qdr, dtype=float) % 360.0
-        traf.hdg[idx] = qdr
-        traf.trk[idx] = qdr
-        ap.trk[idx] = qdr
+        # Re-injected aircraft were flying along their leg: start them on the leg's track (a bearing
+        # to the waypoint would make those spawned beside and close to it swerve by tens of metres).
+        hdg = np.where(fly, legs["leg_qdr"][k], qdr)
+        traf.hdg[idx] = hdg
+        traf.trk[idx] = hdg
+        ap.trk[idx] = hdg
         ap.qdr2wp[idx] = qdr
         ap.dist2wp[idx] = np.asarray(dist_nm) * aero.nm
         ap.dist2vs[idx] = -999.0

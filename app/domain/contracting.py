@@ -7,7 +7,9 @@ the last window ends at the last sample). Its ellipses are those of the samples 
 boundary samples belong to both neighbours). Its footprint is the union, over consecutive samples,
 of the convex hull of the two circumscribed ellipse polygons: it contains every ellipse of the window
 and the straight sweep between consecutive samples (where the aircraft are between two 1-s samples).
-Its altitude band is the sampled altitude range plus a margin.
+Its altitude band is the sampled altitude range plus a margin, and its time range is widened by
+``time_margin_s`` (2 s) on both sides, so that neighbouring OVs overlap: an aircraft a second or two
+off the fleet's schedule at a window boundary is still inside a valid OV.
 
 The accuracy test flies a fresh fleet (independent seed, added position and speed noise, see
 :meth:`MonteCarloSettings.for_accuracy`) and reports the share of its 1-s positions, while flying, that
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipses
+from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipse, fit_ellipses
 from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     MonteCarloSettings,
@@ -52,10 +54,20 @@ class ContractResult:
 
 
 def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: int) -> list[EllipseFit]:
-    """One ellipse per time sample (POSIX time departure + t), seeded random splits."""
+    """One ellipse per time sample (POSIX time departure + t), seeded random splits.
+
+    Samples where some aircraft have arrived are fitted to the flying aircraft only (parked ones sit on
+    one point and would shrink the ellipse of the others); with none flying, to the parked ones.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0x5EED]))
     points = np.stack([traces.x, traces.y], axis=-1)
-    return fit_ellipses(departure + traces.t, points, rng, settings)
+    times = departure + traces.t
+    flying = traces.flying
+    mixed = ~flying.all(axis=1) & flying.any(axis=1)
+    fits = fit_ellipses(times, points, rng, settings)
+    for k in np.flatnonzero(mixed):
+        fits[k] = fit_ellipse(float(times[k]), points[k, flying[k]], rng, settings)
+    return fits
 
 
 def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> np.ndarray:
@@ -89,8 +101,13 @@ def build_contract(
     fits: Sequence[EllipseFit],
     window_s: float,
     altitude_margin_m: float,
+    time_margin_s: float = 0.0,
 ) -> Contract:
-    """OVs per window from per-sample fits (see the module docstring)."""
+    """OVs per window from per-sample fits (see the module docstring).
+
+    ``time_margin_s`` widens each OV's time range on both sides (never before the departure), so
+    neighbouring OVs overlap by twice the margin: tolerance for schedule jitter at window boundaries.
+    """
     if window_s <= 0:
         raise ValueError("window_s must be > 0")
     t = traces.t
@@ -109,8 +126,8 @@ def build_contract(
         alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
         ovs.append(
             OperationalVolume(
-                time_start=departure + lo,
-                time_end=departure + hi,
+                time_start=departure + max(0.0, lo - time_margin_s),
+                time_end=departure + hi + time_margin_s,
                 footprint=footprint,
                 altitude_lower_m=alt_lo,
                 altitude_upper_m=alt_hi,
@@ -175,7 +192,7 @@ def generate_contracts(
         t1 = time.perf_counter()
         dep = float(route.departure)
         fits = fit_samples(all_traces[i], dep, fs, settings.seed)
-        contract = build_contract(all_traces[i], dep, fits, window_s, fs.altitude_margin_m)
+        contract = build_contract(all_traces[i], dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s)
         fit_s = time.perf_counter() - t1
         acc = contract_accuracy(contract, all_traces[n + i], dep) if check_accuracy else None
         results.append(

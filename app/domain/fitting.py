@@ -47,6 +47,7 @@ class FitSettings:
     alpha_step: float = 0.05
     min_sigma_m: float = 1.0
     altitude_margin_m: float = 5.0
+    time_margin_s: float = 2.0  # OV time ranges widened by this on both sides (contract assembly)
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.inclusion < 1.0:
@@ -57,6 +58,8 @@ class FitSettings:
             raise FittingError("min_fit_points must be >= 3")
         if not (self.alpha_step > 0 and self.min_sigma_m > 0 and self.altitude_margin_m >= 0):
             raise FittingError("alpha_step and min_sigma_m must be > 0, altitude_margin_m >= 0")
+        if not 0 <= self.time_margin_s <= 60:
+            raise FittingError("time_margin_s must be in [0, 60]")
 
 
 @dataclass(frozen=True)

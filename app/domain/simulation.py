@@ -22,8 +22,8 @@ default) ``m_w == c_w`` exactly. The ``m_w`` new aircraft of group ``w`` are spa
 of radius ``reinjection_radius_m`` (default 15 m) around the centroid of group ``w`` and fly towards
 ``w``; their along-track coordinate on the leg ``w-1 -> w`` is clipped to ``[0, L_w - 1 m]`` so that no
 one starts beyond its waypoint. Each gets a fresh speed draw. Arrived aircraft stay arrived (parked on
-the last waypoint). Speeds are drawn by stratified sampling (:func:`draw_speeds`), so the centroid
-follows the mean speed.
+the last waypoint). Speeds (:func:`draw_speeds`) and disc positions (:func:`_disc`) are drawn by
+stratified sampling, so the centroid follows the mean speed and small groups cover their disc.
 
 Why: the re-injected disc is the position uncertainty (navigation and flight-technical error) at each
 chunk boundary, and re-centring on the centroid is the schedule re-synchronisation. Speed uncertainty
@@ -314,9 +314,17 @@ def job_rng(settings: MonteCarloSettings) -> np.random.Generator:
 
 
 def _disc(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
-    """n points uniform in a disc of the given radius (metres), (n, 2)."""
-    r = radius * np.sqrt(rng.random(n))
-    th = 2.0 * np.pi * rng.random(n)
+    """n points uniform in a disc of the given radius (metres), (n, 2), by stratified sampling.
+
+    A sunflower (Vogel) lattice with radial strata ``r_i = R sqrt((i + u_i) / n)``, golden-angle
+    spacing and a random rotation, in random order: each point is uniform on the disc, and even a
+    small group covers the whole disc (plain draws leave a group of 8 on one side half the time).
+    """
+    if n <= 0:
+        return np.zeros((0, 2))
+    i = rng.permutation(n)
+    r = radius * np.sqrt((i + rng.random(n)) / n)
+    th = rng.random() * 2.0 * np.pi + i * np.pi * (3.0 - np.sqrt(5.0))
     return np.column_stack([r * np.cos(th), r * np.sin(th)])
 
 

@@ -78,6 +78,12 @@ def test_footprints_contain_every_ellipse_of_their_window() -> None:
     c = build_contract(tr, 1000.0, fits, 60.0, 5.0)
     assert [ov.time_start for ov in c.ovs] == [1000.0, 1060.0, 1120.0]
     assert c.ovs[-1].time_end == 1150.0
+    wide = build_contract(tr, 1000.0, fits, 60.0, 5.0, time_margin_s=2.0)
+    assert [(ov.time_start, ov.time_end) for ov in wide.ovs] == [
+        (1000.0, 1062.0),
+        (1058.0, 1122.0),
+        (1118.0, 1152.0),
+    ]
     for ov in c.ovs:
         assert ov.ellipses and all(ov.time_start <= e.t <= ov.time_end for e in ov.ellipses)
         assert ov.footprint.is_valid

@@ -1,0 +1,105 @@
+"""The BlueSky simulator adapter and end-to-end contracts with the real (headless) BlueSky.
+
+One simulator (one worker process, BlueSky initialised once, ~5 s) is shared by the session; each
+test flies short hand-made routes so that it takes a second or two.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+
+from app.adapters.bluesky import BlueSkySimulator, SimulatorError
+from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
+from app.domain.geo import LocalFrame
+from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator
+
+pytestmark = pytest.mark.bluesky
+
+FRAME = LocalFrame(-77.03, 38.88)
+SETTINGS = MonteCarloSettings(aircraft=40, chunk_s=30.0)
+
+
+@dataclass(frozen=True)
+class HandRoute:
+    waypoints: np.ndarray
+    departure: float = 1.8e9
+    cruise_speed_mps: float = 15.0
+
+
+DOGLEG = HandRoute(np.array([[0.0, 0.0], [600.0, 0.0], [600.0, 500.0]]))
+STRAIGHT = HandRoute(np.array([[0.0, 0.0], [0.0, 900.0]]))
+
+
+@pytest.fixture(scope="session")
+def simulator() -> Iterator[BlueSkySimulator]:
+    # The default cache dir ($UAM_CACHE_DIR or ~/.cache/uam-bluesky) keeps BlueSky's nav cache between
+    # sessions; a fresh directory costs ~15 s more to build it.
+    with BlueSkySimulator(processes=1) as sim:
+        sim.wait_ready()
+        yield sim
+
+
+def test_fleet_flies_the_route_and_arrives(simulator: BlueSkySimulator) -> None:
+    assert isinstance(simulator, Simulator)
+    job = SimulationJob.from_route(DOGLEG, FRAME, SETTINGS)
+    (tr,) = simulator.simulate([job])
+    assert tr.x.shape == (len(tr.t), 40) and np.all(np.diff(tr.t) == 1.0)
+    assert tr.t[-1] <= job.duration_limit_s()
+    assert np.all(tr.active[-1] == ARRIVED)  # everyone passed the last waypoint
+    assert set(np.unique(tr.active[0])) == {1}
+    assert {1, 2}.issubset(set(np.unique(tr.active)))
+    start = np.hypot(tr.x[0], tr.y[0])
+    assert start.max() <= 30.0 + 1e-6  # the initial-uncertainty disc
+    # speeds from the paper's range while flying; near the route all the time
+    fly = tr.flying
+    assert tr.tas[fly].min() >= 13.0 - 1e-6 and tr.tas[fly].max() <= 17.0 + 1e-6
+    off_leg1 = np.abs(tr.y[fly & (tr.active == 1)])
+    assert off_leg1.max() < 40.0
+    # the fleet's centre moves at the mean speed (15 m/s) along the first leg
+    k = 20
+    assert np.mean(tr.x[k]) == pytest.approx(15.0 * k, abs=15.0)
+    np.testing.assert_allclose(np.mean(tr.alt[fly]), SETTINGS.altitude_m, atol=1.0)
+
+
+def test_fixed_seed_reproduces_the_contract_bit_for_bit(simulator: BlueSkySimulator) -> None:
+    a = generate_contract(STRAIGHT, FRAME, simulator, SETTINGS, window_s=30.0)
+    b = generate_contract(STRAIGHT, FRAME, simulator, SETTINGS, window_s=30.0)
+    assert [ov.ellipses for ov in a.contract.ovs] == [ov.ellipses for ov in b.contract.ovs]
+    assert [ov.footprint.wkb for ov in a.contract.ovs] == [ov.footprint.wkb for ov in b.contract.ovs]
+    c = generate_contract(STRAIGHT, FRAME, simulator, replace(SETTINGS, seed=1), window_s=30.0)
+    assert [ov.ellipses for ov in a.contract.ovs] != [ov.ellipses for ov in c.contract.ovs]
+    assert set(a.seconds) == {"simulate", "fit", "total"} and a.accuracy is None
+
+
+def test_contract_volumes_contain_their_ellipses_and_a_fresh_fleet(simulator: BlueSkySimulator) -> None:
+    res = generate_contract(DOGLEG, FRAME, simulator, replace(SETTINGS, aircraft=60), check_accuracy=True)
+    c = res.contract
+    assert len(c.ovs) >= 2 and c.ovs[0].time_start == DOGLEG.departure
+    for prev, ov in zip(c.ovs, c.ovs[1:], strict=False):
+        assert prev.time_end - ov.time_start == pytest.approx(4.0)  # 2-s time margin on both sides
+    for ov in c.ovs:
+        fp = ov.footprint.buffer(1e-6)
+        for verts in ellipse_vertices(ov.ellipses):
+            assert fp.contains_properly(type(fp)(verts)) or fp.contains(type(fp)(verts))
+        assert ov.altitude_lower_m < SETTINGS.altitude_m < ov.altitude_upper_m
+    assert res.accuracy is not None and res.accuracy >= 0.999
+
+
+def test_batched_contracts_match_their_single_runs(simulator: BlueSkySimulator) -> None:
+    both = generate_contracts([STRAIGHT, DOGLEG], FRAME, simulator, SETTINGS, window_s=30.0)
+    alone = generate_contract(DOGLEG, FRAME, simulator, SETTINGS, window_s=30.0)
+    assert [ov.ellipses for ov in both[1].contract.ovs] == [ov.ellipses for ov in alone.contract.ovs]
+    assert len(both[0].contract.ovs) >= 2
+
+
+def test_unknown_aircraft_type_is_an_error(simulator: BlueSkySimulator) -> None:
+    job = SimulationJob.from_route(STRAIGHT, FRAME, replace(SETTINGS, aircraft_type="NOPE"))
+    with pytest.raises(SimulatorError, match="unknown aircraft type"):
+        simulator.simulate([job])
+    # the worker survives and serves the next run
+    (tr,) = simulator.simulate([SimulationJob.from_route(STRAIGHT, FRAME, SETTINGS)])
+    assert np.all(tr.active[-1] == ARRIVED)
