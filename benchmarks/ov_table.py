@@ -95,8 +95,9 @@ def main() -> int:
     )
     print()
     head = (
-        f"{'route':>5} {'km':>6} | {'time s':>6} {'sim':>5} {'fit':>5} {'tube fit':>8} | {'OVs':>3} {'tube':>4} | "
-        f"{'km2':>6} {'tube km2':>8} {'km2/km':>6} {'tube':>6} | {'acc %':>7} {'tube %':>7} || "
+        f"{'route':>5} {'km':>6} | {'time s':>6} {'sim':>5} {'fit':>5} {'tube fit':>8} | "
+        f"{'OVs':>3} {'tube':>4} | {'km2':>6} {'tube km2':>8} {'km2/km':>6} {'tube':>6} | "
+        f"{'acc %':>7} {'tube %':>7} || "
         f"{'paper s':>7} {'DryVR s':>7} {'OVs':>3} {'DryVR':>5} {'km2':>5} {'DryVR':>5}"
     )
     print(head)
@@ -124,14 +125,16 @@ def main() -> int:
     print()
     print(f"accuracy fleets (5 routes, one run): {acc_sim:.2f} s")
     for name, ratio, (secs, area) in speedups:
+        res = results[name][0]
         print(
             f"route {name}: paper's code here {secs:.1f} s / {area:.4f} km2 -> ours "
-            f"{results[name][0].seconds['total']:.2f} s / {results[name][0].contract.mean_area_m2() / 1e6:.4f} km2"
-            f" = {ratio:.1f}x faster"
+            f"{res.seconds['total']:.2f} s / {res.contract.mean_area_m2() / 1e6:.4f} km2 "
+            f"= {ratio:.1f}x faster"
         )
+    sim_total = batch[0].seconds["simulate"] * len(batch)
     print(
         f"batched: {len(batch)} contracts in {batch_s:.2f} s from one BlueSky run = "
-        f"{len(batch) / batch_s:.2f} contracts/s per worker (simulate {batch[0].seconds['simulate'] * len(batch):.2f} s,"
+        f"{len(batch) / batch_s:.2f} contracts/s per worker (simulate {sim_total:.2f} s,"
         f" fit {sum(r.seconds['fit'] for r in batch):.2f} s)"
     )
     same = all(
@@ -140,9 +143,8 @@ def main() -> int:
     )
     print(f"batched contracts identical to the single runs: {same}")
     worst = max(r[1] for r in rows)
-    print(
-        f"worst single-contract wall time {worst:.2f} s; mean area {sum(r[2] for r in rows) / len(rows):.4f} km2"
-    )
+    mean_area = sum(r[2] for r in rows) / len(rows)
+    print(f"worst single-contract wall time {worst:.2f} s; mean area {mean_area:.4f} km2")
     return 0
 
 
