@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.services.airspace_view import AirspaceView
+from app.services.errors import ServiceError
 from app.settings import Settings
 
 CONTRACT_TASK = "generate_contract"
@@ -23,8 +24,9 @@ class ServiceContext:
     def locked(self) -> Iterator[Any]:
         """A unit of work holding the airspace lock, with the view synced to it.
 
-        The view's mutex is held for the whole transaction, and the view is invalidated when the
-        transaction fails, so the in-memory index never runs ahead of the database.
+        The view's mutex is held for the whole transaction. When the transaction fails for any reason
+        but a use-case error (bad input, not found: raised before the view is touched), the view is
+        invalidated, so the in-memory index never runs ahead of the database.
         """
         with self.view.mutex:
             try:
@@ -32,6 +34,8 @@ class ServiceContext:
                     state = uow.lock()
                     self.view.sync(uow, state)
                     yield uow
+            except ServiceError:
+                raise
             except BaseException:
                 self.view.invalidate()
                 raise

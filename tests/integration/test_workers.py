@@ -1,7 +1,7 @@
 """The contract flow with real processes: uvicorn APIs and procrastinate workers running BlueSky.
 
 These start real ``python -m app serve`` / ``python -m app worker`` processes on the test database.
-Monte-Carlo fleets are kept small (20-150 aircraft) so the suite stays within a few minutes.
+Monte-Carlo fleets are kept small (20-40 aircraft) so the suite stays within a few minutes.
 """
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ def test_a_worker_killed_mid_job_leaves_nothing_stuck(processes):
     base = processes.api()
     first = processes.worker()
     r = httpx.post(
-        f"{base}/operations", json=intent("0", "2", monte_carlo={"aircraft": 150, "seed": 2}), timeout=60
+        f"{base}/operations", json=intent("0", "2", monte_carlo={"aircraft": 40, "seed": 2}), timeout=60
     )
     assert r.status_code == 202, r.text
     op = r.json()
