@@ -11,7 +11,8 @@ are built once per job on a template aircraft with ``Route.addwpt`` (~0.17 ms pe
 copied to the others; re-injected aircraft are teleported and re-targeted with a vectorised
 equivalent of ``Route.direct`` (lat/lon waypoints, no altitude/speed constraints, fly-by turns),
 instead of ~0.12 ms per aircraft per chunk; ``bs.sim.reset()`` skips the navigation-database reload
-(0.4 s) because our runs leave it untouched.
+(0.4 s) because our runs leave it untouched; the performance model's 1-s periodic update is slowed to
+60 s (identical traces, ~20 % less CPU).
 """
 
 from __future__ import annotations
@@ -171,6 +172,10 @@ class _Engine:
             self._apply(job, legs[j], np.arange(offsets[j], offsets[j + 1]), states[j])
         with contextlib.redirect_stdout(io.StringIO()):
             bs.sim.op()
+            # The performance model's periodic update (flight phase, speed envelope, drag, fuel flow;
+            # every 1 s by default) does not change these cruise-only rotorcraft kinematics: measured,
+            # the traces are identical bit for bit with it every 60 s, and a run costs ~20 % less.
+            self.simtime.setdt(60.0, target="performance")
 
         steps_per_sample = round(s0.sample_s / s0.simdt_s)
         samples_per_chunk = round(s0.chunk_s / s0.sample_s)
