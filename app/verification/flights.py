@@ -161,9 +161,10 @@ def contract_volumes(feature_collection: Mapping[str, Any]) -> list[dict[str, An
     return out
 
 
-def fetch_snapshot(client: Any, on_progress: Any = None) -> Snapshot:
+def fetch_snapshot(client: Any, operation_ids: set[str] | None = None, on_progress: Any = None) -> Snapshot:
     """Read everything from a running service through its HTTP API (``client``: an httpx.Client).
 
+    With ``operation_ids`` only those operations are kept (e.g. one benchmark run's).
     The published volumes come from the F3548 endpoint ``GET /uss/v1/operational_intents/{id}`` when it
     answers (it needs the ``utm.strategic_coordination`` scope), else from the contract GeoJSON.
     """
@@ -181,6 +182,8 @@ def fetch_snapshot(client: Any, on_progress: Any = None) -> Snapshot:
         ops.extend(page)
         if len(page) < 1000:
             break
+    if operation_ids is not None:
+        ops = [o for o in ops if o["id"] in operation_ids]
     volumes: dict[str, list[dict[str, Any]]] = {}
     use_uss = True
     accepted = [o for o in ops if o["state"] == "Accepted"]
