@@ -199,6 +199,12 @@ class _Engine:
                     raise SimulatorError(f"BlueSky clock at {bs.sim.simt} s, expected {t} s")
                 arrived |= ~bs.traf.swlnav
                 self._record(jobs, rec, offsets, done, t, arrived, routes, chunk)
+                # A job ends with the sample at which its last aircraft passed the last waypoint.
+                for j in range(len(jobs)):
+                    if not done[j] and arrived[offsets[j] : offsets[j + 1]].all():
+                        done[j] = True
+                if all(done):
+                    break
             for j, job in enumerate(jobs):
                 if done[j]:
                     continue
