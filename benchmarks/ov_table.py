@@ -16,6 +16,7 @@ mean areas 0.0436 and 0.0452 km2 (quoted, not re-run here).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -41,6 +42,7 @@ def main() -> int:
     ap.add_argument("--aircraft", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--inclusion", type=float, default=0.995)
+    ap.add_argument("--repeat", type=int, default=2, help="runs per route; the fastest is reported")
     args = ap.parse_args()
 
     from app.adapters.bluesky import BlueSkySimulator
@@ -69,13 +71,26 @@ def main() -> int:
         rows = []
         results = {}
         for name, route in routes.items():
-            t1 = time.perf_counter()
-            res = generate_contract(route, frame, sim, settings, inclusion=args.inclusion, keep_traces=True)
-            wall = time.perf_counter() - t1
+            best = None
+            for _ in range(max(1, args.repeat)):
+                c0 = time.process_time()
+                t1 = time.perf_counter()
+                res = generate_contract(
+                    route, frame, sim, settings, inclusion=args.inclusion, keep_traces=True
+                )
+                wall = time.perf_counter() - t1
+                cpu = sim.last_cpu_s + time.process_time() - c0  # worker CPU + this process's CPU
+                if best is not None:
+                    assert [o.ellipses for o in res.contract.ovs] == [
+                        o.ellipses for o in best[0].contract.ovs
+                    ]
+                if best is None or wall < best[1]:
+                    best = (res, wall, cpu)
+            res, wall, cpu = best
             t2 = time.perf_counter()
             tube, _ = reachtube_contract(res.traces, route.departure, 60.0)
             tube_fit = time.perf_counter() - t2
-            results[name] = (res, tube, wall, tube_fit)
+            results[name] = (res, tube, wall, tube_fit, cpu)
 
         # the accuracy fleets of all five routes in one run
         acc_jobs = [SimulationJob.from_route(r, frame, settings.for_accuracy()) for r in routes.values()]
@@ -84,9 +99,12 @@ def main() -> int:
         acc_sim = time.perf_counter() - t3
 
         # batched throughput: the five contracts from one BlueSky run
+        c4 = time.process_time()
         t4 = time.perf_counter()
         batch = generate_contracts(list(routes.values()), frame, sim, settings, inclusion=args.inclusion)
         batch_s = time.perf_counter() - t4
+        batch_cpu = sim.last_cpu_s + time.process_time() - c4
+        load = os.getloadavg()[0]
 
     print(f"BlueSky worker start (init once): {init_s:.1f} s; N = {args.aircraft}, AMZN, seed {args.seed}, ")
     print(
@@ -95,7 +113,7 @@ def main() -> int:
     )
     print()
     head = (
-        f"{'route':>5} {'km':>6} | {'time s':>6} {'sim':>5} {'fit':>5} {'tube fit':>8} | "
+        f"{'route':>5} {'km':>6} | {'time s':>6} {'cpu s':>5} {'sim':>5} {'fit':>5} {'tube fit':>8} | "
         f"{'OVs':>3} {'tube':>4} | {'km2':>6} {'tube km2':>8} {'km2/km':>6} {'tube':>6} | "
         f"{'acc %':>7} {'tube %':>7} || "
         f"{'paper s':>7} {'DryVR s':>7} {'OVs':>3} {'DryVR':>5} {'km2':>5} {'DryVR':>5}"
@@ -104,7 +122,7 @@ def main() -> int:
     print("-" * len(head))
     speedups = []
     for i, (name, route) in enumerate(routes.items()):
-        res, tube, wall, tube_fit = results[name]
+        res, tube, wall, tube_fit, cpu = results[name]
         acc = contract_accuracy(res.contract, acc_traces[i], route.departure)
         tube_acc = contract_accuracy(tube, acc_traces[i], route.departure)
         km = route.length_m / 1000.0
@@ -115,7 +133,7 @@ def main() -> int:
         p = PAPER[name]
         rows.append((name, wall, ours_km2, acc))
         print(
-            f"{name:>5} {km:6.2f} | {res.seconds['total']:6.2f} {res.seconds['simulate']:5.2f} "
+            f"{name:>5} {km:6.2f} | {res.seconds['total']:6.2f} {cpu:5.2f} {res.seconds['simulate']:5.2f} "
             f"{res.seconds['fit']:5.2f} {tube_fit:8.2f} | {len(res.contract.ovs):3d} {len(tube.ovs):4d} | "
             f"{ours_km2:6.4f} {tube_km2:8.4f} {total_ours:6.4f} {total_tube:6.4f} | {100 * acc:7.3f} "
             f"{100 * tube_acc:7.3f} || {p[0]:7.2f} {p[1]:7.2f} {p[2]:3d} {p[3]:5d} {p[4]:5.3f} {p[5]:5.3f}"
@@ -141,7 +159,11 @@ def main() -> int:
         [ov.ellipses for ov in b.contract.ovs] == [ov.ellipses for ov in results[n][0].contract.ovs]
         for b, n in zip(batch, routes, strict=True)
     )
-    print(f"batched contracts identical to the single runs: {same}")
+    print(f"batched contracts identical to the single runs: {same}; batch CPU {batch_cpu:.2f} s")
+    print(
+        f"load average at the end: {load:.1f} on {os.cpu_count()} cores (time = wall clock, best of "
+        f"{args.repeat}; cpu = BlueSky worker CPU + fitting CPU)"
+    )
     worst = max(r[1] for r in rows)
     mean_area = sum(r[2] for r in rows) / len(rows)
     print(f"worst single-contract wall time {worst:.2f} s; mean area {mean_area:.4f} km2")

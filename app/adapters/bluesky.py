@@ -22,6 +22,7 @@ import io
 import multiprocessing as mp
 import os
 import sys
+import time
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -398,7 +399,9 @@ def _worker_main(conn: Any, workdir: str) -> None:
         if msg == "close":
             return
         try:
-            conn.send(("ok", engine.simulate(payload)))
+            cpu0 = time.process_time()
+            result = engine.simulate(payload)
+            conn.send(("ok", (result, time.process_time() - cpu0)))
         except Exception as exc:
             conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
@@ -417,6 +420,7 @@ class BlueSkySimulator:
         ctx = mp.get_context("spawn")
         self._workers: list[tuple[Any, Any]] = []
         self._ready = False
+        self.last_cpu_s = 0.0  # CPU seconds of the busiest worker in the last simulate() call
         for w in range(processes):
             parent, child = ctx.Pipe()
             # Separate working directories: BlueSky writes its config and nav cache there.
@@ -454,12 +458,15 @@ class BlueSkySimulator:
                 busy.append((proc, conn, share))
         out: list[Traces | None] = [None] * len(jobs)
         errors = []
+        self.last_cpu_s = 0.0
         for proc, conn, share in busy:
             msg, result = self._recv(proc, conn)
             if msg != "ok":
                 errors.append(str(result))
                 continue
-            for i, tr in zip(share, result, strict=True):
+            traces, cpu = result
+            self.last_cpu_s = max(self.last_cpu_s, float(cpu))
+            for i, tr in zip(share, traces, strict=True):
                 out[i] = tr
         if errors:
             raise SimulatorError(errors[0].strip().splitlines()[0] if errors[0].strip() else "worker error")

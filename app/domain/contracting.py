@@ -38,7 +38,7 @@ from app.domain.simulation import (
 )
 from app.domain.volumes import Contract, Ellipse, OperationalVolume
 
-POLYGON_VERTICES = 32
+POLYGON_VERTICES = 16  # circumscribed: +1 % area over 32, half the union time
 
 
 @dataclass(frozen=True)
