@@ -90,7 +90,7 @@ def poisson_points(rng: random.Random, rate: float, window_s: float) -> list[flo
 def submit(
     http: httpx.Client, body: dict[str, Any], poll_s: float, timeout_s: float, bar: Any
 ) -> dict[str, Any]:
-    """POST the intent, then poll until decided. Returns the timed record."""
+    """POST the intent, then poll until decided. Returns the timed record (seconds)."""
     t0 = time.perf_counter()
     r = http.post("/operations", json=body)
     plan_s = time.perf_counter() - t0
@@ -344,6 +344,12 @@ def print_table(out: dict[str, Any]) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--url", default="http://127.0.0.1:8000")
+    p.add_argument(
+        "--start-service",
+        action="store_true",
+        help="start a throwaway local service (fresh database, API + worker, auth off) instead of --url",
+    )
+    p.add_argument("--workers", type=int, default=1, help="workers of --start-service")
     p.add_argument("--token", default=None, help="bearer token (default $UAM_TOKEN)")
     p.add_argument("--mint-token", action="store_true", help="mint a dev token with python -m app token")
     p.add_argument("--airspace", default=str(DC))
@@ -369,7 +375,14 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.airspace).is_file() and not args.no_load_airspace:
         print(f"congested: airspace file {args.airspace} not found", file=sys.stderr)
         return 2
-    out = run(args)
+    if args.start_service:
+        from benchmarks.local_service import local_service
+
+        with local_service("uam_bench_congested", workers=args.workers) as base:
+            args.url = base
+            out = run(args)
+    else:
+        out = run(args)
     print_table(out)
     path = Path(args.output)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -108,6 +108,7 @@ class VerificationReport:
     samples_outside_own_ov: int
     inside_share: float
     outside_by_contract: dict[str, int]
+    outside_diagnostics: dict[str, Any]
     intersecting_contract_pairs: int
     intersecting_volume_pairs: int
     intersecting_pairs: list[tuple[str, str]]
@@ -257,11 +258,19 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
             if r > model.initial_radius_m > 0:
                 off *= model.initial_radius_m / r
             speeds = f.cruise_speed_mps + rng.normal(0.0, model.speed_sigma_mps, n_draws)
+            # BlueSky creates aircraft on its time grid: the first grid time at or after the departure,
+            # already flown the fraction of a step along the first leg.
+            depart_s = math.ceil((f.departure - t0) / model.simdt_s - 1e-9) * model.simdt_s
+            late = depart_s - (f.departure - t0)
+            (x1, y1) = f.waypoints[1]
+            ex, ey = (x1 - lon0) * 111_320.0 * coslat, (y1 - lat0) * 111_320.0
+            norm = math.hypot(ex, ey) or 1.0
+            off = off + late * speeds[0] * np.array([ex, ey]) / norm
             aircraft.append(
                 {
                     "contract": c,
                     "index": a,
-                    "depart_s": round((f.departure - t0) / model.simdt_s) * model.simdt_s,
+                    "depart_s": depart_s,
                     "lon": lon0 + off[0] / (111_320.0 * coslat),
                     "lat": lat0 + off[1] / 111_320.0,
                     "waypoints": f.waypoints[1:].tolist(),
@@ -451,10 +460,20 @@ def _plane_for(airspace: Mapping[str, Any]) -> _Plane:
 
 def samples_outside_own_ov(
     samples: Samples, flights: Sequence[ContractFlight], plane: _Plane
-) -> tuple[int, dict[str, int]]:
-    """Samples not inside any valid OV of their own contract (footprint covers, altitude in band)."""
+) -> tuple[int, dict[str, int], dict[str, Any]]:
+    """Samples not inside any valid OV of their own contract (footprint covers, altitude in band).
+
+    Returns (count, count per operation id, diagnostics of the outside samples: ``no_valid_ov`` (no OV
+    of the contract is valid at that time), ``altitude`` (valid OVs, none with the altitude),
+    ``footprint`` (valid OVs, none covering the point) with the distances in metres to the nearest valid
+    footprint, and the times since departure in seconds).
+    """
     x, y = plane.xy(samples.lon, samples.lat)
-    inside = np.zeros(len(x), dtype=bool)
+    n = len(x)
+    inside = np.zeros(n, dtype=bool)
+    any_valid = np.zeros(n, dtype=bool)
+    alt_ok = np.zeros(n, dtype=bool)
+    gap = np.full(n, np.inf)
     for c, f in enumerate(flights):
         mine = np.flatnonzero(samples.contract == c)
         if not len(mine):
@@ -464,16 +483,63 @@ def samples_outside_own_ov(
             vol = v["volume"]
             z0, z1 = float(vol["altitude_lower"]["value"]), float(vol["altitude_upper"]["value"])
             sel = mine[(samples.t[mine] >= t0) & (samples.t[mine] <= t1) & ~inside[mine]]
+            any_valid[sel] = True
             sel = sel[(samples.alt[sel] >= z0) & (samples.alt[sel] <= z1)]
+            alt_ok[sel] = True
             if not len(sel):
                 continue
             ring = [[q["lng"], q["lat"]] for q in vol["outline_polygon"]["vertices"]]
             poly = plane.polygon([ring])
-            inside[sel] |= shapely.intersects_xy(poly, x[sel], y[sel])
+            hit = shapely.intersects_xy(poly, x[sel], y[sel])
+            inside[sel] |= hit
+            miss = sel[~hit]
+            if len(miss):
+                d = shapely.distance(poly, shapely.points(x[miss], y[miss]))
+                gap[miss] = np.minimum(gap[miss], d)
+    out = ~inside
     by: dict[str, int] = {}
-    for c in np.unique(samples.contract[~inside]).tolist():
-        by[flights[c].operation_id] = int(((samples.contract == c) & ~inside).sum())
-    return int((~inside).sum()), by
+    for c in np.unique(samples.contract[out]).tolist():
+        by[flights[c].operation_id] = int(((samples.contract == c) & out).sum())
+    foot = out & alt_ok
+    dep = np.array([f.departure for f in flights])
+    since = samples.t - dep[samples.contract] if len(flights) else samples.t
+    diag: dict[str, Any] = {
+        "no_valid_ov": int((out & ~any_valid).sum()),
+        "altitude": int((out & any_valid & ~alt_ok).sum()),
+        "footprint": int(foot.sum()),
+        "footprint_gap_m": _quantiles(gap[foot]),
+        "seconds_since_departure": _quantiles(since[out]),
+        "metres_from_a_turn_waypoint": _quantiles(_turn_distance(samples, flights, plane, x, y, out)),
+    }
+    return int(out.sum()), by, diag
+
+
+def _turn_distance(
+    samples: Samples,
+    flights: Sequence[ContractFlight],
+    plane: _Plane,
+    x: np.ndarray,
+    y: np.ndarray,
+    sel: np.ndarray,
+) -> np.ndarray:
+    """Distance (m) of the selected samples to the nearest interior (turn) waypoint of their route."""
+    out = np.full(int(sel.sum()), np.inf)
+    idx = np.flatnonzero(sel)
+    for c, f in enumerate(flights):
+        k = samples.contract[idx] == c
+        if not k.any() or len(f.waypoints) < 3:
+            continue
+        wx, wy = plane.xy(f.waypoints[1:-1, 0], f.waypoints[1:-1, 1])
+        d = np.hypot(x[idx[k], None] - wx[None, :], y[idx[k], None] - wy[None, :]).min(axis=1)
+        out[k] = d
+    return out[np.isfinite(out)]
+
+
+def _quantiles(a: np.ndarray) -> dict[str, float] | None:
+    if not len(a):
+        return None
+    q = np.quantile(a, [0.0, 0.5, 0.95, 1.0])
+    return {"min": float(q[0]), "median": float(q[1]), "p95": float(q[2]), "max": float(q[3])}
 
 
 def nfz_incursions(
@@ -580,7 +646,7 @@ def verify(
     samples = fly(flights, model, workdir)
     seconds["fly"] = time.perf_counter() - t
     t = time.perf_counter()
-    outside, by = samples_outside_own_ov(samples, flights, plane)
+    outside, by, diag = samples_outside_own_ov(samples, flights, plane)
     nfz_samples, crossing = nfz_incursions(samples, flights, snapshot, plane)
     sep, at = min_horizontal_separation(samples, flights, plane, model.aircraft_per_contract)
     seconds["checks"] = time.perf_counter() - t
@@ -593,6 +659,7 @@ def verify(
         samples_outside_own_ov=outside,
         inside_share=(n - outside) / n if n else 1.0,
         outside_by_contract=by,
+        outside_diagnostics=diag,
         intersecting_contract_pairs=len(pairs),
         intersecting_volume_pairs=len(conflicts),
         intersecting_pairs=pairs,
