@@ -6,11 +6,16 @@ test flies short hand-made routes so that it takes a second or two.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import pytest
+from shapely.geometry import Point, Polygon
 
 from app.adapters.bluesky import BlueSkySimulator, SimulatorError
 from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
@@ -103,3 +108,24 @@ def test_unknown_aircraft_type_is_an_error(simulator: BlueSkySimulator) -> None:
     # the worker survives and serves the next run
     (tr,) = simulator.simulate([SimulationJob.from_route(STRAIGHT, FRAME, SETTINGS)])
     assert np.all(tr.active[-1] == ARRIVED)
+
+
+def test_contract_cli_prints_the_contract_as_json() -> None:
+    repo = Path(__file__).resolve().parents[2]
+    dc = repo / ".." / "shared" / "scenarios" / "washington-dc.geojson"
+    cmd = [sys.executable, "-m", "app", "contract", "--airspace", str(dc), "--from", "4", "--to", "5"]
+    cmd += ["--depart", "2026-12-14T10:00:00Z", "--aircraft", "20", "--seed", "3", "--json"]
+    proc = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["route"]["length_m"] > 8000 and out["route"]["departure"] == "2026-12-14T10:00:00.000Z"
+    assert set(out["seconds"]) == {"simulate", "fit", "total"} and 0.99 <= out["accuracy"] <= 1.0
+    ovs = out["ovs"]
+    assert len(ovs) >= 9 and ovs[0]["time_start"] == "2026-12-14T10:00:00.000Z"
+    for ov in ovs:
+        assert ov["altitude_lower_m"] < 120.0 < ov["altitude_upper_m"]
+        poly = Polygon(ov["polygon"])
+        assert poly.is_valid and ov["ellipses"]
+        centres = [e["center"] for e in ov["ellipses"]]
+        assert all(poly.contains(Point(c)) for c in centres)
+        assert -77.2 < poly.centroid.x < -76.9 and 38.8 < poly.centroid.y < 39.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -210,3 +211,34 @@ def test_settings_and_route_validation() -> None:
     job = _job([[0, 0], [3000, 0], [3000, 4000]])
     assert job.length_m == pytest.approx(7000.0)
     np.testing.assert_allclose(job.waypoints_lonlat[0], [-77.03, 38.88], atol=1e-9)
+
+
+DC = Path(__file__).resolve().parents[2] / ".." / "shared" / "scenarios" / "washington-dc.geojson"
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--from", "4", "--to", "5", "--depart", "not-a-time"], "--depart"),
+        (["--from", "4", "--to", "4", "--depart", "2026-12-14T10:00:00Z"], "different"),
+        (["--from", "4", "--to", "99", "--depart", "2026-12-14T10:00:00Z"], "99"),
+        (["--from", "4", "--to", "5", "--depart", "2026-12-14T10:00:00Z", "--aircraft", "1"], "--aircraft"),
+        (["--from", "4", "--to", "5", "--depart", "2026-12-14T10:00:00Z", "--window", "0"], "--window"),
+    ],
+)
+def test_contract_cli_rejects_bad_input_with_one_line(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from app.cli import main
+
+    assert main(["contract", "--airspace", str(DC), *argv, "--json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and message in err and "\n" not in err
+
+
+def test_contract_cli_rejects_a_missing_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from app.cli import main
+
+    args = ["contract", "--airspace", str(tmp_path / "none.geojson"), "--from", "0", "--to", "1"]
+    assert main([*args, "--depart", "2026-12-14T10:00:00Z"]) == 2
+    assert "\n" not in capsys.readouterr().err.strip()
