@@ -79,7 +79,9 @@ class OperationalVolume:
         return self.time_start < other.time_end and other.time_start < self.time_end
 
     def overlaps_altitude(self, other: OperationalVolume) -> bool:
-        return self.altitude_lower_m < other.altitude_upper_m and other.altitude_lower_m < self.altitude_upper_m
+        return (
+            self.altitude_lower_m < other.altitude_upper_m and other.altitude_lower_m < self.altitude_upper_m
+        )
 
     def intersects(self, other: OperationalVolume) -> bool:
         """4D intersection: time first, then altitude, then the footprints."""
