@@ -138,9 +138,9 @@ class _Engine:
         bs.sim.simdt = s0.simdt_s
         bs.sim.setseed(int(s0.seed) % (2**32))
         if s0.wind is not None:
+            # One wind point = a uniform field (direction it blows from, degrees; speed m/s).
             lon, lat = jobs[0].waypoints_lonlat[0]
-            ve, vn = s0.wind.vector()
-            bs.traf.wind.addpointvne(float(lat), float(lon), vn, ve)
+            bs.traf.wind.addpoint(float(lat), float(lon), float(s0.wind.from_deg), float(s0.wind.speed_mps))
         if s0.turbulence:
             bs.traf.setnoise(True)
 

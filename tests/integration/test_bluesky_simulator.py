@@ -20,7 +20,7 @@ from shapely.geometry import Point, Polygon
 from app.adapters.bluesky import BlueSkySimulator, SimulatorError
 from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
 from app.domain.geo import LocalFrame
-from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator
+from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
 
 pytestmark = pytest.mark.bluesky
 
@@ -129,3 +129,16 @@ def test_contract_cli_prints_the_contract_as_json() -> None:
         centres = [e["center"] for e in ov["ellipses"]]
         assert all(poly.contains(Point(c)) for c in centres)
         assert -77.2 < poly.centroid.x < -76.9 and 38.8 < poly.centroid.y < 39.0
+
+
+def test_wind_and_turbulence_runs_are_seeded(simulator: BlueSkySimulator) -> None:
+    windy = replace(SETTINGS, wind=Wind(from_deg=0.0, speed_mps=5.0), turbulence=True)
+    job = SimulationJob.from_route(DOGLEG, FRAME, windy)
+    (a,) = simulator.simulate([job])
+    (b,) = simulator.simulate([job])
+    (calm,) = simulator.simulate([SimulationJob.from_route(DOGLEG, FRAME, SETTINGS)])
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.y, b.y)
+    assert np.all(a.active[-1] == ARRIVED)
+    # the northerly wind slows the northbound second leg: the windy fleet arrives later
+    assert a.t[-1] > calm.t[-1]
