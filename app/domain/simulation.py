@@ -35,8 +35,9 @@ radius is the main width (and area) knob. The departure disc (``initial_radius_m
 paper's) only shapes the first chunk.
 
 The accuracy fleet (:meth:`MonteCarloSettings.for_accuracy`) is flown by the same rules with an
-independent seed and *added* uncertainty: Gaussian position noise on every spawn and Gaussian speed
-noise on top of every speed draw (so its speeds can leave the 13-17 m/s range).
+independent seed and *added* uncertainty: Gaussian position noise on every spawn (sigma 1 m by
+default) and Gaussian speed noise on top of every speed draw (sigma 0.2 m/s, so its speeds can leave
+the 13-17 m/s range). A run ends at the sample where its last aircraft passes the last waypoint.
 """
 
 from __future__ import annotations
