@@ -30,5 +30,5 @@ test: lint db  ## ruff, import contracts, then pytest against a real PostGIS (th
 openapi: deps  ## regenerate openapi/openapi.json from the app
 	$(PYTHON) -m app openapi --output openapi/openapi.json
 
-report:
-	@echo "report: not written yet"
+report: deps db  ## benchmarks/results/REPORT.md: paper tables beside ours, congested run, scaling, figures
+	$(PYTHON) benchmarks/report.py

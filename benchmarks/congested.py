@@ -224,16 +224,24 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     elapsed = time.perf_counter() - t_run
 
     verification = None
-    if not args.no_verify and placed:
+    snapshot = None
+    if placed:
         from app.verification.flights import FlightModel, fetch_snapshot, verify
 
         ids = {r["id"] for r in records if r.get("id")}
         vbar = progress(placed, "fetching published volumes")
         snap = fetch_snapshot(http, ids, on_progress=lambda k, n: vbar.update(1))
         vbar.close()
-        print("congested: flying every accepted contract in BlueSky ...", file=sys.stderr)
-        report = verify(snap, FlightModel(aircraft_per_contract=args.verify_aircraft, seed=args.seed))
-        verification = report.to_dict()
+        snapshot = {
+            "airspace": snap.airspace,
+            "constraints": snap.constraints,
+            "operations": snap.operations,
+            "volumes": snap.volumes,
+        }
+        if not args.no_verify:
+            print("congested: flying every accepted contract in BlueSky ...", file=sys.stderr)
+            report = verify(snap, FlightModel(aircraft_per_contract=args.verify_aircraft, seed=args.seed))
+            verification = report.to_dict()
     http.close()
 
     acc = [r for r in records if r["state"] == "Accepted"]
@@ -276,6 +284,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "summary": summary,
         "verification": verification,
         "records": records,
+        "snapshot": snapshot,
     }
 
 
@@ -386,8 +395,13 @@ def main(argv: list[str] | None = None) -> int:
     print_table(out)
     path = Path(args.output)
     path.parent.mkdir(parents=True, exist_ok=True)
+    snapshot = out.pop("snapshot")
     path.write_text(json.dumps(out, indent=1, default=str) + "\n")
     print(f"\nwrote {path}")
+    if snapshot is not None:  # geometry for the report's figures, compact
+        snap_path = path.with_name(path.stem + "_snapshot.json")
+        snap_path.write_text(json.dumps(snapshot, separators=(",", ":")) + "\n")
+        print(f"wrote {snap_path}")
     return 0
 
 

@@ -1,0 +1,493 @@
+"""``make report``: benchmarks/results/REPORT.md with the paper's tables beside ours, the congested run,
+the scaling curve and PNG figures (matplotlib, Agg).
+
+Inputs, each taken from ``benchmarks/results/`` when present, else produced now:
+
+* Table I: the stdout of ``benchmarks/route_table.py`` (cached in ``route_table.txt``);
+* Table II: the stdout of ``benchmarks/ov_table.py`` (cached in ``ov_table.txt``);
+* the congested run: ``congested.json`` + ``congested_snapshot.json`` from ``benchmarks/congested.py``
+  (when missing, run now against a throwaway local service, ``--start-service``);
+* the scaling run: ``scaling.json`` + ``scaling.png`` from ``benchmarks/scaling.py`` (not run here: long).
+
+    python benchmarks/report.py [--rerun-tables] [--rerun-congested] [--no-run]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results"
+
+PAPER_TABLE_I = [  # route, direct km, A* km, RRT km, A* s, RRT s (the paper's Table I)
+    ("0-2", 10.01, 12.39, 14.83, 10.04, 1.86),
+    ("6-4", 12.48, 13.04, 23.98, 7.08, 6.74),
+    ("4-5", 8.39, 9.06, 12.11, 3.89, 1.28),
+    ("8-1", 9.48, 10.79, 13.73, 13.08, 1.90),
+    ("0-9", 9.19, 9.88, 13.43, 3.07, 1.61),
+]
+PAPER_TABLE_II = [  # route, time ours s, DryVR s, OVs ours, DryVR, area ours km2, DryVR km2 (Table II)
+    ("0-2", 88.01, 424.51, 15, 27, 0.045, 0.032),
+    ("6-4", 86.04, 498.43, 16, 28, 0.045, 0.028),
+    ("4-5", 49.19, 286.61, 11, 20, 0.043, 0.055),
+    ("8-1", 67.53, 320.56, 13, 23, 0.044, 0.057),
+    ("0-9", 50.62, 302.76, 12, 21, 0.044, 0.037),
+]
+
+
+def bar(total: int, desc: str) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, file=sys.stderr, dynamic_ncols=True)
+
+
+def table_output(script: str, cache: Path, rerun: bool, allow_run: bool, timeout_s: float) -> str | None:
+    """The stdout of ``benchmarks/<script>``, cached in ``cache``."""
+    if cache.exists() and not rerun:
+        return cache.read_text()
+    if not allow_run:
+        return None
+    path = REPO / "benchmarks" / script
+    if not path.exists():
+        return None
+    try:
+        out = subprocess.run(
+            [sys.executable, str(path)], cwd=REPO, capture_output=True, text=True, timeout=timeout_s
+        )
+    except subprocess.TimeoutExpired:
+        return f"({script} did not finish within {timeout_s:.0f} s)"
+    text = (
+        out.stdout
+        if out.returncode == 0
+        else f"({script} exited {out.returncode})\n{out.stdout}\n{out.stderr[-2000:]}"
+    )
+    cache.write_text(text)
+    return text
+
+
+# -------------------------------------------------------------------- figures
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _draw_airspace(ax: Any, airspace: dict[str, Any], labels: bool = True) -> None:
+    for f in airspace["features"]:
+        p, g = f["properties"], f["geometry"]
+        if p.get("kind") == "operational_bounds":
+            x, y = zip(*g["coordinates"][0], strict=True)
+            ax.plot(x, y, color="#333", lw=1)
+        elif p.get("kind") == "nfz":
+            x, y = zip(*g["coordinates"][0], strict=True)
+            ax.fill(x, y, color="#e04646", alpha=0.3, lw=0.6, ec="#b22")
+        elif p.get("kind") == "vertiport":
+            lon, lat = g["coordinates"][:2]
+            ax.plot(lon, lat, "o", color="#1f4fd1", ms=4, zorder=5)
+            if labels:
+                ax.annotate(str(p["id"]), (lon, lat), xytext=(3, 3), textcoords="offset points", fontsize=7)
+    lat0 = _lat0(airspace)
+    ax.set_aspect(1 / math.cos(math.radians(lat0)))
+    ax.set_xlabel("longitude (deg)")
+    ax.set_ylabel("latitude (deg)")
+
+
+def _lat0(airspace: dict[str, Any]) -> float:
+    for f in airspace["features"]:
+        if f["properties"].get("kind") == "operational_bounds":
+            ys = [c[1] for c in f["geometry"]["coordinates"][0]]
+            return (min(ys) + max(ys)) / 2
+    return 0.0
+
+
+def _ring(v: dict[str, Any]) -> tuple[list[float], list[float]]:
+    pts = v["volume"]["outline_polygon"]["vertices"]
+    return [q["lng"] for q in pts] + [pts[0]["lng"]], [q["lat"] for q in pts] + [pts[0]["lat"]]
+
+
+def _t(v: dict[str, Any], key: str) -> float:
+    return datetime.fromisoformat(v[key]["value"].replace("Z", "+00:00")).timestamp()
+
+
+def figure_airspace(snap: dict[str, Any], path: Path) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 8))
+    _draw_airspace(ax, snap["airspace"])
+    cmap = plt.get_cmap("tab20")
+    accepted = [o for o in snap["operations"] if o["state"] == "Accepted"]
+    for k, op in enumerate(accepted):
+        c = cmap(k % 20)
+        for v in snap["volumes"].get(op["id"], []):
+            x, y = _ring(v)
+            ax.fill(x, y, color=c, alpha=0.25, lw=0)
+        x, y = zip(*op["route"]["coordinates"], strict=True)
+        ax.plot(x, y, color=c, lw=0.8)
+    ax.set_title(f"DC airspace: {len(accepted)} accepted contracts, routes and OV footprints")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def figure_route_ovs(snap: dict[str, Any], path: Path) -> str | None:
+    """The longest accepted route with its OVs valid at four times (others' OVs valid then in grey)."""
+    accepted = [o for o in snap["operations"] if o["state"] == "Accepted" and snap["volumes"].get(o["id"])]
+    if not accepted:
+        return None
+    op = max(accepted, key=lambda o: o.get("length_m") or 0)
+    mine = snap["volumes"][op["id"]]
+    t0, t1 = _t(mine[0], "time_start"), _t(mine[-1], "time_end")
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 10))
+    for ax, frac in zip(axes.ravel(), (0.1, 0.35, 0.6, 0.85), strict=True):
+        t = t0 + frac * (t1 - t0)
+        _draw_airspace(ax, snap["airspace"], labels=False)
+        for oid, vols in snap["volumes"].items():
+            if oid == op["id"]:
+                continue
+            for v in vols:
+                if _t(v, "time_start") <= t <= _t(v, "time_end"):
+                    ax.fill(*_ring(v), color="#777", alpha=0.5, lw=0)
+        x, y = zip(*op["route"]["coordinates"], strict=True)
+        ax.plot(x, y, color="#1a9850", lw=1)
+        xs, ys = [], []
+        for v in mine:
+            if _t(v, "time_start") <= t <= _t(v, "time_end"):
+                rx, ry = _ring(v)
+                ax.fill(rx, ry, color="#1a9850", alpha=0.6, ec="#0b5", lw=0.8)
+                xs += rx
+                ys += ry
+        if xs:  # zoom to a 2-km box around this operation's valid OVs
+            cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
+            half_lat = 1000 / 111_320
+            half_lon = half_lat / math.cos(math.radians(cy))
+            ax.set_xlim(cx - half_lon, cx + half_lon)
+            ax.set_ylim(cy - half_lat, cy + half_lat)
+        ax.ticklabel_format(useOffset=False)
+        ax.tick_params(labelsize=7)
+        ax.set_title(f"t = departure + {t - t0:.0f} s (2 km box)", fontsize=10)
+    fig.suptitle(
+        f"Operation {op['id'][:8]} ({op['origin'].get('vertiport')} -> {op['destination'].get('vertiport')}, "
+        f"{(op.get('length_m') or 0) / 1000:.1f} km): its valid OVs (green) and everyone else's (grey)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return op["id"]
+
+
+def figure_departures(cong: dict[str, Any], path: Path) -> None:
+    plt = _plt()
+    deps = cong["summary"]["departure_offsets_s"]
+    w = cong["config"]["window_s"]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.hist(deps, bins=[i * 30 for i in range(int(w // 30) + 2)], color="#4477aa", ec="white")
+    ax.set_xlabel("departure (s after the window start)")
+    ax.set_ylabel("contracts")
+    ax.set_title(f"Departures of the {len(deps)} placed contracts (30-s bins; the paper's Fig. 5 had 31)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def figure_timings(cong: dict[str, Any], path: Path) -> None:
+    plt = _plt()
+    acc = [r for r in cong["records"] if r["state"] == "Accepted" and r.get("ov_s") is not None]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot([r["plan_s"] for r in acc], ".", label="planning (202 answer)")
+    ax.plot([r["ov_s"] for r in acc], ".", label="OV generation and commit")
+    ax.set_xlabel("placed contract (in order)")
+    ax.set_ylabel("seconds")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.set_title("Per-contract wall time as the airspace fills")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+# -------------------------------------------------------------------- markdown
+
+
+def md_table(header: list[str], rows: list[list[Any]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def fmt(x: Any, spec: str = ".3f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def _milestone(summary: dict[str, Any], n: str) -> Any:
+    return summary["milestones"].get(n, {}).get("attempts", "-")
+
+
+def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
+    s, v, c = cong["summary"], cong["verification"], cong["config"]
+    rows = [
+        ["contracts placed in the 5-min window", s["placed_in_window"], ">= 100", 31],
+        ["intents tried / dropped / errors", f"{s['attempts']} / {s['dropped']} / {s['errors']}", "", ""],
+        ["stopped by", s["stop"], "saturation", "31 reached"],
+        [
+            "intents tried to reach 31 / 100 placed",
+            f"{_milestone(s, '31')} / {_milestone(s, '100')}",
+            "",
+            "",
+        ],
+        ["mean planning s per placed contract", fmt(s["mean_plan_s_placed"]), "", ""],
+        ["mean OV s per placed contract", fmt(s["mean_ov_s_placed"]), "", ""],
+        [
+            "**mean wall s per placed contract (planning + OV)**",
+            fmt(s["mean_wall_s_per_placed"]),
+            "<= 3",
+            "~180",
+        ],
+        ["p95 wall s per placed contract", fmt(s["p95_wall_s_per_placed"]), "", ""],
+        ["run wall time / placed contracts (s)", fmt(s["elapsed_s_per_placed"]), "", ""],
+    ]
+    if v:
+        d = v.get("outside_diagnostics") or {}
+        gap = d.get("footprint_gap_m") or {}
+        rows += [
+            ["verification: aircraft / position samples", f"{v['aircraft']} / {v['samples']}", "", ""],
+            [
+                "**samples inside their own valid OV**",
+                f"{100 * v['inside_share']:.3f} % ({v['samples_outside_own_ov']} outside)",
+                "100 %",
+                "100 %",
+            ],
+            [
+                "outside: no valid OV / altitude / footprint",
+                f"{d.get('no_valid_ov', '-')} / {d.get('altitude', '-')} / {d.get('footprint', '-')}",
+                "",
+                "",
+            ],
+            [
+                "outside footprint by (m): median / max",
+                f"{fmt(gap.get('median'), '.2f')} / {fmt(gap.get('max'), '.2f')}",
+                "",
+                "",
+            ],
+            [
+                "**pairs of contracts with intersecting published Volume4Ds**",
+                f"{v['intersecting_contract_pairs']} ({v['intersecting_volume_pairs']} volume pairs)",
+                "0",
+                "0",
+            ],
+            [
+                "**NFZ incursions** (flown samples / planned routes)",
+                f"{v['nfz_incursion_samples']} / {v['routes_crossing_nfz']}",
+                "0",
+                "0",
+            ],
+            [
+                "min horizontal separation between contracts (m)",
+                fmt(v["min_horizontal_separation_m"], ".1f"),
+                "",
+                "",
+            ],
+            [
+                "**one-shot rate** (accepted on the first contract)",
+                f"{100 * v['one_shot_rate']:.1f} % ({v['accepted_first_contract']}/{v['accepted']})"
+                if v["one_shot_rate"] is not None
+                else "-",
+                ">= 99 %",
+                "",
+            ],
+        ]
+    per = [
+        [
+            r["attempt"],
+            f"{r['origin']}-{r['destination']}",
+            f"{r['cruise_speed_mps']:.1f}",
+            f"{r['requested_offset_s']:.0f}",
+            r["departure"][11:19] if r.get("departure") else "-",
+            r["state"],
+            r.get("replans", "-"),
+            fmt(r["plan_s"]),
+            fmt(r.get("ov_s")),
+        ]
+        for r in cong["records"]
+    ]
+    model = (v or {}).get("model", {})
+    text = f"""## Congested airspace (the paper's section VI-C at 3x its density)
+
+Run against the service over HTTP (`benchmarks/congested.py`): window start {c["window_start"]},
+{c["window_s"]:.0f}-s window, Poisson requests at {c["rate_per_s"]:.3f}/s
+(the paper: {c["paper_rate_per_s"]}/s),
+vertiport pairs uniform, cruise speeds uniform 13-20 m/s, Monte-Carlo settings {json.dumps(c["monte_carlo"])},
+the service's 30-s shift scheduler inside the window, rejected intents dropped and redrawn, seed {c["seed"]}.
+
+{md_table(["metric", "ours", "target", "paper"], rows)}
+
+The verification (`app/verification/flights.py`) flew every accepted contract at once in BlueSky:
+{model.get("aircraft_per_contract", "-")} aircraft per contract,
+take-off offset sigma {model.get("position_sigma_m", "-")} m
+(clipped to {model.get("initial_radius_m", "-")} m),
+cruise speed + N(0, {model.get("speed_sigma_mps", "-")} m/s)
+redrawn every {model.get("speed_redraw_s", "-")} s,
+positions every {model.get("sample_s", "-")} s, no re-synchronisation with the schedule.
+
+![departures]({figs["departures"]})
+
+![airspace]({figs["airspace"]})
+
+![route and OVs]({figs["route"]})
+
+![timings]({figs["timings"]})
+
+<details><summary>Every intent of the run (attempt, pair, speed m/s, requested offset s, departure, state,
+re-plans, planning s, OV s)</summary>
+
+{md_table(["#", "pair", "v", "req", "departure", "state", "replans", "plan s", "OV s"], per)}
+
+</details>
+"""
+    return text
+
+
+SCALING_HEADER = [
+    "stored",
+    "plan p50 ms",
+    "plan p95 ms",
+    "contracts/s (1 worker)",
+    "OV mean s",
+    "accepted",
+    "rejected",
+]
+
+
+def scaling_section(sc: dict[str, Any]) -> str:
+    rows = [
+        [
+            r["stored"],
+            fmt(r.get("plan_p50_ms"), ".0f"),
+            fmt(r.get("plan_p95_ms"), ".0f"),
+            fmt(r.get("contracts_per_s"), ".3f"),
+            fmt(r.get("ov_mean_s"), ".2f"),
+            r.get("accepted", "-"),
+            r.get("rejected", "-"),
+        ]
+        for r in sc["levels"]
+    ]
+    return f"""## Scaling: planning latency and OV throughput against stored contracts
+
+`benchmarks/scaling.py` ({sc.get("method", "")}).
+
+{md_table(SCALING_HEADER, rows)}
+
+![scaling](scaling.png)
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="write benchmarks/results/REPORT.md")
+    p.add_argument("--rerun-tables", action="store_true", help="re-run route_table.py and ov_table.py")
+    p.add_argument("--rerun-congested", action="store_true", help="re-run the congested benchmark now")
+    p.add_argument("--no-run", action="store_true", help="only use results that exist")
+    p.add_argument("--timeout-s", type=float, default=1800)
+    args = p.parse_args(argv)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    steps = bar(7, "report")
+
+    t1 = table_output(
+        "route_table.py", RESULTS / "route_table.txt", args.rerun_tables, not args.no_run, args.timeout_s
+    )
+    steps.update(1)
+    t2 = table_output(
+        "ov_table.py", RESULTS / "ov_table.txt", args.rerun_tables, not args.no_run, args.timeout_s
+    )
+    steps.update(1)
+    cong_path = RESULTS / "congested.json"
+    if (args.rerun_congested or not cong_path.exists()) and not args.no_run:
+        subprocess.run(
+            [sys.executable, str(REPO / "benchmarks" / "congested.py"), "--start-service"],
+            cwd=REPO,
+            check=False,
+        )
+    steps.update(1)
+    cong = json.loads(cong_path.read_text()) if cong_path.exists() else None
+    snap_path = RESULTS / "congested_snapshot.json"
+    snap = json.loads(snap_path.read_text()) if snap_path.exists() else None
+    figs = {
+        "departures": "departures.png",
+        "airspace": "airspace.png",
+        "route": "route_ovs.png",
+        "timings": "timings.png",
+    }
+    if cong:
+        figure_departures(cong, RESULTS / figs["departures"])
+        figure_timings(cong, RESULTS / figs["timings"])
+    steps.update(1)
+    if snap:
+        figure_airspace(snap, RESULTS / figs["airspace"])
+        steps.update(1)
+        figure_route_ovs(snap, RESULTS / figs["route"])
+        steps.update(1)
+    else:
+        steps.update(2)
+    sc_path = RESULTS / "scaling.json"
+    sc = json.loads(sc_path.read_text()) if sc_path.exists() else None
+
+    parts = [
+        "# Results report",
+        f"Generated by `make report` on {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')} on a 2-core "
+        "machine "
+        "(shared with other work while the runs were made). Numbers are those printed by the benchmarks; "
+        "the paper's are from Thompson, Xu and Wei.",
+        "## Table I: route planning (paper) and ours",
+        md_table(
+            ["route", "direct km", "A* km", "RRT km", "A* s", "RRT s"],
+            [
+                [r[0], f"{r[1]:.2f}", f"{r[2]:.2f}", f"{r[3]:.2f}", f"{r[4]:.2f}", f"{r[5]:.2f}"]
+                for r in PAPER_TABLE_I
+            ],
+        ),
+        "Ours, as printed by `benchmarks/route_table.py`:",
+        f"```\n{t1.strip()}\n```" if t1 else "_not run (benchmarks/route_table.py)_",
+        "## Table II: OV generation (paper) and ours",
+        md_table(
+            [
+                "route",
+                "time ours s",
+                "time DryVR s",
+                "OVs ours",
+                "OVs DryVR",
+                "area ours km2",
+                "area DryVR km2",
+            ],
+            [[r[0], r[1], r[2], r[3], r[4], r[5], r[6]] for r in PAPER_TABLE_II],
+        ),
+        "Ours, as printed by `benchmarks/ov_table.py`:",
+        f"```\n{t2.strip()}\n```" if t2 else "_not run (benchmarks/ov_table.py)_",
+        congested_section(cong, figs)
+        if cong
+        else "## Congested airspace\n\n_not run (benchmarks/congested.py)_",
+        scaling_section(sc) if sc else "## Scaling\n\n_not run (benchmarks/scaling.py)_",
+        "See docs/experiments.md for how to read this report and the map, and for capacity planning.",
+    ]
+    (RESULTS / "REPORT.md").write_text("\n\n".join(parts) + "\n")
+    steps.update(1)
+    steps.close()
+    print(f"wrote {RESULTS / 'REPORT.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    t = time.perf_counter()
+    rc = main()
+    print(f"report: {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    sys.exit(rc)
