@@ -97,6 +97,7 @@ class _Engine:
         self.Route = Route
         self.simtime = simtime
         self._frames: dict[tuple[float, float], LocalFrame] = {}
+        self._cohort = np.zeros(0, dtype=np.int64)
 
     def frame(self, lon0: float, lat0: float) -> LocalFrame:
         key = (lon0, lat0)
@@ -169,6 +170,7 @@ class _Engine:
         for j, job in enumerate(jobs):
             legs.append(self._build_routes(job, int(offsets[j]), sizes[j]))
         states = [initial_fleet(job, rng) for job, rng in zip(jobs, rngs, strict=True)]
+        self._cohort = np.ones(ntot, dtype=np.int64)
         for j, job in enumerate(jobs):
             self._apply(job, legs[j], np.arange(offsets[j], offsets[j + 1]), states[j])
         with contextlib.redirect_stdout(io.StringIO()):
@@ -183,7 +185,8 @@ class _Engine:
         limits = [j.duration_limit_s() for j in jobs]
         done = [False] * len(jobs)
         rec: list[dict[str, list[np.ndarray]]] = [
-            {"t": [], "lat": [], "lon": [], "alt": [], "act": [], "tas": [], "chunk": []} for _ in jobs
+            {"t": [], "lat": [], "lon": [], "alt": [], "act": [], "tas": [], "chunk": [], "cohort": []}
+            for _ in jobs
         ]
         arrived = np.zeros(ntot, dtype=bool)
         routes = bs.traf.ap.route
@@ -219,6 +222,7 @@ class _Engine:
                 new = reinject(job, state, rngs[j])
                 idx = np.arange(offsets[j], offsets[j + 1])
                 arrived[sl] = new.active == ARRIVED
+                self._cohort[sl] = new.active
                 self._apply(job, legs[j], idx, new)
             chunk += 1
         return [self._traces(job, r) for job, r in zip(jobs, rec, strict=True)]
@@ -250,6 +254,7 @@ class _Engine:
             r["act"].append(a)
             r["tas"].append(np.where(parked, 0.0, bs.traf.tas[sl]))
             r["chunk"].append(chunk)
+            r["cohort"].append(self._cohort[sl].copy())
 
     def _traces(self, job: SimulationJob, r: dict[str, list]) -> Traces:
         lat = np.array(r["lat"])
@@ -263,6 +268,7 @@ class _Engine:
             active=np.array(r["act"], dtype=np.int64),
             tas=np.array(r["tas"]),
             chunk=np.array(r["chunk"], dtype=np.int64),
+            cohort=np.array(r["cohort"], dtype=np.int64),
         )
 
     # -- routes and teleporting --

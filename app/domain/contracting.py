@@ -30,6 +30,7 @@ import shapely
 from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipse, fit_ellipses
 from app.domain.geo import LocalFrame
 from app.domain.simulation import (
+    ARRIVED,
     MonteCarloSettings,
     RouteLike,
     SimulationJob,
@@ -70,6 +71,52 @@ def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: i
     return fits
 
 
+@dataclass(frozen=True, eq=False)
+class CohortFits:
+    """Ellipses of one re-injection group (cohort) over the samples ``rows`` of one chunk."""
+
+    rows: np.ndarray
+    fits: tuple[EllipseFit, ...]
+
+
+def fit_cohorts(traces: Traces, departure: float, settings: FitSettings, seed: int) -> list[CohortFits]:
+    """Per-cohort ellipses for every chunk whose fleet was re-injected as more than one group.
+
+    When a chunk boundary falls while the fleet straddles a waypoint, the groups are spawned around
+    their own centroids and the fleet is bimodal along track; one ellipse then puts a small group at
+    its narrow tip. Each group's own ellipse (fitted like the fleet's; the stated rules for fewer than
+    15 points) covers it. Arrived aircraft are left out.
+    """
+    if traces.cohort is None:
+        return []
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xC0407]))
+    out = []
+    times = departure + traces.t
+    for c in np.unique(traces.chunk):
+        rows = np.flatnonzero(traces.chunk == c)
+        labels = traces.cohort[rows[-1]]
+        groups = [g for g in np.unique(labels) if g != ARRIVED]
+        if len(groups) < 2:
+            continue
+        for g in groups:
+            members = np.flatnonzero(labels == g)
+            fly = traces.flying[np.ix_(rows, members)]
+            pts = np.stack([traces.x[np.ix_(rows, members)], traces.y[np.ix_(rows, members)]], axis=-1)
+            keep = fly.any(axis=1)
+            if not keep.any():
+                continue
+            r = rows[keep]
+            if fly[keep].all():
+                fits = fit_ellipses(times[r], pts[keep], rng, settings)
+            else:
+                fits = [
+                    fit_ellipse(float(times[rr]), pts[i][fly[i]], rng, settings)
+                    for i, rr in zip(np.flatnonzero(keep), r, strict=True)
+                ]
+            out.append(CohortFits(r, tuple(fits)))
+    return out
+
+
 def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> np.ndarray:
     """(m, n, 2) vertices of polygons circumscribing each ellipse (local metres)."""
     means = np.array([e.mean for e in ellipses], dtype=float)
@@ -83,16 +130,24 @@ def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> 
     return np.einsum("mij,mkj->mki", evecs, local) + means[:, None, :]
 
 
-def sweep_footprint(vertices: np.ndarray) -> shapely.Polygon:
-    """Union over consecutive samples of the convex hull of their ellipse polygons; (m, n, 2) vertices."""
+def sweep_hulls(vertices: np.ndarray) -> np.ndarray:
+    """Convex hulls of consecutive ellipse polygons, (m, n, 2) vertices -> (max(m - 1, 1),) polygons."""
     if len(vertices) == 1:
-        return shapely.Polygon(vertices[0])
+        return np.array([shapely.Polygon(vertices[0])])
     pairs = np.concatenate([vertices[:-1], vertices[1:]], axis=1)  # (m-1, 2n, 2)
-    hulls = shapely.convex_hull(shapely.multipoints(pairs))
-    geom = shapely.union_all(hulls)
+    return shapely.convex_hull(shapely.multipoints(pairs))
+
+
+def _outline(hulls: Sequence[shapely.Geometry]) -> shapely.Polygon:
+    geom = shapely.union_all(np.asarray(hulls))
     if geom.geom_type != "Polygon":  # should not happen: consecutive hulls overlap
         geom = shapely.convex_hull(geom)
     return shapely.Polygon(geom.exterior)  # drop any tiny interior holes: the footprint stays conservative
+
+
+def sweep_footprint(vertices: np.ndarray) -> shapely.Polygon:
+    """Union over consecutive samples of the convex hull of their ellipse polygons; (m, n, 2) vertices."""
+    return _outline(sweep_hulls(vertices))
 
 
 def build_contract(
@@ -102,11 +157,13 @@ def build_contract(
     window_s: float,
     altitude_margin_m: float,
     time_margin_s: float = 0.0,
+    cohorts: Sequence[CohortFits] = (),
 ) -> Contract:
     """OVs per window from per-sample fits (see the module docstring).
 
     ``time_margin_s`` widens each OV's time range on both sides (never before the departure), so
     neighbouring OVs overlap by twice the margin: tolerance for schedule jitter at window boundaries.
+    ``cohorts``: per-group ellipses, swept and added to the footprints and ellipses like the fleet's.
     """
     if window_s <= 0:
         raise ValueError("window_s must be > 0")
@@ -122,7 +179,15 @@ def build_contract(
         k += 1
         if len(sel) == 0:
             continue
-        footprint = sweep_footprint(verts[sel])
+        hulls = [sweep_hulls(verts[sel])]
+        extra = []
+        for block in cohorts:
+            inwin = (t[block.rows] >= lo - 1e-9) & (t[block.rows] <= hi + 1e-9)
+            if inwin.any():
+                part = [block.fits[i].ellipse for i in np.flatnonzero(inwin)]
+                extra += part
+                hulls.append(sweep_hulls(ellipse_vertices(part)))
+        footprint = _outline(np.concatenate(hulls))
         alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
         ovs.append(
             OperationalVolume(
@@ -131,7 +196,7 @@ def build_contract(
                 footprint=footprint,
                 altitude_lower_m=alt_lo,
                 altitude_upper_m=alt_hi,
-                ellipses=tuple(ellipses[i] for i in sel),
+                ellipses=tuple(sorted([ellipses[i] for i in sel] + extra, key=lambda e: e.t)),
             )
         )
         if hi >= end:
@@ -192,7 +257,10 @@ def generate_contracts(
         t1 = time.perf_counter()
         dep = float(route.departure)
         fits = fit_samples(all_traces[i], dep, fs, settings.seed)
-        contract = build_contract(all_traces[i], dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s)
+        cohorts = fit_cohorts(all_traces[i], dep, fs, settings.seed)
+        contract = build_contract(
+            all_traces[i], dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s, cohorts
+        )
         fit_s = time.perf_counter() - t1
         acc = contract_accuracy(contract, all_traces[n + i], dep) if check_accuracy else None
         results.append(

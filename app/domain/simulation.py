@@ -279,7 +279,8 @@ class Traces:
 
     ``x``/``y`` local metres, ``alt`` metres, ``active`` active-waypoint index (:data:`ARRIVED` once
     arrived; arrived aircraft are parked on the last waypoint), ``tas`` m/s, ``chunk`` (T,) the chunk
-    each sample belongs to (the boundary sample t_k closes chunk k-1).
+    each sample belongs to (the boundary sample t_k closes chunk k-1), ``cohort`` the re-injection
+    group each aircraft was spawned in for that chunk.
     """
 
     t: np.ndarray
@@ -289,6 +290,7 @@ class Traces:
     active: np.ndarray
     tas: np.ndarray
     chunk: np.ndarray
+    cohort: np.ndarray | None = None  # (T, N) active waypoint at the aircraft's spawn (its group)
 
     @property
     def flying(self) -> np.ndarray:

@@ -13,6 +13,7 @@ from app.domain.contracting import (
     build_contract,
     contract_accuracy,
     ellipse_vertices,
+    fit_cohorts,
     fit_samples,
 )
 from app.domain.fitting import FitSettings
@@ -242,3 +243,38 @@ def test_contract_cli_rejects_a_missing_scenario(tmp_path: Path, capsys: pytest.
     args = ["contract", "--airspace", str(tmp_path / "none.geojson"), "--from", "0", "--to", "1"]
     assert main([*args, "--depart", "2026-12-14T10:00:00Z"]) == 2
     assert "\n" not in capsys.readouterr().err.strip()
+
+
+def test_cohort_ellipses_cover_a_small_group_at_the_fleet_tip() -> None:
+    # a fleet re-injected as two groups straddling a waypoint: 90 behind, 10 ahead (bimodal along x)
+    rng = np.random.default_rng(0)
+    t = np.arange(11, dtype=float)
+    ang = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+    xs, ys = [], []
+    for k in t:
+        a = np.column_stack([rng.normal(15 * k, 20.0, 90), rng.normal(0, 4.0, 90)])
+        b = np.column_stack([160 + 15 * k + 12 * np.cos(ang), 12 * np.sin(ang)])
+        p = np.vstack([a, b])
+        xs.append(p[:, 0])
+        ys.append(p[:, 1])
+    x, y = np.array(xs), np.array(ys)
+    cohort = np.tile(np.array([2] * 90 + [3] * 10), (len(t), 1))
+    tr = Traces(
+        t, x, y, np.full(x.shape, 120.0), cohort.copy(), np.full(x.shape, 15.0), np.ones(len(t), int), cohort
+    )
+    fits = fit_samples(tr, 0.0, FitSettings(), seed=0)
+    blocks = fit_cohorts(tr, 0.0, FitSettings(), seed=0)
+    assert len(blocks) == 2 and {len(b.fits) for b in blocks} == {len(t)}
+    alone = build_contract(tr, 0.0, fits, 60.0, 5.0)
+    both = build_contract(tr, 0.0, fits, 60.0, 5.0, cohorts=blocks)
+    assert both.ovs[0].footprint.buffer(1e-6).contains(alone.ovs[0].footprint)
+    assert len(both.ovs[0].ellipses) == 3 * len(t)
+    for b in blocks:
+        for verts in ellipse_vertices([f.ellipse for f in b.fits]):
+            assert both.ovs[0].footprint.buffer(1e-6).contains(shapely.Polygon(verts))
+    # beside the small group at the fleet's tip, 18 m off its centre (its disc is 12 m): the fleet's
+    # ellipse is narrow there, the group's own ellipse (z sigma ~ 2.8 x 8.5 m) holds it
+    px, py = 160 + 15 * t, np.full(len(t), 18.0)
+    assert not shapely.contains_xy(alone.ovs[0].footprint, px, py).all()
+    assert shapely.contains_xy(both.ovs[0].footprint, px, py).all()
+    assert fit_cohorts(Traces(t, x, y, tr.alt, tr.active, tr.tas, tr.chunk), 0.0, FitSettings(), 0) == []
