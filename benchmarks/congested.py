@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     start = (
         args.start
         if args.start is not None
-        else (math.floor(time.time() / 3600) + 24 + rng.randrange(24 * 300)) * 3600.0
+        else (math.floor(time.time() / 3600) + 24 + rng.randrange(24 * 20)) * 3600.0
     )
     window_s = args.window_s
     mc = {"speed_mode": args.speed_mode, "speed_spread_mps": args.speed_spread}
