@@ -7,9 +7,11 @@ the last window ends at the last sample). Its ellipses are those of the samples 
 boundary samples belong to both neighbours). Its footprint is the union, over consecutive samples,
 of the convex hull of the two circumscribed ellipse polygons: it contains every ellipse of the window
 and the straight sweep between consecutive samples (where the aircraft are between two 1-s samples).
-Its altitude band is the sampled altitude range plus a margin, and its time range is widened by
-``time_margin_s`` (2 s) on both sides, so that neighbouring OVs overlap: an aircraft a second or two
-off the fleet's schedule at a window boundary is still inside a valid OV.
+In chunks whose fleet was re-injected as several groups (a chunk boundary while the fleet straddled
+a waypoint: bimodal along track), each group also gets its own ellipses (:func:`fit_cohorts`), swept
+and added the same way. Its altitude band is the sampled altitude range plus a margin, and its time
+range is widened by ``time_margin_s`` (2 s) on both sides, so that neighbouring OVs overlap: an
+aircraft a second or two off the fleet's schedule at a window boundary is still inside a valid OV.
 
 The accuracy test flies a fresh fleet (independent seed, added position and speed noise, see
 :meth:`MonteCarloSettings.for_accuracy`) and reports the share of its 1-s positions, while flying, that
