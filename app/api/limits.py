@@ -208,8 +208,9 @@ def _problem_body(status: int, title: str, detail: str) -> bytes:
 class BodySizeLimitMiddleware:
     """Refuse request bodies over ``max_bytes`` with 413 problem+json, before the app reads them.
 
-    A declared ``Content-Length`` over the limit is refused at once. A body without one (chunked) is
-    read up to the limit and then replayed to the app.
+    A declared ``Content-Length`` over the limit is refused at once; any other body is read up to the
+    limit and then replayed to the app. Requests carrying a NUL character (raw or ``%00`` in the query
+    string, raw or ``\\u0000`` in the body) are refused with 400: PostgreSQL cannot store it in text.
     """
 
     def __init__(self, app: Any, max_bytes: int) -> None:
@@ -220,7 +221,10 @@ class BodySizeLimitMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        length = None
+        query = scope.get("query_string", b"")
+        if b"\x00" in query or b"%00" in query.lower() or "\x00" in scope.get("path", ""):
+            await self._reply(send, 400, "Bad Request", "NUL characters are not accepted")
+            return
         for name, value in scope.get("headers", ()):
             if name == b"content-length":
                 try:
@@ -228,12 +232,9 @@ class BodySizeLimitMiddleware:
                 except ValueError:
                     await self._reply(send, 400, "Bad Request", "invalid Content-Length header")
                     return
-        if length is not None:
-            if length > self.max_bytes:
-                await self._too_large(send)
-                return
-            await self.app(scope, receive, send)  # the server enforces the declared length
-            return
+                if length > self.max_bytes:
+                    await self._too_large(send)
+                    return
         chunks: list[bytes] = []
         total = 0
         while True:
@@ -248,13 +249,17 @@ class BodySizeLimitMiddleware:
             chunks.append(body)
             if not message.get("more_body", False):
                 break
+        data = b"".join(chunks)
+        if b"\x00" in data or b"\\u0000" in data:
+            await self._reply(send, 400, "Bad Request", "NUL characters are not accepted")
+            return
         replayed = False
 
         async def replay() -> dict:
             nonlocal replayed
             if not replayed:
                 replayed = True
-                return {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+                return {"type": "http.request", "body": data, "more_body": False}
             return await receive()
 
         await self.app(scope, replay, send)

@@ -194,3 +194,12 @@ def test_a_validation_failure_through_fastapi_is_a_4xx():
         "/area", json={"ring": [[-77.05, 38.88], [-77.0, 38.92], [-77.0, 38.88], [-77.05, 38.92]]}
     )
     assert r.status_code == 422 and "intersects itself" in r.text
+
+
+def test_nul_characters_are_refused_with_400():
+    client = TestClient(body_app(1 << 20))
+    r = client.post("/echo?owner=a%00b", content=b"{}")
+    assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
+    r = client.post("/echo", content=b'{"name": "a\\u0000b"}')
+    assert r.status_code == 400 and "NUL" in r.json()["detail"]
+    assert client.post("/echo", content=b'{"name": "ab"}').json() == {"received": 14}

@@ -6,7 +6,7 @@ import math
 from typing import Any
 from uuid import UUID
 
-from fastapi import APIRouter, Body, Depends, Query, Response
+from fastapi import APIRouter, Body, Depends, Path, Query, Response
 from fastapi.responses import JSONResponse
 from shapely.geometry import Polygon, box, shape
 
@@ -191,7 +191,7 @@ def delete_constraint(constraint_id: UUID, c: Container = Depends(container)) ->
     tags=["jobs"],
     summary="A contract job: state, stage and progress",
 )
-def get_job_route(job_id: int, c: Container = Depends(container)) -> Any:
+def get_job_route(job_id: int = Path(ge=1, le=2**63 - 1), c: Container = Depends(container)) -> Any:
     job = get_job(c.ctx, job_id)
     return JobOut(
         id=job.id,

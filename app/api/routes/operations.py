@@ -82,7 +82,7 @@ def get_operations(
     state: OperationState | None = None,
     owner: str | None = Query(None, max_length=200),
     limit: int = Query(100, ge=1, le=1000),
-    offset: int = Query(0, ge=0),
+    offset: int = Query(0, ge=0, le=2**31 - 1),  # bounded: a huge offset overflowed bigint (fuzzing)
     c: Container = Depends(container),
 ) -> Any:
     return OperationList(
