@@ -272,6 +272,7 @@ class _Engine:
         arrived = np.zeros(ntot, dtype=bool)
         routes = bs.traf.ap.route
         # The t = 0 sample: the initial fleet.
+        self._legs = legs
         self._record(jobs, rec, offsets, done, 0.0, arrived, routes, 0)
         t = 0.0
         chunk = 0
@@ -314,17 +315,32 @@ class _Engine:
             k.upper() for k in getattr(coeff, "actypes_fixwing", [])
         }
 
+    def _active(self, j: int, sl: slice, routes: list) -> np.ndarray:
+        """Route index + 1 (= waypoint index) of each aircraft's active waypoint, vectorised.
+
+        The active waypoint's lat/lon in ``actwp`` are copies of the route's, so matching them finds
+        ``iactwp`` without a Python loop over the aircraft; the loop remains the fallback.
+        """
+        wl, wo = self._legs[j]["lat"], self._legs[j]["lon"]
+        eq = (self.bs.traf.actwp.lat[sl, None] == wl[None, :]) & (
+            self.bs.traf.actwp.lon[sl, None] == wo[None, :]
+        )
+        if eq.any(axis=1).all():
+            return np.argmax(eq, axis=1).astype(np.int64) + 1
+        return np.fromiter((r.iactwp for r in routes[sl]), dtype=np.int64) + 1
+
     def _record(self, jobs, rec, offsets, done, t, arrived, routes, chunk) -> None:
         bs = self.bs
-        iact = np.fromiter((r.iactwp for r in routes), dtype=np.int64, count=len(routes)) + 1
-        act = np.where(arrived, ARRIVED, iact)
         for j, job in enumerate(jobs):
             if done[j]:
                 continue
             sl = slice(offsets[j], offsets[j + 1])
+            act = np.full(sl.stop - sl.start, ARRIVED, dtype=np.int64)
+            fly = ~arrived[sl]
+            act[fly] = self._active(j, sl, routes)[fly]
             lat = bs.traf.lat[sl].copy()
             lon = bs.traf.lon[sl].copy()
-            a = act[sl]
+            a = act
             parked = a == ARRIVED
             lon[parked], lat[parked] = job.waypoints_lonlat[-1]
             r = rec[j]
