@@ -24,7 +24,7 @@ import os
 import sys
 import time
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -182,7 +182,8 @@ class _Engine:
 
     # -- runs --
 
-    def simulate(self, payloads: Sequence[_Payload]) -> list[Traces]:
+    def simulate(self, payloads: Sequence[_Payload], on_done: Any = None) -> list[Traces]:
+        """Fly the payloads; ``on_done(i, traces)`` is called as soon as job ``i`` has finished."""
         jobs = [
             SimulationJob(
                 p.waypoints_xy, self._lonlat(p), self.frame(p.lon0, p.lat0), p.settings, p.cruise_speed_mps
@@ -196,8 +197,13 @@ class _Engine:
             s = j.settings
             groups.setdefault((s.simdt_s, s.sample_s, s.chunk_s, s.wind, s.turbulence), []).append(i)
         for idx in groups.values():
-            for i, tr in zip(idx, self._run([jobs[i] for i in idx]), strict=True):
-                out[i] = tr
+
+            def done_cb(k: int, tr: Traces, idx: list[int] = idx) -> None:
+                out[idx[k]] = tr
+                if on_done is not None:
+                    on_done(idx[k], tr)
+
+            self._run([jobs[i] for i in idx], done_cb)
         return [t for t in out if t is not None]
 
     def fast(self, frame: LocalFrame) -> _FastLocal:
@@ -210,7 +216,7 @@ class _Engine:
         lon, lat = self.frame(p.lon0, p.lat0).to_wgs84(p.waypoints_xy[:, 0], p.waypoints_xy[:, 1])
         return np.column_stack([lon, lat])
 
-    def _run(self, jobs: list[SimulationJob]) -> list[Traces]:
+    def _run(self, jobs: list[SimulationJob], done_cb: Any) -> None:
         bs = self.bs
         s0 = jobs[0].settings
         bs.settings.simdt = s0.simdt_s
@@ -289,6 +295,7 @@ class _Engine:
                 for j in range(len(jobs)):
                     if not done[j] and arrived[offsets[j] : offsets[j + 1]].all():
                         done[j] = True
+                        done_cb(j, self._traces(jobs[j], rec[j]))
                 if all(done):
                     break
             for j, job in enumerate(jobs):
@@ -297,6 +304,7 @@ class _Engine:
                 sl = slice(offsets[j], offsets[j + 1])
                 if arrived[sl].all() or t >= limits[j]:
                     done[j] = True
+                    done_cb(j, self._traces(job, rec[j]))
                     continue
                 last = rec[j]
                 xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][-1], last["lat"][-1]))
@@ -307,7 +315,6 @@ class _Engine:
                 self._cohort[sl] = new.active
                 self._apply(job, legs[j], idx, new)
             chunk += 1
-        return [self._traces(job, r) for job, r in zip(jobs, rec, strict=True)]
 
     def _rotor_types(self) -> set[str]:
         coeff = self.bs.traf.perf.coeff
@@ -503,8 +510,8 @@ def _worker_main(conn: Any, workdir: str) -> None:
             return
         try:
             cpu0 = time.process_time()
-            result = engine.simulate(payload)
-            conn.send(("ok", (result, time.process_time() - cpu0)))
+            engine.simulate(payload, on_done=lambda i, tr: conn.send(("partial", (i, tr))))
+            conn.send(("ok", time.process_time() - cpu0))
         except Exception as exc:
             conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
@@ -548,8 +555,16 @@ class BlueSkySimulator:
         self._ready = True
 
     def simulate(self, jobs: Sequence[SimulationJob]) -> list[Traces]:
+        out: list[Traces | None] = [None] * len(jobs)
+        for i, tr in self.simulate_iter(jobs):
+            out[i] = tr
+        return [t for t in out if t is not None]
+
+    def simulate_iter(self, jobs: Sequence[SimulationJob]) -> Iterator[tuple[int, Traces]]:
+        """Yield (job index, traces) as each job finishes (shortest routes first), so that fitting
+        can overlap the rest of the run. Raises :class:`SimulatorError` if a worker fails."""
         if not jobs:
-            return []
+            return
         self.wait_ready()
         shares: list[list[int]] = [[] for _ in self._workers]
         for i in range(len(jobs)):
@@ -559,21 +574,39 @@ class BlueSkySimulator:
             if share:
                 conn.send(("simulate", [_Payload.of(jobs[i]) for i in share]))
                 busy.append((proc, conn, share))
-        out: list[Traces | None] = [None] * len(jobs)
-        errors = []
         self.last_cpu_s = 0.0
-        for proc, conn, share in busy:
-            msg, result = self._recv(proc, conn)
-            if msg != "ok":
-                errors.append(str(result))
-                continue
-            traces, cpu = result
-            self.last_cpu_s = max(self.last_cpu_s, float(cpu))
-            for i, tr in zip(share, traces, strict=True):
-                out[i] = tr
+        errors: list[str] = []
+        pending = list(busy)
+        try:
+            yield from self._stream(pending, errors)
+        finally:
+            # A consumer that stops early must not leave messages for the next call: drain them.
+            for proc, conn, _ in pending:
+                while True:
+                    msg, _result = self._recv(proc, conn)
+                    if msg != "partial":
+                        break
         if errors:
             raise SimulatorError(errors[0].strip().splitlines()[0] if errors[0].strip() else "worker error")
-        return [t for t in out if t is not None]
+
+    def _stream(self, pending: list, errors: list[str]) -> Iterator[tuple[int, Traces]]:
+        while pending:
+            for item in list(pending):
+                proc, conn, share = item
+                if not conn.poll(0.05):
+                    if not proc.is_alive():
+                        raise SimulatorError(f"BlueSky worker {proc.name} died (exit code {proc.exitcode})")
+                    continue
+                msg, result = self._recv(proc, conn)
+                if msg == "partial":
+                    k, tr = result
+                    yield share[k], tr
+                    continue
+                pending.remove(item)
+                if msg == "ok":
+                    self.last_cpu_s = max(self.last_cpu_s, float(result))
+                else:
+                    errors.append(str(result))
 
     def _recv(self, proc: Any, conn: Any) -> tuple[str, Any]:
         while not conn.poll(1.0):

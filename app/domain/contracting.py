@@ -245,34 +245,43 @@ def generate_contracts(
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
-    ``seconds["simulate"]`` is the batch's simulation wall time shared equally, ``"fit"`` each
-    contract's own fitting time, ``"total"`` their sum.
+    With a simulator that streams finished jobs (``simulate_iter``, as the BlueSky adapter does), each
+    contract is fitted as soon as its traces arrive, overlapping the rest of the run.
+    ``seconds["simulate"]`` is the wall time from the call until that contract's traces arrived,
+    ``"fit"`` its own fitting time and ``"total"`` their sum (its end-to-end latency).
     """
     fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
     t0 = time.perf_counter()
     jobs = _jobs(routes, frame, settings, check_accuracy)
-    all_traces = simulator.simulate(jobs)
-    sim_s = (time.perf_counter() - t0) / max(1, len(routes))
-    results = []
     n = len(routes)
-    for i, route in enumerate(routes):
+    traces: dict[int, Traces] = {}
+    built: dict[int, tuple[Contract, list[EllipseFit], dict[str, float]]] = {}
+    stream = getattr(simulator, "simulate_iter", None)
+    arrivals = stream(jobs) if stream is not None else enumerate(simulator.simulate(jobs))
+    for k, tr in arrivals:
+        traces[k] = tr
+        if k >= n:
+            continue
+        sim_s = time.perf_counter() - t0
         t1 = time.perf_counter()
-        dep = float(route.departure)
-        fits = fit_samples(all_traces[i], dep, fs, settings.seed)
-        cohorts = fit_cohorts(all_traces[i], dep, fs, settings.seed)
-        contract = build_contract(
-            all_traces[i], dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s, cohorts
-        )
+        dep = float(routes[k].departure)
+        fits = fit_samples(tr, dep, fs, settings.seed)
+        cohorts = fit_cohorts(tr, dep, fs, settings.seed)
+        contract = build_contract(tr, dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s, cohorts)
         fit_s = time.perf_counter() - t1
-        acc = contract_accuracy(contract, all_traces[n + i], dep) if check_accuracy else None
+        built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
+    results = []
+    for i, route in enumerate(routes):
+        contract, fits, seconds = built[i]
+        acc = contract_accuracy(contract, traces[n + i], float(route.departure)) if check_accuracy else None
         results.append(
             ContractResult(
                 contract=contract,
-                seconds={"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s},
+                seconds=seconds,
                 accuracy=acc,
                 fits=tuple(fits),
-                traces=all_traces[i] if keep_traces else None,
-                accuracy_traces=all_traces[n + i] if (keep_traces and check_accuracy) else None,
+                traces=traces[i] if keep_traces else None,
+                accuracy_traces=traces[n + i] if (keep_traces and check_accuracy) else None,
             )
         )
     return results
