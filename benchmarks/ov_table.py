@@ -149,17 +149,18 @@ def main() -> int:
             f"{res.seconds['total']:.2f} s / {res.contract.mean_area_m2() / 1e6:.4f} km2 "
             f"= {ratio:.1f}x faster"
         )
-    sim_total = batch[0].seconds["simulate"] * len(batch)
+    last_traces = max(r.seconds["simulate"] for r in batch)
     print(
         f"batched: {len(batch)} contracts in {batch_s:.2f} s from one BlueSky run = "
-        f"{len(batch) / batch_s:.2f} contracts/s per worker (simulate {sim_total:.2f} s,"
-        f" fit {sum(r.seconds['fit'] for r in batch):.2f} s)"
+        f"{len(batch) / batch_s:.2f} contracts/s per worker (last traces after {last_traces:.2f} s; fits "
+        f"{sum(r.seconds['fit'] for r in batch):.2f} s, overlapping the run); "
+        f"CPU {batch_cpu:.2f} s = {len(batch) / batch_cpu:.2f} contracts per CPU-second"
     )
     same = all(
         [ov.ellipses for ov in b.contract.ovs] == [ov.ellipses for ov in results[n][0].contract.ovs]
         for b, n in zip(batch, routes, strict=True)
     )
-    print(f"batched contracts identical to the single runs: {same}; batch CPU {batch_cpu:.2f} s")
+    print(f"batched contracts identical to the single runs: {same}")
     print(
         f"load average at the end: {load:.1f} on {os.cpu_count()} cores (time = wall clock, best of "
         f"{args.repeat}; cpu = BlueSky worker CPU + fitting CPU)"
