@@ -3,8 +3,10 @@
 Every accepted contract is flown in **one** BlueSky run: ``aircraft_per_contract`` aircraft per
 contract take off at the operation's departure time from its origin (with a Gaussian position offset,
 clipped to the initial-uncertainty disc) and follow its route with LNAV at its cruise speed plus a
-speed error redrawn every ``speed_redraw_s`` (Gaussian, ``speed_sigma_mps``). Positions are sampled
-every ``sample_s``. From those samples and the *published* F3548 Volume4Ds we count:
+speed error redrawn every ``speed_redraw_s`` (Gaussian, ``speed_sigma_mps``). By default they keep to
+their schedule (``schedule_tau_s``: the speed command also corrects the along-track error against
+cruise x time since departure, as a 4D-conformant operator would); with ``schedule_tau_s=None`` they
+their schedule (``schedule_tau_s``: the speed command also corrects the along-track error against
 
 * samples outside every valid OV of their own contract (valid: ``time_start <= t <= time_end``;
   inside: footprint covers the point and the altitude is in the band);
@@ -61,6 +63,11 @@ class FlightModel:
     initial_radius_m: float = 30.0  # ... clipped to this disc
     speed_sigma_mps: float = 0.3  # Gaussian error on the cruise speed
     speed_redraw_s: float = 10.0  # ... redrawn this often
+    # Schedule keeping (4D conformance, like an RTA): at each redraw the speed command also corrects the
+    # along-track error against the nominal schedule (cruise x time since departure) over this many
+    # seconds, within +- schedule_max_mps. None: free flight, the error accumulates.
+    schedule_tau_s: float | None = 30.0
+    schedule_max_mps: float = 2.0
     sample_s: float = 1.0
     simdt_s: float = 0.5
     aircraft_type: str = "AMZN"
@@ -275,6 +282,8 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
                     "lat": lat0 + off[1] / 111_320.0,
                     "waypoints": f.waypoints[1:].tolist(),
                     "alt": f.altitude_m,
+                    "cruise": f.cruise_speed_mps,
+                    "late_s": late,
                     "speeds": np.maximum(speeds, 0.5).tolist(),
                 }
             )
@@ -314,6 +323,8 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
     done = np.zeros(n, dtype=bool)
     created_at = np.zeros(n, dtype=np.int64)  # step of creation
     bs_index = np.full(n, -1, dtype=np.int64)
+    flown = np.zeros(n)  # along-track distance flown (m), from the ground speed
+    tau = model["schedule_tau_s"]
     rec: dict[str, list[np.ndarray]] = {k: [] for k in ("who", "t", "lat", "lon", "alt")}
     nxt = 0
     step = 0
@@ -343,6 +354,7 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
             bs.traf.selspd[i] = cas
             bs.traf.tas[i], bs.traf.cas[i], bs.traf.gs[i] = v, cas, v
             bs_index[nxt] = i
+            flown[nxt] = a["late_s"] * v
             created[nxt] = True
             created_at[nxt] = step
             nxt += 1
@@ -368,11 +380,19 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
                     a = fleet[j]
                     k = min(int((step - created_at[j]) // redraw_steps), len(a["speeds"]) - 1)
                     i = bs_index[j]
-                    bs.traf.selspd[i] = float(aero.vtas2cas(a["speeds"][k], bs.traf.alt[i]))
+                    v = a["speeds"][k]
+                    if tau:
+                        behind = a["cruise"] * ((step - created_at[j]) * simdt + a["late_s"]) - flown[j]
+                        v += float(
+                            np.clip(behind / tau, -model["schedule_max_mps"], model["schedule_max_mps"])
+                        )
+                    bs.traf.selspd[i] = float(aero.vtas2cas(max(v, 0.5), bs.traf.alt[i]))
         if nxt >= n and not live.any():
             break
         with contextlib.redirect_stdout(io.StringIO()):
             bs.sim.step()
+        live = created & ~done
+        flown[live] += bs.traf.gs[bs_index[live]] * simdt
         step += 1
         if abs(bs.sim.simt - step * simdt) > 1e-6:
             raise VerificationError(f"BlueSky clock at {bs.sim.simt} s, expected {step * simdt} s")
