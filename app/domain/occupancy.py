@@ -79,6 +79,44 @@ class ObstacleArrays:
     def __len__(self) -> int:
         return len(self.obstacles)
 
+    def take(self, idx: np.ndarray) -> ObstacleArrays:
+        """The rows ``idx`` (integer array) as a new column set."""
+        idx = np.asarray(idx, dtype=np.int64)
+        return ObstacleArrays(
+            obstacles=tuple(self.obstacles[i] for i in idx),
+            geoms=self.geoms[idx],
+            bounds=self.bounds[idx],
+            t0=self.t0[idx],
+            t1=self.t1[idx],
+            alt_lo=self.alt_lo[idx],
+            alt_hi=self.alt_hi[idx],
+            gauss=self.gauss[idx],
+            mean=self.mean[idx],
+            icov=self.icov[idx],
+            reach=self.reach[idx],
+        )
+
+    @staticmethod
+    def concat(parts: Sequence[ObstacleArrays]) -> ObstacleArrays:
+        """Rows of all ``parts`` in order (no de-duplication)."""
+        if len(parts) == 1:
+            return parts[0]
+        if not parts:
+            return ObstacleArrays.build([])
+        return ObstacleArrays(
+            obstacles=tuple(o for p in parts for o in p.obstacles),
+            geoms=np.concatenate([p.geoms for p in parts]),
+            bounds=np.concatenate([p.bounds for p in parts]),
+            t0=np.concatenate([p.t0 for p in parts]),
+            t1=np.concatenate([p.t1 for p in parts]),
+            alt_lo=np.concatenate([p.alt_lo for p in parts]),
+            alt_hi=np.concatenate([p.alt_hi for p in parts]),
+            gauss=np.concatenate([p.gauss for p in parts]),
+            mean=np.concatenate([p.mean for p in parts]),
+            icov=np.concatenate([p.icov for p in parts]),
+            reach=np.concatenate([p.reach for p in parts]),
+        )
+
     @staticmethod
     def build(obstacles: Sequence[Obstacle4D]) -> ObstacleArrays:
         obs = tuple(obstacles)
@@ -266,12 +304,16 @@ class OccupancyIndex:
 
     def bin_arrays(self, b: int) -> ObstacleArrays:
         """Column arrays of the obstacles filed under time bin ``b`` (built lazily, cached)."""
+        return self.bin_entries(b)[1]
+
+    def bin_entries(self, b: int) -> tuple[list[int], ObstacleArrays]:
+        """(obstacle ids, column arrays) of time bin ``b``; ids identify obstacles across bins."""
         cached = self._arrays.get(b)
         if cached is None:
             ids = sorted(self._bins.get(b, ()))
             cached = (ids, ObstacleArrays.build([self._obs[i] for i in ids]))
             self._arrays[b] = cached
-        return cached[1]
+        return cached
 
     def window_arrays(self, t0: float, t1: float) -> ObstacleArrays:
         """Column arrays of every obstacle filed under a bin touched by [t0, t1] (no duplicates)."""

@@ -55,6 +55,37 @@ def _angle_diff(a: float, b: float) -> float:
     return (a - b + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _check_endpoints_in_time(
+    start, goal, lmin: float, ratio: float, timing: _Time, samples: int = 64
+) -> None:
+    """Fail fast (NoRoute) when the origin is occupied at departure, or the destination at every arrival
+    window that a path no longer than ``ratio * lmin`` could have.
+
+    A path of length L arrives within [dep + L / v_fast, dep + L / v_slow]. The windows for L on a grid
+    are shrunk by half the grid's time step, so a blocked shrunk window proves every window in between
+    blocked too: the rejection is sound."""
+    owners: list[str] = []
+    here = np.array([start], dtype=float)
+    ok, _ = timing.checker.check(here, here, timing.departure, timing.departure, owners=owners)
+    if not ok[0]:
+        raise NoRoute(f"the origin is occupied at the departure time (by {', '.join(sorted(set(owners)))})")
+    lengths = np.linspace(lmin, ratio * lmin, samples)
+    half = 0.5 * (lengths[1] - lengths[0]) / timing.v_slow if samples > 1 else 0.0
+    w0 = timing.departure + lengths / timing.v_fast + half
+    w1 = timing.departure + lengths / timing.v_slow - half
+    w1 = np.maximum(w0, w1)
+    there = np.repeat(np.array([goal], dtype=float), samples, axis=0)
+    owners = []
+    ok, _ = timing.checker.check(there, there, w0, w1, owners=owners)
+    if not ok.any():
+        raise NoRoute(
+            "the destination is occupied at every feasible arrival time "
+            f"(by {', '.join(sorted(set(owners))[:5])})"
+        )
+    first = int(np.argmax(ok))
+    return float(lmin if first == 0 else lengths[first - 1] + 0.5 * (lengths[1] - lengths[0]))
+
+
 def search(
     geom: StaticGeometry,
     evaluate: Evaluate,
@@ -64,12 +95,15 @@ def search(
     deadline: float,
     consistent: bool,
     timing: _Time | None = None,
+    shortest_m: float | None = None,
 ) -> SearchResult:
-    """Run the A*. Raises NoRoute when the open list empties or the deadline (perf_counter) passes."""
+    """Run the A*. Raises NoRoute when the open list empties, every open path exceeds the detour limit,
+    or the deadline (perf_counter) passes. ``shortest_m``: the exact static shortest length (metres)."""
     r = params.step_m
     max_turn = params.max_turn_rad + 1e-9
     cell = params.merge_radius_m
     beta = params.beta
+    w = params.weight if consistent else 1.0
     gx, gy = float(goal[0]), float(goal[1])
     arc = (
         np.linspace(-params.max_turn_rad, params.max_turn_rad, params.branches)
@@ -111,12 +145,18 @@ def search(
         closed.append(False)
         cells[key] = nid
         counter += 1
-        heapq.heappush(heap, (round(gc + hv, 4), not ex, -dc, counter, nid))
+        heapq.heappush(heap, (round(gc + w * max(hv, l_arr - dc), 4), not ex, -dc, counter, nid))
         return nid
 
     h0, t0 = evaluate(np.array([start], dtype=float))
     if not math.isfinite(h0[0]):
         raise NoRoute("the destination cannot be reached from the origin through free space")
+    lmin = float(h0[0]) if shortest_m is None else float(shortest_m)
+    f_limit = params.max_detour_ratio * lmin + 1e-6
+    if timing is not None:
+        l_arr = _check_endpoints_in_time(start, goal, lmin, params.max_detour_ratio, timing)
+    else:
+        l_arr = 0.0
     add(
         float(start[0]), float(start[1]), math.nan, 0.0, 0.0, -1, float(h0[0]), True, tuple(t0[0]), ("start",)
     )
@@ -133,6 +173,12 @@ def search(
         f, _, _, _, nid = heapq.heappop(heap)
         if not alive[nid] or closed[nid]:
             continue
+        if g[nid] + h[nid] > f_limit:
+            raise NoRoute(
+                f"no conflict-free route shorter than {params.max_detour_ratio:g} x the shortest "
+                f"({f_limit / 1000:.1f} km) at this departure ({expanded} expansions)",
+                expanded=expanded,
+            )
         if not exact[nid] or target[nid] is None:
             hv, tv = evaluate(np.array([[xs[nid], ys[nid]]]))
             hval = float(hv[0])
@@ -144,7 +190,10 @@ def search(
             if hval > h[nid] + 1e-6:
                 h[nid] = hval
                 counter += 1
-                heapq.heappush(heap, (round(g[nid] + hval, 4), False, -dist[nid], counter, nid))
+                heapq.heappush(
+                    heap,
+                    (round(g[nid] + w * max(hval, l_arr - dist[nid]), 4), False, -dist[nid], counter, nid),
+                )
                 continue
             h[nid] = hval
         if xs[nid] == gx and ys[nid] == gy:
@@ -217,10 +266,10 @@ def search(
             gc = g[nid] + float(steps[j]) + beta * float(delta[j])
             dc = dist[nid] + float(steps[j])
             hd = math.atan2(y - py, x - px)
-            fnew = gc + hv
+            fnew = gc + max(hv, l_arr - dc)
             old = cells.get(key)
             if old is not None:
-                fold = g[old] + h[old]
+                fold = g[old] + max(h[old], l_arr - dist[old])
                 better = fnew < fold - 1e-6 or (exs[k] and not exact[old] and fnew <= fold + 1e-6)
                 if not better:
                     continue

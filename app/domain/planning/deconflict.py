@@ -46,7 +46,8 @@ class TimeChecker:
             fixed.append((ObstacleArrays.build(nfz_obstacles), self.clear))
         if self.occupancy is not None and self.occupancy.long_obstacles():
             fixed.append((ObstacleArrays.build(self.occupancy.long_obstacles()), self.sep))
-        self._fixed = fixed
+        self._fixed = [(arr.take(np.nonzero(self._alt_ok(arr))[0]), d) for arr, d in fixed]
+        self._windows: dict[tuple[int, ...], ObstacleArrays] = {}
 
     @property
     def empty(self) -> bool:
@@ -55,8 +56,20 @@ class TimeChecker:
     def _sets(self, t0: float, t1: float):
         yield from self._fixed
         if self.occupancy is not None:
-            for b in self.occupancy.bins_of(t0, t1):
-                yield self.occupancy.bin_arrays(b), self.sep
+            bins = tuple(self.occupancy.bins_of(t0, t1))
+            if not bins:
+                return
+            arr = self._windows.get(bins)
+            if arr is None:  # the bins' obstacles, de-duplicated and altitude-filtered, once per bin range
+                entries = [self.occupancy.bin_entries(b) for b in bins]
+                ids = np.concatenate([np.asarray(e[0], dtype=np.int64) for e in entries])
+                both = ObstacleArrays.concat([e[1] for e in entries])
+                _, first = np.unique(ids, return_index=True)
+                keep = np.sort(first)
+                keep = keep[self._alt_ok(both)[keep]]
+                arr = both.take(keep)
+                self._windows[bins] = arr
+            yield arr, self.sep
 
     def _alt_ok(self, arr: ObstacleArrays) -> np.ndarray:
         if self.alt is None:
@@ -85,7 +98,7 @@ class TimeChecker:
         for arr, req in self._sets(float(w0.min()), float(w1.max())):
             if not len(arr):
                 continue
-            timeok = (arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]) & self._alt_ok(arr)[None]
+            timeok = (arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None])
             if not timeok.any():
                 continue
             b = arr.bounds

@@ -19,12 +19,17 @@ class PlannerParams:
     * ``merge_radius_m``: successors this close to an explored node count as the same node.
     * ``heuristic``: ``"visibility"`` (exact obstacle-aware distance to goal, admissible) or
       ``"extreme_vertex"`` (the paper's equation 3, weighted by ``omega``).
+    * ``weight``: f = g + weight * h for the visibility heuristic (weighted A*): > 1 trades optimality,
+      by at most that factor, for fewer expansions; 1 (default) keeps the search exact.
     * ``beta``: weight in metres of the probabilistic term beta * delta (equations 4-5), added to the
       path cost of a connection; delta in [0, 1] is the peak-normalised Gaussian density (see deconflict).
     * ``separation_m``: minimum distance to other aircraft's volumes whose time and altitude overlap.
     * ``speed_uncertainty_mps``: the ETA band: earliest at cruise + u, latest at cruise - u.
     * ``time_budget_s``: the search gives up (NoRoute) after this much wall time.
     * ``quad_segs``: polygon segments per quarter circle of the clearance buffer.
+    * ``start_headings``: successors of the start node, spread over the full circle.
+    * ``max_detour_ratio``: the search gives up (NoRoute) once every open path would be longer than
+      this times the static shortest length (the scheduler then tries a later departure).
     """
 
     clearance_m: float = 50.0
@@ -34,12 +39,14 @@ class PlannerParams:
     merge_radius_m: float = 120.0
     heuristic: str = "visibility"
     omega: float = 1.2
+    weight: float = 1.0
     beta: float = 200.0
     separation_m: float = 50.0
     speed_uncertainty_mps: float = 1.0
     time_budget_s: float = 2.0
     quad_segs: int = 8
     start_headings: int = 16
+    max_detour_ratio: float = 2.0
 
     def __post_init__(self) -> None:
         problems = []
@@ -57,6 +64,8 @@ class PlannerParams:
             problems.append(f"heuristic must be one of {HEURISTICS}")
         if not self.omega >= 1.0:
             problems.append("omega must be >= 1")
+        if not self.weight >= 1.0:
+            problems.append("weight must be >= 1")
         if not self.beta >= 0:
             problems.append("beta must be >= 0")
         if not self.separation_m >= 0:
@@ -67,6 +76,8 @@ class PlannerParams:
             problems.append("time_budget_s must be > 0")
         if self.quad_segs < 1:
             problems.append("quad_segs must be >= 1")
+        if not self.max_detour_ratio >= 1.0:
+            problems.append("max_detour_ratio must be >= 1")
         if self.start_headings < 3:
             problems.append("start_headings must be >= 3")
         if problems:

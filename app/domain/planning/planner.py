@@ -158,16 +158,18 @@ class Planner:
             expanded = 0
         else:
             table = self.goal_table(d)
+            exact_heur = VisibilityHeuristic(self.geom, table)
+            shortest = float(exact_heur.evaluate(np.array([o]))[0][0])
+            if not math.isfinite(shortest):
+                raise NoRoute("the destination is unreachable from the origin")
             if p.heuristic == "visibility":
-                heur = VisibilityHeuristic(self.geom, table)
+                heur = exact_heur
                 consistent = True
             else:
                 heur = ExtremeVertexHeuristic(self.geom, d, p.omega)
                 consistent = False
-                if not math.isfinite(VisibilityHeuristic(self.geom, table).evaluate(np.array([o]))[0][0]):
-                    raise NoRoute("the destination is unreachable from the origin")
             try:
-                res = search(self.geom, heur.evaluate, o, d, p, deadline, consistent, timing)
+                res = search(self.geom, heur.evaluate, o, d, p, deadline, consistent, timing, shortest)
             except NoRoute as exc:
                 exc.seconds = time.perf_counter() - t_start
                 raise
