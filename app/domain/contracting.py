@@ -9,9 +9,11 @@ of the convex hull of the two circumscribed ellipse polygons: it contains every 
 and the straight sweep between consecutive samples (where the aircraft are between two 1-s samples).
 In chunks whose fleet was re-injected as several groups (a chunk boundary while the fleet straddled
 a waypoint: bimodal along track), each group also gets its own ellipses (:func:`fit_cohorts`), swept
-and added the same way. Its altitude band is the sampled altitude range plus a margin, and its time
-range is widened by ``time_margin_s`` (2 s) on both sides, so that neighbouring OVs overlap: an
-aircraft a second or two off the fleet's schedule at a window boundary is still inside a valid OV.
+and added the same way. Windows in which aircraft arrive also hold the destination pad (a disc of the
+re-injection radius around the last waypoint). Its altitude band is the sampled altitude range plus a
+margin, and its time range is widened by ``time_margin_s`` (2 s) on both sides, so that neighbouring
+OVs overlap: an aircraft a second or two off the fleet's schedule at a window boundary is still inside
+a valid OV.
 
 The accuracy test flies a fresh fleet (independent seed, added position and speed noise, see
 :meth:`MonteCarloSettings.for_accuracy`) and reports the share of its 1-s positions, while flying, that
@@ -160,12 +162,16 @@ def build_contract(
     altitude_margin_m: float,
     time_margin_s: float = 0.0,
     cohorts: Sequence[CohortFits] = (),
+    arrival: tuple[float, float, float] | None = None,
 ) -> Contract:
     """OVs per window from per-sample fits (see the module docstring).
 
     ``time_margin_s`` widens each OV's time range on both sides (never before the departure), so
     neighbouring OVs overlap by twice the margin: tolerance for schedule jitter at window boundaries.
     ``cohorts``: per-group ellipses, swept and added to the footprints and ellipses like the fleet's.
+    ``arrival`` = (x, y, radius) in metres: the destination pad, a disc added to the footprint of every
+    window in which aircraft arrive (the last flyers can overshoot the last waypoint by a few metres
+    before they count as arrived, when the ellipse of the few still flying is small).
     """
     if window_s <= 0:
         raise ValueError("window_s must be > 0")
@@ -189,6 +195,10 @@ def build_contract(
                 part = [block.fits[i].ellipse for i in np.flatnonzero(inwin)]
                 extra += part
                 hulls.append(sweep_hulls(ellipse_vertices(part)))
+        if arrival is not None and not traces.flying[sel].all():
+            ax, ay, ar = arrival
+            pad = Ellipse(t=float(t[sel[-1]]), mean=(ax, ay), cov=((ar * ar, 0.0), (0.0, ar * ar)), z=1.0)
+            hulls.append(sweep_hulls(ellipse_vertices([pad])))
         footprint = _outline(np.concatenate(hulls))
         alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
         ovs.append(
@@ -267,7 +277,11 @@ def generate_contracts(
         dep = float(routes[k].departure)
         fits = fit_samples(tr, dep, fs, settings.seed)
         cohorts = fit_cohorts(tr, dep, fs, settings.seed)
-        contract = build_contract(tr, dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s, cohorts)
+        end = np.asarray(routes[k].waypoints, dtype=float)[-1]
+        pad = (float(end[0]), float(end[1]), float(settings.reinjection_radius_m))
+        contract = build_contract(
+            tr, dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s, cohorts, arrival=pad
+        )
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
     results = []

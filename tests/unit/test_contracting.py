@@ -278,3 +278,16 @@ def test_cohort_ellipses_cover_a_small_group_at_the_fleet_tip() -> None:
     assert not shapely.contains_xy(alone.ovs[0].footprint, px, py).all()
     assert shapely.contains_xy(both.ovs[0].footprint, px, py).all()
     assert fit_cohorts(Traces(t, x, y, tr.alt, tr.active, tr.tas, tr.chunk), 0.0, FitSettings(), 0) == []
+
+
+def test_windows_with_arrivals_hold_the_destination_pad() -> None:
+    tr = _kinematic_traces(seed=6)
+    active = tr.active.copy()
+    active[-20:, :50] = ARRIVED  # half the fleet has arrived in the last 20 s
+    tr = Traces(tr.t, tr.x, tr.y, tr.alt, active, tr.tas, tr.chunk)
+    fits = fit_samples(tr, 0.0, FitSettings(), seed=0)
+    pad = (2500.0, 40.0, 15.0)
+    c = build_contract(tr, 0.0, fits, 60.0, 5.0, arrival=pad)
+    disc = shapely.Point(2500.0, 40.0).buffer(15.0, quad_segs=16)
+    assert c.ovs[-1].footprint.buffer(1e-6).contains(disc)
+    assert not c.ovs[0].footprint.intersects(disc)  # only windows with arrivals
