@@ -173,3 +173,15 @@ def test_scheduler_reports_no_feasible_departure(open_field):
     assert "no feasible departure" in info.value.reason
     with pytest.raises(ValueError):
         planner.schedule(o, d, 100.0, 0.0, SPEED)
+
+
+def test_static_nfz_with_altitude_band_only_blocks_overlapping_flights():
+    wall = box(-100, -1500, 100, 1500)
+    airspace = simple_airspace([("low", wall, {"altitude_lower_m": 0.0, "altitude_upper_m": 120.0})])
+    planner = Planner(airspace)
+    o, d = _ends(airspace)
+    above = planner.plan(o, d, 0.0, SPEED, altitude_band=(150.0, 200.0))
+    assert len(above.waypoints) == 2
+    for band in [(50.0, 100.0), None]:  # inside the band, or altitude unknown: the wall is in the way
+        route = planner.plan(o, d, 0.0, SPEED, altitude_band=band)
+        assert LineString(route.waypoints).distance(airspace.nfzs[0].polygon) >= 50.0 - 1e-6

@@ -149,11 +149,16 @@ def peak_normalised_density(p: np.ndarray, q: np.ndarray, mean: np.ndarray, icov
     return np.exp(-0.5 * np.maximum(m2, 0.0))
 
 
+def is_full_static(zone) -> bool:
+    """A static NFZ without altitude band: part of the planner's static geometry."""
+    return zone.is_static and zone.altitude_lower_m is None and zone.altitude_upper_m is None
+
+
 def nfz_obstacles(nfzs, time_from: float = -math.inf) -> list[Obstacle4D]:
-    """Time-windowed NFZs (constraints) as obstacles; missing bounds mean unbounded."""
+    """NFZs with a time window or an altitude band as 4D obstacles; missing bounds mean unbounded."""
     out = []
     for z in nfzs:
-        if z.is_static:
+        if is_full_static(z):
             continue
         t1 = math.inf if z.time_end is None else z.time_end
         if t1 < time_from:

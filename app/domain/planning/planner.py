@@ -16,7 +16,7 @@ import numpy as np
 from app.domain.airspace import Airspace
 from app.domain.occupancy import OccupancyIndex
 from app.domain.planning.astar import _Time, search
-from app.domain.planning.deconflict import TimeChecker, nfz_obstacles
+from app.domain.planning.deconflict import TimeChecker, is_full_static, nfz_obstacles
 from app.domain.planning.heuristics import ExtremeVertexHeuristic, VisibilityHeuristic
 from app.domain.planning.params import PlannerParams
 from app.domain.planning.postprocess import rope_pull, turn_angles
@@ -38,13 +38,20 @@ def _xy(value: Sequence[float], what: str) -> tuple[float, float]:
 
 class Planner:
     """Plans routes in one airspace. Builds and caches the buffered obstacles and the visibility graph at
-    construction, and the per-goal distance tables on first use. Not thread-safe."""
+    construction, and the per-goal distance tables on first use. Not thread-safe.
+
+    Static NFZs without altitude band form the static geometry (and the exact heuristic). NFZs with a
+    time window or an altitude band are checked as 4D obstacles against each connection's ETA window
+    and the flight's altitude band (all altitudes when it is None), keeping the clearance."""
 
     def __init__(self, airspace: Airspace, params: PlannerParams = PlannerParams()) -> None:
         self.airspace = airspace
         self.params = params
         self.geom = StaticGeometry(
-            airspace.bounds, [z.polygon for z in airspace.static_nfzs], params.clearance_m, params.quad_segs
+            airspace.bounds,
+            [z.polygon for z in airspace.nfzs if is_full_static(z)],
+            params.clearance_m,
+            params.quad_segs,
         )
         self._nfz_obstacles = nfz_obstacles(airspace.nfzs)
         self._tables: OrderedDict[tuple[float, float], GoalTable] = OrderedDict()

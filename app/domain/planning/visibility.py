@@ -89,11 +89,10 @@ class StaticGeometry:
         shapely.prepare(self.free)
         self.boundary = self.free.boundary
         shapely.prepare(self.boundary)
-        self._component_trees = [p for p in parts]
-        for p in self._component_trees:
+        for p in parts:
             shapely.prepare(p)
 
-        a_list, b_list, corners = [], [], []
+        a_list, corners = [], []
         for poly in parts:
             for ring in [poly.exterior, *poly.interiors]:
                 xy = np.asarray(ring.coords)[:-1]
@@ -102,7 +101,6 @@ class StaticGeometry:
                 nxt = np.roll(xy, -1, axis=0)
                 prv = np.roll(xy, 1, axis=0)
                 a_list.append(xy)
-                b_list.append(nxt)
                 # free space on the left of every ring (orient): a right turn is a reflex free-space vertex
                 turn = _cross(
                     xy[:, 0] - prv[:, 0], xy[:, 1] - prv[:, 1], nxt[:, 0] - xy[:, 0], nxt[:, 1] - xy[:, 1]
@@ -116,8 +114,7 @@ class StaticGeometry:
                         continue
                     pushed = xy[i] - bis / n * EPS_M
                     corners.append(Corner(tuple(pushed), tuple(prv[i]), tuple(nxt[i])))
-        self.edge_a = np.concatenate(a_list) if a_list else np.zeros((0, 2))
-        self.edge_b = np.concatenate(b_list) if b_list else np.zeros((0, 2))
+        self.edge_count = sum(len(a) for a in a_list)
         self.corners = corners
         self.corner_xy = np.array([c.xy for c in corners], dtype=float).reshape(-1, 2)
         self.corner_prev = np.array([c.prev for c in corners], dtype=float).reshape(-1, 2)
