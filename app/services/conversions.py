@@ -85,21 +85,26 @@ def ellipses_from_json(items: list[dict[str, Any]], frame: LocalFrame) -> tuple[
     return tuple(out)
 
 
-def contract_records(operation_id: UUID, contract: Contract, frame: LocalFrame) -> list[VolumeRecord]:
+def volume_records(operation_id: UUID, kind: VolumeKind, items: Any, frame: LocalFrame) -> list[VolumeRecord]:
+    """Local-frame volumes (OperationalVolume or Obstacle4D: footprint, times, altitudes) as WGS84 records."""
     return [
         VolumeRecord(
             operation_id=operation_id,
-            kind=VolumeKind.CONTRACT,
+            kind=kind,
             ordinal=k,
-            footprint=frame.geometry_to_wgs84(ov.footprint),
-            time_start=float(ov.time_start),
-            time_end=float(ov.time_end),
-            altitude_lower_m=float(ov.altitude_lower_m),
-            altitude_upper_m=float(ov.altitude_upper_m),
-            ellipses=ellipses_to_json(ov.ellipses, frame),
+            footprint=frame.geometry_to_wgs84(v.footprint),
+            time_start=float(v.time_start),
+            time_end=float(v.time_end),
+            altitude_lower_m=float(v.altitude_lower_m),
+            altitude_upper_m=float(v.altitude_upper_m),
+            ellipses=ellipses_to_json(getattr(v, "ellipses", ()), frame),
         )
-        for k, ov in enumerate(contract.ovs)
+        for k, v in enumerate(items)
     ]
+
+
+def contract_records(operation_id: UUID, contract: Contract, frame: LocalFrame) -> list[VolumeRecord]:
+    return volume_records(operation_id, VolumeKind.CONTRACT, contract.ovs, frame)
 
 
 def operational_volume(rec: VolumeRecord, frame: LocalFrame, with_ellipses: bool = True) -> OperationalVolume:
@@ -119,19 +124,7 @@ def contract_domain(records: list[VolumeRecord], frame: LocalFrame) -> Contract:
 
 def reservation_records(operation_id: UUID, obstacles: list[Any], frame: LocalFrame) -> list[VolumeRecord]:
     """The planner's reservation obstacles (:class:`Obstacle4D`, local) as WGS84 volume records."""
-    return [
-        VolumeRecord(
-            operation_id=operation_id,
-            kind=VolumeKind.RESERVATION,
-            ordinal=k,
-            footprint=frame.geometry_to_wgs84(ob.footprint),
-            time_start=float(ob.time_start),
-            time_end=float(ob.time_end),
-            altitude_lower_m=float(ob.altitude_lower_m),
-            altitude_upper_m=float(ob.altitude_upper_m),
-        )
-        for k, ob in enumerate(obstacles)
-    ]
+    return volume_records(operation_id, VolumeKind.RESERVATION, obstacles, frame)
 
 
 def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> list[Any]:

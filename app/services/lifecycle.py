@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import secrets
 import time
 from dataclasses import replace
 from typing import Any
@@ -10,12 +11,15 @@ from app.services import uss
 from app.services.model import OperationRecord, OperationState, RouteRecord
 
 
+def new_ovn() -> str:
+    """An opaque OVN (changes on every modification of an operation)."""
+    return secrets.token_urlsafe(16)
+
+
 def end_operation(
     uow: Any, op: OperationRecord, state: OperationState, reason: str | None
 ) -> OperationRecord:
     """Rejected or Cancelled: free the volumes and tell waiting clients."""
-    from app.services.submit_operation import new_ovn
-
     seq = uow.next_seq()
     uss.on_operation_ending(uow, op)  # F3548 deletion notifications to subscribers (same transaction)
     uow.volumes.delete_for(op.id)
@@ -40,8 +44,6 @@ def end_operation(
 
 
 def accept_operation(uow: Any, op: OperationRecord, volumes: list, seq: int) -> OperationRecord:
-    from app.services.submit_operation import new_ovn
-
     uow.volumes.replace(op.id, volumes, seq)
     now = time.time()
     accepted = replace(
@@ -62,8 +64,6 @@ def accept_operation(uow: Any, op: OperationRecord, volumes: list, seq: int) -> 
 
 
 def replanned(op: OperationRecord, route: RouteRecord, seq: int) -> OperationRecord:
-    from app.services.submit_operation import new_ovn
-
     return replace(
         op,
         route=route,

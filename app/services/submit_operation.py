@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import secrets
 import time
 import uuid
 from dataclasses import asdict
@@ -13,12 +12,8 @@ from shapely.geometry import Point
 from app.services.context import CONTRACT_TASK, ServiceContext
 from app.services.conversions import reservation_records, route_record
 from app.services.errors import InvalidInput
+from app.services.lifecycle import new_ovn
 from app.services.model import Endpoint, Intent, OperationRecord, OperationState
-
-
-def new_ovn() -> str:
-    """An opaque OVN (changes on every modification of an operation)."""
-    return secrets.token_urlsafe(16)
 
 
 def resolve_endpoint(
