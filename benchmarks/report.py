@@ -49,7 +49,9 @@ def bar(total: int, desc: str) -> Any:
     return tqdm(total=total, desc=desc, file=sys.stderr, dynamic_ncols=True)
 
 
-def table_output(script: str, cache: Path, rerun: bool, allow_run: bool, timeout_s: float) -> str | None:
+def table_output(
+    script: str, cache: Path, rerun: bool, allow_run: bool, timeout_s: float, extra: list[str]
+) -> str | None:
     """The stdout of ``benchmarks/<script>``, cached in ``cache``."""
     if cache.exists() and not rerun:
         return cache.read_text()
@@ -60,7 +62,7 @@ def table_output(script: str, cache: Path, rerun: bool, allow_run: bool, timeout
         return None
     try:
         out = subprocess.run(
-            [sys.executable, str(path)], cwd=REPO, capture_output=True, text=True, timeout=timeout_s
+            [sys.executable, str(path), *extra], cwd=REPO, capture_output=True, text=True, timeout=timeout_s
         )
     except subprocess.TimeoutExpired:
         return f"({script} did not finish within {timeout_s:.0f} s)"
@@ -399,6 +401,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun-congested", action="store_true", help="re-run the congested benchmark now")
     p.add_argument("--no-run", action="store_true", help="only use results that exist")
     p.add_argument("--timeout-s", type=float, default=1800)
+    p.add_argument("--route-args", default="--rrt-runs 3", help="arguments of route_table.py")
+    p.add_argument("--ov-args", default="", help="arguments of ov_table.py")
     args = p.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
     steps = bar(7, "report")
