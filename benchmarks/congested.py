@@ -218,6 +218,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 stop = f"saturation ({args.saturation} drops in a row)"
             elif len(records) >= args.max_attempts:
                 stop = "max_attempts"
+            elif args.max_minutes and time.perf_counter() - t_run > 60 * args.max_minutes:
+                stop = f"time budget ({args.max_minutes:g} min)"
             if stop:
                 break
     bar.close()
@@ -334,11 +336,19 @@ def print_table(out: dict[str, Any]) -> None:
             ),
             ("min horizontal separation m", f(v["min_horizontal_separation_m"], "{:.1f}"), "", ""),
             (
-                "one-shot rate",
+                "one-shot rate (of accepted)",
                 f"{100 * v['one_shot_rate']:.1f} % ({v['accepted_first_contract']}/{v['accepted']})"
                 if v["one_shot_rate"] is not None
                 else "-",
                 ">= 99 %",
+                "",
+            ),
+            (
+                "first contract accepted (of contracted)",
+                f"{100 * v['first_contract_rate']:.1f} % ({v['accepted_first_contract']}/{v['contracted']})"
+                if v.get("first_contract_rate") is not None
+                else "-",
+                "",
                 "",
             ),
             ("unfinished aircraft", f(v["unfinished_aircraft"], "{}"), "0", ""),
@@ -371,6 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-contracts", type=int, default=400)
     p.add_argument("--max-attempts", type=int, default=2000)
     p.add_argument("--saturation", type=int, default=25, help="stop after this many drops in a row")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop submitting after this long")
     p.add_argument("--speed-mode", default="cruise", choices=["cruise", "paper"], help="Monte-Carlo speeds")
     p.add_argument("--speed-spread", type=float, default=1.0, help="m/s around cruise (speed-mode cruise)")
     p.add_argument("--aircraft", type=int, default=None, help="Monte-Carlo aircraft (default: service's)")

@@ -302,11 +302,19 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
                 "",
             ],
             [
-                "**one-shot rate** (accepted on the first contract)",
+                "**one-shot rate** (accepted on the first contract, of accepted)",
                 f"{100 * v['one_shot_rate']:.1f} % ({v['accepted_first_contract']}/{v['accepted']})"
                 if v["one_shot_rate"] is not None
                 else "-",
                 ">= 99 %",
+                "",
+            ],
+            [
+                "first contract accepted, of all planned intents that got a contract",
+                f"{100 * v['first_contract_rate']:.1f} % ({v['accepted_first_contract']}/{v['contracted']})"
+                if v.get("first_contract_rate") is not None
+                else "-",
+                "",
                 "",
             ],
         ]
@@ -370,6 +378,48 @@ SCALING_HEADER = [
     "accepted",
     "rejected",
 ]
+
+
+def density_section(runs: dict[str, dict[str, Any]]) -> str:
+    """Key numbers of the runs side by side (e.g. the paper's density and 3x)."""
+    rows = []
+    for name, c in runs.items():
+        s, v = c["summary"], c.get("verification") or {}
+        rows.append(
+            [
+                name,
+                f"{c['config']['rate_per_s']:.3f}",
+                s["placed_in_window"],
+                f"{s['attempts']} / {s['dropped']}",
+                fmt(s["mean_plan_s_placed"]),
+                fmt(s["mean_ov_s_placed"]),
+                fmt(s["mean_wall_s_per_placed"]),
+                f"{100 * v['inside_share']:.2f} %" if v else "-",
+                v.get("intersecting_contract_pairs", "-"),
+                v.get("nfz_incursion_samples", "-"),
+                fmt(v.get("min_horizontal_separation_m"), ".1f"),
+                f"{100 * v['one_shot_rate']:.1f} %" if v.get("one_shot_rate") is not None else "-",
+                f"{100 * v['first_contract_rate']:.1f} %"
+                if v.get("first_contract_rate") is not None
+                else "-",
+            ]
+        )
+    header = [
+        "run",
+        "requests/s",
+        "placed",
+        "tried / dropped",
+        "plan s",
+        "OV s",
+        "wall s",
+        "inside own OV",
+        "intersecting pairs",
+        "NFZ samples",
+        "min sep m",
+        "one-shot (of accepted)",
+        "first contract (of contracted)",
+    ]
+    return "## Congested runs side by side\n\n" + md_table(header, rows) + "\n"
 
 
 def scaling_section(sc: dict[str, Any]) -> str:
@@ -443,6 +493,13 @@ def main(argv: list[str] | None = None) -> int:
         steps.update(1)
     else:
         steps.update(2)
+    runs = {}
+    for name, fname in (
+        ("paper density (0.1/s)", "congested_paper.json"),
+        ("3x (main run)", "congested.json"),
+    ):
+        if (RESULTS / fname).exists():
+            runs[name] = json.loads((RESULTS / fname).read_text())
     sc_path = RESULTS / "scaling.json"
     sc = json.loads(sc_path.read_text()) if sc_path.exists() else None
 
@@ -477,6 +534,7 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "Ours, as printed by `benchmarks/ov_table.py`:",
         f"```\n{t2.strip()}\n```" if t2 else "_not run (benchmarks/ov_table.py)_",
+        density_section(runs) if runs else "",
         congested_section(cong, figs)
         if cong
         else "## Congested airspace\n\n_not run (benchmarks/congested.py)_",

@@ -126,6 +126,8 @@ class VerificationReport:
     accepted: int
     accepted_first_contract: int
     one_shot_rate: float | None
+    contracted: int  # decided operations that were planned and went to contract generation
+    first_contract_rate: float | None  # accepted on the first contract / contracted
     rejected: int
     unfinished_aircraft: int
     seconds: dict[str, float] = field(default_factory=dict)
@@ -639,6 +641,19 @@ def min_horizontal_separation(
     return (None, None) if where is None else (best, where)
 
 
+def first_contract_share(operations: Sequence[Mapping[str, Any]]) -> tuple[int, float | None]:
+    """(operations planned and decided by a contract, the share of them accepted on their first contract).
+
+    Counted: Accepted ones and Rejected ones that had a route (rejected at the contract stage, after
+    re-plans); intents rejected at planning (no route) never got a contract and are not counted.
+    """
+    contracted = [
+        o for o in operations if o["state"] == "Accepted" or (o["state"] == "Rejected" and o.get("route"))
+    ]
+    first = sum(1 for o in contracted if o["state"] == "Accepted" and int(o.get("replans", 0)) == 0)
+    return len(contracted), (first / len(contracted) if contracted else None)
+
+
 def one_shot(operations: Sequence[Mapping[str, Any]]) -> tuple[int, int, float | None, int]:
     """(accepted, accepted on their first contract, the share, rejected) from the operation records."""
     accepted = [o for o in operations if o["state"] == "Accepted"]
@@ -671,6 +686,7 @@ def verify(
     sep, at = min_horizontal_separation(samples, flights, plane, model.aircraft_per_contract)
     seconds["checks"] = time.perf_counter() - t
     accepted, first, rate, rejected = one_shot(snapshot.operations)
+    contracted, first_rate = first_contract_share(snapshot.operations)
     n = len(samples.t)
     return VerificationReport(
         contracts=len(flights),
@@ -690,6 +706,8 @@ def verify(
         accepted=accepted,
         accepted_first_contract=first,
         one_shot_rate=rate,
+        contracted=contracted,
+        first_contract_rate=first_rate,
         rejected=rejected,
         unfinished_aircraft=samples.unfinished,
         seconds=seconds,

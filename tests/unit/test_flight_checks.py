@@ -14,6 +14,7 @@ from app.verification.flights import (
     Snapshot,
     _plane_for,
     contract_volumes,
+    first_contract_share,
     min_horizontal_separation,
     nfz_incursions,
     one_shot,
@@ -169,3 +170,15 @@ def test_one_shot_rate_from_operation_records():
     ]
     assert one_shot(ops) == (3, 2, pytest.approx(2 / 3), 1)
     assert one_shot([]) == (0, 0, None, 0)
+
+
+def test_first_contract_share_counts_contract_stage_rejections_only():
+    route = {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}
+    ops = [
+        {"state": "Accepted", "replans": 0, "route": route},
+        {"state": "Accepted", "replans": 1, "route": route},
+        {"state": "Rejected", "replans": 3, "route": route},  # conflicts after re-plans: counted
+        {"state": "Rejected", "replans": 0, "route": None},  # no route at planning: not counted
+        {"state": "Planned", "replans": 0, "route": route},
+    ]
+    assert first_contract_share(ops) == (3, pytest.approx(1 / 3))
