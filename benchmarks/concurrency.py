@@ -152,6 +152,18 @@ def published_volumes(base: str, uss_token: str, ids: list[str]) -> dict[str, li
     return out
 
 
+def _reason(text: str | None) -> str:
+    """A rejection reason's category (the ids of the conflicting operations dropped)."""
+    text = text or "?"
+    if text.startswith("no route"):
+        return "no route"
+    if "re-plan found no route" in text:
+        return "contract conflict, re-plan found no route"
+    if "re-plan" in text:
+        return "contract conflict after the re-plans"
+    return text.split(":")[0]
+
+
 def summarize(res: LoadResult, n: int, volumes: dict[str, list[dict]]) -> dict:
     from app.verification.pairwise import find_conflicts
 
@@ -160,7 +172,7 @@ def summarize(res: LoadResult, n: int, volumes: dict[str, list[dict]]) -> dict:
     check_s = time.perf_counter() - t
     states = Counter(o["state"] for o in res.ops.values())
     reasons = Counter(
-        (o.get("rejection_reason") or "?").split(":")[0] for o in res.ops.values() if o["state"] == "Rejected"
+        _reason(o.get("rejection_reason")) for o in res.ops.values() if o["state"] == "Rejected"
     )
     lat = sorted(res.latencies_s)
     return {

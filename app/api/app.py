@@ -46,6 +46,7 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     app.include_router(operations.router, dependencies=[Depends(OPERATOR_ACCESS)])
     app.include_router(airspace.router, dependencies=[Depends(AIRSPACE_ACCESS)])
     app.include_router(routes_uss.router)
+    app.include_router(routes_uss.lifecycle_router, dependencies=[Depends(OPERATOR_ACCESS)])
     app.include_router(health.router)
     app.include_router(map.router)  # the offline /map page (app/api/static)
     return app

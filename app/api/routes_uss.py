@@ -16,13 +16,22 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, Literal
 from uuid import UUID
 
 from fastapi import APIRouter, Depends, Query, Response
+from pydantic import BaseModel, ConfigDict, Field
 
 from app.api import f3548_models as m
-from app.api.auth import AUTH_RESPONSES, SCOPE_STRATEGIC_COORDINATION, Principal, forbidden, require_scopes
+from app.api.auth import (
+    AUTH_RESPONSES,
+    SCOPE_OPERATIONS_WRITE,
+    SCOPE_STRATEGIC_COORDINATION,
+    Principal,
+    ensure_owner,
+    forbidden,
+    require_scopes,
+)
 from app.api.deps import container
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, check_area, check_time_window
@@ -30,6 +39,7 @@ from app.bootstrap import Container
 from app.domain.volume4d import Volume4D
 from app.services import uss
 from app.services.errors import InvalidInput
+from app.services.query_volumes import get_operation
 
 router = APIRouter(tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES})
 uss_principal = require_scopes(SCOPE_STRATEGIC_COORDINATION)
@@ -159,3 +169,42 @@ def delete_subscription(
         return uss.delete_subscription(c.ctx, p.subject, subscription_id)
     except uss.NotManager as exc:
         raise forbidden(exc.detail) from None
+
+
+# -------------------------------------------------------------------- F3548 lifecycle (operators)
+
+lifecycle_router = APIRouter(tags=["operations"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES})
+
+
+class F3548StateIn(BaseModel):
+    """A lifecycle step of an Accepted operation; ``ovn`` is the OVN you last saw (409 when stale)."""
+
+    model_config = ConfigDict(extra="forbid")
+    state: Literal["Activated", "Nonconforming", "Contingent"]
+    ovn: str = Field(min_length=1, max_length=200)
+
+
+class F3548StateOut(BaseModel):
+    id: str
+    state: str
+    f3548_state: str
+    ovn: str
+    version: int
+
+
+@lifecycle_router.put(
+    "/operations/{operation_id}/f3548_state",
+    response_model=F3548StateOut,
+    summary="F3548 lifecycle: Accepted -> Activated <-> Nonconforming -> Contingent (end with DELETE)",
+)
+def put_f3548_state(
+    operation_id: UUID,
+    body: F3548StateIn,
+    p: Principal = Depends(require_scopes(SCOPE_OPERATIONS_WRITE)),
+    c: Container = Depends(container),
+) -> Any:
+    ensure_owner(p, get_operation(c.ctx, operation_id).owner)  # 403 for another operator
+    op, state = uss.change_state(c.ctx, operation_id, p.subject, body.state, body.ovn)
+    return F3548StateOut(
+        id=str(op.id), state=op.state.value, f3548_state=state, ovn=op.ovn, version=op.version
+    )

@@ -100,15 +100,32 @@ def published_volumes(volumes: Iterable[VolumeRecord]) -> list[Volume4D]:
     ]
 
 
-def f3548_state(op: OperationRecord) -> str:
-    """Our operation state as an F3548 OperationalIntentState (only live, published ones have one)."""
+def f3548_state(op: OperationRecord, sub_state: str | None = None) -> str:
+    """Our operation's F3548 OperationalIntentState (only Accepted, i.e. published, ones have one).
+
+    ``sub_state`` is the lifecycle state stored for it (Activated, Nonconforming, Contingent); none
+    means "Accepted".
+    """
     if op.state is OperationState.ACCEPTED:
-        return "Accepted"
+        return sub_state or "Accepted"
     raise NotFound(f"operational intent {op.id} is not published (state {op.state.value})")
 
 
+# F3548 lifecycle: Accepted -> Activated; Activated <-> Nonconforming; either -> Contingent; ended by delete.
+TRANSITIONS: dict[str, frozenset[str]] = {
+    "Accepted": frozenset({"Activated"}),
+    "Activated": frozenset({"Nonconforming", "Contingent"}),
+    "Nonconforming": frozenset({"Activated", "Contingent"}),
+    "Contingent": frozenset(),
+}
+
+
 def intent_reference(
-    op: OperationRecord, vols: list[Volume4D], settings: UssSettings, with_ovn: bool = True
+    op: OperationRecord,
+    vols: list[Volume4D],
+    settings: UssSettings,
+    with_ovn: bool = True,
+    sub_state: str | None = None,
 ) -> dict[str, Any]:
     """F3548 ``OperationalIntentReference`` of one of our operations."""
     ref: dict[str, Any] = {
@@ -116,7 +133,7 @@ def intent_reference(
         "manager": settings.manager,
         "uss_availability": "Normal",
         "version": int(op.version),
-        "state": f3548_state(op),
+        "state": f3548_state(op, sub_state),
         "time_start": f3548_time(min(v.time_start for v in vols)),
         "time_end": f3548_time(max(v.time_end for v in vols), round_up=True),
         "uss_base_url": settings.base_url.rstrip("/"),
@@ -128,17 +145,23 @@ def intent_reference(
 
 
 def operational_intent(
-    op: OperationRecord, volumes: list[VolumeRecord], settings: UssSettings
+    op: OperationRecord, volumes: list[VolumeRecord], settings: UssSettings, sub_state: str | None = None
 ) -> dict[str, Any]:
-    """F3548 ``OperationalIntent`` ({reference, details}) of one of our Accepted operations."""
+    """F3548 ``OperationalIntent`` ({reference, details}) of one of our Accepted operations.
+
+    The contract's OVs are the nominal volumes; Nonconforming also publishes them as off-nominal
+    volumes, and Contingent only as off-nominal volumes (F3548: no nominal volumes then).
+    """
     vols = published_volumes(volumes)
     if not vols:
         raise NotFound(f"operational intent {op.id} has no contract")
+    state = f3548_state(op, sub_state)
+    wire = [v.to_f3548() for v in vols]
     return {
-        "reference": intent_reference(op, vols, settings),
+        "reference": intent_reference(op, vols, settings, sub_state=sub_state),
         "details": {
-            "volumes": [v.to_f3548() for v in vols],
-            "off_nominal_volumes": [],
+            "volumes": [] if state == "Contingent" else wire,
+            "off_nominal_volumes": wire if state in ("Nonconforming", "Contingent") else [],
             "priority": int(op.priority),
         },
     }
@@ -152,7 +175,8 @@ def get_operational_intent(ctx: Any, intent_id: UUID) -> dict[str, Any]:
             raise NotFound(f"operational intent {intent_id} not found")
         f3548_state(op)
         vols = uow.volumes.of(intent_id, VolumeKind.CONTRACT)
-    return {"operational_intent": operational_intent(op, vols, ctx.settings.uss)}
+        sub_state = uow.intent_states.get(intent_id)
+    return {"operational_intent": operational_intent(op, vols, ctx.settings.uss, sub_state)}
 
 
 def _clamped(v: Volume4D) -> tuple[float, float, float, float]:
@@ -183,13 +207,14 @@ def query_references(ctx: Any, area: Volume4D) -> dict[str, Any]:
         ids = sorted({v.operation_id for v in hits}, key=str)
         refs = []
         by_op = uow.volumes.for_operations(ids)
+        states = uow.intent_states.many(ids)
         for op_id in ids:
             op = uow.operations.get(op_id)
             if op is None or op.state is not OperationState.ACCEPTED:
                 continue
             vols = published_volumes(by_op.get(op_id, []))
             if any(area.intersects(v) for v in vols):
-                refs.append(intent_reference(op, vols, settings, with_ovn=False))
+                refs.append(intent_reference(op, vols, settings, with_ovn=False, sub_state=states.get(op_id)))
     return {"operational_intent_references": refs}
 
 
@@ -429,12 +454,49 @@ def _enqueue(uow: Any, op_id: UUID, subscribers: dict[str, list[SubscriptionReco
     return n
 
 
-def on_operation_published(uow: Any, op: OperationRecord, volumes: list[VolumeRecord]) -> int:
+def on_operation_published(
+    uow: Any, op: OperationRecord, volumes: list[VolumeRecord], sub_state: str | None = None
+) -> int:
     """Our operation was accepted or modified: notify subscribers whose area it meets (same transaction)."""
     subscribers = _subscribers(uow, volumes)
     if not subscribers:
         return 0
-    return _enqueue(uow, op.id, subscribers, operational_intent(op, volumes, uss_settings()))
+    return _enqueue(uow, op.id, subscribers, operational_intent(op, volumes, uss_settings(), sub_state))
+
+
+def change_state(
+    ctx: Any, operation_id: UUID, owner: str, new_state: str, ovn: str
+) -> tuple[OperationRecord, str]:
+    """Move one of our Accepted operations along the F3548 lifecycle; the OVN and version change.
+
+    404 unknown (or not the owner's), 409 not Accepted, stale ``ovn`` or a transition F3548 forbids.
+    Subscribers are notified in the same transaction.
+    """
+    from dataclasses import replace
+
+    from app.services.submit_operation import new_ovn
+
+    if new_state not in TRANSITIONS:
+        raise InvalidInput(f"state must be one of {', '.join(TRANSITIONS)}")
+    with ctx.locked() as uow:
+        op = uow.operations.get(operation_id, for_update=True)
+        if op is None or op.owner != owner:
+            raise NotFound(f"operation {operation_id} not found")
+        if op.state is not OperationState.ACCEPTED:
+            raise Conflict(
+                f"operation {operation_id} is {op.state.value}: only an Accepted one has an F3548 state"
+            )
+        if ovn != op.ovn:
+            raise Conflict(f"operation {operation_id}: OVN {ovn!r} is stale (it changed since)")
+        current = uow.intent_states.get(operation_id) or "Accepted"
+        if new_state not in TRANSITIONS[current]:
+            raise Conflict(f"F3548 does not allow {current} -> {new_state} (end an intent with DELETE)")
+        seq = uow.next_seq()
+        changed = replace(op, ovn=new_ovn(), version=op.version + 1, updated_at=time.time(), seq=seq)
+        uow.operations.save(changed)
+        uow.intent_states.set(operation_id, new_state)
+        on_operation_published(uow, changed, uow.volumes.of(operation_id, VolumeKind.CONTRACT), new_state)
+        return changed, new_state
 
 
 def on_operation_ending(uow: Any, op: OperationRecord) -> int:

@@ -159,6 +159,30 @@ def test_two_uss_share_one_airspace_without_a_dss(fresh_db, second_db, tmp_path:
         )
         assert httpx.delete(f"{base_b}/operations/{at_b['id']}", headers=bob, timeout=30).status_code == 200
 
+        # the F3548 lifecycle at A: each step changes the OVN, a stale OVN is refused, B is notified
+        step = f"{base_a}/operations/{op['id']}/f3548_state"
+        r = httpx.put(step, json={"state": "Activated", "ovn": "stale"}, headers=alice, timeout=30)
+        assert r.status_code == 409, r.text
+        assert httpx.put(step, json={"state": "Activated", "ovn": op["ovn"]}, headers=bob).status_code == 403
+        for state in ("Activated", "Nonconforming"):
+            r = httpx.put(step, json={"state": state, "ovn": op["ovn"]}, headers=alice, timeout=30)
+            assert r.status_code == 200 and r.json()["f3548_state"] == state, r.text
+            assert r.json()["ovn"] != op["ovn"]
+            op["ovn"] = r.json()["ovn"]
+            row = wait_for(
+                lambda s=state: (lambda x: x if x is not None and x[2] == s else None)(
+                    foreign_row(second_db, op["id"])
+                ),
+                60,
+                f"{state} at B",
+            )
+            assert row[0] == op["ovn"]
+        r = httpx.get(f"{base_a}/uss/v1/operational_intents/{op['id']}", headers=uss_b, timeout=30)
+        oi = ImplicitDict.parse(r.json(), f3548.GetOperationalIntentDetailsResponse).operational_intent
+        assert oi.reference.state == "Nonconforming" and oi.details.off_nominal_volumes
+        r = httpx.put(step, json={"state": "Accepted", "ovn": op["ovn"]}, headers=alice, timeout=30)
+        assert r.status_code == 422, r.text  # not a lifecycle step (an intent ends by DELETE)
+
         # B goes down; A's operation is cancelled meanwhile; the deletion reaches B once it is back
         api_b.terminate()
         api_b.wait(timeout=30)
@@ -187,7 +211,7 @@ def test_two_uss_share_one_airspace_without_a_dss(fresh_db, second_db, tmp_path:
                 "SELECT count(*) FILTER (WHERE delivered_at IS NOT NULL),"
                 " count(*) FILTER (WHERE failed_at IS NOT NULL), max(attempts) FROM uss_outbox"
             ).fetchone()
-        assert delivered == 2 and failed == 0 and attempts >= 2  # the deletion needed retries
+        assert delivered == 4 and failed == 0 and attempts >= 2  # the deletion needed retries
     finally:
         b.stop()
         a.stop()

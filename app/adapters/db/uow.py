@@ -14,7 +14,12 @@ from app.adapters.db.repositories import (
     StateRepository,
     VolumeRepository,
 )
-from app.adapters.db.uss_repositories import ForeignIntentRepository, OutboxWriter, SubscriptionRepository
+from app.adapters.db.uss_repositories import (
+    ForeignIntentRepository,
+    IntentStateRepository,
+    OutboxWriter,
+    SubscriptionRepository,
+)
 from app.services.model import AirspaceState
 
 NOTIFY_CHANNEL = "uam_operation_decided"
@@ -47,6 +52,7 @@ class UnitOfWork:
         self.foreign_intents = ForeignIntentRepository(c)  # F3548 side (issue 5)
         self.subscriptions = SubscriptionRepository(c)
         self.outbox = OutboxWriter(c)
+        self.intent_states = IntentStateRepository(c)
         return self
 
     def __exit__(

@@ -3,7 +3,19 @@
 from __future__ import annotations
 
 from geoalchemy2 import Geometry
-from sqlalchemy import BigInteger, Boolean, Column, DateTime, Float, Index, Integer, Table, Text, text
+from sqlalchemy import (
+    BigInteger,
+    Boolean,
+    Column,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    Table,
+    Text,
+    text,
+)
 from sqlalchemy.dialects.postgresql import JSONB, TSTZRANGE, UUID
 
 from app.adapters.db.tables import metadata
@@ -75,4 +87,14 @@ uss_outbox = Table(
         "id",
         postgresql_where=text("delivered_at IS NULL AND failed_at IS NULL"),
     ),
+)
+
+uss_intent_states = Table(
+    "uss_intent_states",
+    metadata,
+    Column(
+        "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), primary_key=True
+    ),
+    Column("state", Text, nullable=False),
+    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
 )
