@@ -6,6 +6,12 @@ x-service: &service
   image: uam-deconfliction:latest
   environment:
     DATABASE_URL: postgresql://postgres@postgis:5432/uam
+    # development tokens from a shared local key (loud warning at start-up); production: AUTH_MODE=jwt
+    # with AUTH_PUBLIC_KEY_FILE or AUTH_JWKS_FILE. Token: docker compose exec api python -m app token --subject alice
+    AUTH_MODE: ${AUTH_MODE:-dev}
+    AUTH_DEV_KEY_DIR: /var/cache/uam-keys
+  volumes:
+    - devkeys:/var/cache/uam-keys
   restart: unless-stopped
 
 services:
@@ -49,4 +55,5 @@ services:
         condition: service_completed_successfully
 
 volumes:
+  devkeys:
   pgdata:

@@ -34,6 +34,13 @@ def _serve(args: argparse.Namespace) -> int:
     host = args.host or settings.api.host
     port = args.port or settings.api.port
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if settings.auth.mode == "jwt":  # a production server without a signing key: one line, exit 2
+        from app.api.auth import build_verifier
+
+        try:
+            build_verifier(settings.auth)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
     uvicorn.run(create_app(settings), host=host, port=port, log_level=args.log_level)
     return 0
 
