@@ -1,9 +1,9 @@
 """Planning time as committed contracts accumulate in the occupancy index (0 / 100 / 300 contracts).
 
-Run: ``python benchmarks/planner_load.py [--contracts 300] [--period 21600] [--seed 7]``
+Run: ``python benchmarks/planner_load.py [--contracts 300] [--period 86400] [--seed 7]``
 
 Traffic: intents with uniform random vertiport pairs of the Washington DC airspace, departures uniform
-over ``--period`` seconds (default 6 h, i.e. 50 flights an hour at 300 contracts), cruise speeds
+over ``--period`` seconds (default 24 h: 12.5 flights an hour at 300 contracts), cruise speeds
 uniform 13-20 m/s, all in one altitude band. Each is scheduled (30-s shifts
 within 5 minutes) against the index, and its contract is committed into the index, until the target
 count is reached. The contracts are *synthetic* (no BlueSky here): one OV per 60-s window along the
@@ -97,7 +97,7 @@ def probe(planner: Planner, index: OccupancyIndex, probes, exact: dict) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--contracts", type=int, default=300)
-    ap.add_argument("--period", type=float, default=21600.0, help="length of the departure period, s")
+    ap.add_argument("--period", type=float, default=86400.0, help="length of the departure period, s")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -165,15 +165,19 @@ def main() -> int:
     print()
     print(
         f"{'contracts':>9} {'OVs':>6} {'median ms':>9} {'p90 ms':>7} {'mean ms':>8} {'x empty':>7} "
-        f"{'no route':>8} {'detoured':>8}  (of {len(probes)} probe requests)"
+        f"{'med ok ms':>9} {'x empty':>7} {'no route':>8} {'detoured':>8}  (of {len(probes)} probes)"
     )
-    base = results[0]["median"]
+    base, base_ok = results[0]["median"], results[0]["median_ok"]
     for k in sorted(results):
         r = results[k]
         print(
             f"{k:9d} {r['obstacles']:6d} {r['median'] * 1000:9.1f} {r['p90'] * 1000:7.1f} "
-            f"{r['mean'] * 1000:8.1f} {r['median'] / base:7.2f} {r['fails']:8d} {r['detours']:8d}"
+            f"{r['mean'] * 1000:8.1f} {r['median'] / base:7.2f} {r['median_ok'] * 1000:9.1f} "
+            f"{r['median_ok'] / base_ok:7.2f} {r['fails']:8d} {r['detours']:8d}"
         )
+    print(
+        "(median / p90 / mean over all probes, NoRoute included; 'med ok' over the probes that found a route)"
+    )
     return 0
 
 
