@@ -298,3 +298,46 @@ def test_token_command_bad_input_is_a_cli_error(tmp_path, monkeypatch):
         run_cli(["token", "--subject", "x", "--ttl", "-5"])
     with pytest.raises(CliError, match="spaces"):
         run_cli(["token", "--subject", "x", "--scope", "a b"])
+
+
+def test_none_mode_is_explicit_loud_and_gives_an_anonymous_principal(caplog):
+    with caplog.at_level(logging.WARNING, logger="app.api.auth"):
+        verifier = build_verifier(AuthSettings(mode="none"))
+    assert verifier is None and "AUTHENTICATION IS OFF" in caplog.text
+    client = TestClient(make_app(verifier))
+    assert client.get("/uss").json() == {"subject": "anonymous"}
+
+
+def test_method_scopes_read_vs_write(keys):
+    from app.api.auth import require_method_scopes
+
+    app = FastAPI()
+    install_auth(app, TokenVerifier(KeyStore.from_pem(keys["main"][1]), audience=AUD))
+    access = require_method_scopes(read=[SCOPE_OPERATIONS_READ], write=[SCOPE_OPERATIONS_WRITE])
+
+    @app.get("/thing", dependencies=[Depends(access)])
+    async def read() -> dict:
+        return {"ok": True}
+
+    @app.post("/thing", dependencies=[Depends(access)])
+    async def write() -> dict:
+        return {"ok": True}
+
+    client = TestClient(app)
+    reader = bearer(tok(keys, scopes=[SCOPE_OPERATIONS_READ]))
+    assert client.get("/thing", headers=reader).status_code == 200
+    assert_problem(client.post("/thing", headers=reader), 403, SCOPE_OPERATIONS_WRITE)
+    assert (
+        client.post("/thing", headers=bearer(tok(keys, scopes=[SCOPE_OPERATIONS_WRITE]))).status_code == 200
+    )
+    assert_problem(client.get("/thing"), 401, "bearer")
+
+
+def test_settings_from_a_verifier_are_built_lazily(tmp_path, keys):
+    app = make_app(None)  # install_auth with AuthSettings: the verifier is built at start-up
+    install_auth(app, AuthSettings(mode="dev", dev_key_dir=tmp_path))
+    assert not (tmp_path / "dev-private.pem").exists()
+    with TestClient(app) as client:
+        r = client.get("/uss", headers=bearer(tok(keys, scopes=[SCOPE_STRATEGIC_COORDINATION])))
+        assert_problem(r, 401, "signature")
+    assert (tmp_path / "dev-private.pem").exists()
