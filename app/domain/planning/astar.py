@@ -17,6 +17,12 @@ replaced that way is re-opened.
 With a consistent heuristic (the visibility one) exact h values are computed lazily: a new successor gets
 the lower bound max(h(parent) - |step|, |successor - goal|); the exact value is computed when it is popped
 (and it is re-queued if its f grew). The aimed successor inherits the exact h(parent) - |step|.
+
+Time awareness: a connection is checked over its ETA window (see deconflict). Before searching, the
+origin must be free at departure and the destination free over at least one arrival window that a path
+of length L in [shortest, max_detour_ratio * shortest] could have; the smallest such L (a proven lower
+bound L_arr) enters the heuristic as max(h, L_arr - dist), which stays consistent. The search stops
+with NoRoute once every open path is longer than max_detour_ratio * shortest, or at the deadline.
 """
 
 from __future__ import annotations
