@@ -474,7 +474,7 @@ def change_state(
     """
     from dataclasses import replace
 
-    from app.services.submit_operation import new_ovn
+    from app.services.lifecycle import new_ovn  # (lifecycle imports this module)
 
     if new_state not in TRANSITIONS:
         raise InvalidInput(f"state must be one of {', '.join(TRANSITIONS)}")
