@@ -12,7 +12,8 @@ copied to the others; re-injected aircraft are teleported and re-targeted with a
 equivalent of ``Route.direct`` (lat/lon waypoints, no altitude/speed constraints, fly-by turns),
 instead of ~0.12 ms per aircraft per chunk; ``bs.sim.reset()`` skips the navigation-database reload
 (0.4 s) because our runs leave it untouched; the performance model's 1-s periodic update is slowed to
-60 s (identical traces, ~20 % less CPU).
+60 s (identical traces, ~20 % less CPU) and the unused trail and conditional-command updates are
+switched off (identical traces).
 """
 
 from __future__ import annotations
@@ -73,6 +74,10 @@ class _Payload:
 
 
 def _no_op() -> None:
+    return None
+
+
+def _no_op_any(*_args: Any, **_kwargs: Any) -> None:
     return None
 
 
@@ -223,6 +228,10 @@ class _Engine:
         with contextlib.redirect_stdout(io.StringIO()):
             bs.sim.reset()
             self.simtime.setdt(s0.simdt_s)
+        # Per-step work our runs never use: display trails and conditional stack commands (set after
+        # every reset, which may rebuild these objects). Identical traces.
+        for part in (bs.traf.trails, bs.traf.cond):
+            part.update = _no_op_any
         bs.sim.simdt = s0.simdt_s
         bs.sim.setseed(int(s0.seed) % (2**32))
         if s0.wind is not None:
