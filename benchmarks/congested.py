@@ -33,6 +33,7 @@ import json
 import math
 import os
 import random
+import signal
 import statistics
 import subprocess
 import sys
@@ -173,55 +174,60 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t_run = time.perf_counter()
     bar = progress(args.max_contracts, "contracts placed")
     stop = None
-    while stop is None:
-        passes += 1
-        for offset in poisson_points(rng, args.rate, window_s):
-            o, d = rng.sample(vertiports, 2)
-            speed = rng.uniform(13.0, 20.0)
-            body = {
-                "origin": o,
-                "destination": d,
-                "earliest_departure": rfc(start + offset),
-                "latest_departure": rfc(start + window_s),
-                "cruise_speed_mps": round(speed, 3),
-                "owner": "congested",
-                "monte_carlo": mc,
-            }
-            rec = submit(http, body, args.poll_s, args.job_timeout_s, bar)
-            rec.update(
-                {
-                    "attempt": len(records) + 1,
-                    "pass": passes,
+    try:
+        while stop is None:
+            passes += 1
+            for offset in poisson_points(rng, args.rate, window_s):
+                o, d = rng.sample(vertiports, 2)
+                speed = rng.uniform(13.0, 20.0)
+                body = {
                     "origin": o,
                     "destination": d,
-                    "cruise_speed_mps": speed,
+                    "earliest_departure": rfc(start + offset),
+                    "latest_departure": rfc(start + window_s),
+                    "cruise_speed_mps": round(speed, 3),
+                    "owner": "congested",
+                    "monte_carlo": mc,
                 }
-            )
-            rec["requested_offset_s"] = offset
-            records.append(rec)
-            if rec["state"] == "Accepted":
-                placed += 1
-                drops_in_row = 0
-                bar.update(1)
-                for m in (PAPER_CONTRACTS, TARGET_CONTRACTS):
-                    if placed == m:
-                        milestones[str(m)] = {
-                            "attempts": len(records),
-                            "elapsed_s": time.perf_counter() - t_run,
-                        }
-            else:
-                drops_in_row += 1
-            bar.set_description(f"placed {placed}/{len(records)} tried")
-            if placed >= args.max_contracts:
-                stop = "max_contracts"
-            elif drops_in_row >= args.saturation:
-                stop = f"saturation ({args.saturation} drops in a row)"
-            elif len(records) >= args.max_attempts:
-                stop = "max_attempts"
-            elif args.max_minutes and time.perf_counter() - t_run > 60 * args.max_minutes:
-                stop = f"time budget ({args.max_minutes:g} min)"
-            if stop:
-                break
+                rec = submit(http, body, args.poll_s, args.job_timeout_s, bar)
+                rec.update(
+                    {
+                        "attempt": len(records) + 1,
+                        "pass": passes,
+                        "origin": o,
+                        "destination": d,
+                        "cruise_speed_mps": speed,
+                    }
+                )
+                rec["requested_offset_s"] = offset
+                records.append(rec)
+                if args.partial and len(records) % 10 == 0:  # survive a kill: the records so far
+                    Path(args.partial).write_text(json.dumps(records, default=str) + "\n")
+                if rec["state"] == "Accepted":
+                    placed += 1
+                    drops_in_row = 0
+                    bar.update(1)
+                    for m in (PAPER_CONTRACTS, TARGET_CONTRACTS):
+                        if placed == m:
+                            milestones[str(m)] = {
+                                "attempts": len(records),
+                                "elapsed_s": time.perf_counter() - t_run,
+                            }
+                else:
+                    drops_in_row += 1
+                bar.set_description(f"placed {placed}/{len(records)} tried")
+                if placed >= args.max_contracts:
+                    stop = "max_contracts"
+                elif drops_in_row >= args.saturation:
+                    stop = f"saturation ({args.saturation} drops in a row)"
+                elif len(records) >= args.max_attempts:
+                    stop = "max_attempts"
+                elif args.max_minutes and time.perf_counter() - t_run > 60 * args.max_minutes:
+                    stop = f"time budget ({args.max_minutes:g} min)"
+                if stop:
+                    break
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: stop submitting, verify and write what was placed
+        stop = "interrupted"
     bar.close()
     elapsed = time.perf_counter() - t_run
 
@@ -360,6 +366,10 @@ def print_table(out: dict[str, Any]) -> None:
         print(f"{r[0]:<{w}}  {str(r[1]):<34} {r[2]:<9} {r[3]}")
 
 
+def _sigterm(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--url", default="http://127.0.0.1:8000")
@@ -392,6 +402,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=2024)
     p.add_argument("--output", default=str(RESULTS / "congested.json"))
     args = p.parse_args(argv)
+    args.partial = str(Path(args.output).with_suffix(".partial.json"))
+    signal.signal(signal.SIGTERM, _sigterm)
     if not Path(args.airspace).is_file() and not args.no_load_airspace:
         print(f"congested: airspace file {args.airspace} not found", file=sys.stderr)
         return 2
