@@ -37,11 +37,12 @@ class VisibilityHeuristic:
         lb = np.empty((m, len(self._targets)))
         lb[:, 0] = np.hypot(*(pts - self.goal).T)
         if len(geom.corner_xy):
-            d = np.hypot(
-                pts[:, None, 0] - geom.corner_xy[None, :, 0], pts[:, None, 1] - geom.corner_xy[None, :, 1]
-            )
+            dx = geom.corner_xy[None, :, 0] - pts[:, None, 0]
+            dy = geom.corner_xy[None, :, 1] - pts[:, None, 1]
+            d = np.hypot(dx, dy)
             # a corner is no target for a point on it (d == 0): its own distance comes via the next corners
-            lb[:, 1:] = np.where(geom.tangent_mask(pts) & (d > 1e-6), d + self.table.dist[None], np.inf)
+            ok = geom.tangent_mask(pts, dx, dy) & (d > 1e-6)
+            lb[:, 1:] = np.where(ok, d + self.table.dist[None], np.inf)
         order = np.argsort(lb, axis=1)
         h = np.full(m, np.inf)
         target = np.repeat(self.goal[None], m, axis=0)

@@ -119,6 +119,8 @@ class StaticGeometry:
         self.corner_xy = np.array([c.xy for c in corners], dtype=float).reshape(-1, 2)
         self.corner_prev = np.array([c.prev for c in corners], dtype=float).reshape(-1, 2)
         self.corner_next = np.array([c.next for c in corners], dtype=float).reshape(-1, 2)
+        self._to_prev = self.corner_prev - self.corner_xy
+        self._to_next = self.corner_next - self.corner_xy
         self._build_graph()
 
     # ------------------------------------------------------------------ point and segment tests
@@ -150,23 +152,18 @@ class StaticGeometry:
     def segment_clear(self, p, q) -> bool:
         return bool(self.segments_clear(np.asarray(p)[None], np.asarray(q)[None])[0])
 
-    def tangent_mask(self, pts: np.ndarray) -> np.ndarray:
-        """(m, V) boolean: the line from pts[i] to corner v is tangent to the obstacle at v."""
-        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
-        c = self.corner_xy[None]
-        d = c - pts[:, None]
-        s1 = _cross(
-            d[..., 0],
-            d[..., 1],
-            self.corner_prev[None, :, 0] - c[..., 0],
-            self.corner_prev[None, :, 1] - c[..., 1],
-        )
-        s2 = _cross(
-            d[..., 0],
-            d[..., 1],
-            self.corner_next[None, :, 0] - c[..., 0],
-            self.corner_next[None, :, 1] - c[..., 1],
-        )
+    def tangent_mask(
+        self, pts: np.ndarray, dx: np.ndarray | None = None, dy: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(m, V) boolean: the line from pts[i] to corner v is tangent to the obstacle at v.
+
+        ``dx``, ``dy`` (m, V): corner minus point, if already computed."""
+        if dx is None or dy is None:
+            pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+            dx = self.corner_xy[None, :, 0] - pts[:, None, 0]
+            dy = self.corner_xy[None, :, 1] - pts[:, None, 1]
+        s1 = dx * self._to_prev[:, 1] - dy * self._to_prev[:, 0]
+        s2 = dx * self._to_next[:, 1] - dy * self._to_next[:, 0]
         return s1 * s2 >= 0
 
     # ------------------------------------------------------------------ visibility graph
