@@ -40,6 +40,8 @@ from app.domain.planning.params import PlannerParams
 from app.domain.planning.route import NoRoute
 from app.domain.planning.visibility import StaticGeometry
 
+_EVAL_BATCH = 6  # lower-bound nodes whose exact heuristic is computed per vectorised call
+
 Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
@@ -186,22 +188,27 @@ def search(
                 expanded=expanded,
             )
         if not exact[nid] or target[nid] is None:
-            hv, tv = evaluate(np.array([[xs[nid], ys[nid]]]))
-            hval = float(hv[0])
-            if not math.isfinite(hval):
-                closed[nid] = True
-                continue
-            exact[nid] = True
-            target[nid] = (float(tv[0, 0]), float(tv[0, 1]))
-            if hval > h[nid] + 1e-6:
-                h[nid] = hval
+            # exact h for this node and, in the same vectorised call, for the next few lower-bound nodes
+            # at the top of the heap (they are about to be popped anyway): one call costs nearly the same
+            batch = [nid]
+            while heap and len(batch) < _EVAL_BATCH and heap[0][1]:
+                nxt = heapq.heappop(heap)[4]
+                if alive[nxt] and not closed[nxt] and not exact[nxt]:
+                    batch.append(nxt)
+            hv, tv = evaluate(np.array([[xs[b], ys[b]] for b in batch]))
+            for k, b in enumerate(batch):
+                hval = float(hv[k])
+                if not math.isfinite(hval):
+                    closed[b] = True
+                    continue
+                exact[b] = True
+                target[b] = (float(tv[k, 0]), float(tv[k, 1]))
+                h[b] = max(hval, h[b]) if k else hval
                 counter += 1
                 heapq.heappush(
-                    heap,
-                    (round(g[nid] + w * max(hval, l_arr - dist[nid]), 4), False, -dist[nid], counter, nid),
+                    heap, (round(g[b] + w * max(h[b], l_arr - dist[b]), 4), False, -dist[b], counter, b)
                 )
-                continue
-            h[nid] = hval
+            continue
         if xs[nid] == gx and ys[nid] == gy:
             path = []
             cur = nid
