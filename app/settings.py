@@ -7,14 +7,16 @@ Each class has its own prefix, e.g. ``DATABASE_URL``, ``API_PORT``, ``PLANNING_C
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from app.api.auth import AuthSettings  # AUTH_*: bearer tokens (issue 5)
-from app.api.limits import LimitSettings  # LIMITS_*: input limits (issue 5)
-from app.services.uss import UssSettings  # USS_*: the F3548 USS-to-USS side (issue 5)
+F3548_MAX_VERTICES = 10_000  # ASTM F3548-21 OiMaxVertices
+F3548_PLAN_HORIZON_DAYS = 30  # ASTM F3548-21 OiMaxPlanHorizonDays
 
 
 class DatabaseSettings(BaseSettings):
@@ -93,6 +95,57 @@ class MonteCarloDefaults(BaseSettings):
     aircraft_type: str = "AMZN"
     initial_radius_m: float = Field(30.0, ge=0)
     seed: int | None = None
+
+
+def _default_dev_key_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "uam-deconfliction"
+
+
+class AuthSettings(BaseSettings):
+    """Bearer-token verification (``AUTH_*``)."""
+
+    model_config = SettingsConfigDict(env_prefix="AUTH_")
+
+    mode: Literal["jwt", "dev", "none"] = Field(
+        "jwt", description="'jwt' (production), 'dev' (local dev key) or 'none' (no authentication)"
+    )
+    public_key_file: Path | None = Field(None, description="PEM RSA public key that signs tokens")
+    jwks_file: Path | None = Field(None, description="JWKS file with the token-signing keys")
+    audience: str = Field("uam-deconfliction", description="required 'aud' claim")
+    issuer: str | None = Field(None, description="required 'iss' claim, when set")
+    leeway_s: float = Field(30.0, ge=0, le=300, description="clock skew allowed on exp/nbf/iat, seconds")
+    dev_key_dir: Path = Field(default_factory=_default_dev_key_dir, description="dev mode key pair folder")
+    dev_token_ttl_s: int = Field(12 * 3600, gt=0, description="lifetime of minted dev tokens, seconds")
+
+
+class LimitSettings(BaseSettings):
+    """Input limits (``LIMITS_*``)."""
+
+    model_config = SettingsConfigDict(env_prefix="LIMITS_")
+
+    max_vertices: int = Field(F3548_MAX_VERTICES, ge=3, le=F3548_MAX_VERTICES)
+    max_plan_horizon_days: float = Field(F3548_PLAN_HORIZON_DAYS, gt=0, le=F3548_PLAN_HORIZON_DAYS)
+    max_area_km2: float = Field(2500.0, gt=0, description="largest polygon or query area, km^2")
+    max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, description="largest request body, bytes")
+    max_volumes: int = Field(2000, ge=1, description="most Volume4Ds in one operational intent")
+
+
+class UssSettings(BaseSettings):
+    """This USS on the F3548 side (``USS_*``)."""
+
+    model_config = SettingsConfigDict(env_prefix="USS_")
+
+    base_url: str = Field("http://127.0.0.1:8000", description="our public base URL (no trailing '/')")
+    manager: str = Field("uam-deconfliction", min_length=1, description="our USS identity in references")
+    allow_same_priority_conflicts: bool = Field(False, description="F3548: the regulator's choice")
+    peer_token_file: str | None = Field(None, description="file with our bearer token for calling peers")
+    peer_audience: str | None = Field(None, description="'aud' of dev tokens minted for peers")
+    notify_timeout_s: float = Field(5.0, gt=0)
+    notify_max_attempts: int = Field(12, ge=1)
+    notify_base_delay_s: float = Field(0.5, gt=0)
+    notify_max_delay_s: float = Field(120.0, gt=0)
+    outbox_interval_s: float = Field(0.5, gt=0, description="idle poll interval of the outbox loop")
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ import uuid
 from collections.abc import Awaitable, Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import jwt
 from cryptography.hazmat.primitives import serialization
@@ -49,8 +49,8 @@ from cryptography.hazmat.primitives.asymmetric import rsa
 from fastapi import Depends, FastAPI, Request
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from app.settings import AuthSettings
 
 log = logging.getLogger(__name__)
 
@@ -68,28 +68,6 @@ ALL_SCOPES: tuple[str, ...] = (
 ALGORITHM = "RS256"
 DEV_PRIVATE_KEY = "dev-private.pem"
 DEV_PUBLIC_KEY = "dev-public.pem"
-
-
-def _default_dev_key_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "uam-deconfliction"
-
-
-class AuthSettings(BaseSettings):
-    """Bearer-token verification (``AUTH_*``)."""
-
-    model_config = SettingsConfigDict(env_prefix="AUTH_")
-
-    mode: Literal["jwt", "dev", "none"] = Field(
-        "jwt", description="'jwt' (production), 'dev' (local dev key) or 'none' (no authentication)"
-    )
-    public_key_file: Path | None = Field(None, description="PEM RSA public key that signs tokens")
-    jwks_file: Path | None = Field(None, description="JWKS file with the token-signing keys")
-    audience: str = Field("uam-deconfliction", description="required 'aud' claim")
-    issuer: str | None = Field(None, description="required 'iss' claim, when set")
-    leeway_s: float = Field(30.0, ge=0, le=300, description="clock skew allowed on exp/nbf/iat, seconds")
-    dev_key_dir: Path = Field(default_factory=_default_dev_key_dir, description="dev mode key pair folder")
-    dev_token_ttl_s: int = Field(12 * 3600, gt=0, description="lifetime of minted dev tokens, seconds")
 
 
 @dataclass(frozen=True)

@@ -23,29 +23,17 @@ from collections.abc import Sequence
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
 from pyproj import Geod
 from shapely.geometry import Polygon
 from shapely.validation import explain_validity
 
-F3548_MAX_VERTICES = 10_000  # ASTM F3548-21 OiMaxVertices
-F3548_PLAN_HORIZON_DAYS = 30  # ASTM F3548-21 OiMaxPlanHorizonDays
+from app.settings import F3548_MAX_VERTICES, F3548_PLAN_HORIZON_DAYS
+from app.settings import LimitSettings as LimitSettings  # re-exported: the limits API
+
 ALTITUDE_MIN_M = -8000.0  # F3548-21 OpenAPI Altitude.value bounds (metres W84)
 ALTITUDE_MAX_M = 100000.0
 
 _GEOD = Geod(ellps="WGS84")
-
-
-class LimitSettings(BaseSettings):
-    """Input limits (``LIMITS_*``)."""
-
-    model_config = SettingsConfigDict(env_prefix="LIMITS_")
-
-    max_vertices: int = Field(F3548_MAX_VERTICES, ge=3, le=F3548_MAX_VERTICES)
-    max_plan_horizon_days: float = Field(F3548_PLAN_HORIZON_DAYS, gt=0, le=F3548_PLAN_HORIZON_DAYS)
-    max_area_km2: float = Field(2500.0, gt=0, description="largest polygon or query area, km^2")
-    max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, description="largest request body, bytes")
-    max_volumes: int = Field(2000, ge=1, description="most Volume4Ds in one operational intent")
 
 
 class LimitError(ValueError):

@@ -24,8 +24,6 @@ from typing import Any
 from uuid import UUID
 
 import shapely
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
 from shapely.geometry import Polygon
 
 from app.domain.geo import LocalFrame
@@ -39,6 +37,7 @@ from app.domain.volume4d import (
 from app.services.errors import Conflict, InvalidInput, NotFound, ServiceError
 from app.services.model import OperationRecord, OperationState, VolumeKind, VolumeRecord
 from app.services.uss_model import F3548_STATES, ForeignIntentRecord, SubscriptionRecord
+from app.settings import UssSettings
 
 log = logging.getLogger(__name__)
 
@@ -50,23 +49,6 @@ T_MIN, T_MAX = 0.0, 4102444800.0  # 1970 .. 2100
 ALT_MIN, ALT_MAX = -8000.0, 100000.0
 PREFILTER_MARGIN_DEG = 1e-5  # ~1 m: PostGIS lon/lat prefilters only over-select
 MAX_SUBSCRIPTION_DAYS = 30.0
-
-
-class UssSettings(BaseSettings):
-    """This USS on the F3548 side (``USS_*``)."""
-
-    model_config = SettingsConfigDict(env_prefix="USS_")
-
-    base_url: str = Field("http://127.0.0.1:8000", description="our public base URL (no trailing '/')")
-    manager: str = Field("uam-deconfliction", min_length=1, description="our USS identity in references")
-    allow_same_priority_conflicts: bool = Field(False, description="F3548: the regulator's choice")
-    peer_token_file: str | None = Field(None, description="file with our bearer token for calling peers")
-    peer_audience: str | None = Field(None, description="'aud' of dev tokens minted for peers")
-    notify_timeout_s: float = Field(5.0, gt=0)
-    notify_max_attempts: int = Field(12, ge=1)
-    notify_base_delay_s: float = Field(0.5, gt=0)
-    notify_max_delay_s: float = Field(120.0, gt=0)
-    outbox_interval_s: float = Field(0.5, gt=0, description="idle poll interval of the outbox loop")
 
 
 @functools.lru_cache(maxsize=1)
