@@ -188,10 +188,11 @@ def search(
                 expanded=expanded,
             )
         if not exact[nid] or target[nid] is None:
-            # exact h for this node and, in the same vectorised call, for the next few lower-bound nodes
-            # at the top of the heap (they are about to be popped anyway): one call costs nearly the same
+            # exact h for this node and, when it is a lower-bound node (the search is off the exact chain),
+            # in the same vectorised call for the next few lower-bound nodes at the top of the heap
             batch = [nid]
-            while heap and len(batch) < _EVAL_BATCH and heap[0][1]:
+            limit = _EVAL_BATCH if not exact[nid] else 1  # batch only off the exact chain
+            while heap and len(batch) < limit and heap[0][1]:
                 nxt = heapq.heappop(heap)[4]
                 if alive[nxt] and not closed[nxt] and not exact[nxt]:
                     batch.append(nxt)
