@@ -457,12 +457,23 @@ def main(argv: list[str] | None = None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     steps = bar(7, "report")
 
+    run_ok = not args.no_run
     t1 = table_output(
-        "route_table.py", RESULTS / "route_table.txt", args.rerun_tables, not args.no_run, args.timeout_s
+        "route_table.py",
+        RESULTS / "route_table.txt",
+        args.rerun_tables,
+        run_ok,
+        args.timeout_s,
+        args.route_args.split(),
     )
     steps.update(1)
     t2 = table_output(
-        "ov_table.py", RESULTS / "ov_table.txt", args.rerun_tables, not args.no_run, args.timeout_s
+        "ov_table.py",
+        RESULTS / "ov_table.txt",
+        args.rerun_tables,
+        run_ok,
+        args.timeout_s,
+        args.ov_args.split(),
     )
     steps.update(1)
     cong_path = RESULTS / "congested.json"
