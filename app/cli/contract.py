@@ -58,29 +58,15 @@ def _validate(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.cli import CliError
-    from app.domain.airspace import ScenarioError, format_time, load_scenario, parse_time
+    from app.cli.common import airspace_arg, departure_arg, vertiport_pair
+    from app.domain.airspace import format_time
     from app.domain.planning import NoRoute, Planner
     from app.domain.simulation import MonteCarloSettings, SimulationError
 
     _validate(args)
-    try:
-        departure = parse_time(args.depart)
-    except ValueError as exc:
-        raise CliError(f"--depart: {exc}") from None
-    path = Path(args.airspace)
-    try:
-        airspace = load_scenario(path)
-    except ScenarioError as exc:
-        raise CliError(f"invalid scenario {path}: {exc}") from None
-    except OSError as exc:
-        raise CliError(f"cannot read {path}: {exc.strerror or exc}") from None
-    try:
-        origin = airspace.vertiport(args.origin)
-        dest = airspace.vertiport(args.destination)
-    except KeyError as exc:
-        raise CliError(str(exc.args[0])) from None
-    if origin.id == dest.id:
-        raise CliError("--from and --to must be different vertiports")
+    departure = departure_arg(args.depart)
+    airspace = airspace_arg(Path(args.airspace))
+    origin, dest = vertiport_pair(airspace, args.origin, args.destination)
     try:
         settings = MonteCarloSettings(aircraft=args.aircraft, seed=args.seed, altitude_m=args.altitude)
     except SimulationError as exc:

@@ -43,7 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.cli import CliError
-    from app.domain.airspace import DEFAULT_CLEARANCE_M, ScenarioError, format_time, load_scenario, parse_time
+    from app.cli.common import airspace_arg, departure_arg, vertiport_pair
+    from app.domain.airspace import DEFAULT_CLEARANCE_M, format_time
     from app.domain.planning import NoRoute, Planner, PlannerParams
 
     clearance = DEFAULT_CLEARANCE_M if args.clearance is None else args.clearance
@@ -51,25 +52,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--clearance must be between 0 and 10000 metres")
     if not (math.isfinite(args.speed) and 2.0 < args.speed <= 200.0):
         raise CliError("--speed must be between 2 and 200 m/s")
-    if args.depart is None:
-        departure = time.time()
-    else:
-        try:
-            departure = parse_time(args.depart)
-        except ValueError as exc:
-            raise CliError(f"--depart: {exc}") from None
+    departure = time.time() if args.depart is None else departure_arg(args.depart)
     path = Path(args.airspace) if args.airspace else DEMO_CITY
-    try:
-        airspace = load_scenario(path, clearance_m=clearance)
-    except ScenarioError as exc:
-        raise CliError(f"invalid scenario {path}: {exc}") from None
-    try:
-        origin = airspace.vertiport(args.origin)
-        dest = airspace.vertiport(args.destination)
-    except KeyError as exc:
-        raise CliError(str(exc.args[0])) from None
-    if origin.id == dest.id:
-        raise CliError("--from and --to must be different vertiports")
+    airspace = airspace_arg(path, clearance)
+    origin, dest = vertiport_pair(airspace, args.origin, args.destination)
     try:
         planner = Planner(airspace, PlannerParams(clearance_m=clearance, heuristic=args.heuristic))
     except ValueError as exc:
