@@ -318,7 +318,7 @@ class _Engine:
                 last = rec[j]
                 xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][-1], last["lat"][-1]))
                 state = FleetState(xy, last["act"][-1].copy(), last["tas"][-1].copy())
-                new = reinject(job, state, rngs[j])
+                new = reinject(job, state, rngs[j], time_s=t)
                 idx = np.arange(offsets[j], offsets[j + 1])
                 arrived[sl] = new.active == ARRIVED
                 self._cohort[sl] = new.active

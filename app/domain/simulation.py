@@ -20,19 +20,37 @@ have arrived). For ``n_new`` new aircraft the counts are allocated by largest re
 ``m_w = floor(n_new c_w / N) (+1 for the largest fractional parts)``; with ``n_new == N`` (the
 default) ``m_w == c_w`` exactly. The ``m_w`` new aircraft of group ``w`` are spawned uniformly in a disc
 of radius ``reinjection_radius_m`` (default 15 m) around the centroid of group ``w`` and fly towards
-``w``; their along-track coordinate on the leg ``w-1 -> w`` is clipped to ``[0, L_w - 1 m]`` so that no
-one starts beyond its waypoint. Each gets a fresh speed draw. Arrived aircraft stay arrived (parked on
-the last waypoint). Speeds (:func:`draw_speeds`) and disc positions (:func:`_disc`) are drawn by
-stratified sampling, so the centroid follows the mean speed and small groups cover their disc.
+``w``. **Schedule anchor** (``schedule_anchor``, default on): at the chunk boundary ``t_k`` (seconds
+since departure) every spawn is moved along its leg by ``delta = s_nom(t_k) - mean_i s_i`` metres,
+where ``s_nom(t) = cruise_speed_mps * t`` is the planner's nominal schedule (its ETA profile: constant
+cruise speed along the polyline) and ``s_i = D_{w-1} + (p_i - P_{w-1}) . u_w`` is the along-route
+progress of aircraft ``i`` before re-injection (``D_{w-1}`` the route distance of waypoint ``w-1``,
+``u_w`` the unit vector of leg ``w-1 -> w``, not clipped). So the new fleet's mean progress equals the
+schedule (to within the clipping below) and the fleet represents a 4D-conformant operator: its
+along-track bias cannot accumulate from chunk to chunk (BlueSky integrates positions on a 6371-km
+sphere, which at 39 deg N mis-measures true distance by -0.24 % eastbound to +0.16 % northbound, up to
+~2 m per minute at 15 m/s; re-centring on the drifting centroid carried that, and the random walk of the
+centroid, along). The anchor is skipped (``delta = 0``) once an aircraft has arrived or when
+``s_nom(t_k)`` is past the route's end. Then each spawn's along-track coordinate on the leg ``w-1 -> w``
+is clipped to ``[0, L_w - 1 m]`` so that no one starts beyond its waypoint. Each gets a fresh speed
+draw. Arrived aircraft stay arrived (parked on the last waypoint). Speeds (:func:`draw_speeds`) and
+disc positions (:func:`_disc`) are drawn by stratified sampling, so the centroid follows the mean speed
+and small groups cover their disc. With ``schedule_anchor=False`` the groups are re-centred on their
+own centroids only (the paper's rule).
 
 Why: the re-injected disc is the position uncertainty (navigation and flight-technical error) at each
-chunk boundary, and re-centring on the centroid is the schedule re-synchronisation. Speed uncertainty
+chunk boundary, and the anchor is the schedule re-synchronisation. Speed uncertainty
 spreads the fleet *along track* by up to (v_max - v_min) t_d = 240 m within a 60-s chunk, which gives
 the ellipses their length; without re-centring that spread would grow with flight time (4 m/s x 800 s
 = 3.2 km) and no 60-s volume could be tight. *Cross-track* BlueSky's direct-to guidance makes the
 spread shrink towards each waypoint, so the width of the volumes is set by the re-injected disc: its
 radius is the main width (and area) knob. The departure disc (``initial_radius_m`` = 30 m, the
 paper's) only shapes the first chunk.
+
+The fleet flies the planned polyline itself (:meth:`SimulationJob.from_route` drops only repeated and
+collinear points, within 0.5 m): the operator flies the published route, corner arcs of ~10-m legs
+included, and merging those legs into their midpoints moved the long legs' end points by up to 12 m
+sideways, which left aircraft flying the published route at the edge of the volumes.
 
 The accuracy fleet (:meth:`MonteCarloSettings.for_accuracy`) is flown by the same rules with an
 independent seed and *added* uncertainty: Gaussian position noise on every spawn (sigma 1 m by
@@ -92,6 +110,7 @@ class MonteCarloSettings:
     speed_noise_mps: float = 0.0  # added Gaussian noise on spawn speeds (accuracy fleet)
     max_duration_s: float | None = None  # default: long enough for the slowest aircraft plus 3 chunks
     reinjection_radius_m: float = 15.0  # position-uncertainty disc at each chunk boundary
+    schedule_anchor: bool = True  # re-injected fleet's mean progress = cruise x t (module docstring)
 
     def __post_init__(self) -> None:
         problems = []
@@ -215,16 +234,19 @@ class SimulationJob:
     cruise_speed_mps: float
     leg_u: np.ndarray = field(init=False, repr=False)  # (n-1, 2) unit vectors of legs w-1 -> w
     leg_len: np.ndarray = field(init=False, repr=False)  # (n-1,) metres
+    wp_dist: np.ndarray = field(init=False, repr=False)  # (n,) route distance of each waypoint, metres
 
     def __post_init__(self) -> None:
         d = np.diff(self.waypoints_xy, axis=0)
         length = np.hypot(d[:, 0], d[:, 1])
         object.__setattr__(self, "leg_len", length)
         object.__setattr__(self, "leg_u", d / length[:, None])
+        object.__setattr__(self, "wp_dist", np.concatenate([[0.0], np.cumsum(length)]))
 
     @classmethod
     def from_route(cls, route: RouteLike, frame: LocalFrame, settings: MonteCarloSettings) -> SimulationJob:
-        xy = clean_waypoints(np.asarray(route.waypoints, dtype=float))
+        # The published polyline as flown (no short-leg merging: see the module docstring).
+        xy = clean_waypoints(np.asarray(route.waypoints, dtype=float), min_leg_m=0.0)
         cruise = float(route.cruise_speed_mps)
         if not (np.isfinite(cruise) and cruise > 0):
             raise SimulationError("cruise_speed_mps must be > 0")
@@ -238,6 +260,24 @@ class SimulationJob:
     @property
     def length_m(self) -> float:
         return float(self.leg_len.sum())
+
+    def progress(self, xy: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Along-route progress (m) of positions ``xy`` (k, 2) flying to ``active`` (k,); arrived: length.
+
+        ``D_{w-1} + (p - P_{w-1}) . u_w`` on the active leg, not clipped (negative behind the origin).
+        """
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        active = np.asarray(active, dtype=np.int64)
+        out = np.full(len(active), self.length_m)
+        fly = active != ARRIVED
+        leg = active[fly] - 1
+        rel = xy[fly] - self.waypoints_xy[leg]
+        out[fly] = self.wp_dist[leg] + np.einsum("ij,ij->i", rel, self.leg_u[leg])
+        return out
+
+    def schedule_m(self, t_s: float) -> float:
+        """The planner's nominal progress (m) at ``t_s`` seconds after departure: cruise x t."""
+        return self.cruise_speed_mps * float(t_s)
 
     def duration_limit_s(self) -> float:
         """Simulated time after which the run stops even if some aircraft have not arrived."""
@@ -370,12 +410,30 @@ def allocate(counts: Sequence[int], n_new: int) -> np.ndarray:
     return base
 
 
+def schedule_shift(job: SimulationJob, state: FleetState, time_s: float | None) -> float:
+    """The anchor ``delta`` (m) of the re-injection at ``time_s`` s after departure (module docstring)."""
+    if time_s is None or not job.settings.schedule_anchor or np.any(state.active == ARRIVED):
+        return 0.0
+    target = job.schedule_m(time_s)
+    if target >= job.length_m:
+        return 0.0
+    return float(target - job.progress(state.xy, state.active).mean())
+
+
 def reinject(
-    job: SimulationJob, state: FleetState, rng: np.random.Generator, n_new: int | None = None
+    job: SimulationJob,
+    state: FleetState,
+    rng: np.random.Generator,
+    n_new: int | None = None,
+    time_s: float | None = None,
 ) -> FleetState:
-    """The new fleet of the next chunk (the exact rule is in the module docstring)."""
+    """The new fleet of the next chunk, re-injected at ``time_s`` s after departure (module docstring).
+
+    Without ``time_s`` there is no schedule anchor (groups re-centred on their own centroids).
+    """
     s = job.settings
     n_new = state.size if n_new is None else int(n_new)
+    delta = schedule_shift(job, state, time_s)
     groups = np.unique(state.active)
     counts = np.array([(state.active == g).sum() for g in groups])
     alloc = allocate(counts, n_new)
@@ -397,7 +455,7 @@ def reinject(
         if s.position_noise_m > 0:
             xy = xy + rng.normal(0.0, s.position_noise_m, (m, 2))
         rel = xy - start
-        along = np.clip(rel @ u, 0.0, max(0.0, job.leg_len[g - 1] - 1.0))
+        along = np.clip(rel @ u + delta, 0.0, max(0.0, job.leg_len[g - 1] - 1.0))
         cross = rel @ nrm
         xy = start + along[:, None] * u + cross[:, None] * nrm
         xy_out.append(xy)

@@ -4,9 +4,15 @@ Every accepted contract is flown in **one** BlueSky run: ``aircraft_per_contract
 contract take off at the operation's departure time from its origin (with a Gaussian position offset,
 clipped to the initial-uncertainty disc) and follow its route with LNAV at its cruise speed plus a
 speed error redrawn every ``speed_redraw_s`` (Gaussian, ``speed_sigma_mps``). By default they keep to
-their schedule (``schedule_tau_s``: the speed command also corrects the along-track error against
-cruise x time since departure, as a 4D-conformant operator would); with ``schedule_tau_s=None`` they
-their schedule (``schedule_tau_s``: the speed command also corrects the along-track error against
+their schedule (``schedule_tau_s``: at each redraw the speed command also corrects the along-track error
+against cruise x time since departure over ``schedule_tau_s``, as a 4D-conformant operator would); with
+``schedule_tau_s=None`` they fly free and the error accumulates. The along-track position is measured
+from the aircraft's actual position (as GNSS gives it): projected, in a Lambert azimuthal equal-area
+plane centred on the route's origin, on the route leg it is flying or the one before. Not from BlueSky's
+integrated ground speed: BlueSky moves aircraft on a 6371-km sphere, whose metric differs from the
+WGS84 ellipsoid's by -0.24 % eastbound to +0.16 % northbound at 39 deg N (~2 m per minute at 15 m/s),
+so a schedule kept on that integral drifts from the true one by tens of metres over a flight.
+It checks:
 
 * samples outside every valid OV of their own contract (valid: ``time_start <= t <= time_end``;
   inside: footprint covers the point and the altitude is in the band);
@@ -64,8 +70,9 @@ class FlightModel:
     speed_sigma_mps: float = 0.3  # Gaussian error on the cruise speed
     speed_redraw_s: float = 10.0  # ... redrawn this often
     # Schedule keeping (4D conformance, like an RTA): at each redraw the speed command also corrects the
-    # along-track error against the nominal schedule (cruise x time since departure) over this many
-    # seconds, within +- schedule_max_mps. None: free flight, the error accumulates.
+    # along-track error (true position projected on the route, module docstring) against the nominal
+    # schedule (cruise x time since departure) over this many seconds, within +- schedule_max_mps.
+    # None: free flight, the error accumulates.
     schedule_tau_s: float | None = 30.0
     schedule_max_mps: float = 2.0
     sample_s: float = 1.0
@@ -259,6 +266,7 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
     for c, f in enumerate(flights):
         lon0, lat0 = f.waypoints[0]
         coslat = math.cos(math.radians(lat0))
+        rx, ry = _Plane(float(lon0), float(lat0)).xy(f.waypoints[:, 0], f.waypoints[:, 1])
         duration = _route_length_m(f.waypoints) / max(f.cruise_speed_mps, 0.5)
         n_draws = int(min(duration * 1.5, model.max_flight_s) / model.speed_redraw_s) + 2
         for a in range(m):
@@ -286,10 +294,35 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
                     "alt": f.altitude_m,
                     "cruise": f.cruise_speed_mps,
                     "late_s": late,
+                    "plane": [float(lon0), float(lat0)],
+                    "route_xy": np.column_stack([rx, ry]).tolist(),  # origin included, plane metres
                     "speeds": np.maximum(speeds, 0.5).tolist(),
                 }
             )
     return {"t0": t0, "aircraft": aircraft, "model": asdict(model)}
+
+
+def _progress_m(route_xy: np.ndarray, leg: int, x: float, y: float) -> float:
+    """Along-route distance (m) of (x, y): its projection on leg ``leg`` or ``leg - 1``, the nearer.
+
+    Legs are ``route_xy[j] -> route_xy[j + 1]``; the projection is clipped to the leg, except behind the
+    origin and beyond the destination.
+    """
+    d = np.diff(route_xy, axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(length)])
+    best, out = math.inf, 0.0
+    for j in (leg - 1, leg):
+        if not 0 <= j < len(length) or length[j] <= 0:
+            continue
+        u = d[j] / length[j]
+        a = float((x - route_xy[j, 0]) * u[0] + (y - route_xy[j, 1]) * u[1])
+        a = max(a, 0.0) if j > 0 else a
+        a = min(a, float(length[j])) if j < len(length) - 1 else a
+        dist = math.hypot(x - (route_xy[j, 0] + a * u[0]), y - (route_xy[j, 1] + a * u[1]))
+        if dist < best:
+            best, out = dist, float(cum[j] + a)
+    return out
 
 
 def _route_length_m(lonlat: np.ndarray) -> float:
@@ -325,7 +358,8 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
     done = np.zeros(n, dtype=bool)
     created_at = np.zeros(n, dtype=np.int64)  # step of creation
     bs_index = np.full(n, -1, dtype=np.int64)
-    flown = np.zeros(n)  # along-track distance flown (m), from the ground speed
+    planes: dict[tuple[float, float], _Plane] = {}
+    route_xy = [np.asarray(a["route_xy"], dtype=float) for a in fleet]
     tau = model["schedule_tau_s"]
     rec: dict[str, list[np.ndarray]] = {k: [] for k in ("who", "t", "lat", "lon", "alt")}
     nxt = 0
@@ -356,7 +390,6 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
             bs.traf.selspd[i] = cas
             bs.traf.tas[i], bs.traf.cas[i], bs.traf.gs[i] = v, cas, v
             bs_index[nxt] = i
-            flown[nxt] = a["late_s"] * v
             created[nxt] = True
             created_at[nxt] = step
             nxt += 1
@@ -384,7 +417,12 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
                     i = bs_index[j]
                     v = a["speeds"][k]
                     if tau:
-                        behind = a["cruise"] * ((step - created_at[j]) * simdt + a["late_s"]) - flown[j]
+                        key = (a["plane"][0], a["plane"][1])
+                        plane = planes.setdefault(key, _Plane(*key))
+                        px, py = plane.xy(bs.traf.lon[i], bs.traf.lat[i])
+                        leg = int(bs.traf.ap.route[i].iactwp)  # flying leg: waypoint leg -> leg + 1
+                        s_m = _progress_m(route_xy[j], leg, float(px), float(py))
+                        behind = a["cruise"] * ((step - created_at[j]) * simdt + a["late_s"]) - s_m
                         v += float(
                             np.clip(behind / tau, -model["schedule_max_mps"], model["schedule_max_mps"])
                         )
@@ -393,8 +431,6 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
             break
         with contextlib.redirect_stdout(io.StringIO()):
             bs.sim.step()
-        live = created & ~done
-        flown[live] += bs.traf.gs[bs_index[live]] * simdt
         step += 1
         if abs(bs.sim.simt - step * simdt) > 1e-6:
             raise VerificationError(f"BlueSky clock at {bs.sim.simt} s, expected {step * simdt} s")
