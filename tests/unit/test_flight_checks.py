@@ -13,6 +13,7 @@ from app.verification.flights import (
     Samples,
     Snapshot,
     _plane_for,
+    _progress_m,
     contract_volumes,
     first_contract_share,
     min_horizontal_separation,
@@ -182,3 +183,15 @@ def test_first_contract_share_counts_contract_stage_rejections_only():
         {"state": "Planned", "replans": 0, "route": route},
     ]
     assert first_contract_share(ops) == (3, pytest.approx(1 / 3))
+
+
+def test_schedule_progress_is_the_true_position_on_the_flying_leg() -> None:
+    route = np.array([[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]])
+    assert _progress_m(route, 0, 400.0, 3.0) == pytest.approx(400.0)
+    assert _progress_m(route, 0, -20.0, 0.0) == pytest.approx(-20.0)  # behind the origin: negative
+    # cutting the first corner (already flying leg 1): the nearer of legs 0 and 1 counts
+    assert _progress_m(route, 1, 995.0, 2.0) == pytest.approx(995.0)
+    assert _progress_m(route, 1, 998.0, 30.0) == pytest.approx(1030.0)
+    # the last leg is not clipped beyond the destination; a far leg is never used
+    assert _progress_m(route, 2, -10.0, 1000.0) == pytest.approx(3010.0)
+    assert _progress_m(route, 2, 500.0, 1001.0) == pytest.approx(2500.0)
