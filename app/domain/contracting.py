@@ -10,7 +10,13 @@ and the straight sweep between consecutive samples (where the aircraft are betwe
 In chunks whose fleet was re-injected as several groups (a chunk boundary while the fleet straddled
 a waypoint: bimodal along track), each group also gets its own ellipses (:func:`fit_cohorts`), swept
 and added the same way. Windows in which aircraft arrive also hold the destination pad (a disc of the
-re-injection radius around the last waypoint). Its altitude band is the sampled altitude range plus a
+re-injection radius around the last waypoint). At **bends** (a sample whose fleet ellipse had to be
+bloated past ``SPLIT_Z_RATIO`` times the normal-theory radius: the fleet is curved around a turn or split
+at a waypoint, and one ellipse of that banana reaches far beyond it, up to 150 m off the route) the
+fleet's ellipse is replaced by the ellipses of its halves along the major axis, halved again while
+still bloated (at most ``MAX_SPLIT_DEPTH`` times, halves of at least ``min_fit_points``), when their areas
+add up to less (:func:`fit_pieces`); each is fitted like the fleet's. The sweep then takes the convex
+hull of *all* the polygons of two consecutive samples. Its altitude band is the sampled altitude range plus a
 margin, and its time range is widened by ``time_margin_s`` (2 s) on both sides, so that neighbouring
 OVs overlap: an aircraft a second or two off the fleet's schedule at a window boundary is still inside
 a valid OV.
@@ -25,13 +31,13 @@ outside.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
-from app.domain.fitting import EllipseFit, FitSettings, altitude_band, fit_ellipse, fit_ellipses
+from app.domain.fitting import EllipseFit, FitSettings, altitude_band, base_z, fit_ellipse, fit_ellipses
 from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     ARRIVED,
@@ -44,6 +50,8 @@ from app.domain.simulation import (
 from app.domain.volumes import Contract, Ellipse, OperationalVolume
 
 POLYGON_VERTICES = 16  # circumscribed: +1 % area over 32, half the union time
+SPLIT_Z_RATIO = 1.25  # a fleet ellipse with z above this x the normal-theory z is split (bends)
+MAX_SPLIT_DEPTH = 2  # at most 4 pieces per sample
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,45 @@ def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: i
     for k in np.flatnonzero(mixed):
         fits[k] = fit_ellipse(float(times[k]), points[k, flying[k]], rng, settings)
     return fits
+
+
+def _split_fit(
+    t: float, pts: np.ndarray, rng: np.random.Generator, settings: FitSettings, depth: int
+) -> list[EllipseFit]:
+    fit = fit_ellipse(t, pts, rng, settings)
+    limit = SPLIT_Z_RATIO * base_z(settings.inclusion)
+    if depth >= MAX_SPLIT_DEPTH or fit.ellipse.z <= limit or len(pts) < 2 * settings.min_fit_points:
+        return [fit]
+    axis = np.array([np.cos(fit.rotation_rad), np.sin(fit.rotation_rad)])
+    order = np.argsort(pts @ axis, kind="stable")
+    half = len(pts) // 2
+    return _split_fit(t, pts[order[:half]], rng, settings, depth + 1) + _split_fit(
+        t, pts[order[half:]], rng, settings, depth + 1
+    )
+
+
+def fit_pieces(
+    traces: Traces, departure: float, fits: Sequence[EllipseFit], settings: FitSettings, seed: int
+) -> dict[int, tuple[EllipseFit, ...]]:
+    """Sample index -> the ellipses replacing a bloated fleet ellipse there (module docstring: bends).
+
+    Only flying aircraft are split; a sample keeps its fleet ellipse unless the pieces' areas add up
+    to less than its area.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xB3D5]))
+    limit = SPLIT_Z_RATIO * base_z(settings.inclusion)
+    out: dict[int, tuple[EllipseFit, ...]] = {}
+    for k, f in enumerate(fits):
+        if f.ellipse.z <= limit:
+            continue
+        fly = traces.flying[k]
+        if fly.sum() < 2 * settings.min_fit_points:
+            continue
+        pts = np.column_stack([traces.x[k, fly], traces.y[k, fly]])
+        pieces = _split_fit(f.ellipse.t, pts, rng, settings, 0)
+        if len(pieces) > 1 and sum(p.ellipse.area() for p in pieces) < f.ellipse.area():
+            out[k] = tuple(pieces)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,9 +182,12 @@ def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> 
 
 
 def sweep_hulls(vertices: np.ndarray) -> np.ndarray:
-    """Convex hulls of consecutive ellipse polygons, (m, n, 2) vertices -> (max(m - 1, 1),) polygons."""
+    """Convex hulls of consecutive ellipse polygons, (m, n, 2) vertices -> (max(m - 1, 1),) polygons.
+
+    A sample's n vertices may hold several polygons (pieces): the hull is of all of them.
+    """
     if len(vertices) == 1:
-        return np.array([shapely.Polygon(vertices[0])])
+        return np.array([shapely.convex_hull(shapely.multipoints(vertices[0]))])
     pairs = np.concatenate([vertices[:-1], vertices[1:]], axis=1)  # (m-1, 2n, 2)
     return shapely.convex_hull(shapely.multipoints(pairs))
 
@@ -163,6 +213,7 @@ def build_contract(
     time_margin_s: float = 0.0,
     cohorts: Sequence[CohortFits] = (),
     arrival: tuple[float, float, float] | None = None,
+    pieces: Mapping[int, Sequence[EllipseFit]] | None = None,
 ) -> Contract:
     """OVs per window from per-sample fits (see the module docstring).
 
@@ -172,6 +223,7 @@ def build_contract(
     ``arrival`` = (x, y, radius) in metres: the destination pad, a disc added to the footprint of every
     window in which aircraft arrive (the last flyers can overshoot the last waypoint by a few metres
     before they count as arrived, when the ellipse of the few still flying is small).
+    ``pieces``: sample index -> ellipses that replace the fleet's there (:func:`fit_pieces`).
     """
     if window_s <= 0:
         raise ValueError("window_s must be > 0")
@@ -187,7 +239,7 @@ def build_contract(
         k += 1
         if len(sel) == 0:
             continue
-        hulls = [sweep_hulls(verts[sel])]
+        hulls = [sweep_hulls(_sample_vertices(verts, sel, pieces))]
         extra = []
         for block in cohorts:
             inwin = (t[block.rows] >= lo - 1e-9) & (t[block.rows] <= hi + 1e-9)
@@ -208,12 +260,39 @@ def build_contract(
                 footprint=footprint,
                 altitude_lower_m=alt_lo,
                 altitude_upper_m=alt_hi,
-                ellipses=tuple(sorted([ellipses[i] for i in sel] + extra, key=lambda e: e.t)),
+                ellipses=tuple(sorted(_sample_ellipses(ellipses, sel, pieces) + extra, key=lambda e: e.t)),
             )
         )
         if hi >= end:
             break
     return Contract(tuple(ovs))
+
+
+def _sample_vertices(
+    verts: np.ndarray, sel: np.ndarray, pieces: Mapping[int, Sequence[EllipseFit]] | None
+) -> np.ndarray:
+    """(len(sel), p n, 2) vertices of the samples ``sel``: each sample's pieces (or its one ellipse),
+    padded to the window's most pieces by repeating its first polygon (hulls are unchanged by it)."""
+    if not pieces or not any(int(k) in pieces for k in sel):
+        return verts[sel]
+    per = [
+        ellipse_vertices([f.ellipse for f in pieces[int(k)]]).reshape(-1, 2) if int(k) in pieces else verts[k]
+        for k in sel
+    ]
+    width = max(len(v) for v in per)
+    return np.stack([np.concatenate([v, np.resize(v, (width - len(v), 2))]) for v in per])
+
+
+def _sample_ellipses(
+    ellipses: Sequence[Ellipse], sel: np.ndarray, pieces: Mapping[int, Sequence[EllipseFit]] | None
+) -> list[Ellipse]:
+    out: list[Ellipse] = []
+    for k in sel:
+        if pieces and int(k) in pieces:
+            out += [f.ellipse for f in pieces[int(k)]]
+        else:
+            out.append(ellipses[k])
+    return out
 
 
 def contract_accuracy(contract: Contract, traces: Traces, departure: float) -> float:
@@ -277,10 +356,19 @@ def generate_contracts(
         dep = float(routes[k].departure)
         fits = fit_samples(tr, dep, fs, settings.seed)
         cohorts = fit_cohorts(tr, dep, fs, settings.seed)
+        pieces = fit_pieces(tr, dep, fits, fs, settings.seed)
         end = np.asarray(routes[k].waypoints, dtype=float)[-1]
         pad = (float(end[0]), float(end[1]), float(settings.reinjection_radius_m))
         contract = build_contract(
-            tr, dep, fits, window_s, fs.altitude_margin_m, fs.time_margin_s, cohorts, arrival=pad
+            tr,
+            dep,
+            fits,
+            window_s,
+            fs.altitude_margin_m,
+            fs.time_margin_s,
+            cohorts,
+            arrival=pad,
+            pieces=pieces,
         )
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})

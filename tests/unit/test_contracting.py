@@ -10,13 +10,15 @@ import pytest
 import shapely
 
 from app.domain.contracting import (
+    SPLIT_Z_RATIO,
     build_contract,
     contract_accuracy,
     ellipse_vertices,
     fit_cohorts,
+    fit_pieces,
     fit_samples,
 )
-from app.domain.fitting import FitSettings
+from app.domain.fitting import FitSettings, base_z
 from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     ARRIVED,
@@ -291,3 +293,55 @@ def test_windows_with_arrivals_hold_the_destination_pad() -> None:
     disc = shapely.Point(2500.0, 40.0).buffer(15.0, quad_segs=16)
     assert c.ovs[-1].footprint.buffer(1e-6).contains(disc)
     assert not c.ovs[0].footprint.intersects(disc)  # only windows with arrivals
+
+
+def _bent_traces(n: int = 100, samples: int = 4) -> Traces:
+    """A thin fleet (1-m lateral noise) along y = 0 whose head has turned north at x = 0, at 15 m/s."""
+    rng = np.random.default_rng(5)
+    s = np.sort(rng.uniform(-110.0, 10.0, n))
+    lat = rng.normal(0.0, 1.0, n)
+    x, y = [], []
+    for k in range(samples):
+        sk = s + 15.0 * k
+        x.append(np.where(sk < 0, sk, lat))
+        y.append(np.where(sk < 0, lat, sk))
+    x, y = np.array(x), np.array(y)
+    return Traces(
+        t=np.arange(samples, dtype=float),
+        x=x,
+        y=y,
+        alt=np.full(x.shape, 120.0),
+        active=np.ones(x.shape, dtype=np.int64),
+        tas=np.full(x.shape, 15.0),
+        chunk=np.zeros(samples, dtype=np.int64),
+    )
+
+
+def test_bent_fleets_are_covered_by_pieces_not_one_bloated_ellipse() -> None:
+    tr = _bent_traces(samples=1)
+    fits = fit_samples(tr, 0.0, FitSettings(), seed=0)
+    pieces = fit_pieces(tr, 0.0, fits, FitSettings(), seed=0)
+    assert fits[0].ellipse.z > SPLIT_Z_RATIO * base_z(0.995)  # the bend bloats the fleet's ellipse
+    assert list(pieces) == [0] and 2 <= len(pieces[0]) <= 4
+    one = build_contract(tr, 0.0, fits, 60.0, 5.0).ovs[0]
+    split = build_contract(tr, 0.0, fits, 60.0, 5.0, pieces=pieces).ovs[0]
+    assert split.footprint.area < 0.5 * one.footprint.area  # measured: 1500 m2 against 4800 m2
+    route = shapely.LineString([(-200.0, 0.0), (0.0, 0.0), (0.0, 200.0)])
+    far = shapely.distance(route, shapely.points(np.asarray(split.footprint.exterior.coords))).max()
+    one_far = shapely.distance(route, shapely.points(np.asarray(one.footprint.exterior.coords))).max()
+    assert far < 20.0 and one_far > 100.0  # measured: 11 m against 128 m
+    assert shapely.covers(split.footprint, shapely.points(tr.x.ravel(), tr.y.ravel())).all()
+    # several samples, some split: the sweep pads the others; every position and ellipse is covered
+    tr = _bent_traces(samples=4)
+    fits = fit_samples(tr, 0.0, FitSettings(), seed=0)
+    pieces = fit_pieces(tr, 0.0, fits, FitSettings(), seed=0)
+    assert 0 in pieces and len(pieces) < len(tr.t)
+    ov = build_contract(tr, 0.0, fits, 60.0, 5.0, pieces=pieces).ovs[0]
+    assert len(ov.ellipses) == len(tr.t) - len(pieces) + sum(len(p) for p in pieces.values())
+    assert shapely.covers(ov.footprint, shapely.points(tr.x.ravel(), tr.y.ravel())).all()
+    for e in ov.ellipses:
+        assert ov.footprint.buffer(1e-6).covers(shapely.Polygon(ellipse_vertices([e])[0]))
+    # a straight fleet is never split
+    straight = _kinematic_traces(seconds=20)
+    fits = fit_samples(straight, 0.0, FitSettings(), seed=0)
+    assert fit_pieces(straight, 0.0, fits, FitSettings(), 0) == {}
