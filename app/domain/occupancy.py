@@ -365,45 +365,52 @@ def reservation_obstacles(
     width_m: float,
     altitude_band: tuple[float, float] | None,
     window_s: float = 60.0,
+    margin_s: float = 0.0,
+    arrival_tail_s: float = 0.0,
 ) -> list[Obstacle4D]:
     """The provisional corridor of a planned route (a :class:`~app.domain.planning.Route`).
 
-    For each window [t, t + window_s) from departure to the latest arrival, the part of the route the
-    aircraft can be on (between the slowest and the fastest progress the ETA band allows), buffered by
-    ``width_m`` metres. ``altitude_band`` None means all altitudes.
+    For each window [T_k, T_(k+1)] (T_k = departure + k window_s, the last one ending at the latest
+    arrival), widened by ``margin_s`` on both sides: the part of the route the aircraft can be on during
+    the widened window (between the least progress at its start and the most at its end,
+    :meth:`Route.progress_bounds`), buffered by ``width_m`` metres. Then the destination, buffered the
+    same, from the latest arrival for ``arrival_tail_s``. ``altitude_band`` None means all altitudes.
+    This is the corridor the planner's windowed check (:mod:`app.domain.planning.timing`) keeps clear
+    of other volumes.
     """
     if not width_m > 0 or not window_s > 0:
         raise ValueError("width_m and window_s must be > 0")
+    if not (margin_s >= 0 and arrival_tail_s >= 0):
+        raise ValueError("margin_s and arrival_tail_s must be >= 0")
     wp = np.asarray(route.waypoints, dtype=float)
     line = LineString(wp) if len(wp) >= 2 else LineString([wp[0], wp[0]])
     total = float(route.length_m)
     dep = float(route.departure)
     end = float(route.eta_late[-1])
-    # progress bounds along the route from the ETA arrays (piecewise linear in time)
-    dist = (
-        np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(wp, axis=0).T))]) if len(wp) > 1 else np.zeros(1)
-    )
-    early, late = np.asarray(route.eta_early, dtype=float), np.asarray(route.eta_late, dtype=float)
     lo_alt, hi_alt = altitude_band if altitude_band is not None else (-math.inf, math.inf)
+
+    def piece(t0: float, t1: float, s_min: float, s_max: float) -> Obstacle4D:
+        s_min, s_max = max(0.0, min(s_min, total)), max(0.0, min(s_max, total))
+        geom = substring(line, s_min, s_max) if s_max > s_min else line.interpolate(s_min)
+        return Obstacle4D(
+            owner=owner,
+            footprint=geom.buffer(width_m),
+            time_start=t0,
+            time_end=t1,
+            altitude_lower_m=lo_alt,
+            altitude_upper_m=hi_alt,
+        )
+
     out = []
     t = dep
     while t < end or not out:
         t_end = min(t + window_s, end) if end > dep else dep + window_s
-        s_min = float(np.interp(t, late, dist)) if len(wp) > 1 else 0.0  # slowest aircraft at t
-        s_max = float(np.interp(t_end, early, dist)) if len(wp) > 1 else 0.0  # fastest at t_end
-        s_min, s_max = max(0.0, min(s_min, total)), max(0.0, min(s_max, total))
-        piece = substring(line, s_min, s_max) if s_max > s_min else line.interpolate(s_min)
-        out.append(
-            Obstacle4D(
-                owner=owner,
-                footprint=piece.buffer(width_m),
-                time_start=t,
-                time_end=t_end,
-                altitude_lower_m=lo_alt,
-                altitude_upper_m=hi_alt,
-            )
-        )
+        s_min = float(route.progress_bounds(t - margin_s)[0]) if len(wp) > 1 else 0.0  # least, at the start
+        s_max = float(route.progress_bounds(t_end + margin_s)[1]) if len(wp) > 1 else 0.0  # most, at the end
+        out.append(piece(t - margin_s, t_end + margin_s, s_min, s_max))
         t += window_s
         if t >= end:
             break
+    if arrival_tail_s > 0:
+        out.append(piece(end - margin_s, end + arrival_tail_s + margin_s, total, total))
     return out

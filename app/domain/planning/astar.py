@@ -35,11 +35,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.domain.planning.deconflict import TimeChecker
 from app.domain.planning.params import PlannerParams
 from app.domain.planning.route import NoRoute
+from app.domain.planning.timing import FlightTiming
 from app.domain.planning.visibility import StaticGeometry
 
+_SUCC_MEMO_LIMIT = 50_000  # memoised static expansions per goal before the memo starts afresh
 _EVAL_BATCH = 6  # lower-bound nodes whose exact heuristic is computed per vectorised call
 
 Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -51,20 +52,12 @@ class SearchResult:
     expanded: int
 
 
-@dataclass
-class _Time:
-    checker: TimeChecker
-    departure: float
-    v_fast: float
-    v_slow: float
-
-
 def _angle_diff(a: float, b: float) -> float:
     return (a - b + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _check_endpoints_in_time(
-    start, goal, lmin: float, ratio: float, timing: _Time, samples: int = 64
+    start, goal, lmin: float, ratio: float, timing: FlightTiming, samples: int = 64
 ) -> None:
     """Fail fast (NoRoute) when the origin is occupied at departure, or the destination at every arrival
     window that a path no longer than ``ratio * lmin`` could have.
@@ -73,14 +66,16 @@ def _check_endpoints_in_time(
     are shrunk by half the grid's time step, so a blocked shrunk window proves every window in between
     blocked too: the rejection is sound."""
     owners: list[str] = []
-    here = np.array([start], dtype=float)
-    ok, _ = timing.checker.check(here, here, timing.departure, timing.departure, owners=owners)
-    if not ok[0]:
-        raise NoRoute(f"the origin is occupied at the departure time (by {', '.join(sorted(set(owners)))})")
+    if timing.occupied_at_departure(start, owners=owners):
+        raise NoRoute(
+            f"the origin is occupied at the departure time (by {', '.join(sorted(set(owners)))})",
+            departure_blocked=True,
+        )
     lengths = np.linspace(lmin, ratio * lmin, samples)
-    half = 0.5 * (lengths[1] - lengths[0]) / timing.v_slow if samples > 1 else 0.0
-    w0 = timing.departure + lengths / timing.v_fast + half
-    w1 = timing.departure + lengths / timing.v_slow - half
+    band = timing.band  # earliest/latest change by at most 1 / (v - u) seconds per metre
+    half = 0.5 * (lengths[1] - lengths[0]) / (band.cruise_mps - band.uncertainty_mps) if samples > 1 else 0.0
+    w0 = timing.departure + band.earliest(lengths) + half
+    w1 = timing.departure + band.latest(lengths) - half
     w1 = np.maximum(w0, w1)
     there = np.repeat(np.array([goal], dtype=float), samples, axis=0)
     owners = []
@@ -94,6 +89,22 @@ def _check_endpoints_in_time(
     return float(lmin if first == 0 else lengths[first - 1] + 0.5 * (lengths[1] - lengths[0]))
 
 
+def _successors(geom, px, py, ph, tx, ty, dt, r, circle, arc, max_turn):
+    """Static part of an expansion: (candidates, statically clear, step lengths, aimed index or -1)."""
+    angles = circle if math.isnan(ph) else ph + arc
+    cand = np.column_stack([px + r * np.cos(angles), py + r * np.sin(angles)])
+    aimed = -1
+    if dt > 1e-9:
+        ang = math.atan2(ty - py, tx - px)
+        if math.isnan(ph) or abs(_angle_diff(ang, ph)) <= max_turn:
+            pt = (tx, ty) if dt <= r else (px + r * (tx - px) / dt, py + r * (ty - py) / dt)
+            cand = np.vstack([cand, pt])
+            aimed = len(cand) - 1
+    ok = geom.segments_clear(np.repeat(np.array([[px, py]]), len(cand), axis=0), cand)
+    steps = np.hypot(cand[:, 0] - px, cand[:, 1] - py)
+    return cand, ok, steps, aimed
+
+
 def search(
     geom: StaticGeometry,
     evaluate: Evaluate,
@@ -102,8 +113,10 @@ def search(
     params: PlannerParams,
     deadline: float,
     consistent: bool,
-    timing: _Time | None = None,
+    timing: FlightTiming | None = None,
     shortest_m: float | None = None,
+    max_expansions: int | None = None,
+    succ_memo: dict | None = None,
 ) -> SearchResult:
     """Run the A*. Raises NoRoute when the open list empties, every open path exceeds the detour limit,
     or the deadline (perf_counter) passes. ``shortest_m``: the exact static shortest length (metres)."""
@@ -169,10 +182,14 @@ def search(
         float(start[0]), float(start[1]), math.nan, 0.0, 0.0, -1, float(h0[0]), True, tuple(t0[0]), ("start",)
     )
     goal_key = ("goal",)
+    if max_expansions is None:
+        max_expansions = 1 << 62
     expanded = 0
     pops = 0
     while heap:
         pops += 1
+        if expanded >= max_expansions:
+            raise NoRoute(f"no route found within {max_expansions} expansions", expanded=expanded)
         if pops % 16 == 0 and time.perf_counter() > deadline:
             raise NoRoute(
                 f"no route found within the time budget ({expanded} expansions)",
@@ -221,26 +238,25 @@ def search(
         expanded += 1
 
         px, py, ph = xs[nid], ys[nid], head[nid]
-        angles = circle if math.isnan(ph) else ph + arc
-        cand = np.column_stack([px + r * np.cos(angles), py + r * np.sin(angles)])
-        aimed = -1
         tx, ty = target[nid]
         dt = math.hypot(tx - px, ty - py)
-        if dt > 1e-9:
-            ang = math.atan2(ty - py, tx - px)
-            if math.isnan(ph) or abs(_angle_diff(ang, ph)) <= max_turn:
-                pt = (tx, ty) if dt <= r else (px + r * (tx - px) / dt, py + r * (ty - py) / dt)
-                cand = np.vstack([cand, pt])
-                aimed = len(cand) - 1
+        mkey = (px, py, None if math.isnan(ph) else ph, tx, ty)
+        static = succ_memo.get(mkey) if succ_memo is not None else None
+        if static is None:
+            static = _successors(geom, px, py, ph, tx, ty, dt, r, circle, arc, max_turn)
+            if succ_memo is not None:
+                if len(succ_memo) > _SUCC_MEMO_LIMIT:
+                    succ_memo.clear()
+                succ_memo[mkey] = static
+        cand, static_ok, steps, aimed = static
+        ok = static_ok.copy()
         src = np.array([[px, py]])
-        ok = geom.segments_clear(np.repeat(src, len(cand), axis=0), cand)
-        steps = np.hypot(cand[:, 0] - px, cand[:, 1] - py)
         delta = np.zeros(len(cand))
         if timing is not None and ok.any():
             idx = np.nonzero(ok)[0]
-            w0 = timing.departure + dist[nid] / timing.v_fast
-            w1 = timing.departure + (dist[nid] + steps[idx]) / timing.v_slow
-            tv_ok, dl = timing.checker.check(np.repeat(src, len(idx), axis=0), cand[idx], w0, w1)
+            tv_ok, dl = timing.check_legs(
+                np.repeat(src, len(idx), axis=0), cand[idx], dist[nid], dist[nid] + steps[idx]
+            )
             ok[idx] = tv_ok
             delta[idx] = dl
         if not ok.any():

@@ -18,20 +18,41 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from app.domain.planning.visibility import EPS_M, GoalTable, StaticGeometry
 
+MEMO_LIMIT = 100_000  # memoised heuristic values per goal before the memo starts afresh
+
 
 class VisibilityHeuristic:
     """Exact shortest distance to one goal among the static obstacles."""
 
-    def __init__(self, geom: StaticGeometry, table: GoalTable, batch: int = 4) -> None:
+    def __init__(
+        self, geom: StaticGeometry, table: GoalTable, batch: int = 4, memo: dict | None = None
+    ) -> None:
         self.geom = geom
         self.table = table
         self.goal = table.goal
         self.batch = batch
         self._targets = np.vstack([self.goal[None], geom.corner_xy])  # column 0: the goal
+        self.memo = memo  # (x, y) -> (h, target x, target y), shared by the searches to this goal
 
     def evaluate(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(h, first_target) for (m, 2) points in free space; h = inf where the goal is unreachable."""
         pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        memo = self.memo
+        if memo is None:
+            return self._evaluate(pts)
+        keys = list(map(tuple, pts.tolist()))
+        got = [memo.get(k) for k in keys]
+        miss = [i for i, v in enumerate(got) if v is None]
+        if miss:
+            if len(memo) > MEMO_LIMIT:
+                memo.clear()
+            hm, tm = self._evaluate(pts[miss])
+            for j, i in enumerate(miss):
+                got[i] = memo[keys[i]] = (float(hm[j]), float(tm[j, 0]), float(tm[j, 1]))
+        arr = np.array(got, dtype=float).reshape(-1, 3)
+        return arr[:, 0], arr[:, 1:]
+
+    def _evaluate(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = len(pts)
         geom = self.geom
         lb = np.empty((m, len(self._targets)))

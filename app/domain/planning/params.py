@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 HEURISTICS = ("visibility", "extreme_vertex")
@@ -24,12 +25,23 @@ class PlannerParams:
     * ``beta``: weight in metres of the probabilistic term beta * delta (equations 4-5), added to the
       path cost of a connection; delta in [0, 1] is the peak-normalised Gaussian density (see deconflict).
     * ``separation_m``: minimum distance to other aircraft's volumes whose time and altitude overlap.
-    * ``speed_uncertainty_mps``: the ETA band: earliest at cruise + u, latest at cruise - u.
+    * ``speed_uncertainty_mps``, ``along_track_tolerance_m``: the ETA band
+      (:class:`~app.domain.planning.route.EtaBand`): the aircraft drifts ahead of or behind its nominal
+      progress by up to u m/s x time, and by at most the tolerance (schedule keeping; inf: no bound).
     * ``time_budget_s``: the search gives up (NoRoute) after this much wall time.
     * ``quad_segs``: polygon segments per quarter circle of the clearance buffer.
     * ``start_headings``: successors of the start node, spread over the full circle.
     * ``max_detour_ratio``: the search gives up (NoRoute) once every open path would be longer than
       this times the static shortest length (the scheduler then tries a later departure).
+    * ``quick_detour_ratio``, ``quick_expansions``, ``quick_merge_radius_m``: the scheduler's first pass
+      tries every departure slot with this tighter detour limit, at most this many expansions and this
+      coarser node merging (cheap searches) before its second pass allows ``max_detour_ratio``, the time
+      budget and ``merge_radius_m``: a 30-s delay costs less flight time than a
+      long detour, and hopeless slots fail fast.
+    * ``window_s``: None checks each connection over its ETA window (the paper). A number (the OV window
+      t_d, seconds) checks exactly the provisional corridor the flight will hold, window by window (see
+      :mod:`app.domain.planning.timing`), with ``window_margin_s`` (the OVs' time margin) and
+      ``arrival_tail_s`` (how long the destination stays held after the slowest arrival).
     """
 
     clearance_m: float = 50.0
@@ -43,10 +55,17 @@ class PlannerParams:
     beta: float = 200.0
     separation_m: float = 50.0
     speed_uncertainty_mps: float = 1.0
+    along_track_tolerance_m: float = math.inf
     time_budget_s: float = 2.0
     quad_segs: int = 8
     start_headings: int = 16
     max_detour_ratio: float = 2.0
+    quick_detour_ratio: float = 1.25
+    quick_expansions: int = 200
+    quick_merge_radius_m: float = 200.0
+    window_s: float | None = None
+    window_margin_s: float = 2.0
+    arrival_tail_s: float = 0.0
 
     def __post_init__(self) -> None:
         problems = []
@@ -70,14 +89,26 @@ class PlannerParams:
             problems.append("beta must be >= 0")
         if not self.separation_m >= 0:
             problems.append("separation_m must be >= 0")
+        if not self.along_track_tolerance_m >= 0:
+            problems.append("along_track_tolerance_m must be >= 0")
         if not self.speed_uncertainty_mps >= 0:
             problems.append("speed_uncertainty_mps must be >= 0")
+        if self.quick_expansions < 1:
+            problems.append("quick_expansions must be >= 1")
+        if not self.quick_merge_radius_m > 0:
+            problems.append("quick_merge_radius_m must be > 0")
         if not self.time_budget_s > 0:
             problems.append("time_budget_s must be > 0")
         if self.quad_segs < 1:
             problems.append("quad_segs must be >= 1")
         if not self.max_detour_ratio >= 1.0:
             problems.append("max_detour_ratio must be >= 1")
+        if not 1.0 <= self.quick_detour_ratio <= self.max_detour_ratio:
+            problems.append("quick_detour_ratio must be in [1, max_detour_ratio]")
+        if self.window_s is not None and not self.window_s > 0:
+            problems.append("window_s must be > 0 (or None)")
+        if not (self.window_margin_s >= 0 and self.arrival_tail_s >= 0):
+            problems.append("window_margin_s and arrival_tail_s must be >= 0")
         if self.start_headings < 3:
             problems.append("start_headings must be >= 3")
         if problems:
@@ -86,6 +117,4 @@ class PlannerParams:
     @property
     def max_turn_rad(self) -> float:
         """Largest heading change at a node (radians): alpha / 2."""
-        import math
-
         return math.radians(self.arc_angle_deg) / 2.0

@@ -10,20 +10,23 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from app.domain.airspace import Airspace
 from app.domain.occupancy import OccupancyIndex
-from app.domain.planning.astar import _Time, search
+from app.domain.planning.astar import search
 from app.domain.planning.deconflict import TimeChecker, is_full_static, nfz_obstacles
 from app.domain.planning.heuristics import ExtremeVertexHeuristic, VisibilityHeuristic
 from app.domain.planning.params import PlannerParams
-from app.domain.planning.postprocess import rope_pull, turn_angles
-from app.domain.planning.route import NoRoute, Route, eta_profile
+from app.domain.planning.postprocess import legs_ok, rope_pull, turn_angles
+from app.domain.planning.route import EtaBand, NoRoute, Route, eta_profile
+from app.domain.planning.timing import FlightTiming
 from app.domain.planning.visibility import GoalTable, StaticGeometry
 
 _TABLE_CACHE = 64
+_MEMO_GOALS = 8  # goals whose search memos are kept
 
 
 def _xy(value: Sequence[float], what: str) -> tuple[float, float]:
@@ -55,6 +58,8 @@ class Planner:
         )
         self._nfz_obstacles = nfz_obstacles(airspace.nfzs)
         self._tables: OrderedDict[tuple[float, float], GoalTable] = OrderedDict()
+        # per goal: memoised heuristic values and static successor checks, shared by its searches
+        self._memos: dict[tuple[float, float], tuple[dict, dict]] = {}
 
     # ------------------------------------------------------------------ static reference
     def goal_table(self, dest_xy: Sequence[float]) -> GoalTable:
@@ -64,14 +69,25 @@ class Planner:
             table = self.geom.goal_table(key)
             self._tables[key] = table
             if len(self._tables) > _TABLE_CACHE:
-                self._tables.popitem(last=False)
+                old, _ = self._tables.popitem(last=False)
+                self._memos.pop(old, None)
         else:
             self._tables.move_to_end(key)
         return table
 
     def clear_goal_cache(self) -> None:
-        """Forget the per-goal distance tables (the next plan to each goal is cold again)."""
+        """Forget the per-goal distance tables and memos (the next plan to each goal is cold again)."""
         self._tables.clear()
+        self._memos.clear()
+
+    def _memo(self, dest: tuple[float, float]) -> tuple[dict, dict]:
+        memo = self._memos.pop(dest, None)
+        if memo is None:
+            memo = ({}, {})
+        self._memos[dest] = memo  # most recent last
+        while len(self._memos) > _MEMO_GOALS:
+            self._memos.pop(next(iter(self._memos)))
+        return memo
 
     def _check_endpoints(self, o: tuple[float, float], d: tuple[float, float]) -> None:
         c = self.params.clearance_m
@@ -134,13 +150,23 @@ class Planner:
         occupancy: OccupancyIndex | None = None,
         altitude_band: tuple[float, float] | None = None,
         deadline: float | None = None,
+        max_detour_ratio: float | None = None,
+        max_expansions: int | None = None,
+        merge_radius_m: float | None = None,
     ) -> Route:
         """A conflict-free route departing at ``departure`` (POSIX s); raises NoRoute with the reason.
 
-        ``deadline`` (time.perf_counter() value) overrides the params' time budget.
+        ``deadline`` (time.perf_counter() value) overrides the params' time budget, ``max_detour_ratio``
+        the params' detour limit and ``merge_radius_m`` their node merging; ``max_expansions`` caps the A*
+        expansions (NoRoute beyond).
         """
         t_start = time.perf_counter()
         p = self.params
+        if max_detour_ratio is not None and max_detour_ratio != p.max_detour_ratio:
+            r = float(max_detour_ratio)
+            p = replace(p, max_detour_ratio=r, quick_detour_ratio=min(p.quick_detour_ratio, r))
+        if merge_radius_m is not None and merge_radius_m != p.merge_radius_m:
+            p = replace(p, merge_radius_m=float(merge_radius_m))
         o, d = _xy(origin_xy, "origin"), _xy(dest_xy, "destination")
         if not math.isfinite(float(departure)):
             raise ValueError("departure must be a finite POSIX time")
@@ -155,8 +181,17 @@ class Planner:
         if deadline is None:
             deadline = t_start + p.time_budget_s
         checker = self._checker(occupancy, altitude_band)
+        band = EtaBand(v, p.speed_uncertainty_mps, p.along_track_tolerance_m)
         timing = (
-            _Time(checker, float(departure), v + p.speed_uncertainty_mps, v - p.speed_uncertainty_mps)
+            FlightTiming(
+                checker,
+                float(departure),
+                band,
+                p.window_s,
+                p.window_margin_s,
+                d,
+                p.arrival_tail_s,
+            )
             if checker is not None
             else None
         )
@@ -165,7 +200,8 @@ class Planner:
             expanded = 0
         else:
             table = self.goal_table(d)
-            exact_heur = VisibilityHeuristic(self.geom, table)
+            h_memo, succ_memo = self._memo(d)
+            exact_heur = VisibilityHeuristic(self.geom, table, memo=h_memo)
             shortest = float(exact_heur.evaluate(np.array([o]))[0][0])
             if not math.isfinite(shortest):
                 raise NoRoute("the destination is unreachable from the origin")
@@ -176,7 +212,19 @@ class Planner:
                 heur = ExtremeVertexHeuristic(self.geom, d, p.omega)
                 consistent = False
             try:
-                res = search(self.geom, heur.evaluate, o, d, p, deadline, consistent, timing, shortest)
+                res = search(
+                    self.geom,
+                    heur.evaluate,
+                    o,
+                    d,
+                    p,
+                    deadline,
+                    consistent,
+                    timing,
+                    shortest,
+                    max_expansions,
+                    succ_memo if consistent else None,
+                )
             except NoRoute as exc:
                 exc.seconds = time.perf_counter() - t_start
                 raise
@@ -186,7 +234,9 @@ class Planner:
                 path = res.path
                 if not self._valid(path, timing):
                     raise NoRoute("internal check failed: the search produced an invalid route", expanded)
-        _, eta, early, late = eta_profile(path, float(departure), v, p.speed_uncertainty_mps)
+        _, eta, early, late = eta_profile(
+            path, float(departure), v, p.speed_uncertainty_mps, p.along_track_tolerance_m
+        )
         length = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
         return Route(
             waypoints=path,
@@ -198,17 +248,16 @@ class Planner:
             length_m=length,
             expanded=expanded,
             seconds=time.perf_counter() - t_start,
+            band=band,
         )
 
-    def _valid(self, path: np.ndarray, timing: _Time | None) -> bool:
+    def _valid(self, path: np.ndarray, timing: FlightTiming | None) -> bool:
         if len(path) >= 2 and not self.geom.segments_clear(path[:-1], path[1:]).all():
             return False
         if len(turn_angles(path)) and turn_angles(path).max() > self.params.max_turn_rad + 1e-6:
             return False
         if timing is not None and len(path) >= 2:
-            from app.domain.planning.postprocess import _legs_ok
-
-            return _legs_ok(path, 0.0, timing)
+            return legs_ok(path, 0.0, timing)
         return True
 
     def schedule(

@@ -12,32 +12,26 @@ import math
 
 import numpy as np
 
-from app.domain.planning.astar import _angle_diff, _Time
+from app.domain.planning.astar import _angle_diff
+from app.domain.planning.timing import FlightTiming
 from app.domain.planning.visibility import StaticGeometry
 
 
-def _legs_ok(pts: np.ndarray, start_dist: float, timing: _Time) -> bool:
+def legs_ok(pts: np.ndarray, start_dist: float, timing: FlightTiming) -> bool:
     """All legs of the polyline pts conflict-free when flown from ``start_dist`` metres into the route."""
     if len(pts) < 2:
         return True
     steps = np.hypot(*np.diff(pts, axis=0).T)
     cum = start_dist + np.concatenate([[0.0], np.cumsum(steps)])
-    w0 = timing.departure + cum[:-1] / timing.v_fast
-    w1 = timing.departure + cum[1:] / timing.v_slow
-    ok, _ = timing.checker.check(pts[:-1], pts[1:], w0, w1)
+    ok, _ = timing.check_legs(pts[:-1], pts[1:], cum[:-1], cum[1:])
     return bool(ok.all())
 
 
-def _leg_costs(pts: np.ndarray, timing: _Time, beta: float) -> np.ndarray:
+def _leg_costs(pts: np.ndarray, timing: FlightTiming, beta: float) -> np.ndarray:
     """beta * delta of each leg of pts flown from the start (metres)."""
     steps = np.hypot(*np.diff(pts, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(steps)])
-    _, delta = timing.checker.check(
-        pts[:-1],
-        pts[1:],
-        timing.departure + cum[:-1] / timing.v_fast,
-        timing.departure + cum[1:] / timing.v_slow,
-    )
+    _, delta = timing.check_legs(pts[:-1], pts[1:], cum[:-1], cum[1:])
     return beta * delta
 
 
@@ -45,7 +39,7 @@ def rope_pull(
     path: np.ndarray,
     geom: StaticGeometry,
     max_turn_rad: float,
-    timing: _Time | None = None,
+    timing: FlightTiming | None = None,
     passes: int = 2,
     beta: float = 0.0,
 ) -> np.ndarray:
@@ -80,7 +74,7 @@ def rope_pull(
                         nxt = math.atan2(pts[j + 1, 1] - pts[j, 1], pts[j + 1, 0] - pts[j, 0])
                         if abs(_angle_diff(nxt, ang)) > tol:
                             continue
-                    if timing is not None and not _legs_ok(
+                    if timing is not None and not legs_ok(
                         np.vstack([pts[i : i + 1], pts[j:]]), dist_i, timing
                     ):
                         continue

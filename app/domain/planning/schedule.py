@@ -1,9 +1,17 @@
 """The departure scheduler (paper section VI-C): the earliest feasible departure in 30-s steps.
 
-Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest + k * step_s``; the first
-route found wins. A statically impossible request (endpoint in an NFZ, destination walled in) fails at
-once, since no shift can help. The whole call is bounded by ``budget_s`` wall seconds (default three
-planner time budgets); each try by the planner's own time budget.
+Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest + k * step_s``.
+
+1. A first pass tries the slots in order with cheap searches: the tight detour limit
+   ``quick_detour_ratio``, at most ``quick_expansions`` expansions and the coarser node merging
+   ``quick_merge_radius_m``. A 30-s delay costs less flight time than a long detour, and a slot that
+   needs a long search is usually one to skip.
+2. A second pass tries the slots the first left open (not those whose origin was occupied) with
+   ``max_detour_ratio``, the planner's merge radius and its time budget per try.
+
+The first route found wins. A statically impossible request (endpoint in an NFZ, destination walled in)
+fails at once, since no shift can help. The whole call is bounded by ``budget_s`` wall seconds (default
+three planner time budgets).
 """
 
 from __future__ import annotations
@@ -47,36 +55,48 @@ def schedule(
     """The route at the earliest feasible slot; NoRoute with the reason when no slot works."""
     t0 = time.perf_counter()
     slots = departure_slots(float(earliest), float(latest), float(step_s))
-    total = 3.0 * planner.params.time_budget_s if budget_s is None else float(budget_s)
+    params = planner.params
+    total = 3.0 * params.time_budget_s if budget_s is None else float(budget_s)
     end = t0 + total
     planner._check_endpoints(  # static impossibility: no shift helps
         (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
     )
+    passes: list[tuple[float, int | None, float]] = [
+        (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m),
+        (params.max_detour_ratio, None, params.merge_radius_m),
+    ]
+    open_slots = list(slots)
     last_reason = ""
     tried = 0
-    for dep in slots:
-        now = time.perf_counter()
-        if now >= end:
-            raise NoRoute(
-                f"scheduler budget of {total:g} s used up after {tried} of {len(slots)} departure slots "
-                f"(last: {last_reason})",
-                seconds=now - t0,
-            )
-        try:
-            route = planner.plan(
-                origin_xy,
-                dest_xy,
-                dep,
-                cruise_speed_mps,
-                occupancy,
-                altitude_band,
-                deadline=min(end, now + planner.params.time_budget_s),
-            )
-        except NoRoute as exc:
-            tried += 1
-            last_reason = exc.reason
-            continue
-        return route
+    for ratio, expansions, merge in passes:
+        still_open = []
+        for dep in open_slots:
+            now = time.perf_counter()
+            if now >= end:
+                raise NoRoute(
+                    f"scheduler budget of {total:g} s used up after {tried} tries of {len(slots)} departure "
+                    f"slots (last: {last_reason})",
+                    seconds=now - t0,
+                )
+            try:
+                return planner.plan(
+                    origin_xy,
+                    dest_xy,
+                    dep,
+                    cruise_speed_mps,
+                    occupancy,
+                    altitude_band,
+                    deadline=min(end, now + params.time_budget_s),
+                    max_detour_ratio=ratio,
+                    max_expansions=expansions,
+                    merge_radius_m=merge,
+                )
+            except NoRoute as exc:
+                tried += 1
+                last_reason = exc.reason
+                if not exc.departure_blocked:
+                    still_open.append(dep)
+        open_slots = still_open
     raise NoRoute(
         f"no feasible departure in the window ({len(slots)} slots every {step_s:g} s); last: {last_reason}",
         seconds=time.perf_counter() - t0,
