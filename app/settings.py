@@ -61,9 +61,19 @@ class PlanningSettings(BaseSettings):
 
     clearance_m: float = Field(50.0, gt=0, description="NFZ clearance and vertiport margin")
     bin_s: float = Field(60.0, gt=0, description="t_d: occupancy time-bin length")
-    window_s: float = Field(60.0, gt=0, description="t_d: OV window length")
+    window_s: float = Field(10.0, gt=0, description="OV window length (the provisional corridor's too)")
+    window_margin_s: float = Field(
+        2.0, ge=0, le=60, description="OV and corridor time ranges widened by this on both sides"
+    )
+    arrival_tail_s: float = Field(10.0, ge=0, description="the destination stays held this long")
     step_s: float = Field(30.0, gt=0, description="departure shift step inside the window")
-    reservation_width_m: float = Field(120.0, gt=0, description="width of the provisional corridor")
+    reservation_width_m: float = Field(
+        60.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
+    )
+    speed_uncertainty_mps: float = Field(1.0, ge=0, description="the ETA band's speed uncertainty")
+    along_track_tolerance_m: float = Field(
+        40.0, ge=0, description="schedule keeping: the ETA band's drift bound along track"
+    )
     altitude_lower_m: float = Field(60.0, description="default altitude band, metres W84")
     altitude_upper_m: float = Field(120.0)
     max_replans: int = Field(3, ge=0, description="re-plans of one operation after contract conflicts")
@@ -94,6 +104,10 @@ class MonteCarloDefaults(BaseSettings):
     aircraft: int = Field(100, ge=2, le=1000)
     aircraft_type: str = "AMZN"
     initial_radius_m: float = Field(30.0, ge=0)
+    speed_mode: str = Field(
+        "cruise", pattern="^(cruise|paper)$", description="cruise: the intent's speed +- the spread"
+    )
+    speed_spread_mps: float = Field(1.0, ge=0, description="speed spread of the fleet (cruise mode)")
     seed: int | None = None
 
 

@@ -122,7 +122,16 @@ class AirspaceView:
         assert self._loaded is not None
         key = (self._loaded.version, frozenset(self._constraints))
         if self._planner is None or self._planner_key != key:
-            params = PlannerParams(clearance_m=self._loaded.clearance_m)
+            st = self.settings
+            params = PlannerParams(
+                clearance_m=self._loaded.clearance_m,
+                separation_m=st.reservation_width_m,
+                speed_uncertainty_mps=st.speed_uncertainty_mps,
+                along_track_tolerance_m=st.along_track_tolerance_m,
+                window_s=st.window_s,
+                window_margin_s=st.window_margin_s,
+                arrival_tail_s=st.arrival_tail_s,
+            )
             self._planner = Planner(self.airspace, params)
             self._planner_key = key
         return self._planner

@@ -70,6 +70,7 @@ def generate_contract(
 ) -> OperationState | None:
     """Decide one Planned operation. Returns its final state, or None when there was nothing to do."""
     from app.domain.contracting import generate_contract as fit_contract
+    from app.domain.fitting import FitSettings
     from app.domain.planning.route import NoRoute
 
     max_attempts = ctx.settings.worker.max_attempts
@@ -85,8 +86,14 @@ def generate_contract(
             frame = ctx.view.base_airspace.frame
         assert op.route is not None
         route = route_domain(op.route, frame)
+        planning = ctx.settings.planning
         result = fit_contract(
-            route, frame, simulator, monte_carlo_settings(op), window_s=ctx.settings.planning.window_s
+            route,
+            frame,
+            simulator,
+            monte_carlo_settings(op),
+            window_s=planning.window_s,
+            fit_settings=FitSettings(time_margin_s=planning.window_margin_s),
         )
         log.info(
             "operation %s: contract of %d OVs in %.1f s",

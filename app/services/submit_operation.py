@@ -79,12 +79,15 @@ def plan_route(ctx: ServiceContext, origin_xy: Any, dest_xy: Any, op: Any, exclu
 def reservation(ctx: ServiceContext, operation_id: uuid.UUID, route: Any, band: tuple[float, float]) -> list:
     from app.domain.occupancy import reservation_obstacles
 
+    p = ctx.settings.planning
     obs = reservation_obstacles(
         str(operation_id),
         route,
-        ctx.settings.planning.reservation_width_m,
+        p.reservation_width_m,
         band,
-        ctx.settings.planning.window_s,
+        p.window_s,
+        p.window_margin_s,
+        p.arrival_tail_s,
     )
     return reservation_records(operation_id, list(obs), ctx.view.base_airspace.frame)
 
@@ -181,6 +184,8 @@ def _mc_defaults(ctx: ServiceContext) -> dict[str, Any]:
         "aircraft": d.aircraft,
         "aircraft_type": d.aircraft_type,
         "initial_radius_m": d.initial_radius_m,
+        "speed_mode": d.speed_mode,
+        "speed_spread_mps": d.speed_spread_mps,
     }
     if d.seed is not None:
         out["seed"] = d.seed
