@@ -12,6 +12,11 @@ plane centred on the route's origin, on the route leg it is flying or the one be
 integrated ground speed: BlueSky moves aircraft on a 6371-km sphere, whose metric differs from the
 WGS84 ellipsoid's by -0.24 % eastbound to +0.16 % northbound at 39 deg N (~2 m per minute at 15 m/s),
 so a schedule kept on that integral drifts from the true one by tens of metres over a flight.
+BlueSky steps every ``simdt_s`` = 0.25 s (the service's Monte-Carlo uses 0.5 s): the planner's corner arcs
+are chains of ~10-m legs, and at 19-20 m/s a 0.5-s step is one such leg, so BlueSky's waypoint switching
+(at most one per step) makes an aircraft swing wide of the arc by a step-phase dependent amount, up to
+16 m off the route (measured): a numerical artefact of the integration, not a behaviour of an aircraft
+flying the arc, which the finer step removes. The uncertainty model above is not changed by it.
 It checks:
 
 * samples outside every valid OV of their own contract (valid: ``time_start <= t <= time_end``;
@@ -76,7 +81,7 @@ class FlightModel:
     schedule_tau_s: float | None = 30.0
     schedule_max_mps: float = 2.0
     sample_s: float = 1.0
-    simdt_s: float = 0.5
+    simdt_s: float = 0.25  # BlueSky step: finer than the Monte-Carlo's (module docstring)
     aircraft_type: str = "AMZN"
     seed: int = 0
     max_flight_s: float = 3600.0  # an aircraft still flying after this long is stopped and counted
