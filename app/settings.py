@@ -65,14 +65,16 @@ class PlanningSettings(BaseSettings):
     window_margin_s: float = Field(
         2.0, ge=0, le=60, description="OV and corridor time ranges widened by this on both sides"
     )
-    arrival_tail_s: float = Field(10.0, ge=0, description="the destination stays held this long")
+    arrival_tail_s: float = Field(
+        5.0, ge=0, description="the corridor runs on this long after the latest arrival"
+    )
     step_s: float = Field(30.0, gt=0, description="departure shift step inside the window")
     reservation_width_m: float = Field(
-        60.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
+        48.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
     )
     speed_uncertainty_mps: float = Field(1.0, ge=0, description="the ETA band's speed uncertainty")
     along_track_tolerance_m: float = Field(
-        40.0, ge=0, description="schedule keeping: the ETA band's drift bound along track"
+        30.0, ge=0, description="schedule keeping: the ETA band's drift bound along track"
     )
     altitude_lower_m: float = Field(60.0, description="default altitude band, metres W84")
     altitude_upper_m: float = Field(120.0)
@@ -108,6 +110,9 @@ class MonteCarloDefaults(BaseSettings):
         "cruise", pattern="^(cruise|paper)$", description="cruise: the intent's speed +- the spread"
     )
     speed_spread_mps: float = Field(1.0, ge=0, description="speed spread of the fleet (cruise mode)")
+    chunk_s: float = Field(
+        20.0, gt=0, description="t_d: re-injection interval, short enough to keep the schedule tolerance"
+    )
     seed: int | None = None
 
 

@@ -202,9 +202,10 @@ def main() -> int:
                     altitude_upper_m=120,
                 )
             )
-        with UnitOfWork(container.engine) as uow:
-            seq = uow.next_seq()
-            uow.conn.execute(volumes.insert(), [{**_vals(v), "seq": seq} for v in filler])
+        if filler:  # the contracts alone may already hold more than 10,000 volumes
+            with UnitOfWork(container.engine) as uow:
+                seq = uow.next_seq()
+                uow.conn.execute(volumes.insert(), [{**_vals(v), "seq": seq} for v in filler])
         with container.engine.connect() as conn:
             from sqlalchemy import text
 

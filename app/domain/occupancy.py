@@ -373,8 +373,8 @@ def reservation_obstacles(
     For each window [T_k, T_(k+1)] (T_k = departure + k window_s, the last one ending at the latest
     arrival), widened by ``margin_s`` on both sides: the part of the route the aircraft can be on during
     the widened window (between the least progress at its start and the most at its end,
-    :meth:`Route.progress_bounds`), buffered by ``width_m`` metres. Then the destination, buffered the
-    same, from the latest arrival for ``arrival_tail_s``. ``altitude_band`` None means all altitudes.
+    :meth:`Route.progress_bounds`), buffered by ``width_m`` metres. The windows run on until
+    ``arrival_tail_s`` after the latest arrival. ``altitude_band`` None means all altitudes.
     This is the corridor the planner's windowed check (:mod:`app.domain.planning.timing`) keeps clear
     of other volumes.
     """
@@ -403,14 +403,13 @@ def reservation_obstacles(
 
     out = []
     t = dep
-    while t < end or not out:
-        t_end = min(t + window_s, end) if end > dep else dep + window_s
+    stop = end + arrival_tail_s
+    while t < stop or not out:
+        t_end = min(t + window_s, stop) if stop > dep else dep + window_s
         s_min = float(route.progress_bounds(t - margin_s)[0]) if len(wp) > 1 else 0.0  # least, at the start
         s_max = float(route.progress_bounds(t_end + margin_s)[1]) if len(wp) > 1 else 0.0  # most, at the end
         out.append(piece(t - margin_s, t_end + margin_s, s_min, s_max))
         t += window_s
-        if t >= end:
+        if t >= stop:
             break
-    if arrival_tail_s > 0:
-        out.append(piece(end - margin_s, end + arrival_tail_s + margin_s, total, total))
     return out

@@ -186,6 +186,7 @@ def _mc_defaults(ctx: ServiceContext) -> dict[str, Any]:
         "initial_radius_m": d.initial_radius_m,
         "speed_mode": d.speed_mode,
         "speed_spread_mps": d.speed_spread_mps,
+        "chunk_s": d.chunk_s,
     }
     if d.seed is not None:
         out["seed"] = d.seed

@@ -99,7 +99,7 @@ def test_destination_is_held_after_the_latest_arrival():
     o, d = airspace.vertiports["W"].xy, airspace.vertiports["E"].xy
     first = Planner(airspace, WINDOWED).plan(o, d, 0.0, SPEED)
     tail = reservation_obstacles("op-1", first, 40.0, None, 10.0, 2.0, 10.0)[-1]
-    assert tail.footprint.centroid.distance(Point(d)) < 1e-6
+    assert tail.footprint.contains(Point(d))
     assert tail.time_end == pytest.approx(first.eta_late[-1] + 12.0)
     occ = OccupancyIndex(bin_s=60.0)
     # someone hovering at the destination right after our latest arrival blocks the arrival with the tail

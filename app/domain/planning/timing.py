@@ -11,12 +11,12 @@ Two ways to check a leg (the part of the route from distance d0 to d1):
 * **windowed** (``window_s`` = the OV window t_d): exactly the provisional corridor the flight will hold.
   The corridor has one piece per window ``k``: the time range ``[T_k - m, T_(k+1) + m]``
   (``T_k = departure + k window_s``, ``m = margin_s``, the OVs' time margin) and the part of the route
-  between ``s_low(T_k - m)`` and ``s_high(T_(k+1) + m)``; after the latest arrival ``T_arr`` the
-  destination stays held for ``arrival_tail_s``. A leg is valid when, for every window whose route part
-  meets it, that sub-leg keeps the required distance from every obstacle overlapping the window's time
-  range. So a route whose legs are all valid has a corridor (buffered by the required distance) that
-  intersects no obstacle, and a contract whose OVs lie in that corridor cannot conflict with anything
-  that was known when it was planned.
+  between ``s_low(T_k - m)`` and ``s_high(T_(k+1) + m)``. The windows run on until ``arrival_tail_s``
+  after the latest arrival (the fleet's last aircraft may land a little after it). A leg is valid
+  when, for every window whose route part meets it, that sub-leg keeps the required distance from
+  every obstacle overlapping the window's time range. So a route whose legs are all valid has a
+  corridor (buffered by the required distance) that intersects no obstacle, and a contract whose OVs
+  lie in that corridor cannot conflict with anything that was known when it was planned.
 """
 
 from __future__ import annotations
@@ -76,6 +76,10 @@ class FlightTiming:
         t_first, t_last = band.earliest(d0), band.latest(d1)  # s after departure
         k_lo = np.maximum(0, np.ceil((t_first - m) / w - 1.0 - 1e-9)).astype(int)
         k_hi = np.maximum(k_lo, np.floor((t_last + m) / w + 1e-9).astype(int))
+        if self.goal is not None and self.arrival_tail_s > 0:  # the corridor runs on after the arrival
+            ends = (q[:, 0] == self.goal[0]) & (q[:, 1] == self.goal[1])
+            k_tail = np.ceil((t_last + self.arrival_tail_s) / w - 1e-9).astype(int) - 1
+            k_hi = np.where(ends, np.maximum(k_hi, k_tail), k_hi)
         counts = k_hi - k_lo + 1
         leg = np.repeat(np.arange(len(p)), counts)
         first = np.repeat(np.cumsum(counts) - counts, counts)  # position of each leg's first piece
@@ -93,15 +97,6 @@ class FlightTiming:
         qq = a + f1 * (b - a)
         t0 = self.departure + k * w - m
         t1 = self.departure + (k + 1) * w + m
-        if self.goal is not None and self.arrival_tail_s > 0:
-            ends = np.nonzero((q[:, 0] == self.goal[0]) & (q[:, 1] == self.goal[1]))[0]
-            if len(ends):  # the destination, held from the slowest arrival for the tail
-                arr = self.departure + band.latest(d1[ends])
-                g = np.repeat(np.asarray(self.goal, dtype=float)[None], len(ends), axis=0)
-                pp, qq = np.vstack([pp, g]), np.vstack([qq, g])
-                t0 = np.concatenate([t0, arr - m])
-                t1 = np.concatenate([t1, arr + self.arrival_tail_s + m])
-                leg = np.concatenate([leg, ends])
         return pp, qq, t0, t1, leg
 
     def occupied_at_departure(self, start: tuple[float, float], owners: list | None = None) -> bool:
