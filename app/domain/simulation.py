@@ -28,11 +28,12 @@ progress of aircraft ``i`` before re-injection (``D_{w-1}`` the route distance o
 ``u_w`` the unit vector of leg ``w-1 -> w``, not clipped). So the new fleet's mean progress equals the
 schedule (to within the clipping below) and the fleet represents a 4D-conformant operator: its
 along-track bias cannot accumulate from chunk to chunk (BlueSky integrates positions on a 6371-km
-sphere, which at 39 deg N mis-measures true distance by -0.24 % eastbound to +0.16 % northbound, up to
-~2 m per minute at 15 m/s; re-centring on the drifting centroid carried that, and the random walk of the
-centroid, along). The anchor is skipped (``delta = 0``) once an aircraft has arrived or when
-``s_nom(t_k)`` is past the route's end. Then each spawn's along-track coordinate on the leg ``w-1 -> w``
-is clipped to ``[0, L_w - 1 m]`` so that no one starts beyond its waypoint. Each gets a fresh speed
+sphere: at 39 deg N an aircraft covers 0.24 % more true distance than its airspeed says eastbound and
+0.16 % less northbound, up to ~2 m per minute at 15 m/s; re-centring on the drifting centroid carried
+that, and the random walk of the centroid, along). The anchor is skipped (``delta = 0``) once an
+aircraft has arrived or when ``s_nom(t_k)`` is past the route's end. Then each spawn's along-track
+coordinate on the leg ``w-1 -> w`` is clipped to ``[0, L_w - 1 m]`` so that no one starts beyond its
+waypoint. Each gets a fresh speed
 draw. Arrived aircraft stay arrived (parked on the last waypoint). Speeds (:func:`draw_speeds`) and
 disc positions (:func:`_disc`) are drawn by stratified sampling, so the centroid follows the mean speed
 and small groups cover their disc. With ``schedule_anchor=False`` the groups are re-centred on their

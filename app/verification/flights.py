@@ -9,9 +9,10 @@ against cruise x time since departure over ``schedule_tau_s``, as a 4D-conforman
 ``schedule_tau_s=None`` they fly free and the error accumulates. The along-track position is measured
 from the aircraft's actual position (as GNSS gives it): projected, in a Lambert azimuthal equal-area
 plane centred on the route's origin, on the route leg it is flying or the one before. Not from BlueSky's
-integrated ground speed: BlueSky moves aircraft on a 6371-km sphere, whose metric differs from the
-WGS84 ellipsoid's by -0.24 % eastbound to +0.16 % northbound at 39 deg N (~2 m per minute at 15 m/s),
-so a schedule kept on that integral drifts from the true one by tens of metres over a flight.
+integrated ground speed: BlueSky moves aircraft on a 6371-km sphere, so at 39 deg N an aircraft covers
+0.24 % more true (WGS84) distance than that integral eastbound and 0.16 % less northbound (~2 m per
+minute at 15 m/s), so a schedule kept on that integral drifts from the true one by tens of metres over
+a flight.
 BlueSky steps every ``simdt_s`` = 0.25 s (the service's Monte-Carlo uses 0.5 s): the planner's corner arcs
 are chains of ~10-m legs, and at 19-20 m/s a 0.5-s step is one such leg, so BlueSky's waypoint switching
 (at most one per step) makes an aircraft swing wide of the arc by a step-phase dependent amount, up to
