@@ -70,7 +70,7 @@ class PlanningSettings(BaseSettings):
     )
     step_s: float = Field(30.0, gt=0, description="departure shift step inside the window")
     reservation_width_m: float = Field(
-        48.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
+        54.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
     )
     speed_uncertainty_mps: float = Field(1.0, ge=0, description="the ETA band's speed uncertainty")
     along_track_tolerance_m: float = Field(

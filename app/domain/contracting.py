@@ -214,6 +214,7 @@ def build_contract(
     cohorts: Sequence[CohortFits] = (),
     arrival: tuple[float, float, float] | None = None,
     pieces: Mapping[int, Sequence[EllipseFit]] | None = None,
+    footprint_margin_m: float = 0.0,
 ) -> Contract:
     """OVs per window from per-sample fits (see the module docstring).
 
@@ -224,6 +225,8 @@ def build_contract(
     window in which aircraft arrive (the last flyers can overshoot the last waypoint by a few metres
     before they count as arrived, when the ellipse of the few still flying is small).
     ``pieces``: sample index -> ellipses that replace the fleet's there (:func:`fit_pieces`).
+    ``footprint_margin_m``: each footprint is buffered by this (navigation error the fleet does not
+    model, e.g. the step-phase wobble of a simulator on short legs).
     """
     if window_s <= 0:
         raise ValueError("window_s must be > 0")
@@ -252,6 +255,8 @@ def build_contract(
             pad = Ellipse(t=float(t[sel[-1]]), mean=(ax, ay), cov=((ar * ar, 0.0), (0.0, ar * ar)), z=1.0)
             hulls.append(sweep_hulls(ellipse_vertices([pad])))
         footprint = _outline(np.concatenate(hulls))
+        if footprint_margin_m > 0:  # 4 segments a quarter circle: >= 92 % of the margin everywhere
+            footprint = _outline([footprint.buffer(footprint_margin_m, quad_segs=4)])
         alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
         ovs.append(
             OperationalVolume(
@@ -369,6 +374,7 @@ def generate_contracts(
             cohorts,
             arrival=pad,
             pieces=pieces,
+            footprint_margin_m=fs.footprint_margin_m,
         )
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})

@@ -48,6 +48,7 @@ class FitSettings:
     min_sigma_m: float = 1.0
     altitude_margin_m: float = 5.0
     time_margin_s: float = 2.0  # OV time ranges widened by this on both sides (contract assembly)
+    footprint_margin_m: float = 3.0  # OV footprints buffered by this, metres (contract assembly)
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.inclusion < 1.0:
@@ -58,6 +59,8 @@ class FitSettings:
             raise FittingError("min_fit_points must be >= 3")
         if not (self.alpha_step > 0 and self.min_sigma_m > 0 and self.altitude_margin_m >= 0):
             raise FittingError("alpha_step and min_sigma_m must be > 0, altitude_margin_m >= 0")
+        if not 0 <= self.footprint_margin_m <= 100:
+            raise FittingError("footprint_margin_m must be in [0, 100]")
         if not 0 <= self.time_margin_s <= 60:
             raise FittingError("time_margin_s must be in [0, 60]")
 
