@@ -65,6 +65,9 @@ class PlanningSettings(BaseSettings):
     window_margin_s: float = Field(
         2.0, ge=0, le=60, description="OV and corridor time ranges widened by this on both sides"
     )
+    footprint_margin_m: float = Field(
+        3.0, ge=0, le=100, description="OV footprints buffered by this (navigation error the fleet lacks)"
+    )
     arrival_tail_s: float = Field(
         5.0, ge=0, description="the corridor runs on this long after the latest arrival"
     )

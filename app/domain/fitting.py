@@ -48,7 +48,7 @@ class FitSettings:
     min_sigma_m: float = 1.0
     altitude_margin_m: float = 5.0
     time_margin_s: float = 2.0  # OV time ranges widened by this on both sides (contract assembly)
-    footprint_margin_m: float = 3.0  # OV footprints buffered by this, metres (contract assembly)
+    footprint_margin_m: float = 0.0  # OV footprints buffered by this, metres (contract assembly)
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.inclusion < 1.0:

@@ -20,7 +20,8 @@ have arrived). For ``n_new`` new aircraft the counts are allocated by largest re
 ``m_w = floor(n_new c_w / N) (+1 for the largest fractional parts)``; with ``n_new == N`` (the
 default) ``m_w == c_w`` exactly. The ``m_w`` new aircraft of group ``w`` are spawned uniformly in a disc
 of radius ``reinjection_radius_m`` (default 15 m) around the centroid of group ``w`` and fly towards
-``w``. **Schedule anchor** (``schedule_anchor``, default on): at the chunk boundary ``t_k`` (seconds
+``w``. **Schedule anchor** (``schedule_anchor``; None, the default, means on in ``cruise`` speed mode
+and off in ``paper`` mode, which keeps the paper's rule): at the chunk boundary ``t_k`` (seconds
 since departure) every spawn is moved along its leg by ``delta = s_nom(t_k) - mean_i s_i`` metres,
 where ``s_nom(t) = cruise_speed_mps * t`` is the planner's nominal schedule (its ETA profile: constant
 cruise speed along the polyline) and ``s_i = D_{w-1} + (p_i - P_{w-1}) . u_w`` is the along-route
@@ -111,7 +112,12 @@ class MonteCarloSettings:
     speed_noise_mps: float = 0.0  # added Gaussian noise on spawn speeds (accuracy fleet)
     max_duration_s: float | None = None  # default: long enough for the slowest aircraft plus 3 chunks
     reinjection_radius_m: float = 15.0  # position-uncertainty disc at each chunk boundary
-    schedule_anchor: bool = True  # re-injected fleet's mean progress = cruise x t (module docstring)
+    schedule_anchor: bool | None = None  # mean progress = cruise x t; None: in cruise mode (docstring)
+
+    @property
+    def anchored(self) -> bool:
+        """Whether re-injections are anchored on the schedule (see ``schedule_anchor``)."""
+        return self.speed_mode == "cruise" if self.schedule_anchor is None else bool(self.schedule_anchor)
 
     def __post_init__(self) -> None:
         problems = []
@@ -413,7 +419,7 @@ def allocate(counts: Sequence[int], n_new: int) -> np.ndarray:
 
 def schedule_shift(job: SimulationJob, state: FleetState, time_s: float | None) -> float:
     """The anchor ``delta`` (m) of the re-injection at ``time_s`` s after departure (module docstring)."""
-    if time_s is None or not job.settings.schedule_anchor or np.any(state.active == ARRIVED):
+    if time_s is None or not job.settings.anchored or np.any(state.active == ARRIVED):
         return 0.0
     target = job.schedule_m(time_s)
     if target >= job.length_m:

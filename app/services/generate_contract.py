@@ -93,7 +93,9 @@ def generate_contract(
             simulator,
             monte_carlo_settings(op),
             window_s=planning.window_s,
-            fit_settings=FitSettings(time_margin_s=planning.window_margin_s),
+            fit_settings=FitSettings(
+                time_margin_s=planning.window_margin_s, footprint_margin_m=planning.footprint_margin_m
+            ),
         )
         log.info(
             "operation %s: contract of %d OVs in %.1f s",

@@ -28,7 +28,15 @@ class HandRoute:
 
 
 def _job(points, **kw) -> SimulationJob:
-    return SimulationJob.from_route(HandRoute(np.asarray(points, float)), FRAME, MonteCarloSettings(**kw))
+    settings = MonteCarloSettings(**{"speed_mode": "cruise", **kw})
+    return SimulationJob.from_route(HandRoute(np.asarray(points, float)), FRAME, settings)
+
+
+def test_anchor_defaults_to_the_speed_mode():
+    assert MonteCarloSettings(speed_mode="cruise").anchored
+    assert not MonteCarloSettings(speed_mode="paper").anchored  # the paper's centroid rule
+    assert MonteCarloSettings(speed_mode="paper", schedule_anchor=True).anchored
+    assert not MonteCarloSettings(speed_mode="cruise", schedule_anchor=False).anchored
 
 
 def _fleet_on_x_axis(centre_x: float, n: int = 100, seed: int = 0) -> FleetState:
