@@ -38,7 +38,7 @@ class PeerTokens:
         if self.auth.mode == "dev":
             now = time.time()
             if self._cached is None or self._cached[1] < now + 60:
-                from app.api.auth import mint_dev_token
+                from app.adapters.tokens import mint_dev_token
 
                 ttl = 3600.0
                 audience = self.uss.peer_audience or self.auth.audience
