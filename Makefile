@@ -8,7 +8,7 @@ export DATABASE_URL ?= postgresql://postgres@127.0.0.1:5432/uam
 .PHONY: run test lint openapi db deps migrate report clean
 
 deps:  ## install the Python package (editable, with dev tools) when something is missing
-	@$(PYTHON) -c "import app.settings, fastapi, procrastinate, geoalchemy2, bluesky, ruff, importlinter, pytest" \
+	@$(PYTHON) -c "import app.settings, fastapi, procrastinate, geoalchemy2, bluesky, ruff, importlinter, pytest, ompl" \
 		2>/dev/null || PIP_BREAK_SYSTEM_PACKAGES=1 $(PYTHON) -m pip install -q -e '.[dev]'
 
 db:  ## local PostgreSQL + PostGIS (installs the Debian packages when missing)
