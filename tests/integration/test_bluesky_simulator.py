@@ -10,7 +10,7 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,20 +19,12 @@ from shapely.geometry import Point, Polygon
 
 from app.adapters.bluesky import BlueSkySimulator, SimulatorError
 from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
-from app.domain.geo import LocalFrame
 from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
+from tests.sim_helpers import FRAME, HandRoute
 
 pytestmark = pytest.mark.bluesky
 
-FRAME = LocalFrame(-77.03, 38.88)
 SETTINGS = MonteCarloSettings(aircraft=40, chunk_s=30.0)
-
-
-@dataclass(frozen=True)
-class HandRoute:
-    waypoints: np.ndarray
-    departure: float = 1.8e9
-    cruise_speed_mps: float = 15.0
 
 
 DOGLEG = HandRoute(np.array([[0.0, 0.0], [600.0, 0.0], [600.0, 500.0]]))

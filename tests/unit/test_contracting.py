@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,6 @@ from app.domain.contracting import (
     fit_samples,
 )
 from app.domain.fitting import FitSettings, base_z
-from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     ARRIVED,
     FleetState,
@@ -34,19 +32,7 @@ from app.domain.simulation import (
     job_rng,
     reinject,
 )
-
-FRAME = LocalFrame(-77.03, 38.88)
-
-
-@dataclass(frozen=True)
-class HandRoute:
-    waypoints: np.ndarray
-    departure: float = 1.8e9
-    cruise_speed_mps: float = 15.0
-
-
-def _job(points, **kw) -> SimulationJob:
-    return SimulationJob.from_route(HandRoute(np.asarray(points, float)), FRAME, MonteCarloSettings(**kw))
+from tests.sim_helpers import FRAME, HandRoute, hand_job
 
 
 def _kinematic_traces(n: int = 100, seconds: int = 150, seed: int = 0) -> Traces:
@@ -138,7 +124,7 @@ def test_allocation_keeps_the_active_waypoint_proportions() -> None:
 
 
 def test_reinjection_spawns_per_active_waypoint_group() -> None:
-    job = _job([[0, 0], [1000, 0], [1000, 1000], [0, 1000]], reinjection_radius_m=15.0)
+    job = hand_job([[0, 0], [1000, 0], [1000, 1000], [0, 1000]], reinjection_radius_m=15.0)
     rng = np.random.default_rng(0)
     # (25, 71, 4) example: 25 approaching waypoint 1, 71 waypoint 2, 4 waypoint 3 ... and 3 arrived
     xy = np.vstack(
@@ -170,7 +156,7 @@ def test_reinjection_spawns_per_active_waypoint_group() -> None:
 
 
 def test_initial_fleet_and_stratified_speeds() -> None:
-    job = _job([[0, 0], [2000, 0]], aircraft=200, initial_radius_m=30.0)
+    job = hand_job([[0, 0], [2000, 0]], aircraft=200, initial_radius_m=30.0)
     fleet = initial_fleet(job, job_rng(job.settings))
     assert fleet.size == 200 and np.all(fleet.active == 1)
     assert np.hypot(*fleet.xy.T).max() <= 30.0
@@ -178,7 +164,7 @@ def test_initial_fleet_and_stratified_speeds() -> None:
     assert v.min() >= 13.0 and v.max() <= 17.0
     assert abs(v.mean() - 15.0) < 4.0 / 100  # stratified: one draw per 1/n bin
     assert np.all(np.histogram(v, bins=10, range=(13, 17))[0] == 10)
-    cruise = _job([[0, 0], [2000, 0]], speed_mode="cruise", speed_spread_mps=0.5)
+    cruise = hand_job([[0, 0], [2000, 0]], speed_mode="cruise", speed_spread_mps=0.5)
     vc = draw_speeds(cruise, np.random.default_rng(3), 50)
     assert vc.min() >= 14.5 and vc.max() <= 15.5
 
@@ -211,7 +197,7 @@ def test_settings_and_route_validation() -> None:
         )
     acc = MonteCarloSettings(seed=5).for_accuracy()
     assert acc.seed != 5 and acc.position_noise_m > 0 and acc.speed_noise_mps > 0
-    job = _job([[0, 0], [3000, 0], [3000, 4000]])
+    job = hand_job([[0, 0], [3000, 0], [3000, 4000]])
     assert job.length_m == pytest.approx(7000.0)
     np.testing.assert_allclose(job.waypoints_lonlat[0], [-77.03, 38.88], atol=1e-9)
 

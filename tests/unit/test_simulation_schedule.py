@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 
-from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     ARRIVED,
     FleetState,
@@ -16,20 +13,11 @@ from app.domain.simulation import (
     reinject,
     schedule_shift,
 )
-
-FRAME = LocalFrame(-77.03, 38.88)
-
-
-@dataclass(frozen=True)
-class HandRoute:
-    waypoints: np.ndarray
-    departure: float = 1.8e9
-    cruise_speed_mps: float = 15.0
+from tests.sim_helpers import hand_job
 
 
 def _job(points, **kw) -> SimulationJob:
-    settings = MonteCarloSettings(**{"speed_mode": "cruise", **kw})
-    return SimulationJob.from_route(HandRoute(np.asarray(points, float)), FRAME, settings)
+    return hand_job(points, **{"speed_mode": "cruise", **kw})
 
 
 def test_anchor_defaults_to_the_speed_mode():
