@@ -77,19 +77,9 @@ def plan_route(ctx: ServiceContext, origin_xy: Any, dest_xy: Any, op: Any, exclu
 
 
 def reservation(ctx: ServiceContext, operation_id: uuid.UUID, route: Any, band: tuple[float, float]) -> list:
-    from app.domain.occupancy import reservation_obstacles
-
-    p = ctx.settings.planning
-    obs = reservation_obstacles(
-        str(operation_id),
-        route,
-        p.reservation_width_m,
-        band,
-        p.window_s,
-        p.window_margin_s,
-        p.arrival_tail_s,
-    )
-    return reservation_records(operation_id, list(obs), ctx.view.base_airspace.frame)
+    """The route's provisional corridor as records: exactly what the planner's windowed check kept clear."""
+    obs = ctx.view.planner().corridor(str(operation_id), route, band)
+    return reservation_records(operation_id, obs, ctx.view.base_airspace.frame)
 
 
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:

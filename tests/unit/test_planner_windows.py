@@ -142,3 +142,16 @@ def test_search_memos_do_not_change_the_result():
     cold = planner.plan(o, d, 0.0, SPEED, occupancy=occ)
     assert np.array_equal(first.waypoints, second.waypoints)
     assert np.array_equal(first.waypoints, cold.waypoints)
+
+
+def test_planner_corridor_is_the_reservation_of_its_own_params():
+    airspace = simple_airspace()
+    o, d = airspace.vertiports["W"].xy, airspace.vertiports["E"].xy
+    planner = Planner(airspace, WINDOWED)
+    route = planner.plan(o, d, 0.0, SPEED)
+    mine = planner.corridor("op-1", route, (60.0, 120.0))
+    same = reservation_obstacles("op-1", route, 40.0, (60.0, 120.0), 10.0, 2.0, 10.0)
+    assert [(a.time_start, a.time_end) for a in mine] == [(b.time_start, b.time_end) for b in same]
+    assert all(a.footprint.equals(b.footprint) for a, b in zip(mine, same, strict=True))
+    with pytest.raises(ValueError):
+        Planner(airspace).corridor("op-1", route, None)  # plain params hold no corridor

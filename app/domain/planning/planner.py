@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from app.domain.airspace import Airspace
-from app.domain.occupancy import OccupancyIndex
+from app.domain.occupancy import Obstacle4D, OccupancyIndex, reservation_obstacles
 from app.domain.planning.astar import search
 from app.domain.planning.deconflict import TimeChecker, is_full_static, nfz_obstacles
 from app.domain.planning.heuristics import ExtremeVertexHeuristic, VisibilityHeuristic
@@ -249,6 +249,18 @@ class Planner:
             expanded=expanded,
             seconds=time.perf_counter() - t_start,
             band=band,
+        )
+
+    def corridor(
+        self, owner: str, route: Route, altitude_band: tuple[float, float] | None
+    ) -> list[Obstacle4D]:
+        """The provisional corridor ``route`` holds: the pieces the windowed check kept clear, buffered by
+        the separation (local metres, POSIX seconds). Needs windowed params (``window_s`` set)."""
+        p = self.params
+        if p.window_s is None:
+            raise ValueError("a corridor needs windowed planner params (window_s)")
+        return reservation_obstacles(
+            owner, route, p.separation_m, altitude_band, p.window_s, p.window_margin_s, p.arrival_tail_s
         )
 
     def _valid(self, path: np.ndarray, timing: FlightTiming | None) -> bool:

@@ -33,8 +33,8 @@ class Route:
     def progress_bounds(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """(least, most) progress along the route (m, within [0, length]) at POSIX time(s) t."""
         t = np.asarray(t, dtype=float)
-        dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.waypoints, axis=0).T))])
         if self.band is None:
+            dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.waypoints, axis=0).T))])
             lo, hi = np.interp(t, self.eta_late, dist), np.interp(t, self.eta_early, dist)
         else:
             rel = t - self.departure
