@@ -17,6 +17,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 F3548_MAX_VERTICES = 10_000  # ASTM F3548-21 OiMaxVertices
 F3548_PLAN_HORIZON_DAYS = 30  # ASTM F3548-21 OiMaxPlanHorizonDays
+MAX_INTENT_VOLUMES = 2000  # most Volume4Ds one operational intent may carry (the wire models' cap)
 
 
 class DatabaseSettings(BaseSettings):
@@ -150,7 +151,9 @@ class LimitSettings(BaseSettings):
     max_plan_horizon_days: float = Field(F3548_PLAN_HORIZON_DAYS, gt=0, le=F3548_PLAN_HORIZON_DAYS)
     max_area_km2: float = Field(2500.0, gt=0, description="largest polygon or query area, km^2")
     max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, description="largest request body, bytes")
-    max_volumes: int = Field(2000, ge=1, description="most Volume4Ds in one operational intent")
+    max_volumes: int = Field(
+        MAX_INTENT_VOLUMES, ge=1, le=MAX_INTENT_VOLUMES, description="most Volume4Ds in one intent"
+    )
 
 
 class UssSettings(BaseSettings):

@@ -14,9 +14,9 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from app.api.limits import F3548_MAX_VERTICES, AltitudeM, Latitude, LimitError, Longitude, check_polygon
+from app.settings import MAX_INTENT_VOLUMES
 
 RFC3339 = r"^\d{4}-\d{2}-\d{2}[Tt]\d{2}:\d{2}:\d{2}(\.\d{1,9})?([Zz]|[+-]\d{2}:\d{2})$"
-MAX_VOLUMES = 2000
 
 
 def _real_time(value: str) -> str:
@@ -137,8 +137,8 @@ class OperationalIntentReference(_Model):
 
 
 class OperationalIntentDetails(_Model):
-    volumes: list[Volume4D] = Field(default_factory=list, max_length=MAX_VOLUMES)
-    off_nominal_volumes: list[Volume4D] = Field(default_factory=list, max_length=MAX_VOLUMES)
+    volumes: list[Volume4D] = Field(default_factory=list, max_length=MAX_INTENT_VOLUMES)
+    off_nominal_volumes: list[Volume4D] = Field(default_factory=list, max_length=MAX_INTENT_VOLUMES)
     priority: int | None = Field(None, ge=-(2**31), le=2**31 - 1)
 
 

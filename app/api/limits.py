@@ -120,6 +120,12 @@ def check_area(poly: Polygon, max_area_km2: float, field: str | None = None) -> 
     return area
 
 
+def check_vertex_count(vertex_count: int, max_vertices: int, field: str | None = None) -> None:
+    """Refuse a polygon with more than ``max_vertices`` vertices (``LIMITS_MAX_VERTICES``)."""
+    if vertex_count > max_vertices:
+        raise LimitError(f"a polygon may have at most {max_vertices} vertices, got {vertex_count}", field)
+
+
 def check_time_window(
     time_start: float,
     time_end: float,

@@ -34,7 +34,7 @@ from app.api.auth import (
 )
 from app.api.deps import container
 from app.api.errors import PROBLEM_RESPONSES
-from app.api.limits import LimitError, check_area, check_time_window
+from app.api.limits import LimitError, check_area, check_time_window, check_vertex_count
 from app.bootstrap import Container
 from app.domain.volume4d import Volume4D
 from app.services import uss
@@ -50,7 +50,9 @@ def _volume(v: m.Volume4D, where: str) -> Volume4D:
 
 
 def _check_area(c: Container, v: Volume4D, where: str) -> None:
+    """The configured limits on one volume: vertex count (``LIMITS_MAX_VERTICES``) and area."""
     try:
+        check_vertex_count(len(v.outline), c.settings.limits.max_vertices, where)
         check_area(v.polygon_wgs84(), c.settings.limits.max_area_km2, where)
     except LimitError as exc:
         raise InvalidInput(str(exc)) from None
@@ -63,7 +65,13 @@ def _check_intent_volumes(c: Container, body: m.PutOperationalIntentDetailsParam
     now = time.time()
     lim = c.settings.limits
     for name in ("volumes", "off_nominal_volumes"):
-        for k, v in enumerate(getattr(oi.details, name)):
+        items = getattr(oi.details, name)
+        if len(items) > lim.max_volumes:
+            raise InvalidInput(
+                f"operational_intent.details.{name}: at most {lim.max_volumes} volumes (LIMITS_MAX_VOLUMES), "
+                f"got {len(items)}"
+            )
+        for k, v in enumerate(items):
             where = f"operational_intent.details.{name}[{k}]"
             if v.time_start is None or v.time_end is None:
                 raise InvalidInput(f"{where}: time_start and time_end are required")

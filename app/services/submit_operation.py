@@ -42,8 +42,15 @@ def validate_intent(intent: Intent, ctx: ServiceContext) -> list[str]:
     problems = []
     if not intent.latest_departure >= intent.earliest_departure:
         problems.append("latest_departure must not be before earliest_departure")
-    if intent.latest_departure < time.time():  # input limits (issue 5)
+    now = time.time()
+    if intent.latest_departure < now:  # input limits (issue 5)
         problems.append("latest_departure is in the past")
+    horizon_days = ctx.settings.limits.max_plan_horizon_days
+    if intent.latest_departure > now + horizon_days * 86400.0:  # F3548 OiMaxPlanHorizonDays
+        problems.append(
+            f"latest_departure is more than {horizon_days:g} days ahead (the plan horizon, "
+            "LIMITS_MAX_PLAN_HORIZON_DAYS)"
+        )
     if not 0.5 <= intent.cruise_speed_mps <= 100.0:
         problems.append("cruise_speed_mps must be between 0.5 and 100 m/s")
     lo, hi = altitude_band(intent, ctx)
@@ -99,6 +106,8 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
             dest = resolve_endpoint(airspace, intent.destination, "destination")
         except InvalidInput as exc:
             problems.append(exc.detail)
+        if origin is not None and dest is not None and _same_place(origin, dest):
+            problems.append("destination: the same place as the origin (a trip needs two distinct endpoints)")
         if problems or origin is None or dest is None:
             raise InvalidInput("invalid intent", problems)
         band = altitude_band(intent, ctx)
@@ -166,6 +175,17 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
         )
         uow.operations.set_job(op_id, job_id)
         return OperationRecord(**{**rec.__dict__, "job_id": job_id, "job_stage": "queued"})
+
+
+MIN_TRIP_M = 1.0  # endpoints closer than this (local metres) are one place
+
+
+def _same_place(origin: tuple, dest: tuple) -> bool:
+    """True when two resolved endpoints (see :func:`resolve_endpoint`) are one vertiport or point."""
+    if origin[0] is not None and origin[0] == dest[0]:
+        return True
+    (x0, y0), (x1, y1) = origin[1], dest[1]
+    return bool(((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 < MIN_TRIP_M)
 
 
 def _mc_defaults(ctx: ServiceContext) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from shapely.geometry import Polygon, box, shape
 
 from app.api.deps import container
 from app.api.errors import PROBLEM_RESPONSES
+from app.api.limits import LimitError, check_vertex_count
 from app.api.render import constraint_feature, feature_collection, volume_feature
 from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
 from app.bootstrap import Container
@@ -68,7 +69,7 @@ def _floats(text: str, what: str) -> list[float]:
     return vals
 
 
-def _area(bbox: str | None, polygon: str | None) -> Polygon:
+def _area(bbox: str | None, polygon: str | None, max_vertices: int) -> Polygon:
     if (bbox is None) == (polygon is None):
         raise InvalidInput("invalid volume query", ["give exactly one of bbox or polygon"])
     if bbox is not None:
@@ -80,6 +81,10 @@ def _area(bbox: str | None, polygon: str | None) -> Polygon:
         v = _floats(polygon or "", "polygon")
         if len(v) % 2 or len(v) < 6:
             raise InvalidInput("invalid volume query", ["polygon must be lon,lat pairs (at least 3)"])
+        try:
+            check_vertex_count(len(v) // 2, max_vertices, "polygon")
+        except LimitError as exc:
+            raise InvalidInput("invalid volume query", [str(exc)]) from None
         area = Polygon(list(zip(v[0::2], v[1::2], strict=True)))
     minx, miny, maxx, maxy = area.bounds
     if minx < -180 or maxx > 180 or miny < -90 or maxy > 90:
@@ -114,7 +119,7 @@ def get_volumes(
     except ValueError as exc:
         raise InvalidInput("invalid volume query", [f"time: {exc}"]) from None
     q = VolumeQuery(
-        area=_area(bbox, polygon),
+        area=_area(bbox, polygon, c.settings.limits.max_vertices),
         time_start=t0,
         time_end=t1,
         altitude_lower_m=altitude_lower_m,
@@ -139,6 +144,11 @@ def post_constraint(body: ConstraintIn, response: Response, c: Container = Depen
         poly = shape(body.geometry.model_dump())
     except Exception as exc:  # shapely raises several types for malformed rings
         raise InvalidInput("invalid constraint", [f"geometry: {exc}"]) from None
+    try:
+        vertices = sum(len(r.coords) - 1 for r in (poly.exterior, *poly.interiors))
+        check_vertex_count(vertices, c.settings.limits.max_vertices, "geometry")
+    except LimitError as exc:
+        raise InvalidInput("invalid constraint", [str(exc)]) from None
     rec = uc.add_constraint(
         c.ctx,
         body.name,
