@@ -13,9 +13,11 @@ from fastapi.testclient import TestClient
 from shapely.geometry import LineString, shape
 
 from tests.conftest import REPO
+from tests.timeutil import at, iso, iso_ms
 
-T = "2027-01-15T10:00:00Z"
-T5 = "2027-01-15T10:05:00Z"
+T0 = at(hours=24)  # departures a day ahead (inside the plan horizon), on a whole minute
+T = iso(T0)
+T5 = iso(T0 + 300)
 INTENT = {
     "origin": "0",
     "destination": "2",
@@ -47,7 +49,7 @@ def test_the_issue_request_is_planned_with_route_and_job(client):
     op = r.json()
     assert op["state"] == "Planned"
     assert op["route"]["type"] == "LineString" and len(op["route"]["coordinates"]) >= 2
-    assert op["departure"] == "2027-01-15T10:00:00.000Z"
+    assert op["departure"] == iso_ms(T0)
     assert op["origin"]["vertiport"] == "0" and op["destination"]["vertiport"] == "2"
     assert op["job"]["href"] == f"/jobs/{op['job']['id']}"
     assert op["contract"] is None
@@ -63,7 +65,7 @@ def test_the_issue_request_is_planned_with_route_and_job(client):
         params={
             "bbox": f"{lon - 0.001},{lat - 0.001},{lon + 0.001},{lat + 0.001}",
             "time_start": T,
-            "time_end": "2027-01-15T10:00:30Z",
+            "time_end": iso(T0 + 30),
             "kind": "reservation",
         },
     ).json()
@@ -72,8 +74,8 @@ def test_the_issue_request_is_planned_with_route_and_job(client):
         "/volumes",
         params={
             "bbox": f"{lon - 0.001},{lat - 0.001},{lon + 0.001},{lat + 0.001}",
-            "time_start": "2027-01-16T10:00:00Z",
-            "time_end": "2027-01-16T11:00:00Z",
+            "time_start": iso(T0 + 86400),
+            "time_end": iso(T0 + 90000),
         },
     ).json()
     assert later["features"] == []
@@ -106,8 +108,16 @@ def test_cancel_frees_the_reservation_and_cannot_be_repeated(client):
     ("change", "needle"),
     [
         ({"origin": "99"}, "unknown vertiport '99'"),
-        ({"earliest_departure": "2027-01-15T10:00:00"}, "timezone"),
-        ({"latest_departure": "2027-01-15T09:00:00Z"}, "latest_departure"),
+        ({"earliest_departure": T[:-1]}, "timezone"),
+        ({"latest_departure": iso(T0 - 3600)}, "latest_departure"),
+        (
+            {
+                "earliest_departure": iso(at(hours=24 * 40)),
+                "latest_departure": iso(at(hours=24 * 40, seconds=300)),
+            },
+            "latest_departure is more than 30 days ahead",
+        ),
+        ({"destination": "0"}, "destination: the same place as the origin"),
         ({"cruise_speed_mps": -3}, "cruise_speed_mps"),
         ({"origin": {"lon": -10.0, "lat": 10.0}}, "outside the operational bounds"),
         ({"altitude_lower_m": 200, "altitude_upper_m": 100}, "altitude_lower_m"),
@@ -118,6 +128,30 @@ def test_cancel_frees_the_reservation_and_cannot_be_repeated(client):
 def test_bad_intents_get_422_problem_json(client, change, needle):
     body = assert_problem(client.post("/operations", json={**INTENT, **change}), 422)
     assert any(needle in p for p in body["problems"]), body
+
+
+def test_a_trip_between_two_equal_points_is_refused(client, dc_doc):
+    port = next(f for f in dc_doc["features"] if f["properties"].get("kind") == "vertiport")
+    lon, lat = port["geometry"]["coordinates"]
+    here = {"lon": lon, "lat": lat}
+    body = assert_problem(
+        client.post("/operations", json={**INTENT, "origin": here, "destination": here}), 422
+    )
+    assert any("same place as the origin" in p for p in body["problems"]), body
+    assert client.get("/operations").json()["operations"] == []
+
+
+def test_the_plan_horizon_is_a_setting(client, container):
+    """``LIMITS_MAX_PLAN_HORIZON_DAYS`` decides: 3 days ahead is refused under a 2-day horizon."""
+    container.settings.limits.max_plan_horizon_days = 2
+    late = {
+        **INTENT,
+        "earliest_departure": iso(at(hours=48)),
+        "latest_departure": iso(at(hours=48, seconds=60)),
+    }
+    body = assert_problem(client.post("/operations", json=late), 422)
+    assert any("more than 2 days ahead" in p for p in body["problems"]), body
+    assert client.post("/operations", json=INTENT).status_code == 202
 
 
 def test_malformed_bodies_and_unknown_ids(client):
@@ -176,8 +210,8 @@ def test_constraints_are_respected_by_planning_and_removable(client):
     body = {
         "name": "fire",
         "geometry": json.loads(json.dumps(square.__geo_interface__)),
-        "time_start": "2027-01-15T09:00:00Z",
-        "time_end": "2027-01-15T12:00:00Z",
+        "time_start": iso(T0 - 3600),
+        "time_end": iso(T0 + 7200),
     }
     body["geometry"]["coordinates"] = [[list(p) for p in ring] for ring in body["geometry"]["coordinates"]]
     r = client.post("/constraints", json=body)
@@ -193,7 +227,7 @@ def test_constraints_are_respected_by_planning_and_removable(client):
     assert_problem(client.delete(f"/constraints/{cid}"), 404)
     back = client.post("/operations", json=INTENT).json()
     assert back["route"] == straight["route"]
-    bad = {**body, "time_end": "2027-01-15T08:00:00Z"}
+    bad = {**body, "time_end": iso(T0 - 7200)}
     assert_problem(client.post("/constraints", json=bad), 422)
 
 
