@@ -32,12 +32,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
 
 from app.domain.fitting import EllipseFit, FitSettings, altitude_band, base_z, fit_ellipse, fit_ellipses
+from app.domain.flight_model import FlightModel
 from app.domain.geo import LocalFrame
 from app.domain.simulation import (
     ARRIVED,
@@ -49,6 +50,7 @@ from app.domain.simulation import (
 )
 from app.domain.volumes import Contract, Ellipse, OperationalVolume
 
+DEFAULT_ALONG_TRACK_TOLERANCE_M = 30.0  # schedule keeping: the service's PLANNING_ALONG_TRACK_TOLERANCE_M
 POLYGON_VERTICES = 16  # circumscribed: +1 % area over 32, half the union time
 SPLIT_Z_RATIO = 1.25  # a fleet ellipse with z above this x the normal-theory z is split (bends)
 MAX_SPLIT_DEPTH = 2  # at most 4 pieces per sample
@@ -64,6 +66,40 @@ class ContractResult:
     fits: tuple[EllipseFit, ...] = ()
     traces: Traces | None = None
     accuracy_traces: Traces | None = None
+
+
+def declared_model(
+    settings: MonteCarloSettings,
+    cruise_speed_mps: float,
+    window_s: float,
+    fit_settings: FitSettings,
+    name: str | None = None,
+    along_track_tolerance_m: float | None = None,
+) -> FlightModel:
+    """The flight model a Monte-Carlo of ``settings`` stands for (the contract's promise).
+
+    Speeds: the settings' range for this cruise speed; take-off disc: ``initial_radius_m``; schedule
+    keeping when the re-injections are anchored on the schedule (``settings.anchored``), with
+    ``along_track_tolerance_m`` (default :data:`DEFAULT_ALONG_TRACK_TOLERANCE_M`); altitude band: the
+    flown altitude +- the fit's altitude margin (metres W84).
+    """
+    lo, hi = settings.speed_bounds(cruise_speed_mps)
+    keep = settings.anchored
+    tol = (along_track_tolerance_m or DEFAULT_ALONG_TRACK_TOLERANCE_M) if keep else None
+    return FlightModel(
+        name=name or settings.speed_mode,
+        speed_mode="uniform",
+        nominal_speed_mps=float(cruise_speed_mps),
+        speed_min_mps=float(lo),
+        speed_max_mps=float(hi),
+        initial_radius_m=float(settings.initial_radius_m),
+        schedule_keeping=keep,
+        along_track_tolerance_m=tol,
+        altitude_lower_m=float(settings.altitude_m - fit_settings.altitude_margin_m),
+        altitude_upper_m=float(settings.altitude_m + fit_settings.altitude_margin_m),
+        inclusion=float(fit_settings.inclusion),
+        window_s=float(window_s),
+    )
 
 
 def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: int) -> list[EllipseFit]:
@@ -336,6 +372,8 @@ def generate_contracts(
     check_accuracy: bool = False,
     fit_settings: FitSettings | None = None,
     keep_traces: bool = False,
+    flight_model: FlightModel | None = None,
+    along_track_tolerance_m: float | None = None,
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
@@ -343,6 +381,10 @@ def generate_contracts(
     contract is fitted as soon as its traces arrive, overlapping the rest of the run.
     ``seconds["simulate"]`` is the wall time from the call until that contract's traces arrived,
     ``"fit"`` its own fitting time and ``"total"`` their sum (its end-to-end latency).
+
+    Every contract carries its flight model (``Contract.flight_model``): ``flight_model`` if given
+    (the caller's word, for every route), else :func:`declared_model` of ``settings`` and the route
+    (with ``along_track_tolerance_m`` when anchored).
     """
     fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
     t0 = time.perf_counter()
@@ -376,6 +418,12 @@ def generate_contracts(
             pieces=pieces,
             footprint_margin_m=fs.footprint_margin_m,
         )
+        model = (
+            declared_model(settings, routes[k].cruise_speed_mps, window_s, fs, None, along_track_tolerance_m)
+            if flight_model is None
+            else flight_model
+        )
+        contract = replace(contract, flight_model=model)
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
     results = []
@@ -405,6 +453,8 @@ def generate_contract(
     check_accuracy: bool = False,
     fit_settings: FitSettings | None = None,
     keep_traces: bool = False,
+    flight_model: FlightModel | None = None,
+    along_track_tolerance_m: float | None = None,
 ) -> ContractResult:
     """The contract of one route (see :func:`generate_contracts`).
 
@@ -412,5 +462,15 @@ def generate_contract(
     included in ``seconds["simulate"]``.
     """
     return generate_contracts(
-        [route], frame, simulator, settings, window_s, inclusion, check_accuracy, fit_settings, keep_traces
+        [route],
+        frame,
+        simulator,
+        settings,
+        window_s,
+        inclusion,
+        check_accuracy,
+        fit_settings,
+        keep_traces,
+        flight_model,
+        along_track_tolerance_m,
     )[0]

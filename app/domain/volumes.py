@@ -13,6 +13,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from app.domain.flight_model import FlightModel
 from app.domain.geo import LocalFrame, ellipse_polygon
 
 
@@ -104,9 +105,10 @@ class OperationalVolume:
 
 @dataclass(frozen=True)
 class Contract:
-    """The ordered OVs of one operation (the paper's Xi)."""
+    """The ordered OVs of one operation (the paper's Xi) and the flight model they were made for."""
 
     ovs: tuple[OperationalVolume, ...]
+    flight_model: FlightModel | None = None  # the promise (app.domain.flight_model); None: unstated
 
     @property
     def time_start(self) -> float:
