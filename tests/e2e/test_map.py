@@ -18,11 +18,13 @@ import httpx
 import pytest
 
 from tests.conftest import REPO
+from tests.timeutil import at, iso
 
 pytestmark = [pytest.mark.db, pytest.mark.bluesky]
 
-T = "2027-03-02T09:00:00Z"
-T5 = "2027-03-02T09:05:00Z"
+T0 = at(hours=24)  # a day ahead, on a whole minute
+T = iso(T0)
+T5 = iso(T0 + 300)
 PAIRS = [("0", "2"), ("6", "4")]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
@@ -96,7 +98,7 @@ def service(processes, monkeypatch, tmp_path):
                     ],
                 },
                 "time_start": T,
-                "time_end": "2027-03-02T09:30:00Z",
+                "time_end": iso(T0 + 1800),
             },
         )
         assert r.status_code == 201, r.text

@@ -21,6 +21,9 @@ from app.adapters.bluesky import BlueSkySimulator, SimulatorError
 from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
 from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
 from tests.sim_helpers import FRAME, HandRoute
+from tests.timeutil import at, iso, iso_ms
+
+DEPART = at(hours=2)  # POSIX s, on a whole minute
 
 pytestmark = pytest.mark.bluesky
 
@@ -106,14 +109,14 @@ def test_contract_cli_prints_the_contract_as_json() -> None:
     repo = Path(__file__).resolve().parents[2]
     dc = repo / ".." / "shared" / "scenarios" / "washington-dc.geojson"
     cmd = [sys.executable, "-m", "app", "contract", "--airspace", str(dc), "--from", "4", "--to", "5"]
-    cmd += ["--depart", "2026-12-14T10:00:00Z", "--aircraft", "20", "--seed", "3", "--json"]
+    cmd += ["--depart", iso(DEPART), "--aircraft", "20", "--seed", "3", "--json"]
     proc = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    assert out["route"]["length_m"] > 8000 and out["route"]["departure"] == "2026-12-14T10:00:00.000Z"
+    assert out["route"]["length_m"] > 8000 and out["route"]["departure"] == iso_ms(DEPART)
     assert set(out["seconds"]) == {"simulate", "fit", "total"} and 0.99 <= out["accuracy"] <= 1.0
     ovs = out["ovs"]
-    assert len(ovs) >= 9 and ovs[0]["time_start"] == "2026-12-14T10:00:00.000Z"
+    assert len(ovs) >= 9 and ovs[0]["time_start"] == iso_ms(DEPART)
     for ov in ovs:
         assert ov["altitude_lower_m"] < 120.0 < ov["altitude_upper_m"]
         poly = Polygon(ov["polygon"])

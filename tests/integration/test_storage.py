@@ -13,8 +13,9 @@ from app.adapters.db.uow import UnitOfWork
 from app.services.model import Endpoint, Intent, OperationState, VolumeKind, VolumeRecord
 from app.services.submit_operation import submit_operation
 from tests.conftest import make_settings
+from tests.timeutil import at
 
-T = 1_800_000_000.0  # 2027-01-15T08:00:00Z
+T = at(hours=24)  # a day ahead (POSIX s)
 
 
 def intent(**kw) -> Intent:

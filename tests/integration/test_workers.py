@@ -13,14 +13,16 @@ import httpx
 import pytest
 
 from app.verification.pairwise import find_conflicts
+from tests.timeutil import at, iso, iso_ms
 
 pytestmark = [pytest.mark.db, pytest.mark.bluesky]
 
-T = "2027-01-15T10:00:00Z"
+T0 = at(hours=24)  # a day ahead, on a whole minute
+T = iso(T0)
 FAST_MC = {"aircraft": 20, "seed": 1}
 
 
-def intent(origin: str, dest: str, latest: str = "2027-01-15T10:05:00Z", **kw) -> dict:
+def intent(origin: str, dest: str, latest: str = iso(T0 + 300), **kw) -> dict:
     return {
         "origin": origin,
         "destination": dest,
@@ -61,7 +63,7 @@ def test_submit_accept_and_query_contract_by_4d_area_then_cancel_frees_space(pro
     # The exact request of the issue (plus a small fleet), answered once decided.
     a = submit_wait(base, intent("0", "2", latest=T))
     assert a["state"] == "Accepted", a
-    assert a["route"]["type"] == "LineString" and a["departure"] == "2027-01-15T10:00:00.000Z"
+    assert a["route"]["type"] == "LineString" and a["departure"] == iso_ms(T0)
     assert a["contract"] == f"/operations/{a['id']}/contract"
     contract = httpx.get(base + a["contract"]).json()
     assert contract["type"] == "FeatureCollection" and len(contract["features"]) >= 3
@@ -111,7 +113,7 @@ def test_two_apis_and_two_workers_accept_only_non_conflicting_contracts(processe
     processes.worker()
     processes.worker()
     pairs = [("0", "2"), ("2", "0"), ("1", "3"), ("3", "1"), ("0", "3"), ("3", "0"), ("1", "2"), ("2", "1")]
-    bodies = [intent(o, d, latest="2027-01-15T10:02:00Z") for o, d in pairs]
+    bodies = [intent(o, d, latest=iso(T0 + 120)) for o, d in pairs]
     with ThreadPoolExecutor(len(bodies)) as pool:
         ops = list(pool.map(lambda ib: submit_wait(apis[ib[0] % 2], ib[1]), enumerate(bodies)))
     states = [o["state"] for o in ops]

@@ -33,6 +33,7 @@ from app.domain.simulation import (
     reinject,
 )
 from tests.sim_helpers import FRAME, HandRoute, hand_job
+from tests.timeutil import in_hours
 
 
 def _kinematic_traces(n: int = 100, seconds: int = 150, seed: int = 0) -> Traces:
@@ -209,10 +210,10 @@ DC = Path(__file__).resolve().parents[2] / ".." / "shared" / "scenarios" / "wash
     "argv, message",
     [
         (["--from", "4", "--to", "5", "--depart", "not-a-time"], "--depart"),
-        (["--from", "4", "--to", "4", "--depart", "2026-12-14T10:00:00Z"], "different"),
-        (["--from", "4", "--to", "99", "--depart", "2026-12-14T10:00:00Z"], "99"),
-        (["--from", "4", "--to", "5", "--depart", "2026-12-14T10:00:00Z", "--aircraft", "1"], "--aircraft"),
-        (["--from", "4", "--to", "5", "--depart", "2026-12-14T10:00:00Z", "--window", "0"], "--window"),
+        (["--from", "4", "--to", "4", "--depart", in_hours(2)], "different"),
+        (["--from", "4", "--to", "99", "--depart", in_hours(2)], "99"),
+        (["--from", "4", "--to", "5", "--depart", in_hours(2), "--aircraft", "1"], "--aircraft"),
+        (["--from", "4", "--to", "5", "--depart", in_hours(2), "--window", "0"], "--window"),
     ],
 )
 def test_contract_cli_rejects_bad_input_with_one_line(
@@ -229,7 +230,7 @@ def test_contract_cli_rejects_a_missing_scenario(tmp_path: Path, capsys: pytest.
     from app.cli import main
 
     args = ["contract", "--airspace", str(tmp_path / "none.geojson"), "--from", "0", "--to", "1"]
-    assert main([*args, "--depart", "2026-12-14T10:00:00Z"]) == 2
+    assert main([*args, "--depart", in_hours(2)]) == 2
     assert "\n" not in capsys.readouterr().err.strip()
 
 
