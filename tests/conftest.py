@@ -29,7 +29,8 @@ REPO = Path(__file__).resolve().parents[1]
 DC_SCENARIO = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
 SERVICE_TABLES = (
     "volumes, operations, constraints, procrastinate_events, procrastinate_periodic_defers, "
-    "procrastinate_jobs, procrastinate_workers, foreign_intents, uss_subscriptions, uss_outbox"
+    "procrastinate_jobs, procrastinate_workers, foreign_intents, uss_subscriptions, uss_outbox, "
+    "telemetry, operator_events"
 )
 
 

@@ -1,0 +1,44 @@
+"""SQLAlchemy Core tables of flight conformance, mirroring migration 0102 (on the shared metadata).
+
+``telemetry``: append-only position reports, primary key (operation_id, time); ``operator_events``:
+the operators' event streams. Positions WGS84 lon/lat (SRID 4326), altitudes metres W84.
+"""
+
+from __future__ import annotations
+
+from geoalchemy2 import Geometry
+from sqlalchemy import BigInteger, Boolean, Column, DateTime, Float, ForeignKey, Index, Table, Text, text
+from sqlalchemy.dialects.postgresql import JSONB, UUID
+
+from app.adapters.db.tables import metadata
+
+telemetry = Table(
+    "telemetry",
+    metadata,
+    Column(
+        "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), primary_key=True
+    ),
+    Column("time", DateTime(timezone=True), primary_key=True),
+    Column("position", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+    Column("altitude_m", Float, nullable=False),
+    Column("ground_speed_mps", Float),
+    Column("track_deg", Float),
+    Column("accuracy_h_m", Float),
+    Column("accuracy_v_m", Float),
+    Column("conforming", Boolean, nullable=False),
+    Column("received_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    Index("telemetry_position_gist", "position", postgresql_using="gist"),
+)
+
+operator_events = Table(
+    "operator_events",
+    metadata,
+    Column("id", BigInteger, primary_key=True, autoincrement=True),
+    Column("owner", Text, nullable=False),
+    Column("operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE")),
+    Column("kind", Text, nullable=False),
+    Column("payload", JSONB, nullable=False, server_default=text("'{}'::jsonb")),
+    Column("time", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    Index("operator_events_owner_idx", "owner", "id"),
+    Index("operator_events_operation_idx", "operation_id", "id"),
+)

@@ -1,0 +1,230 @@
+"""Repositories of flight conformance: telemetry, operator events, the operation's conformance columns.
+
+Telemetry ingest is one statement per batch: ``INSERT ... SELECT FROM unnest(arrays) ON CONFLICT DO
+NOTHING``: one round trip whatever the batch size, idempotent on (operation_id, time), and inside the
+caller's transaction (a batch is stored whole or not at all).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+from uuid import UUID
+
+from sqlalchemy import Connection, Row, text
+
+from app.adapters.db.convert import from_dt, to_dt
+from app.services.flight_records import FlightStatus, OperatorEvent, TelemetryBatch, TelemetryRecord
+
+EVENTS_CHANNEL = "uam_operator_events"
+
+_INSERT = text(
+    """
+    INSERT INTO telemetry (operation_id, time, position, altitude_m, ground_speed_mps, track_deg,
+                           accuracy_h_m, accuracy_v_m, conforming)
+    SELECT :op, to_timestamp(u.t), ST_SetSRID(ST_MakePoint(u.lon, u.lat), 4326), u.alt, u.gs, u.trk,
+           u.ah, u.av, u.ok
+      FROM unnest(CAST(:t AS float8[]), CAST(:lon AS float8[]), CAST(:lat AS float8[]),
+                  CAST(:alt AS float8[]), CAST(:gs AS float8[]), CAST(:trk AS float8[]),
+                  CAST(:ah AS float8[]), CAST(:av AS float8[]), CAST(:ok AS boolean[]))
+           AS u(t, lon, lat, alt, gs, trk, ah, av, ok)
+    ON CONFLICT (operation_id, time) DO NOTHING
+    """
+)
+
+_COLUMNS = (
+    "operation_id, extract(epoch FROM time) AS ts, ST_X(position) AS lon, ST_Y(position) AS lat, altitude_m, "
+    "ground_speed_mps, track_deg, accuracy_h_m, accuracy_v_m, conforming, "
+    "extract(epoch FROM received_at) AS received"
+)
+
+
+class TelemetryRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int:
+        """Store the batch (reports already stored at the same time are skipped); returns rows added."""
+        if not len(batch):
+            return 0
+        result = self.conn.execute(
+            _INSERT,
+            {
+                "op": operation_id,
+                "t": batch.time,
+                "lon": batch.lon,
+                "lat": batch.lat,
+                "alt": batch.altitude_m,
+                "gs": batch.ground_speed_mps,
+                "trk": batch.track_deg,
+                "ah": batch.accuracy_h_m,
+                "av": batch.accuracy_v_m,
+                "ok": batch.conforming,
+            },
+        )
+        return int(result.rowcount)
+
+    def after(
+        self, operation_id: UUID, after: float | None = None, limit: int = 1000
+    ) -> list[TelemetryRecord]:
+        """Reports of one operation with time > ``after`` (POSIX s), oldest first."""
+        rows = self.conn.execute(
+            text(
+                f"SELECT {_COLUMNS} FROM telemetry WHERE operation_id = :op AND time > :after "
+                "ORDER BY time LIMIT :limit"
+            ),
+            {"op": operation_id, "after": to_dt(after if after is not None else 0.0), "limit": limit},
+        )
+        return [_report(r) for r in rows]
+
+    def latest(self, operation_id: UUID) -> TelemetryRecord | None:
+        row = self.conn.execute(
+            text(f"SELECT {_COLUMNS} FROM telemetry WHERE operation_id = :op ORDER BY time DESC LIMIT 1"),
+            {"op": operation_id},
+        ).one_or_none()
+        return None if row is None else _report(row)
+
+    def latest_of(self, operation_ids: list[UUID]) -> dict[UUID, TelemetryRecord]:
+        """The newest report of each operation (those with none are absent)."""
+        if not operation_ids:
+            return {}
+        rows = self.conn.execute(
+            text(
+                f"SELECT r.* FROM unnest(CAST(:ids AS uuid[])) AS i(id) CROSS JOIN LATERAL "
+                f"(SELECT {_COLUMNS} FROM telemetry WHERE operation_id = i.id ORDER BY time DESC LIMIT 1) r"
+            ),
+            {"ids": operation_ids},
+        )
+        return {r.operation_id: _report(r) for r in rows}
+
+
+def _report(row: Row) -> TelemetryRecord:
+    return TelemetryRecord(
+        operation_id=row.operation_id,
+        time=float(row.ts),
+        lon=float(row.lon),
+        lat=float(row.lat),
+        altitude_m=float(row.altitude_m),
+        ground_speed_mps=row.ground_speed_mps,
+        track_deg=row.track_deg,
+        accuracy_h_m=row.accuracy_h_m,
+        accuracy_v_m=row.accuracy_v_m,
+        conforming=bool(row.conforming),
+        received_at=float(row.received),
+    )
+
+
+class OperatorEventRepository:
+    """The operator event streams (table ``operator_events``); NOTIFY at commit is the caller's job."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def add(self, owner: str, operation_id: UUID | None, kind: str, payload: dict[str, Any]) -> OperatorEvent:
+        row = self.conn.execute(
+            text(
+                "INSERT INTO operator_events (owner, operation_id, kind, payload) "
+                "VALUES (:owner, :op, :kind, CAST(:payload AS jsonb)) "
+                "RETURNING id, extract(epoch FROM time) AS ts"
+            ),
+            {"owner": owner, "op": operation_id, "kind": kind, "payload": _json(payload)},
+        ).one()
+        return OperatorEvent(int(row.id), owner, operation_id, kind, dict(payload), float(row.ts))
+
+    def after(self, owner: str, after_id: int = 0, limit: int = 1000) -> list[OperatorEvent]:
+        rows = self.conn.execute(
+            text(
+                "SELECT id, owner, operation_id, kind, payload, extract(epoch FROM time) AS ts "
+                "FROM operator_events WHERE owner = :owner AND id > :after ORDER BY id LIMIT :limit"
+            ),
+            {"owner": owner, "after": after_id, "limit": limit},
+        )
+        return [_event(r) for r in rows]
+
+    def of_operation(self, operation_id: UUID, after_id: int = 0, limit: int = 1000) -> list[OperatorEvent]:
+        rows = self.conn.execute(
+            text(
+                "SELECT id, owner, operation_id, kind, payload, extract(epoch FROM time) AS ts "
+                "FROM operator_events WHERE operation_id = :op AND id > :after ORDER BY id LIMIT :limit"
+            ),
+            {"op": operation_id, "after": after_id, "limit": limit},
+        )
+        return [_event(r) for r in rows]
+
+    def last_id(self) -> int:
+        return int(self.conn.execute(text("SELECT coalesce(max(id), 0) FROM operator_events")).scalar_one())
+
+
+def _json(payload: dict[str, Any]) -> str:
+    return json.dumps(payload)
+
+
+def _event(row: Row) -> OperatorEvent:
+    return OperatorEvent(
+        id=int(row.id),
+        owner=row.owner,
+        operation_id=row.operation_id,
+        kind=row.kind,
+        payload=dict(row.payload or {}),
+        time=float(row.ts),
+    )
+
+
+class FlightStatusRepository:
+    """The conformance columns of ``operations`` (migration 0102)."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def get(self, operation_id: UUID) -> FlightStatus | None:
+        row = self.conn.execute(
+            text(
+                "SELECT flight_model, activated_at, ended_at, last_report_at, nonconforming_since, "
+                "conformance_reason FROM operations WHERE id = :id"
+            ),
+            {"id": operation_id},
+        ).one_or_none()
+        if row is None:
+            return None
+        return FlightStatus(
+            flight_model=row.flight_model,
+            activated_at=from_dt(row.activated_at),
+            ended_at=from_dt(row.ended_at),
+            last_report_at=from_dt(row.last_report_at),
+            nonconforming_since=from_dt(row.nonconforming_since),
+            conformance_reason=row.conformance_reason,
+        )
+
+    def save(self, operation_id: UUID, status: FlightStatus) -> None:
+        self.conn.execute(
+            text(
+                "UPDATE operations SET flight_model = CAST(:fm AS jsonb), activated_at = :a, ended_at = :e, "
+                "last_report_at = :r, nonconforming_since = :n, conformance_reason = :why WHERE id = :id"
+            ),
+            {
+                "id": operation_id,
+                "fm": None if status.flight_model is None else _json(status.flight_model),
+                "a": to_dt(status.activated_at),
+                "e": to_dt(status.ended_at),
+                "r": to_dt(status.last_report_at),
+                "n": to_dt(status.nonconforming_since),
+                "why": status.conformance_reason,
+            },
+        )
+
+    def set_flight_model(self, operation_id: UUID, flight_model: dict[str, Any] | None) -> None:
+        self.conn.execute(
+            text("UPDATE operations SET flight_model = CAST(:fm AS jsonb) WHERE id = :id"),
+            {"id": operation_id, "fm": None if flight_model is None else _json(flight_model)},
+        )
+
+    def silent(self, states: list[str], before: float) -> list[UUID]:
+        """Operations in one of ``states`` whose last report (or activation) is older than ``before``."""
+        rows = self.conn.execute(
+            text(
+                "SELECT id FROM operations WHERE state = ANY(CAST(:states AS text[])) "
+                "AND coalesce(last_report_at, activated_at) < :before ORDER BY id"
+            ),
+            {"states": states, "before": to_dt(before)},
+        )
+        return list(rows.scalars())
