@@ -2,7 +2,7 @@
 
     python benchmarks/ov_table.py [--aircraft 100] [--seed 0] [--inclusion 0.995]
 
-For the paper's five DC routes (planned by our A*, cruise 15 m/s, departure 2026-12-14T10:00Z) it
+For the paper's five DC routes (planned by our A*, cruise 15 m/s, departure an hour ahead) it
 prints, side by side from one run: the end-to-end contract time with a warm BlueSky worker
 (simulate + fit, N aircraft), the number of 60-s OVs, the mean OV footprint (km2) and footprint per km
 of route, for our ellipse OVs and for the reachtube baseline fitted to the same traces, the accuracy
@@ -46,7 +46,7 @@ def main() -> int:
     args = ap.parse_args()
 
     from app.adapters.bluesky import BlueSkySimulator
-    from app.domain.airspace import load_scenario, parse_time
+    from app.domain.airspace import load_scenario
     from app.domain.contracting import contract_accuracy, generate_contract, generate_contracts
     from app.domain.planning import Planner
     from app.domain.reachtube import reachtube_contract
@@ -55,7 +55,7 @@ def main() -> int:
     airspace = load_scenario(DC)
     frame = airspace.frame
     planner = Planner(airspace)
-    departure = parse_time("2026-12-14T10:00:00Z")
+    departure = float(int(time.time() // 3600) * 3600 + 3600)  # an hour ahead (POSIX s)
     routes = {}
     for a, b in ROUTES:
         routes[f"{a}-{b}"] = planner.plan(airspace.vertiport(a).xy, airspace.vertiport(b).xy, departure, 15.0)

@@ -41,7 +41,7 @@ PAPER = {  # route: (direct km, A* km, A* s, RRT km, RRT s)
 }
 PAPER_ASTAR_HERE_MEAN_S = 3.6  # the issue: the paper's A* takes 1.4-6.2 s (mean 3.6 s) on this machine
 SPEED = 15.0
-DEPART = 1_767_261_600.0  # 2026-01-01T10:00:00Z
+DEPART = float(int(time.time() // 3600) * 3600 + 3600)  # an hour ahead (POSIX s)
 
 
 def timed_plan(planner: Planner, o, d, warm_runs: int = 5):

@@ -34,7 +34,7 @@ from psycopg import sql
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
-T0 = 1_800_000_000.0  # 2027-01-15T08:00:00Z
+T0 = float(int(time.time() // 3600) * 3600 + 2 * 86400)  # departures from two days ahead (POSIX s)
 DAY = 86_400.0
 
 

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.bluesky
 LON0, LAT0 = -77.0, 38.9
 M_LAT = 111_320.0
 M_LON = M_LAT * math.cos(math.radians(LAT0))
-DEPART = 1_900_000_000.0  # 2030-03-17
+DEPART = 1_700_000_000.0  # a fixed instant (2023-11-14), not tied to today
 SPEED = 15.0
 
 

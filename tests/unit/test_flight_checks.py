@@ -24,7 +24,7 @@ from app.verification.flights import (
 
 LON0, LAT0 = -77.0, 38.9
 KX = 111_320.0 * math.cos(math.radians(LAT0))
-T0 = 1_900_000_000.0
+T0 = 1_700_000_000.0  # a fixed instant (2023-11-14): these checks never compare with now
 
 
 def ll(x: float, y: float) -> list[float]:

@@ -27,7 +27,7 @@ from app.api.limits import (
 )
 
 SQUARE = [(-77.05, 38.88), (-77.00, 38.88), (-77.00, 38.92), (-77.05, 38.92)]
-NOW = 1_800_000_000.0
+NOW = 1_736_928_000.0  # a fixed "now" (2025-01-15), passed explicitly
 
 
 def test_a_good_polygon_passes_and_a_closing_vertex_is_allowed():

@@ -19,7 +19,7 @@ from app.domain.volume4d import f3548_time, from_operational_volume
 from app.domain.volumes import OperationalVolume
 from app.services.uss import notification_payload
 
-T0 = 1_800_000_000.0
+T0 = 1_736_928_000.0  # a fixed instant (2025-01-15)
 
 
 class Peer:

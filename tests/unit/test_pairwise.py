@@ -13,7 +13,7 @@ from app.verification import pairwise
 from app.verification.pairwise import Conflict, VolumeFormatError, conflicting_contracts, find_conflicts
 
 FRAME = LocalFrame(-77.03, 38.90)
-T0 = 1_800_000_000.0
+T0 = 1_736_928_000.0  # a fixed instant (2025-01-15)
 
 
 def iso(t: float) -> str:
@@ -136,7 +136,7 @@ def test_circle_outline_is_checked_too():
     [
         lambda d: d.pop("time_end"),
         lambda d: d["volume"].pop("altitude_lower"),
-        lambda d: d["time_start"].update(value="2027-01-15T10:00:00"),
+        lambda d: d["time_start"].update(value="2025-01-15T10:00:00"),
         lambda d: d["volume"]["altitude_upper"].update(reference="SFC"),
         lambda d: d["volume"]["outline_polygon"].update(vertices=[{"lng": 0, "lat": 0}]),
     ],

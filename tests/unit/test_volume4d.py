@@ -22,7 +22,7 @@ from app.domain.volume4d import (
 from app.domain.volumes import OperationalVolume
 
 FRAME = LocalFrame(-77.03, 38.90)
-T0 = 1_800_000_000.0  # 2027-01-15T08:00:00Z
+T0 = 1_736_928_000.0  # 2025-01-15T08:00:00Z (a fixed instant for formatting, not a departure)
 
 
 def ov(x0: float, y0: float, x1: float, y1: float, t0: float = T0, t1: float = T0 + 60, lo=100.0, hi=150.0):
@@ -50,9 +50,9 @@ def test_to_f3548_is_parsed_by_the_standard_types_with_exact_field_values():
     assert parsed.volume.altitude_lower.reference == "W84" and parsed.volume.altitude_lower.units == "M"
     assert parsed.volume.altitude_upper.value == 150.0
     assert parsed.time_start.format == "RFC3339"
-    assert d["time_start"]["value"] == "2027-01-15T08:00:00.250Z"
+    assert d["time_start"]["value"] == "2025-01-15T08:00:00.250Z"
     # rounded outward: the end 0.4 ms past the second becomes the next millisecond
-    assert d["time_end"]["value"] == "2027-01-15T08:01:00.001Z"
+    assert d["time_end"]["value"] == "2025-01-15T08:01:00.001Z"
     assert parsed.time_end.value.datetime.timestamp() >= v.time_end
     assert len(parsed.volume.outline_polygon.vertices) == 4
     assert "outline_circle" not in d["volume"]
@@ -82,13 +82,13 @@ def test_from_f3548_accepts_a_dict_serialised_from_the_standard_types():
                 "altitude_lower": {"value": 10, "reference": "W84", "units": "M"},
                 "altitude_upper": {"value": 60.5, "reference": "W84", "units": "M"},
             },
-            "time_start": {"value": "2027-01-15T10:00:00+01:00", "format": "RFC3339"},
-            "time_end": {"value": "2027-01-15T09:30:00Z", "format": "RFC3339"},
+            "time_start": {"value": "2025-01-15T10:00:00+01:00", "format": "RFC3339"},
+            "time_end": {"value": "2025-01-15T09:30:00Z", "format": "RFC3339"},
         },
         F3548Volume4D,
     )
     v = from_f3548(dict(std))
-    assert v.time_start == parse_rfc3339("2027-01-15T09:00:00Z")
+    assert v.time_start == parse_rfc3339("2025-01-15T09:00:00Z")
     assert v.time_end - v.time_start == 1800.0
     assert v.altitude_upper == 60.5
     assert v.is_bounded
@@ -114,8 +114,8 @@ def test_outline_circle_becomes_a_polygon_containing_the_circle():
             "altitude_lower": {"value": 0, "reference": "W84", "units": "M"},
             "altitude_upper": {"value": 120, "reference": "W84", "units": "M"},
         },
-        "time_start": {"value": "2027-01-15T10:00:00Z", "format": "RFC3339"},
-        "time_end": {"value": "2027-01-15T10:10:00Z", "format": "RFC3339"},
+        "time_start": {"value": "2025-01-15T10:00:00Z", "format": "RFC3339"},
+        "time_end": {"value": "2025-01-15T10:10:00Z", "format": "RFC3339"},
     }
     ImplicitDict.parse(d, F3548Volume4D)
     v = from_f3548(d)
@@ -134,7 +134,7 @@ def test_outline_circle_becomes_a_polygon_containing_the_circle():
         (lambda d: d.pop("volume"), "volume"),
         (lambda d: d["volume"]["altitude_lower"].update(reference="SFC"), "reference"),
         (lambda d: d["volume"]["altitude_upper"].update(units="FT"), "units"),
-        (lambda d: d["time_start"].update(value="2027-01-15T10:00:00"), "time zone"),
+        (lambda d: d["time_start"].update(value="2025-01-15T10:00:00"), "time zone"),
         (lambda d: d["time_end"].update(value="tomorrow"), "RFC 3339"),
         (lambda d: d["time_end"].update(format="unix"), "format"),
         (lambda d: d["volume"]["outline_polygon"]["vertices"].pop(), "at least 3"),
@@ -193,6 +193,6 @@ def test_intersection_is_layered_time_altitude_footprint():
 
 
 def test_f3548_time_rounds_down_or_up_to_the_millisecond():
-    assert f3548_time(T0 + 0.0009)["value"] == "2027-01-15T08:00:00.000Z"
-    assert f3548_time(T0 + 0.0009, round_up=True)["value"] == "2027-01-15T08:00:00.001Z"
-    assert f3548_time(T0, round_up=True)["value"] == "2027-01-15T08:00:00.000Z"
+    assert f3548_time(T0 + 0.0009)["value"] == "2025-01-15T08:00:00.000Z"
+    assert f3548_time(T0 + 0.0009, round_up=True)["value"] == "2025-01-15T08:00:00.001Z"
+    assert f3548_time(T0, round_up=True)["value"] == "2025-01-15T08:00:00.000Z"
