@@ -5,11 +5,18 @@ PORT ?= 8000
 AIRSPACE ?= scenarios/demo-city.geojson
 export DATABASE_URL ?= postgresql://postgres@127.0.0.1:5432/uam
 
-.PHONY: run test lint openapi db deps migrate report clean
+.PHONY: run test lint openapi db deps sysdeps migrate report clean
 
-deps:  ## install the Python package (editable, with dev tools) when something is missing
-	@$(PYTHON) -c "import app.settings, fastapi, procrastinate, geoalchemy2, bluesky, ruff, importlinter, pytest, ompl" \
-		2>/dev/null || PIP_BREAK_SYSTEM_PACKAGES=1 $(PYTHON) -m pip install -q -e '.[dev]'
+sysdeps:  ## Debian packages the suite needs (PostGIS, Chromium + ChromeDriver, ...), when missing
+	@bash scripts/install_system_packages.sh >/dev/null
+
+DEPS_STAMP := .cache/deps-$(notdir $(PYTHON)).stamp
+
+deps: $(DEPS_STAMP)  ## install the Python package (editable, with dev tools) when pyproject.toml changed
+
+$(DEPS_STAMP): pyproject.toml
+	PIP_BREAK_SYSTEM_PACKAGES=1 $(PYTHON) -m pip install -q -e '.[dev]'
+	@mkdir -p $(dir $@) && touch $@
 
 db:  ## local PostgreSQL + PostGIS (installs the Debian packages when missing)
 	@bash scripts/setup_postgis.sh
@@ -24,7 +31,7 @@ lint: deps
 	$(PYTHON) -m ruff check .
 	lint-imports
 
-test: lint db  ## ruff, import contracts, then pytest against a real PostGIS (throwaway database)
+test: sysdeps lint db  ## Debian packages, ruff, import contracts, then pytest against a real PostGIS (throwaway database)
 	$(PYTHON) -m pytest
 
 openapi: deps  ## regenerate openapi/openapi.json from the app
