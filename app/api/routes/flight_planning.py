@@ -1,0 +1,139 @@
+"""The InterUSS automated-testing flight_planning v1 interface (``flight_planning.yaml`` 0.7.0).
+
+Mounted at ``/flight_planning/v1``; paths, scopes and bodies as the interface says:
+
+* ``GET /status`` (``interuss.flight_planning.direct_automated_test``): Ready once the database answers;
+* ``POST /clear_area_requests`` (direct_automated_test): ends every flight of ours meeting the extent;
+* ``PUT /flight_plans/{flight_plan_id}`` (``interuss.flight_planning.plan``): plan, modify, activate,
+  declare off-nominal or close a flight; a refusal is ``planning_result: Rejected`` with HTTP 200;
+* ``DELETE /flight_plans/{flight_plan_id}`` (direct_automated_test): close it (404 when unknown);
+* ``GET /user_notifications?after=…&before=…`` (plan): what the virtual user was shown.
+
+Handlers stay thin: bodies are checked by :mod:`app.api.flight_planning_models`, the work is in
+:mod:`app.services.flight_planning`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+from uuid import UUID
+
+from fastapi import APIRouter, Depends, Path, Query
+
+from app.api import flight_planning_models as m
+from app.api.auth import (
+    AUTH_RESPONSES,
+    SCOPE_FLIGHT_PLANNING_PLAN,
+    SCOPE_FLIGHT_PLANNING_TEST,
+    Principal,
+    require_scopes,
+)
+from app.api.deps import ctx
+from app.api.errors import PROBLEM_RESPONSES
+from app.domain.volume4d import Volume4DError, parse_rfc3339
+from app.services import flight_planning as fp
+from app.services.context import ServiceContext
+from app.services.errors import BadRequest
+
+router = APIRouter(
+    prefix="/flight_planning/v1",
+    tags=["flight_planning (InterUSS automated testing v1)"],
+    responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES},
+)
+plan_principal = require_scopes(SCOPE_FLIGHT_PLANNING_PLAN)
+test_director = require_scopes(SCOPE_FLIGHT_PLANNING_TEST)
+
+FlightPlanIdPath = Path(
+    description="A UUID-formatted string identifying the user's flight plan intent (version 4).",
+    min_length=36,
+    max_length=36,
+    pattern=m.FLIGHT_PLAN_ID,
+)
+
+
+@router.get(
+    "/status",
+    response_model=m.StatusResponse,
+    response_model_exclude_none=True,
+    summary="Status of this automated testing interface",
+    operation_id="GetStatus",
+)
+def get_status(_p: Principal = Depends(test_director), c: ServiceContext = Depends(ctx)) -> Any:
+    return fp.status(c)
+
+
+@router.post(
+    "/clear_area_requests",
+    response_model=m.ClearAreaResponse,
+    response_model_exclude_none=True,
+    summary="Clear area: end every flight of ours meeting the extent",
+    operation_id="ClearArea",
+)
+def clear_area(
+    body: m.ClearAreaRequest, _p: Principal = Depends(test_director), c: ServiceContext = Depends(ctx)
+) -> Any:
+    return fp.clear_area(c, body.model_dump(exclude_none=True))
+
+
+@router.put(
+    "/flight_plans/{flight_plan_id}",
+    response_model=m.UpsertFlightPlanResponse,
+    response_model_exclude_none=True,
+    summary="Upsert flight plan (a refused plan is planning_result Rejected, HTTP 200)",
+    operation_id="UpsertFlightPlan",
+)
+def upsert_flight_plan(
+    body: m.UpsertFlightPlanRequest,
+    flight_plan_id: str = FlightPlanIdPath,
+    p: Principal = Depends(plan_principal),
+    c: ServiceContext = Depends(ctx),
+) -> Any:
+    return fp.upsert_flight_plan(c, p.subject, UUID(flight_plan_id), body.model_dump(exclude_none=True))
+
+
+@router.delete(
+    "/flight_plans/{flight_plan_id}",
+    response_model=m.DeleteFlightPlanResponse,
+    response_model_exclude_none=True,
+    summary="Close flight plan",
+    operation_id="DeleteFlightPlan",
+)
+def delete_flight_plan(
+    flight_plan_id: str = FlightPlanIdPath,
+    _p: Principal = Depends(test_director),
+    c: ServiceContext = Depends(ctx),
+) -> Any:
+    return fp.delete_flight_plan(c, UUID(flight_plan_id))
+
+
+@router.get(
+    "/user_notifications",
+    response_model=m.QueryUserNotificationsResponse,
+    response_model_exclude_none=True,
+    summary="User notifications observed by the virtual user between after and before",
+    operation_id="QueryUserNotifications",
+    responses={400: PROBLEM_RESPONSES[422] | {"description": "after is missing or a time is invalid"}},
+)
+def query_user_notifications(
+    after: str | None = Query(
+        None,
+        description="required: no notification observed before this time (RFC 3339)",
+        max_length=40,
+        json_schema_extra={"format": "date-time"},
+    ),
+    before: str | None = Query(
+        None, description="no notification observed after this time (default: now)", max_length=40
+    ),
+    p: Principal = Depends(plan_principal),
+    c: ServiceContext = Depends(ctx),
+) -> Any:
+    if after is None:
+        raise BadRequest("the 'after' query parameter is required")
+    try:
+        t0 = parse_rfc3339(after, "after")
+        t1 = parse_rfc3339(before, "before") if before is not None else None
+    except Volume4DError as exc:
+        raise BadRequest(str(exc)) from None
+    if t1 is not None and t1 < t0:
+        raise BadRequest("'before' must not be earlier than 'after'")
+    return fp.user_notifications(c, p.subject, t0, t1)
