@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT))
 from app.domain.airspace import load_scenario  # noqa: E402
 from app.domain.geo import ellipse_polygon  # noqa: E402
 from app.domain.occupancy import OccupancyIndex, obstacles_from_contract  # noqa: E402
-from app.domain.planning import NoRoute, Planner, Route  # noqa: E402
+from app.domain.planning import NoRoute, Planner, Route, schedule  # noqa: E402
 from app.domain.volumes import Contract, Ellipse, OperationalVolume  # noqa: E402
 
 DC = ROOT / ".." / "shared" / "scenarios" / "washington-dc.geojson"
@@ -138,8 +138,8 @@ def main() -> int:
         speed = float(rng.uniform(13.0, 20.0))
         t0 = time.perf_counter()
         try:
-            route = planner.schedule(
-                vp[a].xy, vp[b].xy, dep, dep + 300.0, speed, occupancy=index, altitude_band=BAND
+            route = schedule(
+                planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, speed, occupancy=index, altitude_band=BAND
             )
         except NoRoute:
             rejected += 1

@@ -10,7 +10,7 @@ import pytest
 from shapely.geometry import LineString, Polygon, box
 
 from app.domain.airspace import load_scenario
-from app.domain.planning import NoRoute, Planner, PlannerParams
+from app.domain.planning import NoRoute, Planner, PlannerParams, schedule
 from tests.unit.planner_helpers import DC_PATH, DEMO_PATH, check_route, simple_airspace, square_ring
 
 
@@ -99,7 +99,7 @@ def test_walled_in_vertiport_gives_no_route_without_search():
     with pytest.raises(NoRoute):
         planner.shortest_length(airspace.vertiports["W"].xy, airspace.vertiports["E"].xy)
     with pytest.raises(NoRoute) as sched:
-        planner.schedule(airspace.vertiports["W"].xy, airspace.vertiports["E"].xy, 0.0, 300.0, 15.0)
+        schedule(planner, airspace.vertiports["W"].xy, airspace.vertiports["E"].xy, 0.0, 300.0, 15.0)
     assert "unreachable" in sched.value.reason
 
 

@@ -11,7 +11,7 @@ from shapely.geometry import LineString, Point, box
 
 from app.domain.airspace import format_time
 from app.domain.occupancy import Obstacle4D, OccupancyIndex
-from app.domain.planning import NoRoute, Planner, PlannerParams
+from app.domain.planning import NoRoute, Planner, PlannerParams, schedule
 from tests.unit.planner_helpers import check_route, simple_airspace
 
 SPEED = 15.0
@@ -158,9 +158,9 @@ def test_scheduler_returns_the_earliest_feasible_shift(open_field):
     for dep in (0.0, 30.0, 60.0, 90.0):
         with pytest.raises(NoRoute):
             planner.plan(o, d, dep, SPEED, occupancy=occ)
-    route = planner.schedule(o, d, 0.0, 300.0, SPEED, occupancy=occ)
+    route = schedule(planner, o, d, 0.0, 300.0, SPEED, occupancy=occ)
     assert route.departure == 120.0
-    assert planner.schedule(o, d, 130.0, 300.0, SPEED, occupancy=occ).departure == 130.0
+    assert schedule(planner, o, d, 130.0, 300.0, SPEED, occupancy=occ).departure == 130.0
 
 
 def test_scheduler_reports_no_feasible_departure(open_field):
@@ -169,10 +169,10 @@ def test_scheduler_reports_no_feasible_departure(open_field):
     occ = OccupancyIndex()
     occ.add("op-6", [Obstacle4D("op-6", Point(o).buffer(200.0), 0.0, 1000.0)])
     with pytest.raises(NoRoute) as info:
-        planner.schedule(o, d, 0.0, 90.0, SPEED, occupancy=occ)
+        schedule(planner, o, d, 0.0, 90.0, SPEED, occupancy=occ)
     assert "no feasible departure" in info.value.reason
     with pytest.raises(ValueError):
-        planner.schedule(o, d, 100.0, 0.0, SPEED)
+        schedule(planner, o, d, 100.0, 0.0, SPEED)
 
 
 def test_static_nfz_with_altitude_band_only_blocks_overlapping_flights():

@@ -9,7 +9,7 @@ import pytest
 from shapely.geometry import Point, box
 
 from app.domain.occupancy import Obstacle4D, OccupancyIndex, reservation_obstacles
-from app.domain.planning import NoRoute, Planner, PlannerParams
+from app.domain.planning import NoRoute, Planner, PlannerParams, schedule
 from app.domain.planning.route import EtaBand
 from tests.unit.planner_helpers import simple_airspace
 
@@ -87,7 +87,7 @@ def test_windowed_plans_hold_disjoint_corridors():
     held: list = []
     pairs = [("W", "E"), ("S", "N"), ("E", "W"), ("N", "S"), ("W", "N"), ("S", "E")]
     for k, (a, b) in enumerate(pairs):
-        route = planner.schedule(v[a].xy, v[b].xy, 0.0, 300.0, SPEED, occupancy=occ)
+        route = schedule(planner, v[a].xy, v[b].xy, 0.0, 300.0, SPEED, occupancy=occ)
         assert not _corridor_conflicts(route, 40.0, held, WINDOWED), (a, b)
         mine = reservation_obstacles(f"op-{k}", route, 40.0, None, 10.0, 2.0, 10.0)
         occ.add(f"op-{k}", mine)
@@ -122,10 +122,10 @@ def test_quick_pass_prefers_a_later_direct_slot_over_a_long_detour():
     planner = Planner(airspace, PlannerParams())
     detour = planner.plan(o, d, 0.0, SPEED, occupancy=occ)
     assert detour.length_m > 1.25 * math.dist(o, d)
-    route = planner.schedule(o, d, 0.0, 300.0, SPEED, occupancy=occ)
+    route = schedule(planner, o, d, 0.0, 300.0, SPEED, occupancy=occ)
     assert route.departure > 0.0 and route.length_m < 1.25 * math.dist(o, d)
     # with a window of one slot the second pass still finds the detour
-    assert planner.schedule(o, d, 0.0, 0.0, SPEED, occupancy=occ).length_m == pytest.approx(
+    assert schedule(planner, o, d, 0.0, 0.0, SPEED, occupancy=occ).length_m == pytest.approx(
         detour.length_m, rel=0.05
     )
 

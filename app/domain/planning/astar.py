@@ -1,22 +1,29 @@
-"""The paper's A* on arcs (section IV-A), local metres.
+"""A* on arcs (paper section IV-A), local metres: a small loop with its pieces injected.
 
 A node is a position with the heading of its incoming connection. Expanding a node generates
 ``branches`` successors on the arc of radius r and total angle alpha centred on its heading (the start
-node: ``start_headings`` successors on the full circle), plus one *aimed* successor towards the
-heuristic's first target (goal or corner), clipped to r and generated only if that direction is within
-the turn limit. The aimed successor makes the search any-angle: with the exact heuristic it walks the
-shortest path corner to corner.
+node: ``start_headings`` successors on the full circle). Two variants share the loop
+(``PlannerParams.variant``):
+
+* ``"improved"`` (default): plus one *aimed* successor towards the heuristic's first target (goal or
+  corner), clipped to r and generated only if that direction is within the turn limit. It makes the search
+  any-angle: with the exact heuristic it walks the shortest path corner to corner. Successors in the same
+  cell of a spatial hash (cell = merge radius) count as one node and replace it only with a lower
+  f = g + h (positions differ by up to a cell, so f is the fair comparison); a closed node replaced that way
+  is re-opened. With a consistent heuristic (the visibility one) exact h values are computed lazily: a new
+  successor gets the lower bound max(h(parent) - |step|, |successor - goal|); the exact value is computed
+  when it is popped (and it is re-queued if its f grew). The aimed successor inherits the exact
+  h(parent) - |step|.
+* ``"paper"``: the paper's rules as written. Arc successors only, plus the goal itself once it lies within
+  r and the turn limit. "Inserted nodes within some bounded distance of nodes already explored are counted
+  as the same node. If this is the case, then the g(n) values are compared, and if the inserted node has a
+  lower g(n) value, then the explored value is updated and re-expanded": a successor within the merge
+  radius (Euclidean) of the nearest existing node replaces it, with its own position, parent and g, only if
+  its g is lower, and is (re-)opened. h is evaluated once per node, eagerly.
 
 Successors whose connection is invalid (crosses free-space edges, or conflicts in time) are put on the
 closed side at once: no node is created for them and no heuristic is evaluated (the paper caches their
-heuristic; not computing it at all is cheaper still). Successors within the merge radius of an existing
-node (same cell of a spatial hash with cell = merge radius) count as that node and replace it only with
-a lower f = g + h (positions differ by up to a cell, so f, not g, is the fair comparison); a closed node
-replaced that way is re-opened.
-
-With a consistent heuristic (the visibility one) exact h values are computed lazily: a new successor gets
-the lower bound max(h(parent) - |step|, |successor - goal|); the exact value is computed when it is popped
-(and it is re-queued if its f grew). The aimed successor inherits the exact h(parent) - |step|.
+heuristic; not computing it at all is cheaper still).
 
 Time awareness: a connection is checked over its ETA window (see deconflict). Before searching, the
 origin must be free at departure and the destination free over at least one arrival window that a path
@@ -31,7 +38,7 @@ import heapq
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +51,11 @@ _SUCC_MEMO_LIMIT = 50_000  # memoised static expansions per goal before the memo
 _EVAL_BATCH = 6  # lower-bound nodes whose exact heuristic is computed per vectorised call
 
 Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""Heuristic: (n, 2) local metres -> (h metres (n,), first target (n, 2)); inf where unreachable."""
+
+Point = tuple[float, float]
+_START_KEY = ("start",)
+_GOAL_KEY = ("goal",)
 
 
 @dataclass
@@ -52,15 +64,37 @@ class SearchResult:
     expanded: int
 
 
-def _angle_diff(a: float, b: float) -> float:
+@dataclass(frozen=True)
+class SearchProblem:
+    """One A* query. ``consistent``: the heuristic is consistent (the visibility one): weighted f, lazy
+    exact h and memoised static expansions; ``shortest_m``: the exact static shortest length (metres);
+    ``deadline``: a time.perf_counter() value; ``succ_memo``: static expansions shared by the searches to
+    one goal (see :class:`SuccessorMemo`)."""
+
+    geom: StaticGeometry
+    evaluate: Evaluate
+    start: Point
+    goal: Point
+    params: PlannerParams
+    deadline: float
+    consistent: bool = True
+    timing: FlightTiming | None = None
+    shortest_m: float | None = None
+    max_expansions: int | None = None
+    succ_memo: dict | None = field(default=None, compare=False)
+
+
+def angle_diff(a: float, b: float) -> float:
+    """a - b wrapped to [-pi, pi) (radians)."""
     return (a - b + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _check_endpoints_in_time(
-    start, goal, lmin: float, ratio: float, timing: FlightTiming, samples: int = 64
-) -> None:
+# ---------------------------------------------------------------------------------------------- time checks
+def check_endpoints_in_time(
+    start: Point, goal: Point, lmin: float, ratio: float, timing: FlightTiming, samples: int = 64
+) -> float:
     """Fail fast (NoRoute) when the origin is occupied at departure, or the destination at every arrival
-    window that a path no longer than ``ratio * lmin`` could have.
+    window that a path no longer than ``ratio * lmin`` could have; else the lower bound L_arr (metres).
 
     A path of length L arrives within [dep + L / v_fast, dep + L / v_slow]. The windows for L on a grid
     are shrunk by half the grid's time step, so a blocked shrunk window proves every window in between
@@ -89,222 +123,361 @@ def _check_endpoints_in_time(
     return float(lmin if first == 0 else lengths[first - 1] + 0.5 * (lengths[1] - lengths[0]))
 
 
-def _successors(geom, px, py, ph, tx, ty, dt, r, circle, arc, max_turn):
-    """Static part of an expansion: (candidates, statically clear, step lengths, aimed index or -1)."""
-    angles = circle if math.isnan(ph) else ph + arc
-    cand = np.column_stack([px + r * np.cos(angles), py + r * np.sin(angles)])
-    aimed = -1
-    if dt > 1e-9:
+def check_legs_in_time(
+    timing: FlightTiming | None, src: Point, cand: np.ndarray, ok: np.ndarray, steps: np.ndarray, dist0: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Time part of an expansion: the statically clear legs src -> cand flown from distance ``dist0``
+    (metres) that are also clear in time, and their delta (0 where unchecked)."""
+    ok = ok.copy()
+    delta = np.zeros(len(cand))
+    if timing is not None and ok.any():
+        idx = np.nonzero(ok)[0]
+        tv_ok, dl = timing.check_legs(
+            np.repeat(np.array([src]), len(idx), axis=0), cand[idx], dist0, dist0 + steps[idx]
+        )
+        ok[idx] = tv_ok
+        delta[idx] = dl
+    return ok, delta
+
+
+# ---------------------------------------------------------------------------------------------- successors
+@dataclass(frozen=True)
+class Arcs:
+    """The successor pattern: radius r (metres), the arc offsets and the start node's full circle
+    (radians), and the largest turn (radians, with a 1e-9 tolerance)."""
+
+    r: float
+    arc: np.ndarray
+    circle: np.ndarray
+    max_turn: float
+
+    @classmethod
+    def of(cls, p: PlannerParams) -> Arcs:
+        arc = np.linspace(-p.max_turn_rad, p.max_turn_rad, p.branches) if p.branches > 1 else np.zeros(1)
+        circle = np.linspace(0.0, 2.0 * math.pi, p.start_headings, endpoint=False)
+        return cls(p.step_m, arc, circle, p.max_turn_rad + 1e-9)
+
+    def points(self, px: float, py: float, ph: float) -> np.ndarray:
+        """Arc successors of (px, py) with incoming heading ph (NaN: the start, full circle)."""
+        angles = self.circle if math.isnan(ph) else ph + self.arc
+        return np.column_stack([px + self.r * np.cos(angles), py + self.r * np.sin(angles)])
+
+    def toward(self, px: float, py: float, ph: float, tx: float, ty: float, dt: float) -> Point | None:
+        """The successor aimed at (tx, ty) at distance dt, clipped to r; None beyond the turn limit."""
+        if dt <= 1e-9:
+            return None
         ang = math.atan2(ty - py, tx - px)
-        if math.isnan(ph) or abs(_angle_diff(ang, ph)) <= max_turn:
-            pt = (tx, ty) if dt <= r else (px + r * (tx - px) / dt, py + r * (ty - py) / dt)
-            cand = np.vstack([cand, pt])
-            aimed = len(cand) - 1
+        if not (math.isnan(ph) or abs(angle_diff(ang, ph)) <= self.max_turn):
+            return None
+        return (tx, ty) if dt <= self.r else (px + self.r * (tx - px) / dt, py + self.r * (ty - py) / dt)
+
+
+StaticExpansion = tuple[np.ndarray, np.ndarray, np.ndarray, int]
+"""(candidates (n, 2), statically clear (n,), step lengths (n,), index of the aimed/goal one or -1)."""
+
+
+def static_successors(
+    geom: StaticGeometry, arcs: Arcs, px: float, py: float, ph: float, extra: Point | None
+) -> StaticExpansion:
+    """The arc successors plus ``extra`` (aimed or goal successor, last), with their static checks."""
+    cand = arcs.points(px, py, ph)
+    extra_idx = -1
+    if extra is not None:
+        cand = np.vstack([cand, extra])
+        extra_idx = len(cand) - 1
     ok = geom.segments_clear(np.repeat(np.array([[px, py]]), len(cand), axis=0), cand)
     steps = np.hypot(cand[:, 0] - px, cand[:, 1] - py)
-    return cand, ok, steps, aimed
+    return cand, ok, steps, extra_idx
 
 
-def search(
-    geom: StaticGeometry,
-    evaluate: Evaluate,
-    start: tuple[float, float],
-    goal: tuple[float, float],
-    params: PlannerParams,
-    deadline: float,
-    consistent: bool,
-    timing: FlightTiming | None = None,
-    shortest_m: float | None = None,
-    max_expansions: int | None = None,
-    succ_memo: dict | None = None,
-) -> SearchResult:
-    """Run the A*. Raises NoRoute when the open list empties, every open path exceeds the detour limit,
-    or the deadline (perf_counter) passes. ``shortest_m``: the exact static shortest length (metres)."""
-    r = params.step_m
-    max_turn = params.max_turn_rad + 1e-9
-    cell = params.merge_radius_m
-    beta = params.beta
-    w = params.weight if consistent else 1.0
-    gx, gy = float(goal[0]), float(goal[1])
-    arc = (
-        np.linspace(-params.max_turn_rad, params.max_turn_rad, params.branches)
-        if params.branches > 1
-        else np.zeros(1)
-    )
-    circle = np.linspace(0.0, 2.0 * math.pi, params.start_headings, endpoint=False)
+class SuccessorMemo:
+    """Memoised static expansions, keyed by node position, heading and target; starts afresh beyond
+    ``_SUCC_MEMO_LIMIT`` entries. ``store`` None: no memo."""
 
-    # node columns
-    xs: list[float] = []
-    ys: list[float] = []
-    head: list[float] = []
-    g: list[float] = []  # path cost (length + beta * delta), metres
-    dist: list[float] = []  # geometric length from the start, metres
-    parent: list[int] = []
-    h: list[float] = []
-    exact: list[bool] = []
-    target: list[tuple[float, float] | None] = []
-    alive: list[bool] = []
-    closed: list[bool] = []
+    def __init__(self, store: dict | None) -> None:
+        self.store = store
 
-    cells: dict[object, int] = {}
-    heap: list[tuple[float, bool, float, int, int]] = []
-    counter = 0
+    def get(self, key: tuple) -> StaticExpansion | None:
+        return None if self.store is None else self.store.get(key)
 
-    def add(x, y, hd, gc, dc, par, hv, ex, tg, key) -> int:
-        nonlocal counter
-        nid = len(xs)
-        xs.append(x)
-        ys.append(y)
-        head.append(hd)
-        g.append(gc)
-        dist.append(dc)
-        parent.append(par)
-        h.append(hv)
-        exact.append(ex)
-        target.append(tg)
-        alive.append(True)
-        closed.append(False)
-        cells[key] = nid
-        counter += 1
-        heapq.heappush(heap, (round(gc + w * max(hv, l_arr - dc), 4), not ex, -dc, counter, nid))
+    def put(self, key: tuple, static: StaticExpansion) -> StaticExpansion:
+        store = self.store
+        if store is not None:
+            if len(store) > _SUCC_MEMO_LIMIT:
+                store.clear()
+            store[key] = static
+        return static
+
+
+# ---------------------------------------------------------------------------------------------- nodes
+class Nodes:
+    """The search graph as columns (metres), and the open heap. A heap entry is
+    (rounded f, lower-bound h?, -dist, counter, node id): the counter breaks ties in insertion order."""
+
+    def __init__(self, w: float, l_arr: float) -> None:
+        self.w, self.l_arr = w, l_arr
+        self.x: list[float] = []
+        self.y: list[float] = []
+        self.head: list[float] = []  # incoming heading, radians (NaN at the start)
+        self.g: list[float] = []  # path cost (length + beta * delta), metres
+        self.dist: list[float] = []  # geometric length from the start, metres
+        self.parent: list[int] = []
+        self.h: list[float] = []
+        self.exact: list[bool] = []
+        self.target: list[Point | None] = []
+        self.alive: list[bool] = []
+        self.closed: list[bool] = []
+        self.heap: list[tuple[float, bool, float, int, int]] = []
+        self.counter = 0
+
+    def add(self, x, y, hd, gc, dc, par, hv, ex, tg) -> int:
+        nid = len(self.x)
+        self.x.append(x)
+        self.y.append(y)
+        self.head.append(hd)
+        self.g.append(gc)
+        self.dist.append(dc)
+        self.parent.append(par)
+        self.h.append(hv)
+        self.exact.append(ex)
+        self.target.append(tg)
+        self.alive.append(True)
+        self.closed.append(False)
+        self.push(nid)
         return nid
+
+    def push(self, nid: int) -> None:
+        self.counter += 1
+        d = self.dist[nid]
+        f = round(self.g[nid] + self.w * max(self.h[nid], self.l_arr - d), 4)
+        heapq.heappush(self.heap, (f, not self.exact[nid], -d, self.counter, nid))
+
+    def f_unweighted(self, nid: int) -> float:
+        return self.g[nid] + max(self.h[nid], self.l_arr - self.dist[nid])
+
+    def path(self, nid: int) -> np.ndarray:
+        out = []
+        while nid >= 0:
+            out.append((self.x[nid], self.y[nid]))
+            nid = self.parent[nid]
+        return np.array(out[::-1])
+
+
+class CellMerge:
+    """The improved merge rule: one node per spatial-hash cell (cell = merge radius, metres); corners and
+    the goal merge only with themselves. A newcomer replaces the cell's node if its f is lower (or equal
+    with an exact h against a lower bound); the old node dies, so a closed one is in effect re-opened."""
+
+    def __init__(self, nodes: Nodes, cell: float) -> None:
+        self.nodes, self.cell = nodes, cell
+        self.cells: dict[object, int] = {}
+
+    def key(self, x: float, y: float, is_goal: bool, is_corner: bool) -> object:
+        if is_goal:
+            return _GOAL_KEY
+        if is_corner:
+            return ("corner", x, y)  # corners are discrete points: merge only with themselves
+        return (math.floor(x / self.cell), math.floor(y / self.cell))
+
+    def offer(self, key: object, x, y, hd, gc, dc, par, hv, ex, tg) -> None:
+        n = self.nodes
+        old = self.cells.get(key)
+        if old is not None:
+            fnew = gc + max(hv, n.l_arr - dc)
+            fold = n.f_unweighted(old)
+            if not (fnew < fold - 1e-6 or (ex and not n.exact[old] and fnew <= fold + 1e-6)):
+                return
+            n.alive[old] = False
+        self.cells[key] = n.add(x, y, hd, gc, dc, par, hv, ex, tg)
+
+
+class RadiusMerge:
+    """The paper's merge rule: a newcomer within ``radius`` metres (Euclidean) of the nearest existing node
+    is that node; it replaces it (position, parent, g) only with a lower g, and is (re-)opened. The goal
+    merges only with itself."""
+
+    def __init__(self, nodes: Nodes, radius: float) -> None:
+        self.nodes, self.radius = nodes, radius
+        self.grid: dict[tuple[int, int], list[int]] = {}
+        self.goal: int | None = None
+
+    def key(self, x: float, y: float, is_goal: bool, is_corner: bool) -> object:
+        return _GOAL_KEY if is_goal else None
+
+    def _nearest(self, x: float, y: float) -> int | None:
+        n, r = self.nodes, self.radius
+        cx, cy = math.floor(x / r), math.floor(y / r)
+        best, best_d = None, r
+        for i in (cx - 1, cx, cx + 1):
+            for j in (cy - 1, cy, cy + 1):
+                for nid in self.grid.get((i, j), ()):
+                    d = math.hypot(n.x[nid] - x, n.y[nid] - y)
+                    if d <= best_d:
+                        best, best_d = nid, d
+        return best
+
+    def offer(self, key: object, x, y, hd, gc, dc, par, hv, ex, tg) -> None:
+        n = self.nodes
+        old = self.goal if key is _GOAL_KEY else self._nearest(x, y)
+        if old is not None:
+            if not gc < n.g[old] - 1e-6:
+                return
+            n.alive[old] = False
+            if key is not _GOAL_KEY:
+                self.grid[(math.floor(n.x[old] / self.radius), math.floor(n.y[old] / self.radius))].remove(
+                    old
+                )
+        nid = n.add(x, y, hd, gc, dc, par, hv, ex, tg)
+        if key is _GOAL_KEY:
+            self.goal = nid
+        else:
+            self.grid.setdefault((math.floor(x / self.radius), math.floor(y / self.radius)), []).append(nid)
+
+    def seed(self, nid: int) -> None:
+        """Register the start node."""
+        n = self.nodes
+        self.grid.setdefault(
+            (math.floor(n.x[nid] / self.radius), math.floor(n.y[nid] / self.radius)), []
+        ).append(nid)
+
+
+# ---------------------------------------------------------------------------------------------- the loop
+def _refine(n: Nodes, nid: int, evaluate: Evaluate) -> None:
+    """Exact h for a lower-bound node and, off the exact chain, in the same vectorised call for the next
+    few lower-bound nodes at the top of the heap; re-queue them (unreachable ones are closed)."""
+    heap = n.heap
+    batch = [nid]
+    limit = _EVAL_BATCH if not n.exact[nid] else 1  # batch only off the exact chain
+    while heap and len(batch) < limit and heap[0][1]:
+        nxt = heapq.heappop(heap)[4]
+        if n.alive[nxt] and not n.closed[nxt] and not n.exact[nxt]:
+            batch.append(nxt)
+    hv, tv = evaluate(np.array([[n.x[b], n.y[b]] for b in batch]))
+    for k, b in enumerate(batch):
+        hval = float(hv[k])
+        if not math.isfinite(hval):
+            n.closed[b] = True
+            continue
+        n.exact[b] = True
+        n.target[b] = (float(tv[k, 0]), float(tv[k, 1]))
+        n.h[b] = max(hval, n.h[b]) if k else hval
+        n.push(b)
+
+
+def search(problem: SearchProblem) -> SearchResult:
+    """Run the A* (variant ``problem.params.variant``). Raises NoRoute when the open list empties, every
+    open path exceeds the detour limit, the expansion cap is reached, or the deadline passes."""
+    p = problem.params
+    geom, evaluate, timing = problem.geom, problem.evaluate, problem.timing
+    paper = p.variant == "paper"
+    lazy = problem.consistent and not paper
+    arcs = Arcs.of(p)
+    r, beta = arcs.r, p.beta
+    start = (float(problem.start[0]), float(problem.start[1]))
+    gx, gy = float(problem.goal[0]), float(problem.goal[1])
+    memo = SuccessorMemo(problem.succ_memo)
 
     h0, t0 = evaluate(np.array([start], dtype=float))
     if not math.isfinite(h0[0]):
         raise NoRoute("the destination cannot be reached from the origin through free space")
-    lmin = float(h0[0]) if shortest_m is None else float(shortest_m)
-    f_limit = params.max_detour_ratio * lmin + 1e-6
-    if timing is not None:
-        l_arr = _check_endpoints_in_time(start, goal, lmin, params.max_detour_ratio, timing)
-    else:
-        l_arr = 0.0
-    add(
-        float(start[0]), float(start[1]), math.nan, 0.0, 0.0, -1, float(h0[0]), True, tuple(t0[0]), ("start",)
+    lmin = float(h0[0]) if problem.shortest_m is None else float(problem.shortest_m)
+    f_limit = p.max_detour_ratio * lmin + 1e-6
+    l_arr = (
+        0.0 if timing is None else check_endpoints_in_time(start, (gx, gy), lmin, p.max_detour_ratio, timing)
     )
-    goal_key = ("goal",)
-    if max_expansions is None:
-        max_expansions = 1 << 62
-    expanded = 0
-    pops = 0
+
+    n = Nodes(p.weight if problem.consistent else 1.0, l_arr)
+    merge: CellMerge | RadiusMerge = (
+        RadiusMerge(n, p.merge_radius_m) if paper else CellMerge(n, p.merge_radius_m)
+    )
+    sid = n.add(start[0], start[1], math.nan, 0.0, 0.0, -1, float(h0[0]), True, tuple(t0[0]))
+    if paper:
+        merge.seed(sid)
+    else:
+        merge.cells[_START_KEY] = sid
+    max_expansions = (1 << 62) if problem.max_expansions is None else problem.max_expansions
+    heap = n.heap
+    expanded = pops = 0
     while heap:
         pops += 1
         if expanded >= max_expansions:
             raise NoRoute(f"no route found within {max_expansions} expansions", expanded=expanded)
-        if pops % 16 == 0 and time.perf_counter() > deadline:
-            raise NoRoute(
-                f"no route found within the time budget ({expanded} expansions)",
-                expanded=expanded,
-            )
-        f, _, _, _, nid = heapq.heappop(heap)
-        if not alive[nid] or closed[nid]:
+        if pops % 16 == 0 and time.perf_counter() > problem.deadline:
+            raise NoRoute(f"no route found within the time budget ({expanded} expansions)", expanded=expanded)
+        nid = heapq.heappop(heap)[4]
+        if not n.alive[nid] or n.closed[nid]:
             continue
-        if g[nid] + h[nid] > f_limit:
+        if n.g[nid] + n.h[nid] > f_limit:
             raise NoRoute(
-                f"no conflict-free route shorter than {params.max_detour_ratio:g} x the shortest "
+                f"no conflict-free route shorter than {p.max_detour_ratio:g} x the shortest "
                 f"({f_limit / 1000:.1f} km) at this departure ({expanded} expansions)",
                 expanded=expanded,
             )
-        if not exact[nid] or target[nid] is None:
-            # exact h for this node and, when it is a lower-bound node (the search is off the exact chain),
-            # in the same vectorised call for the next few lower-bound nodes at the top of the heap
-            batch = [nid]
-            limit = _EVAL_BATCH if not exact[nid] else 1  # batch only off the exact chain
-            while heap and len(batch) < limit and heap[0][1]:
-                nxt = heapq.heappop(heap)[4]
-                if alive[nxt] and not closed[nxt] and not exact[nxt]:
-                    batch.append(nxt)
-            hv, tv = evaluate(np.array([[xs[b], ys[b]] for b in batch]))
-            for k, b in enumerate(batch):
-                hval = float(hv[k])
-                if not math.isfinite(hval):
-                    closed[b] = True
-                    continue
-                exact[b] = True
-                target[b] = (float(tv[k, 0]), float(tv[k, 1]))
-                h[b] = max(hval, h[b]) if k else hval
-                counter += 1
-                heapq.heappush(
-                    heap, (round(g[b] + w * max(h[b], l_arr - dist[b]), 4), False, -dist[b], counter, b)
-                )
+        if lazy and (not n.exact[nid] or n.target[nid] is None):
+            _refine(n, nid, evaluate)
             continue
-        if xs[nid] == gx and ys[nid] == gy:
-            path = []
-            cur = nid
-            while cur >= 0:
-                path.append((xs[cur], ys[cur]))
-                cur = parent[cur]
-            return SearchResult(np.array(path[::-1]), expanded)
-        closed[nid] = True
+        px, py, ph = n.x[nid], n.y[nid], n.head[nid]
+        if px == gx and py == gy:
+            return SearchResult(n.path(nid), expanded)
+        n.closed[nid] = True
         expanded += 1
 
-        px, py, ph = xs[nid], ys[nid], head[nid]
-        tx, ty = target[nid]
+        # successors: static (memoised) then in time
+        if paper:
+            tx, ty = gx, gy
+            mkey: tuple = (px, py, None if math.isnan(ph) else ph)
+        else:
+            tx, ty = n.target[nid]
+            mkey = (px, py, None if math.isnan(ph) else ph, tx, ty)
         dt = math.hypot(tx - px, ty - py)
-        mkey = (px, py, None if math.isnan(ph) else ph, tx, ty)
-        static = succ_memo.get(mkey) if succ_memo is not None else None
-        if static is None:
-            static = _successors(geom, px, py, ph, tx, ty, dt, r, circle, arc, max_turn)
-            if succ_memo is not None:
-                if len(succ_memo) > _SUCC_MEMO_LIMIT:
-                    succ_memo.clear()
-                succ_memo[mkey] = static
+        static = memo.get(mkey)
+        if static is None:  # paper: the goal once within r; improved: the aimed successor
+            extra = None if paper and dt > r else arcs.toward(px, py, ph, tx, ty, dt)
+            static = memo.put(mkey, static_successors(geom, arcs, px, py, ph, extra))
         cand, static_ok, steps, aimed = static
-        ok = static_ok.copy()
-        src = np.array([[px, py]])
-        delta = np.zeros(len(cand))
-        if timing is not None and ok.any():
-            idx = np.nonzero(ok)[0]
-            tv_ok, dl = timing.check_legs(
-                np.repeat(src, len(idx), axis=0), cand[idx], dist[nid], dist[nid] + steps[idx]
-            )
-            ok[idx] = tv_ok
-            delta[idx] = dl
+        ok, delta = check_legs_in_time(timing, (px, py), cand, static_ok, steps, n.dist[nid])
         if not ok.any():
             continue
         idx = np.nonzero(ok)[0]
-        if consistent:
-            lb = np.maximum(h[nid] - steps[idx], np.hypot(cand[idx, 0] - gx, cand[idx, 1] - gy))
-            hs = lb
-            tgs: list[tuple[float, float] | None] = [None] * len(idx)
+        reached = dt <= r  # the aimed (or goal) successor lands on its target
+        # heuristic values of the successors
+        if lazy:
+            hs = np.maximum(n.h[nid] - steps[idx], np.hypot(cand[idx, 0] - gx, cand[idx, 1] - gy))
+            tgs: list[Point | None] = [None] * len(idx)
             exs = [False] * len(idx)
             for k, j in enumerate(idx):
                 if j == aimed:
-                    hs[k] = max(h[nid] - steps[j], 0.0)
-                    reached = dt <= r
+                    hs[k] = max(n.h[nid] - steps[j], 0.0)
                     tgs[k] = None if reached else (tx, ty)
                     exs[k] = True
         else:
             hs, tv = evaluate(cand[idx])
             tgs = [(float(a), float(b)) for a, b in tv]
             exs = [True] * len(idx)
+        g0, d0 = n.g[nid], n.dist[nid]
         for k, j in enumerate(idx):
             hv = float(hs[k])
             if not math.isfinite(hv):
                 continue
             x, y = float(cand[j, 0]), float(cand[j, 1])
-            is_goal = j == aimed and dt <= r and tx == gx and ty == gy
+            on_target = j == aimed and reached
+            is_goal = on_target and tx == gx and ty == gy
             if is_goal:
-                x, y = gx, gy
-                hv = 0.0
+                x, y, hv = gx, gy, 0.0
                 tgs[k] = (gx, gy)
-            if is_goal:
-                key: object = goal_key
-            elif j == aimed and dt <= r:
-                key = ("corner", x, y)  # corners are discrete points: merge only with themselves
-            else:
-                key = (math.floor(x / cell), math.floor(y / cell))
-            gc = g[nid] + float(steps[j]) + beta * float(delta[j])
-            dc = dist[nid] + float(steps[j])
-            hd = math.atan2(y - py, x - px)
-            fnew = gc + max(hv, l_arr - dc)
-            old = cells.get(key)
-            if old is not None:
-                fold = g[old] + max(h[old], l_arr - dist[old])
-                better = fnew < fold - 1e-6 or (exs[k] and not exact[old] and fnew <= fold + 1e-6)
-                if not better:
-                    continue
-                alive[old] = False
-            add(x, y, hd, gc, dc, nid, hv, exs[k], tgs[k], key)
+            step = float(steps[j])
+            merge.offer(
+                merge.key(x, y, is_goal, on_target),
+                x,
+                y,
+                math.atan2(y - py, x - px),
+                g0 + step + beta * float(delta[j]),
+                d0 + step,
+                nid,
+                hv,
+                exs[k],
+                tgs[k],
+            )
     raise NoRoute(
         f"no conflict-free route: the search exhausted the reachable airspace ({expanded} expansions)",
         expanded=expanded,

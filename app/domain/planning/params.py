@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 HEURISTICS = ("visibility", "extreme_vertex")
+VARIANTS = ("improved", "paper")
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,9 @@ class PlannerParams:
       t_d, seconds) checks exactly the provisional corridor the flight will hold, window by window (see
       :mod:`app.domain.planning.timing`), with ``window_margin_s`` (the OVs' time margin) and
       ``arrival_tail_s`` (how long the destination stays held after the slowest arrival).
+    * ``variant``: ``"improved"`` (aimed successor, f-based cell merging, rope pull) or ``"paper"`` (the
+      paper's A* as written: arc successors only, g-based merging within the merge radius, no rope pull);
+      see :mod:`app.domain.planning.astar` and :meth:`paper`.
     """
 
     clearance_m: float = 50.0
@@ -66,6 +70,7 @@ class PlannerParams:
     window_s: float | None = None
     window_margin_s: float = 2.0
     arrival_tail_s: float = 0.0
+    variant: str = "improved"
 
     def __post_init__(self) -> None:
         problems = []
@@ -109,6 +114,8 @@ class PlannerParams:
             problems.append("window_s must be > 0 (or None)")
         if not (self.window_margin_s >= 0 and self.arrival_tail_s >= 0):
             problems.append("window_margin_s and arrival_tail_s must be >= 0")
+        if self.variant not in VARIANTS:
+            problems.append(f"variant must be one of {VARIANTS}")
         if self.start_headings < 3:
             problems.append("start_headings must be >= 3")
         if problems:
@@ -118,3 +125,11 @@ class PlannerParams:
     def max_turn_rad(self) -> float:
         """Largest heading change at a node (radians): alpha / 2."""
         return math.radians(self.arc_angle_deg) / 2.0
+
+    @classmethod
+    def paper(cls, **overrides: object) -> PlannerParams:
+        """The paper's A* (section IV): its variant and its heuristic (the extreme-vertex one, equation 3,
+        omega 1.2); other fields as given, else the defaults."""
+        fields: dict[str, object] = {"variant": "paper", "heuristic": "extreme_vertex", "omega": 1.2}
+        fields.update(overrides)
+        return cls(**fields)  # type: ignore[arg-type]

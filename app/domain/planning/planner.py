@@ -16,7 +16,7 @@ import numpy as np
 
 from app.domain.airspace import Airspace
 from app.domain.occupancy import Obstacle4D, OccupancyIndex, reservation_obstacles
-from app.domain.planning.astar import search
+from app.domain.planning.astar import SearchProblem, search
 from app.domain.planning.deconflict import TimeChecker, is_full_static, nfz_obstacles
 from app.domain.planning.heuristics import ExtremeVertexHeuristic, VisibilityHeuristic
 from app.domain.planning.params import PlannerParams
@@ -89,7 +89,9 @@ class Planner:
             self._memos.pop(next(iter(self._memos)))
         return memo
 
-    def _check_endpoints(self, o: tuple[float, float], d: tuple[float, float]) -> None:
+    def check_endpoints(self, o: tuple[float, float], d: tuple[float, float]) -> None:
+        """NoRoute when no departure time can help: an endpoint outside the free airspace, or the two in
+        different free-space components (local metres)."""
         c = self.params.clearance_m
         for name, p in (("origin", o), ("destination", d)):
             if not self.geom.contains(p):
@@ -105,25 +107,10 @@ class Planner:
                 f"{c:g} m) separate it from the origin"
             )
 
-    def shortest_path(self, origin_xy: Sequence[float], dest_xy: Sequence[float]) -> np.ndarray:
-        """Exact shortest polyline (n, 2) among the buffered static NFZs (no turn limit, no time)."""
-        o, d = _xy(origin_xy, "origin"), _xy(dest_xy, "destination")
-        self._check_endpoints(o, d)
-        table = self.goal_table(d)
-        heur = VisibilityHeuristic(self.geom, table)
-        hv, tv = heur.evaluate(np.array([o]))
-        if not math.isfinite(hv[0]):
-            raise NoRoute("the destination is unreachable from the origin")
-        first = tv[0]
-        if np.allclose(first, d):
-            return np.array([o, d])
-        idx = int(np.argmin(np.hypot(*(self.geom.corner_xy - first).T)))
-        return np.array([o, *self.geom.path_to_goal(idx, table), d])
-
     def shortest_length(self, origin_xy: Sequence[float], dest_xy: Sequence[float]) -> float:
         """Exact visibility-graph shortest length (metres) with the same clearance; raises NoRoute."""
         o, d = _xy(origin_xy, "origin"), _xy(dest_xy, "destination")
-        self._check_endpoints(o, d)
+        self.check_endpoints(o, d)
         hv, _ = VisibilityHeuristic(self.geom, self.goal_table(d)).evaluate(np.array([o]))
         if not math.isfinite(hv[0]):
             raise NoRoute("the destination is unreachable from the origin")
@@ -177,7 +164,7 @@ class Planner:
             )
         if altitude_band is not None and not altitude_band[0] <= altitude_band[1]:
             raise ValueError("altitude_band must be (lower, upper) with lower <= upper")
-        self._check_endpoints(o, d)
+        self.check_endpoints(o, d)
         if deadline is None:
             deadline = t_start + p.time_budget_s
         checker = self._checker(occupancy, altitude_band)
@@ -213,23 +200,27 @@ class Planner:
                 consistent = False
             try:
                 res = search(
-                    self.geom,
-                    heur.evaluate,
-                    o,
-                    d,
-                    p,
-                    deadline,
-                    consistent,
-                    timing,
-                    shortest,
-                    max_expansions,
-                    succ_memo if consistent else None,
+                    SearchProblem(
+                        self.geom,
+                        heur.evaluate,
+                        o,
+                        d,
+                        p,
+                        deadline,
+                        consistent=consistent,
+                        timing=timing,
+                        shortest_m=shortest,
+                        max_expansions=max_expansions,
+                        succ_memo=succ_memo if consistent else None,
+                    )
                 )
             except NoRoute as exc:
                 exc.seconds = time.perf_counter() - t_start
                 raise
             expanded = res.expanded
-            path = rope_pull(res.path, self.geom, p.max_turn_rad, timing, beta=p.beta)
+            path = res.path
+            if p.variant != "paper":  # the paper has no rope pull
+                path = rope_pull(res.path, self.geom, p.max_turn_rad, timing, beta=p.beta)
             if not self._valid(path, timing):  # never return an unchecked shortcut
                 path = res.path
                 if not self._valid(path, timing):
@@ -271,31 +262,3 @@ class Planner:
         if timing is not None and len(path) >= 2:
             return legs_ok(path, 0.0, timing)
         return True
-
-    def schedule(
-        self,
-        origin_xy: Sequence[float],
-        dest_xy: Sequence[float],
-        earliest: float,
-        latest: float,
-        cruise_speed_mps: float,
-        occupancy: OccupancyIndex | None = None,
-        altitude_band: tuple[float, float] | None = None,
-        step_s: float = 30.0,
-        budget_s: float | None = None,
-    ) -> Route:
-        """The route at the earliest feasible departure earliest + k * step_s <= latest (paper VI-C)."""
-        from app.domain.planning.schedule import schedule
-
-        return schedule(
-            self,
-            origin_xy,
-            dest_xy,
-            earliest,
-            latest,
-            cruise_speed_mps,
-            occupancy,
-            altitude_band,
-            step_s,
-            budget_s,
-        )

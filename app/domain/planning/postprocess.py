@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from app.domain.planning.astar import _angle_diff
+from app.domain.planning.astar import angle_diff
 from app.domain.planning.timing import FlightTiming
 from app.domain.planning.visibility import StaticGeometry
 
@@ -68,11 +68,11 @@ def rope_pull(
                 vis = geom.segments_clear(np.repeat(pts[i : i + 1], len(js), axis=0), pts[js])
                 for j in js[vis]:
                     ang = math.atan2(pts[j, 1] - pts[i, 1], pts[j, 0] - pts[i, 0])
-                    if heading_in is not None and abs(_angle_diff(ang, heading_in)) > tol:
+                    if heading_in is not None and abs(angle_diff(ang, heading_in)) > tol:
                         continue
                     if j < n - 1:
                         nxt = math.atan2(pts[j + 1, 1] - pts[j, 1], pts[j + 1, 0] - pts[j, 0])
-                        if abs(_angle_diff(nxt, ang)) > tol:
+                        if abs(angle_diff(nxt, ang)) > tol:
                             continue
                     if timing is not None and not legs_ok(
                         np.vstack([pts[i : i + 1], pts[j:]]), dist_i, timing

@@ -1,5 +1,8 @@
 """The departure scheduler (paper section VI-C): the earliest feasible departure in 30-s steps.
 
+The single entry for planning a flight: ``schedule(planner, ...)`` drives :meth:`Planner.plan` and
+:meth:`Planner.check_endpoints`; the planner knows nothing of it.
+
 Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest + k * step_s``.
 
 1. A first pass tries the slots in order with cheap searches: the tight detour limit
@@ -19,13 +22,10 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 from app.domain.occupancy import OccupancyIndex
+from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
-
-if TYPE_CHECKING:
-    from app.domain.planning.planner import Planner
 
 
 def departure_slots(earliest: float, latest: float, step_s: float) -> list[float]:
@@ -58,7 +58,7 @@ def schedule(
     params = planner.params
     total = 3.0 * params.time_budget_s if budget_s is None else float(budget_s)
     end = t0 + total
-    planner._check_endpoints(  # static impossibility: no shift helps
+    planner.check_endpoints(  # static impossibility: no shift helps
         (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
     )
     passes: list[tuple[float, int | None, float]] = [

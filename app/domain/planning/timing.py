@@ -21,7 +21,6 @@ Two ways to check a leg (the part of the route from distance d0 to d1):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,11 +103,3 @@ class FlightTiming:
         here = np.array([start], dtype=float)
         ok, _ = self.check_legs(here, here, np.zeros(1), np.zeros(1), owners=owners)
         return not bool(ok[0])
-
-
-def windows_of(departure: float, end: float, window_s: float) -> list[tuple[float, float]]:
-    """[T_k, T_(k+1)] windows from departure until ``end`` (the last one may be shorter), POSIX s."""
-    if not window_s > 0:
-        raise ValueError("window_s must be > 0")
-    n = max(1, int(math.ceil((end - departure) / window_s - 1e-9)))
-    return [(departure + k * window_s, min(departure + (k + 1) * window_s, end)) for k in range(n)]

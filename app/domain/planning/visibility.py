@@ -208,18 +208,6 @@ class StaticGeometry:
             via = vis[best]
         return GoalTable(g, dist_to_goal, via)
 
-    def path_to_goal(self, start_corner: int, table: GoalTable) -> list[tuple[float, float]]:
-        """Corner coordinates from ``start_corner`` along the shortest path to the goal (goal excluded)."""
-        last = int(table.via[start_corner])
-        chain = [last]
-        cur = last
-        while cur != start_corner:
-            cur = int(self.pred[start_corner, cur])
-            if cur < 0:
-                break
-            chain.append(cur)
-        return [tuple(self.corner_xy[i]) for i in reversed(chain)]
-
 
 @dataclass(frozen=True)
 class GoalTable:
