@@ -80,14 +80,6 @@ def frame_for(geom_wgs84: BaseGeometry) -> LocalFrame:
     return LocalFrame((minx + maxx) / 2.0, (miny + maxy) / 2.0)
 
 
-def polyline_length(xy: np.ndarray) -> float:
-    """Length in metres of a polyline given as an (n, 2) array of local metres."""
-    arr = np.asarray(xy, dtype=float)
-    if len(arr) < 2:
-        return 0.0
-    return float(np.sum(np.hypot(*np.diff(arr, axis=0).T)))
-
-
 def ellipse_polygon(
     mean: Sequence[float], cov: np.ndarray, z: float, n: int = 32, circumscribe: bool = True
 ) -> Polygon:

@@ -302,10 +302,6 @@ class OccupancyIndex:
             self._trees[b] = cached
         return cached
 
-    def bin_arrays(self, b: int) -> ObstacleArrays:
-        """Column arrays of the obstacles filed under time bin ``b`` (built lazily, cached)."""
-        return self.bin_entries(b)[1]
-
     def bin_entries(self, b: int) -> tuple[list[int], ObstacleArrays]:
         """(obstacle ids, column arrays) of time bin ``b``; ids identify obstacles across bins."""
         cached = self._arrays.get(b)
@@ -314,11 +310,6 @@ class OccupancyIndex:
             cached = (ids, ObstacleArrays.build([self._obs[i] for i in ids]))
             self._arrays[b] = cached
         return cached
-
-    def window_arrays(self, t0: float, t1: float) -> ObstacleArrays:
-        """Column arrays of every obstacle filed under a bin touched by [t0, t1] (no duplicates)."""
-        ids = sorted(self._ids_in(t0, t1))
-        return ObstacleArrays.build([self._obs[i] for i in ids])
 
     def bins_of(self, t0: float, t1: float) -> list[int]:
         """The non-empty bins touched by [t0, t1] (finite times)."""

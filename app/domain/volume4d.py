@@ -20,25 +20,26 @@ Intersection is layered: time first, then altitude, then the footprints in a loc
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import shapely
 from pyproj import Geod
 from shapely.geometry import Polygon
 
 from app.domain.geo import LocalFrame
-from app.domain.volumes import OperationalVolume
+from app.domain.volumes import OperationalVolume, intersects_4d, overlaps
 
 ALTITUDE_REFERENCE = "W84"
 ALTITUDE_UNITS = "M"
 TIME_FORMAT = "RFC3339"
 # Vertices used to approximate an F3548 outline_circle (the polygon circumscribes the circle).
 CIRCLE_VERTICES = 32
+
+PREFILTER_MARGIN_DEG = 1e-5  # ~1 m: lon/lat prefilters (e.g. PostGIS) grown by this only over-select
 
 _GEOD = Geod(ellps="WGS84")
 
@@ -104,28 +105,36 @@ class Volume4D:
 
     def overlaps_time(self, other: Volume4D) -> bool:
         """Open-interval overlap: volumes that only touch at an instant do not overlap."""
-        return self.time_start < other.time_end and other.time_start < self.time_end
+        return overlaps(self.time_start, self.time_end, other.time_start, other.time_end)
 
     def overlaps_altitude(self, other: Volume4D) -> bool:
         """Open-interval overlap of the altitude bands (metres W84)."""
-        return self.altitude_lower < other.altitude_upper and other.altitude_lower < self.altitude_upper
+        return overlaps(self.altitude_lower, self.altitude_upper, other.altitude_lower, other.altitude_upper)
 
     def intersects(self, other: Volume4D, frame: LocalFrame | None = None) -> bool:
-        """4D intersection: time first, then altitude, then the footprints in a local plane.
+        """4D intersection (:func:`app.domain.volumes.intersects_4d`) with the footprints in a local plane.
 
         Footprints are compared in ``frame`` (local metres) or, when none is given, in a local frame
         centred on the two volumes' joint bounding box. Touching footprints intersect.
         """
-        if not (self.overlaps_time(other) and self.overlaps_altitude(other)):
-            return False
+        return intersects_4d(
+            (self.time_start, self.time_end),
+            (other.time_start, other.time_end),
+            (self.altitude_lower, self.altitude_upper),
+            (other.altitude_lower, other.altitude_upper),
+            lambda: self._local_pair(other, frame),
+        )
+
+    def _local_pair(self, other: Volume4D, frame: LocalFrame | None) -> tuple[Polygon, Polygon] | None:
+        """Both footprints in ``frame`` (or one near both); None when their lon/lat boxes are disjoint."""
         a, b = self.bounds(), other.bounds()
         if a[0] > b[2] or b[0] > a[2] or a[1] > b[3] or b[1] > a[3]:
-            return False
+            return None
         if frame is None:
             frame = _frame_near(
                 (min(a[0], b[0]) + max(a[2], b[2])) / 2, (min(a[1], b[1]) + max(a[3], b[3])) / 2
             )
-        return bool(shapely.intersects(self.footprint_local(frame), other.footprint_local(frame)))
+        return self.footprint_local(frame), other.footprint_local(frame)
 
     # ---------------------------------------------------------------- F3548 mapping
 
@@ -207,19 +216,6 @@ def from_polygon_wgs84(
 
 
 from_f3548 = Volume4D.from_f3548
-
-
-def any_intersect(ours: Sequence[Volume4D], theirs: Sequence[Volume4D]) -> bool:
-    """True when any of ``ours`` intersects any of ``theirs`` in 4D."""
-    return any(a.intersects(b) for a in ours for b in theirs)
-
-
-def bounding_time(volumes: Iterable[Volume4D]) -> tuple[float, float]:
-    """(earliest time_start, latest time_end) over ``volumes`` (POSIX s)."""
-    vols = list(volumes)
-    if not vols:
-        raise Volume4DError("no volumes")
-    return min(v.time_start for v in vols), max(v.time_end for v in vols)
 
 
 # -------------------------------------------------------------------- time helpers

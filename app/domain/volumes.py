@@ -6,15 +6,37 @@ Frames and units: ellipse means and covariances, and footprints, are in the airs
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
 
 from app.domain.flight_model import FlightModel
-from app.domain.geo import LocalFrame, ellipse_polygon
+from app.domain.geo import ellipse_polygon
+
+
+def overlaps(lo_a: float, hi_a: float, lo_b: float, hi_b: float) -> bool:
+    """Open-interval overlap of [lo_a, hi_a] and [lo_b, hi_b]: intervals that only touch do not overlap."""
+    return lo_a < hi_b and lo_b < hi_a
+
+
+def intersects_4d(
+    time_a: tuple[float, float],
+    time_b: tuple[float, float],
+    altitude_a: tuple[float, float],
+    altitude_b: tuple[float, float],
+    footprints: Callable[[], tuple[BaseGeometry, BaseGeometry] | None],
+) -> bool:
+    """The domain's one 4D intersection test: time first (POSIX s), then altitude (metres), then the
+    footprints in one plane, built only when both intervals overlap (``footprints`` may return None when
+    they are disjoint by a cheaper test). Touching footprints intersect."""
+    if not (overlaps(*time_a, *time_b) and overlaps(*altitude_a, *altitude_b)):
+        return False
+    pair = footprints()
+    return pair is not None and bool(shapely.intersects(pair[0], pair[1]))
 
 
 @dataclass(frozen=True)
@@ -77,30 +99,22 @@ class OperationalVolume:
     ellipses: tuple[Ellipse, ...] = ()
 
     def overlaps_time(self, other: OperationalVolume) -> bool:
-        return self.time_start < other.time_end and other.time_start < self.time_end
+        return overlaps(self.time_start, self.time_end, other.time_start, other.time_end)
 
     def overlaps_altitude(self, other: OperationalVolume) -> bool:
-        return (
-            self.altitude_lower_m < other.altitude_upper_m and other.altitude_lower_m < self.altitude_upper_m
+        return overlaps(
+            self.altitude_lower_m, self.altitude_upper_m, other.altitude_lower_m, other.altitude_upper_m
         )
 
     def intersects(self, other: OperationalVolume) -> bool:
-        """4D intersection: time first, then altitude, then the footprints."""
-        return (
-            self.overlaps_time(other)
-            and self.overlaps_altitude(other)
-            and bool(shapely.intersects(self.footprint, other.footprint))
+        """4D intersection (:func:`intersects_4d`) of the footprints in local metres."""
+        return intersects_4d(
+            (self.time_start, self.time_end),
+            (other.time_start, other.time_end),
+            (self.altitude_lower_m, self.altitude_upper_m),
+            (other.altitude_lower_m, other.altitude_upper_m),
+            lambda: (self.footprint, other.footprint),
         )
-
-    def ellipse_at(self, t: float) -> Ellipse | None:
-        """The ellipse whose sample time is nearest to t, if t lies in the window."""
-        if not self.ellipses or not (self.time_start <= t <= self.time_end):
-            return None
-        times = np.array([e.t for e in self.ellipses])
-        return self.ellipses[int(np.argmin(np.abs(times - t)))]
-
-    def footprint_wgs84(self, frame: LocalFrame) -> Polygon:
-        return frame.geometry_to_wgs84(self.footprint)
 
 
 @dataclass(frozen=True)
@@ -117,11 +131,6 @@ class Contract:
     @property
     def time_end(self) -> float:
         return self.ovs[-1].time_end
-
-    def conflicts_with(self, other: Contract | Sequence[OperationalVolume]) -> list[tuple[int, int]]:
-        """Index pairs (ours, theirs) of OVs that intersect in 4D."""
-        theirs = other.ovs if isinstance(other, Contract) else tuple(other)
-        return [(i, j) for i, a in enumerate(self.ovs) for j, b in enumerate(theirs) if a.intersects(b)]
 
     def mean_area_m2(self) -> float:
         return float(np.mean([ov.footprint.area for ov in self.ovs])) if self.ovs else 0.0
