@@ -42,6 +42,7 @@ from app.domain.simulation import (
     initial_fleet,
     job_rng,
     reinject,
+    schedule_speeds,
 )
 
 
@@ -289,6 +290,8 @@ class _Engine:
         # The t = 0 sample: the initial fleet.
         self._legs = legs
         self._record(jobs, rec, offsets, done, 0.0, arrived, routes, 0)
+        own_speed = [st.speed.copy() for st in states]  # each aircraft's own (drawn) speed, m/s
+        keepers = [j for j, job in enumerate(jobs) if job.settings.schedule_keeping_tau_s is not None]
         t = 0.0
         chunk = 0
         while not all(done):
@@ -300,6 +303,11 @@ class _Engine:
                     raise SimulatorError(f"BlueSky clock at {bs.sim.simt} s, expected {t} s")
                 arrived |= ~bs.traf.swlnav
                 self._record(jobs, rec, offsets, done, t, arrived, routes, chunk)
+                for j in keepers:
+                    if not done[j]:
+                        self._keep_schedule(
+                            jobs[j], rec[j], own_speed[j], np.arange(offsets[j], offsets[j + 1]), t
+                        )
                 # A job ends with the sample at which its last aircraft passed the last waypoint.
                 for j in range(len(jobs)):
                     if not done[j] and arrived[offsets[j] : offsets[j + 1]].all():
@@ -315,15 +323,31 @@ class _Engine:
                     done[j] = True
                     done_cb(j, self._traces(job, rec[j]))
                     continue
+                if job.settings.reinjection == "none":  # continuous flight: no re-injection, no teleport
+                    continue
                 last = rec[j]
                 xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][-1], last["lat"][-1]))
-                state = FleetState(xy, last["act"][-1].copy(), last["tas"][-1].copy())
+                state = FleetState(xy, last["act"][-1].copy(), own_speed[j])
                 new = reinject(job, state, rngs[j], time_s=t)
+                own_speed[j] = new.speed.copy()
                 idx = np.arange(offsets[j], offsets[j + 1])
                 arrived[sl] = new.active == ARRIVED
                 self._cohort[sl] = new.active
                 self._apply(job, legs[j], idx, new)
             chunk += 1
+
+    def _keep_schedule(
+        self, job: SimulationJob, last: dict[str, list], speed: np.ndarray, idx: np.ndarray, t: float
+    ) -> None:
+        """Schedule keeping of a continuous fleet: new speed commands from the sample just recorded."""
+        act = last["act"][-1]
+        fly = act != ARRIVED
+        if not fly.any():
+            return
+        xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][-1], last["lat"][-1]))
+        cmd = schedule_speeds(job, FleetState(xy[fly], act[fly], speed[fly]), t)
+        i = idx[fly]
+        self.bs.traf.selspd[i] = self.aero.vtas2cas(cmd, self.bs.traf.alt[i])
 
     def _rotor_types(self) -> set[str]:
         coeff = self.bs.traf.perf.coeff

@@ -21,11 +21,14 @@ margin, and its time range is widened by ``time_margin_s`` (2 s) on both sides, 
 OVs overlap: an aircraft a second or two off the fleet's schedule at a window boundary is still inside
 a valid OV.
 
-The accuracy test flies a fresh fleet (independent seed, added position and speed noise, see
-:meth:`MonteCarloSettings.for_accuracy`) and reports the share of its 1-s positions, while flying, that
-lie inside a valid OV: one whose time range contains the sample time, whose altitude band contains the
-altitude and whose footprint contains the position. Positions after the contract's end count as
-outside.
+Every contract carries the flight model it was generated for (:class:`~app.domain.flight_model.FlightModel`,
+:func:`declared_model`). The accuracy test flies an independent fleet of **that model, continuously**
+(:func:`continuous_settings`: another seed, plain draws, one speed per aircraft for the whole flight,
+no re-injection, no teleport, schedule keeping only if the model assumes it) and reports the share of
+its 1-s positions, while flying, that lie inside a valid OV: one whose time range contains the sample
+time, whose altitude band contains the altitude and whose footprint contains the position. Positions
+after the contract's end count as outside. (The Monte-Carlo's own re-injections are how the contract
+is *made*; they are not what the accuracy fleet flies.)
 """
 
 from __future__ import annotations
@@ -52,8 +55,9 @@ from app.domain.volumes import Contract, Ellipse, OperationalVolume
 
 DEFAULT_ALONG_TRACK_TOLERANCE_M = 30.0  # schedule keeping: the service's PLANNING_ALONG_TRACK_TOLERANCE_M
 POLYGON_VERTICES = 16  # circumscribed: +1 % area over 32, half the union time
-SPLIT_Z_RATIO = 1.25  # a fleet ellipse with z above this x the normal-theory z is split (bends)
-MAX_SPLIT_DEPTH = 2  # at most 4 pieces per sample
+SPLIT_Z_RATIO = FitSettings.split_z_ratio  # default: a fleet ellipse with z above this x base z is split
+MAX_SPLIT_DEPTH = FitSettings.max_split_depth  # default: at most 4 pieces per sample
+ACCURACY_SCHEDULE_TAU_S = 10.0  # the accuracy fleet's schedule keeper (when the model assumes one)
 
 
 @dataclass(frozen=True)
@@ -123,8 +127,8 @@ def _split_fit(
     t: float, pts: np.ndarray, rng: np.random.Generator, settings: FitSettings, depth: int
 ) -> list[EllipseFit]:
     fit = fit_ellipse(t, pts, rng, settings)
-    limit = SPLIT_Z_RATIO * base_z(settings.inclusion)
-    if depth >= MAX_SPLIT_DEPTH or fit.ellipse.z <= limit or len(pts) < 2 * settings.min_fit_points:
+    limit = settings.split_z_ratio * base_z(settings.inclusion)
+    if depth >= settings.max_split_depth or fit.ellipse.z <= limit or len(pts) < 2 * settings.min_fit_points:
         return [fit]
     axis = np.array([np.cos(fit.rotation_rad), np.sin(fit.rotation_rad)])
     order = np.argsort(pts @ axis, kind="stable")
@@ -143,7 +147,7 @@ def fit_pieces(
     to less than its area.
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xB3D5]))
-    limit = SPLIT_Z_RATIO * base_z(settings.inclusion)
+    limit = settings.split_z_ratio * base_z(settings.inclusion)
     out: dict[int, tuple[EllipseFit, ...]] = {}
     for k, f in enumerate(fits):
         if f.ellipse.z <= limit:
@@ -204,6 +208,79 @@ def fit_cohorts(traces: Traces, departure: float, settings: FitSettings, seed: i
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class GroupFit:
+    """One progress group at one sample: its ellipse and the members' mean displacement (m) to the next
+    sample (zero at the last), which the footprint sweeps it along."""
+
+    k: int
+    fit: EllipseFit
+    shift: tuple[float, float]
+
+
+def fit_progress_groups(
+    traces: Traces, job: SimulationJob, departure: float, settings: FitSettings, seed: int, group_size: int
+) -> list[GroupFit]:
+    """Ellipses of the fleet cut into groups of ~``group_size`` aircraft by along-route progress.
+
+    At each sample the flying aircraft are ranked by their progress along the route
+    (:meth:`SimulationJob.progress`) and cut into ``max(1, n // group_size)`` runs of consecutive ranks,
+    neighbours sharing their boundary aircraft; each run is fitted like the fleet (the stated fit,
+    bloating included). A fleet strung out along a curved route (free flight: 4 m/s of speed spread
+    string it out by 240 m a minute) is then covered by a chain of small ellipses that follows the
+    route, instead of one ellipse (or a few halves) spanning its bends.
+    """
+    if group_size < 2:
+        raise ValueError("group_size must be >= 2")
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0x6A0F]))
+    times = departure + traces.t
+    pts = np.stack([traces.x, traces.y], axis=-1)
+    flying = traces.flying
+    n_all = pts.shape[1]
+    out: list[GroupFit] = []
+    full = np.flatnonzero(flying.all(axis=1))
+    if len(full):
+        prog = np.stack([job.progress(pts[k], traces.active[k]) for k in full])
+        order = np.argsort(prog, axis=1, kind="stable")
+        for lo, hi in _group_bounds(n_all, group_size):
+            members = order[:, lo : hi + 1]  # (K, m)
+            gp = np.take_along_axis(pts[full], members[:, :, None], axis=1)
+            fits = fit_ellipses(times[full], gp, rng, settings)
+            nxt = np.minimum(full + 1, len(traces.t) - 1)
+            gq = np.take_along_axis(pts[nxt], members[:, :, None], axis=1)
+            shift = (gq - gp).mean(axis=1)
+            out += [
+                GroupFit(int(k), f, (float(d[0]), float(d[1])))
+                for k, f, d in zip(full, fits, shift, strict=True)
+            ]
+    for k in np.flatnonzero(~flying.all(axis=1)):
+        fly = np.flatnonzero(flying[k]) if flying[k].any() else np.arange(n_all)
+        prog = job.progress(pts[k, fly], traces.active[k, fly])
+        ranked = fly[np.argsort(prog, kind="stable")]
+        nxt = min(k + 1, len(traces.t) - 1)
+        for lo, hi in _group_bounds(len(ranked), group_size):
+            m = ranked[lo : hi + 1]
+            f = fit_ellipse(float(times[k]), pts[k, m], rng, settings)
+            d = (pts[nxt, m] - pts[k, m]).mean(axis=0)
+            out.append(GroupFit(int(k), f, (float(d[0]), float(d[1]))))
+    out.sort(key=lambda g: g.k)
+    return out
+
+
+def _group_bounds(n: int, group_size: int) -> list[tuple[int, int]]:
+    """Rank ranges [lo, hi] (inclusive) of ``max(1, n // group_size)`` runs; neighbours share hi/lo."""
+    g = max(1, n // group_size)
+    cuts = np.round(np.linspace(0, n - 1, g + 1)).astype(int)
+    return [(int(cuts[i]), int(cuts[i + 1])) for i in range(g)]
+
+
+def group_hulls(groups: Sequence[GroupFit]) -> np.ndarray:
+    """Convex hull of each group's ellipse polygon and its copy moved by the group's shift."""
+    verts = ellipse_vertices([g.fit.ellipse for g in groups])
+    moved = verts + np.array([g.shift for g in groups])[:, None, :]
+    return shapely.convex_hull(shapely.multipoints(np.concatenate([verts, moved], axis=1)))
+
+
 def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> np.ndarray:
     """(m, n, 2) vertices of polygons circumscribing each ellipse (local metres)."""
     means = np.array([e.mean for e in ellipses], dtype=float)
@@ -251,6 +328,7 @@ def build_contract(
     arrival: tuple[float, float, float] | None = None,
     pieces: Mapping[int, Sequence[EllipseFit]] | None = None,
     footprint_margin_m: float = 0.0,
+    groups: Sequence[GroupFit] | None = None,
 ) -> Contract:
     """OVs per window from per-sample fits (see the module docstring).
 
@@ -263,6 +341,8 @@ def build_contract(
     ``pieces``: sample index -> ellipses that replace the fleet's there (:func:`fit_pieces`).
     ``footprint_margin_m``: each footprint is buffered by this (navigation error the fleet does not
     model, e.g. the step-phase wobble of a simulator on short legs).
+    ``groups``: progress-group ellipses (:func:`fit_progress_groups`); when given they replace the
+    fleet's ellipses and pieces: each is swept along its members' motion to the next sample.
     """
     if window_s <= 0:
         raise ValueError("window_s must be > 0")
@@ -278,8 +358,13 @@ def build_contract(
         k += 1
         if len(sel) == 0:
             continue
-        hulls = [sweep_hulls(_sample_vertices(verts, sel, pieces))]
-        extra = []
+        extra: list[Ellipse] = []
+        if groups is not None:
+            mine = [g for g in groups if sel[0] <= g.k <= sel[-1]]
+            hulls = [group_hulls(mine)] if mine else []
+            extra = [g.fit.ellipse for g in mine]
+        else:
+            hulls = [sweep_hulls(_sample_vertices(verts, sel, pieces))]
         for block in cohorts:
             inwin = (t[block.rows] >= lo - 1e-9) & (t[block.rows] <= hi + 1e-9)
             if inwin.any():
@@ -301,7 +386,12 @@ def build_contract(
                 footprint=footprint,
                 altitude_lower_m=alt_lo,
                 altitude_upper_m=alt_hi,
-                ellipses=tuple(sorted(_sample_ellipses(ellipses, sel, pieces) + extra, key=lambda e: e.t)),
+                ellipses=tuple(
+                    sorted(
+                        ([] if groups is not None else _sample_ellipses(ellipses, sel, pieces)) + extra,
+                        key=lambda e: e.t,
+                    )
+                ),
             )
         )
         if hi >= end:
@@ -353,12 +443,51 @@ def contract_accuracy(contract: Contract, traces: Traces, departure: float) -> f
     return float(inside[flying].sum() / total) if total else 1.0
 
 
+def continuous_settings(
+    model: FlightModel,
+    settings: MonteCarloSettings,
+    seed: int | None = None,
+    aircraft: int | None = None,
+    schedule_tau_s: float = ACCURACY_SCHEDULE_TAU_S,
+) -> MonteCarloSettings:
+    """The accuracy fleet of ``model``: an independent fleet flying it **continuously**.
+
+    Each aircraft takes off uniformly (plain draws) in the model's take-off disc, flies one speed drawn
+    uniformly (plain draws) from the model's range for the whole flight, with no re-injection and no
+    teleport; with schedule keeping only if the model assumes it (a proportional keeper of time
+    constant ``schedule_tau_s``, see :func:`~app.domain.simulation.schedule_speeds`). The seed defaults
+    to one derived from the contract's (a different stream); altitude: the middle of the model's band.
+    Sampling, step and chunk grid (which only groups jobs into runs) are the contract's.
+    """
+    return replace(
+        settings,
+        aircraft=settings.aircraft if aircraft is None else int(aircraft),
+        seed=(settings.seed * 7919 + 104_729) % (2**63) if seed is None else int(seed),
+        initial_radius_m=model.initial_radius_m,
+        speed_range_mps=(model.speed_min_mps, model.speed_max_mps),
+        altitude_m=(model.altitude_lower_m + model.altitude_upper_m) / 2.0,
+        reinjection="none",
+        stratified=False,
+        position_noise_m=0.0,
+        speed_noise_mps=0.0,
+        schedule_anchor=False,
+        schedule_keeping_tau_s=schedule_tau_s if model.schedule_keeping else None,
+    )
+
+
 def _jobs(
-    routes: Sequence[RouteLike], frame: LocalFrame, settings: MonteCarloSettings, check_accuracy: bool
+    routes: Sequence[RouteLike],
+    frame: LocalFrame,
+    settings: MonteCarloSettings,
+    models: Sequence[FlightModel],
+    check_accuracy: bool,
 ) -> list[SimulationJob]:
     jobs = [SimulationJob.from_route(r, frame, settings) for r in routes]
     if check_accuracy:
-        jobs += [SimulationJob.from_route(r, frame, settings.for_accuracy()) for r in routes]
+        jobs += [
+            SimulationJob.from_route(r, frame, continuous_settings(m, settings))
+            for r, m in zip(routes, models, strict=True)
+        ]
     return jobs
 
 
@@ -374,6 +503,7 @@ def generate_contracts(
     keep_traces: bool = False,
     flight_model: FlightModel | None = None,
     along_track_tolerance_m: float | None = None,
+    group_size: int | None = None,
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
@@ -388,7 +518,13 @@ def generate_contracts(
     """
     fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
     t0 = time.perf_counter()
-    jobs = _jobs(routes, frame, settings, check_accuracy)
+    models = [
+        flight_model
+        if flight_model is not None
+        else declared_model(settings, r.cruise_speed_mps, window_s, fs, None, along_track_tolerance_m)
+        for r in routes
+    ]
+    jobs = _jobs(routes, frame, settings, models, check_accuracy)
     n = len(routes)
     traces: dict[int, Traces] = {}
     built: dict[int, tuple[Contract, list[EllipseFit], dict[str, float]]] = {}
@@ -402,8 +538,13 @@ def generate_contracts(
         t1 = time.perf_counter()
         dep = float(routes[k].departure)
         fits = fit_samples(tr, dep, fs, settings.seed)
-        cohorts = fit_cohorts(tr, dep, fs, settings.seed)
-        pieces = fit_pieces(tr, dep, fits, fs, settings.seed)
+        cohorts = fit_cohorts(tr, dep, fs, settings.seed) if settings.reinjection == "groups" else []
+        pieces = fit_pieces(tr, dep, fits, fs, settings.seed) if group_size is None else None
+        groups = (
+            None
+            if group_size is None
+            else fit_progress_groups(tr, jobs[k], dep, fs, settings.seed, group_size)
+        )
         end = np.asarray(routes[k].waypoints, dtype=float)[-1]
         pad = (float(end[0]), float(end[1]), float(settings.reinjection_radius_m))
         contract = build_contract(
@@ -417,13 +558,9 @@ def generate_contracts(
             arrival=pad,
             pieces=pieces,
             footprint_margin_m=fs.footprint_margin_m,
+            groups=groups,
         )
-        model = (
-            declared_model(settings, routes[k].cruise_speed_mps, window_s, fs, None, along_track_tolerance_m)
-            if flight_model is None
-            else flight_model
-        )
-        contract = replace(contract, flight_model=model)
+        contract = replace(contract, flight_model=models[k])
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
     results = []
@@ -455,6 +592,7 @@ def generate_contract(
     keep_traces: bool = False,
     flight_model: FlightModel | None = None,
     along_track_tolerance_m: float | None = None,
+    group_size: int | None = None,
 ) -> ContractResult:
     """The contract of one route (see :func:`generate_contracts`).
 
@@ -473,4 +611,5 @@ def generate_contract(
         keep_traces,
         flight_model,
         along_track_tolerance_m,
+        group_size,
     )[0]

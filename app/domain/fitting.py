@@ -49,6 +49,8 @@ class FitSettings:
     altitude_margin_m: float = 5.0
     time_margin_s: float = 2.0  # OV time ranges widened by this on both sides (contract assembly)
     footprint_margin_m: float = 0.0  # OV footprints buffered by this, metres (contract assembly)
+    max_split_depth: int = 2  # bends: a bloated fleet ellipse is halved at most this often (2**d pieces)
+    split_z_ratio: float = 1.25  # ... when its z exceeds this x the normal-theory z
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.inclusion < 1.0:
@@ -61,6 +63,10 @@ class FitSettings:
             raise FittingError("alpha_step and min_sigma_m must be > 0, altitude_margin_m >= 0")
         if not 0 <= self.footprint_margin_m <= 100:
             raise FittingError("footprint_margin_m must be in [0, 100]")
+        if not 0 <= self.max_split_depth <= 8:
+            raise FittingError("max_split_depth must be in [0, 8]")
+        if not self.split_z_ratio >= 1.0:
+            raise FittingError("split_z_ratio must be >= 1")
         if not 0 <= self.time_margin_s <= 60:
             raise FittingError("time_margin_s must be in [0, 60]")
 

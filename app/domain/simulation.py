@@ -62,7 +62,7 @@ the 13-17 m/s range). A run ends at the sample where its last aircraft passes th
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
@@ -71,6 +71,7 @@ import numpy as np
 from app.domain.geo import LocalFrame
 
 SPEED_MODES = ("paper", "cruise")
+REINJECTION_MODES = ("groups", "resample", "none")
 PAPER_SPEED_RANGE_MPS = (13.0, 17.0)
 ARRIVED = -1  # active-waypoint marker of an aircraft that has passed the last waypoint
 
@@ -113,6 +114,15 @@ class MonteCarloSettings:
     max_duration_s: float | None = None  # default: long enough for the slowest aircraft plus 3 chunks
     reinjection_radius_m: float = 15.0  # position-uncertainty disc at each chunk boundary
     schedule_anchor: bool | None = None  # mean progress = cruise x t; None: in cruise mode (docstring)
+    # "groups": the paper's rule (group centroids); "resample": every aircraft keeps its own state and
+    # speed, jittered in the re-injection disc; "none": continuous flight (no re-injection, no teleport).
+    reinjection: str = "groups"
+    speed_range_mps: tuple[float, float] | None = None  # overrides speed_mode's range when given
+    stratified: bool = True  # stratified speed and disc draws; False: plain iid draws
+    # Continuous flight with schedule keeping: every sample the speed command is the aircraft's own
+    # speed + clip((cruise x t - progress) / tau, +-schedule_max_mps). None: free flight.
+    schedule_keeping_tau_s: float | None = None
+    schedule_max_mps: float = 2.0
 
     @property
     def anchored(self) -> bool:
@@ -125,6 +135,16 @@ class MonteCarloSettings:
             problems.append("aircraft must be >= 2")
         if self.speed_mode not in SPEED_MODES:
             problems.append(f"speed_mode must be one of {SPEED_MODES}")
+        if self.reinjection not in REINJECTION_MODES:
+            problems.append(f"reinjection must be one of {REINJECTION_MODES}")
+        if self.speed_range_mps is not None:
+            lo, hi = self.speed_range_mps
+            if not (np.isfinite(lo) and np.isfinite(hi) and 0.5 <= lo <= hi):
+                problems.append("speed_range_mps must be (lo, hi) with 0.5 <= lo <= hi")
+        if self.schedule_keeping_tau_s is not None and not self.schedule_keeping_tau_s > 0:
+            problems.append("schedule_keeping_tau_s must be > 0")
+        if not self.schedule_max_mps >= 0:
+            problems.append("schedule_max_mps must be >= 0")
         for name in (
             "initial_radius_m",
             "reinjection_radius_m",
@@ -151,6 +171,8 @@ class MonteCarloSettings:
 
     def speed_bounds(self, cruise_speed_mps: float) -> tuple[float, float]:
         """(low, high) of the uniform speed distribution in m/s."""
+        if self.speed_range_mps is not None:
+            return float(self.speed_range_mps[0]), float(self.speed_range_mps[1])
         if self.speed_mode == "paper":
             return PAPER_SPEED_RANGE_MPS
         return max(0.5, cruise_speed_mps - self.speed_spread_mps), cruise_speed_mps + self.speed_spread_mps
@@ -350,9 +372,15 @@ class Traces:
 
 @runtime_checkable
 class Simulator(Protocol):
-    """Port: flies Monte-Carlo jobs and returns their sampled traces (one Traces per job, same order)."""
+    """Port: flies Monte-Carlo jobs and returns their sampled traces.
+
+    ``simulate`` returns one Traces per job, in order; ``simulate_iter`` yields ``(job index, traces)``
+    as each job finishes (any order), so that callers can fit while the rest is still flying.
+    """
 
     def simulate(self, jobs: Sequence[SimulationJob]) -> list[Traces]: ...
+
+    def simulate_iter(self, jobs: Sequence[SimulationJob]) -> Iterator[tuple[int, Traces]]: ...
 
 
 # --- the plan -----------------------------------------------------------------------------------
@@ -363,8 +391,9 @@ def job_rng(settings: MonteCarloSettings) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(int(settings.seed)))
 
 
-def _disc(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
-    """n points uniform in a disc of the given radius (metres), (n, 2), by stratified sampling.
+def _disc(rng: np.random.Generator, n: int, radius: float, stratified: bool = True) -> np.ndarray:
+    """n points uniform in a disc of the given radius (metres), (n, 2), by stratified sampling
+    (``stratified=False``: plain iid draws).
 
     A sunflower (Vogel) lattice with radial strata ``r_i = R sqrt((i + u_i) / n)``, golden-angle
     spacing and a random rotation, in random order: each point is uniform on the disc, and even a
@@ -372,6 +401,10 @@ def _disc(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
     """
     if n <= 0:
         return np.zeros((0, 2))
+    if not stratified:
+        r = radius * np.sqrt(rng.random(n))
+        th = rng.random(n) * 2.0 * np.pi
+        return np.column_stack([r * np.cos(th), r * np.sin(th)])
     i = rng.permutation(n)
     r = radius * np.sqrt((i + rng.random(n)) / n)
     th = rng.random() * 2.0 * np.pi + i * np.pi * (3.0 - np.sqrt(5.0))
@@ -386,7 +419,7 @@ def draw_speeds(job: SimulationJob, rng: np.random.Generator, n: int) -> np.ndar
     centroid (and so every re-injected fleet) random-walk along track by ~7 m per 60-s chunk.
     """
     lo, hi = job.settings.speed_bounds(job.cruise_speed_mps)
-    u = (rng.permutation(n) + rng.random(n)) / n
+    u = (rng.permutation(n) + rng.random(n)) / n if job.settings.stratified else rng.random(n)
     v = lo + (hi - lo) * u
     if job.settings.speed_noise_mps > 0:
         v = v + rng.normal(0.0, job.settings.speed_noise_mps, n)
@@ -397,7 +430,7 @@ def initial_fleet(job: SimulationJob, rng: np.random.Generator) -> FleetState:
     """N aircraft uniform in the initial-uncertainty disc around waypoint 0, flying to waypoint 1."""
     s = job.settings
     n = s.aircraft
-    xy = job.waypoints_xy[0] + _disc(rng, n, s.initial_radius_m)
+    xy = job.waypoints_xy[0] + _disc(rng, n, s.initial_radius_m, s.stratified)
     if s.position_noise_m > 0:
         xy = xy + rng.normal(0.0, s.position_noise_m, (n, 2))
     return FleetState(xy, np.ones(n, dtype=np.int64), draw_speeds(job, rng, n))
@@ -440,6 +473,10 @@ def reinject(
     """
     s = job.settings
     n_new = state.size if n_new is None else int(n_new)
+    if s.reinjection == "none":
+        return state
+    if s.reinjection == "resample":
+        return resample(job, state, rng, n_new)
     delta = schedule_shift(job, state, time_s)
     groups = np.unique(state.active)
     counts = np.array([(state.active == g).sum() for g in groups])
@@ -470,3 +507,48 @@ def reinject(
     xy = np.concatenate(xy_out)
     active = np.concatenate(act_out).astype(np.int64)
     return FleetState(xy, active, draw_speeds(job, rng, len(active)))
+
+
+def resample(job: SimulationJob, state: FleetState, rng: np.random.Generator, n_new: int) -> FleetState:
+    """Re-injection that keeps the fleet's own distribution (``reinjection="resample"``).
+
+    The new fleet is the old one (every aircraft once when ``n_new`` equals the fleet size, else a draw
+    of ``n_new`` with replacement), each flying aircraft moved by a uniform draw in the re-injection
+    disc (plus any position noise), its along-track coordinate clipped to ``[0, L_w - 1 m]`` of its leg,
+    and **keeping its own speed**: the along-track spread of free flight keeps growing as it does for a
+    real fleet, and each re-injection adds the position uncertainty on top. Arrived aircraft stay.
+    """
+    s = job.settings
+    idx = np.arange(state.size) if n_new == state.size else rng.integers(0, state.size, n_new)
+    xy = state.xy[idx].copy()
+    active = state.active[idx].copy()
+    speed = state.speed[idx].copy()
+    fly = np.flatnonzero(active != ARRIVED)
+    jitter = _disc(rng, len(fly), s.reinjection_radius_m, s.stratified)
+    if s.position_noise_m > 0:
+        jitter = jitter + rng.normal(0.0, s.position_noise_m, (len(fly), 2))
+    leg = active[fly] - 1
+    start = job.waypoints_xy[leg]
+    u = job.leg_u[leg]
+    nrm = np.column_stack([-u[:, 1], u[:, 0]])
+    rel = xy[fly] + jitter - start
+    along = np.clip(np.einsum("ij,ij->i", rel, u), 0.0, np.maximum(0.0, job.leg_len[leg] - 1.0))
+    cross = np.einsum("ij,ij->i", rel, nrm)
+    xy[fly] = start + along[:, None] * u + cross[:, None] * nrm
+    xy[active == ARRIVED] = job.waypoints_xy[-1]
+    return FleetState(xy, active, speed)
+
+
+def schedule_speeds(job: SimulationJob, state: FleetState, time_s: float) -> np.ndarray:
+    """Schedule keeping: speed commands (m/s) of a continuous fleet at ``time_s`` s after departure.
+
+    ``state.speed`` is each aircraft's own speed; the command adds ``(cruise x t - progress) / tau``
+    clipped to ``+-schedule_max_mps`` (``schedule_keeping_tau_s``), so a steady speed error ``e`` leaves
+    an along-track lag of ``e tau``. Without schedule keeping (tau None) the own speeds are returned.
+    """
+    s = job.settings
+    if s.schedule_keeping_tau_s is None:
+        return state.speed.copy()
+    behind = job.schedule_m(time_s) - job.progress(state.xy, state.active)
+    corr = np.clip(behind / s.schedule_keeping_tau_s, -s.schedule_max_mps, s.schedule_max_mps)
+    return np.maximum(state.speed + corr, 0.5)
