@@ -16,6 +16,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.cli.contract",
     "app.cli.token",
     "app.cli.service",
+    "app.cli.fly",
 )
 
 

@@ -1,0 +1,413 @@
+"""``python -m app fly``: fly accepted operations in BlueSky and stream their telemetry to the service.
+
+Takes operations (ids, or every Accepted one of the caller with ``--all``), activates each one
+(``POST /operations/{id}/activate?ovn=…``) when the activation window around its departure opens,
+flies them in BlueSky (:mod:`app.adapters.live_flight`: 30-m take-off disc, cruise +- 1 m/s, schedule
+keeping), posts their position reports (``POST /operations/{id}/telemetry``) in real time, or in
+scaled time with ``--speedup``, and ends each one on arrival (``POST /operations/{id}/end``).
+
+``--deviate K --by METRES`` steers K of them (chosen with ``--seed``) METRES off their route
+``--deviate-at`` seconds after departure for ``--deviate-for`` seconds; ``--speed-fault MPS`` makes
+the K fly cruise + MPS without schedule keeping instead. It prints: detections (a deviation is
+detected when the service answers Nonconforming or Contingent for it after the deviation began), the
+delay from the deviation's start to the first report the service flagged (simulated seconds), false
+alarms (Nonconforming on a flight not deviated, or before its deviation), the ingest throughput and
+latency, and the latency from posting the batch to the state-change answer (the state change and its
+outbox notifications are committed with the batch).
+
+In scaled time the reports carry the simulated times, ahead of the wall clock: the service must allow
+them (``CONFORMANCE_MAX_FUTURE_S``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import json
+import os
+import random
+import sys
+import threading
+import time
+from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+from app.cli import CliError
+
+IN_FLIGHT = ("Activated", "Nonconforming", "Contingent")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fly", help="fly accepted operations in BlueSky and stream their telemetry")
+    p.add_argument("operations", nargs="*", help="operation ids (default with --all: all your Accepted ones)")
+    p.add_argument("--all", action="store_true", help="every Accepted operation of the token's subject")
+    p.add_argument("--url", default=os.environ.get("UAM_URL", "http://127.0.0.1:8000"))
+    p.add_argument("--token", default=os.environ.get("UAM_TOKEN"), help="bearer token (or $UAM_TOKEN)")
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--batch-s", type=int, default=1, help="seconds of reports per POST per operation")
+    p.add_argument("--deviate", type=int, default=0, metavar="K", help="deviate K of the flights")
+    p.add_argument("--by", type=float, default=80.0, metavar="METRES", help="lateral deviation, metres")
+    p.add_argument("--speed-fault", type=float, default=None, metavar="MPS", help="speed fault instead")
+    p.add_argument("--deviate-at", type=float, default=40.0, help="seconds after departure")
+    p.add_argument("--deviate-for", type=float, default=30.0, help="seconds (0: to the end)")
+    p.add_argument("--activate-lead-s", type=float, default=20.0, help="activate this long before departure")
+    p.add_argument("--no-end", action="store_true", help="do not end the operations on arrival")
+    p.add_argument("--threads", type=int, default=8, help="concurrent HTTP posts")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+
+
+def _iso(t: float) -> str:
+    return datetime.fromtimestamp(t, UTC).isoformat().replace("+00:00", "Z")
+
+
+def _parse(value: str) -> float:
+    return datetime.fromisoformat(value.replace("Z", "+00:00")).timestamp()
+
+
+def _subject(token: str | None) -> str | None:
+    if not token or token.count(".") != 2:
+        return None
+    part = token.split(".")[1]
+    try:
+        return json.loads(base64.urlsafe_b64decode(part + "=" * (-len(part) % 4))).get("sub")
+    except ValueError:
+        return None
+
+
+def _pct(xs: list[float], q: float) -> float | None:
+    if not xs:
+        return None
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
+
+
+@dataclass
+class Flight:
+    """What the client knows and saw of one operation."""
+
+    id: str
+    ovn: str
+    departure: float
+    state: str
+    deviation: Any = None
+    activated: bool = False
+    ended: bool = False
+    states: list[tuple[float, str]] = field(default_factory=list)  # (sim time of the batch end, state)
+    first_flagged: float | None = None  # first report the service flagged after the deviation began
+    detected_at: float | None = None
+    false_alarm: bool = False
+    change_latency_s: list[float] = field(default_factory=list)
+
+
+@dataclass
+class Summary:
+    flights: int = 0
+    deviated: int = 0
+    detected: int = 0
+    false_alarms: int = 0
+    reports_posted: int = 0
+    batches: int = 0
+    rejected_batches: int = 0
+    wall_s: float = 0.0
+    post_latency_s: list[float] = field(default_factory=list)
+    detection_delay_s: list[float] = field(default_factory=list)
+    change_latency_s: list[float] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    ended: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        def ms(x: float | None) -> float | None:
+            return None if x is None else round(1000 * x, 1)
+
+        return {
+            "flights": self.flights,
+            "deviated": self.deviated,
+            "detected": self.detected,
+            "detected_share": (self.detected / self.deviated) if self.deviated else None,
+            "false_alarms": self.false_alarms,
+            "ended": self.ended,
+            "reports_posted": self.reports_posted,
+            "batches": self.batches,
+            "rejected_batches": self.rejected_batches,
+            "wall_s": round(self.wall_s, 1),
+            "ingest_reports_per_s": round(self.reports_posted / self.wall_s, 1) if self.wall_s else None,
+            "post_p50_ms": ms(_pct(self.post_latency_s, 50)),
+            "post_p95_ms": ms(_pct(self.post_latency_s, 95)),
+            "detection_delay_p50_s": _pct(self.detection_delay_s, 50),
+            "detection_delay_p95_s": _pct(self.detection_delay_s, 95),
+            "detection_delay_max_s": max(self.detection_delay_s) if self.detection_delay_s else None,
+            "state_change_p95_ms": ms(_pct(self.change_latency_s, 95)),
+            "state_change_max_ms": ms(max(self.change_latency_s) if self.change_latency_s else None),
+            "errors": self.errors[:10],
+        }
+
+
+class Client:
+    """The few service calls the flying client makes (httpx, bearer token)."""
+
+    def __init__(self, url: str, token: str | None, threads: int) -> None:
+        import httpx
+
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        limits = httpx.Limits(max_connections=threads + 2, max_keepalive_connections=threads + 2)
+        self.http = httpx.Client(base_url=url.rstrip("/"), headers=headers, timeout=30.0, limits=limits)
+
+    def get(self, path: str, **params: Any) -> Any:
+        r = self.http.get(path, params=params)
+        if r.status_code >= 400:
+            raise CliError(f"GET {path}: {r.status_code} {_detail(r)}")
+        return r.json()
+
+    def post(self, path: str, body: Any = None, **params: Any) -> tuple[int, Any, float]:
+        t = time.perf_counter()
+        r = self.http.post(path, params=params, json=body)
+        dt = time.perf_counter() - t
+        try:
+            data = r.json()
+        except ValueError:
+            data = {"detail": r.text}
+        return r.status_code, data, dt
+
+
+def _detail(r: Any) -> str:
+    try:
+        return str(r.json().get("detail", r.text))
+    except ValueError:
+        return r.text[:200]
+
+
+def load_operations(
+    client: Client, ids: list[str], all_mine: bool, token: str | None
+) -> list[dict[str, Any]]:
+    if ids:
+        ops = [client.get(f"/operations/{i}") for i in ids]
+    elif all_mine:
+        params: dict[str, Any] = {"state": "Accepted", "limit": 1000}
+        sub = _subject(token)
+        if sub:
+            params["owner"] = sub
+        ops = client.get("/operations", **params)["operations"]
+    else:
+        raise CliError("give operation ids or --all")
+    bad = [o["id"] for o in ops if o["state"] not in ("Accepted",) + IN_FLIGHT]
+    if bad:
+        raise CliError(f"not Accepted: {', '.join(bad)}")
+    if not ops:
+        raise CliError("no Accepted operation to fly")
+    return ops
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.speedup <= 0 or args.batch_s < 1 or args.threads < 1:
+        raise CliError("--speedup must be > 0, --batch-s and --threads >= 1")
+    client = Client(args.url, args.token, args.threads)
+    ops = load_operations(client, list(args.operations), args.all, args.token)
+    summary = fly(client, ops, args)
+    out = summary.to_dict()
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print_summary(out)
+    return 0 if not summary.errors else 1
+
+
+def print_summary(out: dict[str, Any]) -> None:
+    rows = [
+        ("flights", out["flights"]),
+        ("ended on arrival", out["ended"]),
+        ("deviations injected", out["deviated"]),
+        ("deviations detected", f"{out['detected']} ({_share(out['detected_share'])})"),
+        ("false Nonconforming", out["false_alarms"]),
+        ("detection delay p50 / p95 / max (sim s)", _triple(out, "detection_delay")),
+        (
+            "post -> state change p95 / max (ms)",
+            f"{out['state_change_p95_ms']} / {out['state_change_max_ms']}",
+        ),
+        ("reports posted", out["reports_posted"]),
+        ("batches (rejected)", f"{out['batches']} ({out['rejected_batches']})"),
+        ("ingest (reports/s over the run)", out["ingest_reports_per_s"]),
+        ("batch post p50 / p95 (ms)", f"{out['post_p50_ms']} / {out['post_p95_ms']}"),
+        ("wall time (s)", out["wall_s"]),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")
+    for e in out["errors"]:
+        print(f"error: {e}", file=sys.stderr)
+
+
+def _share(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _triple(out: dict[str, Any], key: str) -> str:
+    return " / ".join(str(out[f"{key}_{q}_s"]) for q in ("p50", "p95", "max"))
+
+
+def _deviations(ops: list[dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
+    from app.adapters.live_flight import Deviation
+
+    if args.deviate < 0 or args.deviate > len(ops):
+        raise CliError(f"--deviate must be between 0 and the {len(ops)} flights")
+    chosen = random.Random(args.seed).sample([o["id"] for o in ops], args.deviate)
+    duration = None if args.deviate_for <= 0 else args.deviate_for
+    if args.speed_fault is not None:
+        return {k: Deviation("speed", args.deviate_at, args.speed_fault, duration) for k in chosen}
+    return {k: Deviation("lateral", args.deviate_at, args.by, duration) for k in chosen}
+
+
+def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> Summary:
+    """Fly the operations to the end and return what was measured (module docstring)."""
+    from app.adapters.live_flight import FleetModel, LiveAircraft, LiveFlight
+
+    deviations = _deviations(ops, args)
+    aircraft = [
+        LiveAircraft(
+            key=o["id"],
+            waypoints=[c[:2] for c in o["route"]["coordinates"]],
+            departure=_parse(o["departure"]),
+            cruise_mps=float(o["cruise_speed_mps"]),
+            altitude_m=(float(o["altitude_lower_m"]) + float(o["altitude_upper_m"])) / 2.0,
+        )
+        for o in ops
+    ]
+    flights = {
+        o["id"]: Flight(o["id"], o["ovn"], _parse(o["departure"]), o["state"], deviations.get(o["id"]))
+        for o in ops
+    }
+    summary = Summary(flights=len(ops), deviated=len(deviations))
+    live = LiveFlight(aircraft, FleetModel(seed=args.seed), deviations)
+    live.start()
+    pool = ThreadPoolExecutor(args.threads)
+    try:
+        _loop(client, live, flights, args, summary, pool)
+    finally:
+        pool.shutdown(wait=True)
+        live.close()
+    for f in flights.values():
+        summary.false_alarms += f.false_alarm
+        summary.ended += f.ended
+        if f.deviation is not None and f.detected_at is not None:
+            summary.detected += 1
+            if f.first_flagged is not None:
+                summary.detection_delay_s.append(f.first_flagged - (f.departure + f.deviation.start_s))
+        summary.change_latency_s.extend(f.change_latency_s)
+    return summary
+
+
+def _loop(
+    client: Client,
+    live: Any,
+    flights: dict[str, Flight],
+    args: argparse.Namespace,
+    summary: Summary,
+    pool: ThreadPoolExecutor,
+) -> None:
+    wall0 = time.time()
+    sim0 = max(wall0, live.t0 - args.activate_lead_s)  # the simulated clock starts here
+    if sim0 > wall0:
+        time.sleep(sim0 - wall0)  # nothing departs before the first activation: wait in real time
+        wall0 = time.time()
+    first_dep = min(f.departure for f in flights.values())
+    est_end = max(f.departure for f in flights.values()) + 900.0
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=int(est_end - first_dep), unit="sim s", desc="flying", leave=False)
+    target = sim0
+    done = False
+    while not done:
+        target += args.batch_s
+        wall_due = wall0 + (target - sim0) / args.speedup
+        if (delay := wall_due - time.time()) > 0:
+            time.sleep(delay)
+        for f in flights.values():
+            if not f.activated and f.state == "Accepted" and target >= f.departure - args.activate_lead_s:
+                _activate(client, f, summary)
+            elif f.state in IN_FLIGHT:
+                f.activated = True
+        adv = live.advance(target)
+        by_key: dict[str, list[Any]] = defaultdict(list)
+        for s in adv.samples:
+            by_key[s.key].append(s)
+        futures = [pool.submit(_post, client, flights[k], batch, summary) for k, batch in by_key.items()]
+        for fut in futures:
+            fut.result()
+        for key in adv.arrived:
+            if not args.no_end:
+                _end(client, flights[key], summary)
+        if bar is not None:
+            bar.n = int(min(max(adv.sim_time - first_dep, 0), bar.total))
+            bar.refresh()
+        done = adv.done
+    if bar is not None:
+        bar.close()
+    summary.wall_s = time.time() - wall0
+
+
+def _activate(client: Client, f: Flight, summary: Summary) -> None:
+    code, data, _ = client.post(f"/operations/{f.id}/activate", ovn=f.ovn)
+    if code == 200:
+        f.activated, f.state, f.ovn = True, data["state"], data["ovn"]
+    else:
+        summary.errors.append(f"activate {f.id}: {code} {data.get('detail')}")
+        f.state = "activation failed"
+
+
+def _post(client: Client, f: Flight, batch: list[Any], summary: Summary) -> None:
+    if f.state not in IN_FLIGHT:
+        return
+    body = {
+        "reports": [
+            {
+                "time": _iso(s.time),
+                "lon": s.lon,
+                "lat": s.lat,
+                "altitude_m": s.altitude_m,
+                "ground_speed_mps": s.ground_speed_mps,
+                "track_deg": s.track_deg,
+            }
+            for s in batch
+        ]
+    }
+    code, data, dt = client.post(f"/operations/{f.id}/telemetry", body)
+    with summary.lock:
+        summary.batches += 1
+        summary.post_latency_s.append(dt)
+        if code != 200:
+            summary.rejected_batches += 1
+            summary.errors.append(f"telemetry {f.id}: {code} {data.get('detail')}")
+            return
+        summary.reports_posted += len(batch)
+    before, after = f.state, data["state"]
+    f.state, f.ovn = after, data.get("ovn", f.ovn)
+    t_end = batch[-1].time
+    f.states.append((t_end, after))
+    if after != before:
+        f.change_latency_s.append(dt)
+    if after in ("Nonconforming", "Contingent") and before == "Activated":
+        dev_start = None if f.deviation is None else f.departure + f.deviation.start_s
+        flagged = [_parse(v["time"]) for v in data.get("violations", [])]
+        first = min(flagged) if flagged else t_end
+        if dev_start is None or first < dev_start:
+            f.false_alarm = True
+        elif f.detected_at is None:
+            f.detected_at, f.first_flagged = t_end, first
+
+
+def _end(client: Client, f: Flight, summary: Summary) -> None:
+    if f.state not in IN_FLIGHT:
+        return
+    code, data, _ = client.post(f"/operations/{f.id}/end", ovn=f.ovn)
+    if code == 200:
+        f.ended, f.state = True, data["state"]
+    else:
+        summary.errors.append(f"end {f.id}: {code} {data.get('detail')}")
