@@ -475,6 +475,48 @@ def continuous_settings(
     )
 
 
+def trim_traces(traces: Traces, t_max: float) -> Traces:
+    """The samples at or before ``t_max`` (seconds after departure); at least the first two."""
+    keep = max(2, int(np.searchsorted(traces.t, t_max + 1e-9, side="right")))
+    if keep >= len(traces.t):
+        return traces
+    cut = slice(0, keep)
+    return replace(
+        traces,
+        t=traces.t[cut],
+        x=traces.x[cut],
+        y=traces.y[cut],
+        alt=traces.alt[cut],
+        active=traces.active[cut],
+        tas=traces.tas[cut],
+        chunk=traces.chunk[cut],
+        cohort=None if traces.cohort is None else traces.cohort[cut],
+    )
+
+
+def clip_altitude(contract: Contract, band: tuple[float, float], margin_m: float) -> Contract:
+    """Every OV's altitude band (and the flight model's) clipped to ``band`` (metres W84).
+
+    An OV's band is its sampled altitudes +- ``margin_m``; it is clipped only where the sampled range
+    itself lies inside ``band`` (clipping then drops margin, never a sample). An OV whose fleet left the
+    band keeps its band, so that the commit check reports it.
+    """
+    lo, hi = float(band[0]), float(band[1])
+    ovs = []
+    for ov in contract.ovs:
+        inside = ov.altitude_lower_m + margin_m >= lo - 1e-9 and ov.altitude_upper_m - margin_m <= hi + 1e-9
+        a, b = max(ov.altitude_lower_m, lo), min(ov.altitude_upper_m, hi)
+        ovs.append(replace(ov, altitude_lower_m=a, altitude_upper_m=b) if inside and a < b else ov)
+    model = contract.flight_model
+    if model is not None and max(model.altitude_lower_m, lo) < min(model.altitude_upper_m, hi):
+        model = replace(
+            model,
+            altitude_lower_m=max(model.altitude_lower_m, lo),
+            altitude_upper_m=min(model.altitude_upper_m, hi),
+        )
+    return replace(contract, ovs=tuple(ovs), flight_model=model)
+
+
 def _jobs(
     routes: Sequence[RouteLike],
     frame: LocalFrame,
@@ -504,17 +546,24 @@ def generate_contracts(
     flight_model: FlightModel | None = None,
     along_track_tolerance_m: float | None = None,
     group_size: int | None = None,
+    altitude_band: tuple[float, float] | None = None,
+    until: float | None = None,
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
-    With a simulator that streams finished jobs (``simulate_iter``, as the BlueSky adapter does), each
-    contract is fitted as soon as its traces arrive, overlapping the rest of the run.
+    The simulator streams finished jobs (:meth:`Simulator.simulate_iter`), so each contract is fitted
+    as soon as its traces arrive, overlapping the rest of the run.
     ``seconds["simulate"]`` is the wall time from the call until that contract's traces arrived,
     ``"fit"`` its own fitting time and ``"total"`` their sum (its end-to-end latency).
 
     Every contract carries its flight model (``Contract.flight_model``): ``flight_model`` if given
     (the caller's word, for every route), else :func:`declared_model` of ``settings`` and the route
     (with ``along_track_tolerance_m`` when anchored).
+
+    The contract stays inside what its route reserved: ``altitude_band`` (metres W84, the intent's)
+    clips every OV's band and the model's (:func:`clip_altitude`), and ``until`` (POSIX s, the
+    reservation corridor's end) drops the samples after ``until - time_margin_s`` (:func:`trim_traces`),
+    so no OV outlasts the corridor (a fleet still flying then is behind the promised schedule).
     """
     fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
     t0 = time.perf_counter()
@@ -528,15 +577,15 @@ def generate_contracts(
     n = len(routes)
     traces: dict[int, Traces] = {}
     built: dict[int, tuple[Contract, list[EllipseFit], dict[str, float]]] = {}
-    stream = getattr(simulator, "simulate_iter", None)
-    arrivals = stream(jobs) if stream is not None else enumerate(simulator.simulate(jobs))
-    for k, tr in arrivals:
+    for k, tr in simulator.simulate_iter(jobs):
         traces[k] = tr
         if k >= n:
             continue
         sim_s = time.perf_counter() - t0
         t1 = time.perf_counter()
         dep = float(routes[k].departure)
+        if until is not None:
+            tr = trim_traces(tr, until - dep - fs.time_margin_s)
         fits = fit_samples(tr, dep, fs, settings.seed)
         cohorts = fit_cohorts(tr, dep, fs, settings.seed) if settings.reinjection == "groups" else []
         pieces = fit_pieces(tr, dep, fits, fs, settings.seed) if group_size is None else None
@@ -561,6 +610,8 @@ def generate_contracts(
             groups=groups,
         )
         contract = replace(contract, flight_model=models[k])
+        if altitude_band is not None:
+            contract = clip_altitude(contract, altitude_band, fs.altitude_margin_m)
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
     results = []
@@ -593,6 +644,8 @@ def generate_contract(
     flight_model: FlightModel | None = None,
     along_track_tolerance_m: float | None = None,
     group_size: int | None = None,
+    altitude_band: tuple[float, float] | None = None,
+    until: float | None = None,
 ) -> ContractResult:
     """The contract of one route (see :func:`generate_contracts`).
 
@@ -612,4 +665,6 @@ def generate_contract(
         flight_model,
         along_track_tolerance_m,
         group_size,
+        altitude_band,
+        until,
     )[0]

@@ -18,7 +18,9 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from app.adapters.bluesky import BlueSkySimulator, SimulatorError
+from app.domain.contract_modes import paper_mode, sound_mode
 from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
+from app.domain.flight_model import FlightModel
 from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
 from tests.sim_helpers import FRAME, HandRoute
 from tests.timeutil import at, iso, iso_ms
@@ -32,6 +34,7 @@ SETTINGS = MonteCarloSettings(aircraft=40, chunk_s=30.0)
 
 DOGLEG = HandRoute(np.array([[0.0, 0.0], [600.0, 0.0], [600.0, 500.0]]))
 STRAIGHT = HandRoute(np.array([[0.0, 0.0], [0.0, 900.0]]))
+LONG = HandRoute(np.array([[0.0, 0.0], [1500.0, 0.0], [1500.0, 1500.0], [3000.0, 1500.0]]))
 
 
 @pytest.fixture(scope="session")
@@ -75,9 +78,12 @@ def test_fixed_seed_reproduces_the_contract_bit_for_bit(simulator: BlueSkySimula
     assert set(a.seconds) == {"simulate", "fit", "total"} and a.accuracy is None
 
 
-def test_contract_volumes_contain_their_ellipses_and_a_fresh_fleet(simulator: BlueSkySimulator) -> None:
-    res = generate_contract(DOGLEG, FRAME, simulator, replace(SETTINGS, aircraft=60), check_accuracy=True)
+def test_contract_volumes_contain_their_ellipses_and_a_continuous_fleet(simulator: BlueSkySimulator) -> None:
+    res = generate_contract(
+        DOGLEG, FRAME, simulator, replace(SETTINGS, aircraft=60), check_accuracy=True, keep_traces=True
+    )
     c = res.contract
+    assert c.flight_model is not None and c.flight_model.speed_min_mps == 13.0
     assert len(c.ovs) >= 2 and c.ovs[0].time_start == DOGLEG.departure
     for prev, ov in zip(c.ovs, c.ovs[1:], strict=False):
         assert prev.time_end - ov.time_start == pytest.approx(4.0)  # 2-s time margin on both sides
@@ -86,7 +92,59 @@ def test_contract_volumes_contain_their_ellipses_and_a_fresh_fleet(simulator: Bl
         for verts in ellipse_vertices(ov.ellipses):
             assert fp.contains_properly(type(fp)(verts)) or fp.contains(type(fp)(verts))
         assert ov.altitude_lower_m < SETTINGS.altitude_m < ov.altitude_upper_m
-    assert res.accuracy is not None and res.accuracy >= 0.999
+    # the accuracy fleet flew continuously: one speed each, no jump (no re-injection, no teleport)
+    acc = res.accuracy_traces
+    assert acc is not None and res.accuracy is not None
+    fly = acc.flying[1:] & acc.flying[:-1]
+    step = np.hypot(np.diff(acc.x, axis=0), np.diff(acc.y, axis=0))[fly]
+    assert step.max() <= 17.0 * 1.01 and step.max() > 13.0
+    spread = np.ptp(np.where(acc.flying[0], acc.tas[5], np.nan)[acc.flying[5]])
+    assert spread > 2.0  # speeds are not redrawn towards the mean: the fleet keeps its 13-17 m/s spread
+    for i in range(acc.x.shape[1]):
+        v = acc.tas[acc.flying[:, i] & (acc.t > 5.0), i]
+        assert np.ptp(v) < 0.05  # one speed per aircraft for the whole flight
+
+
+def test_sound_mode_contains_a_continuous_free_flight(simulator: BlueSkySimulator) -> None:
+    mode = sound_mode(aircraft=60, seed=2)
+    res = generate_contract(
+        LONG,
+        FRAME,
+        simulator,
+        mode.settings,
+        window_s=mode.window_s,
+        fit_settings=mode.fit,
+        check_accuracy=True,
+        flight_model=mode.model(15.0),
+        group_size=mode.group_size,
+    )
+    assert res.contract.flight_model == mode.model(15.0)
+    assert res.accuracy is not None and res.accuracy >= 0.995
+    paper = paper_mode(aircraft=60, seed=2)
+    faithful = generate_contract(
+        LONG, FRAME, simulator, paper.settings, fit_settings=paper.fit, check_accuracy=True
+    )
+    assert faithful.accuracy is not None and faithful.accuracy < res.accuracy
+
+
+def test_schedule_keeping_fleet_holds_the_schedule(simulator: BlueSkySimulator) -> None:
+    keep = replace(
+        SETTINGS,
+        speed_mode="cruise",
+        reinjection="none",
+        schedule_keeping_tau_s=10.0,
+        initial_radius_m=0.0,
+        stratified=False,
+    )
+    job = SimulationJob.from_route(LONG, FRAME, keep)
+    free = SimulationJob.from_route(LONG, FRAME, replace(keep, schedule_keeping_tau_s=None))
+    a, b = simulator.simulate([job, free])
+    k = int(np.flatnonzero(a.t == 120.0)[0])
+    lag = [
+        np.abs(j.progress(np.column_stack([tr.x[k], tr.y[k]]), tr.active[k]) - 15.0 * 120.0).max()
+        for j, tr in ((job, a), (free, b))
+    ]
+    assert lag[0] < 15.0 < lag[1]  # kept: steady lag <= 1 m/s x 10 s; free: up to 1 m/s x 120 s
 
 
 def test_batched_contracts_match_their_single_runs(simulator: BlueSkySimulator) -> None:
@@ -109,16 +167,20 @@ def test_contract_cli_prints_the_contract_as_json() -> None:
     repo = Path(__file__).resolve().parents[2]
     dc = repo / ".." / "shared" / "scenarios" / "washington-dc.geojson"
     cmd = [sys.executable, "-m", "app", "contract", "--airspace", str(dc), "--from", "4", "--to", "5"]
-    cmd += ["--depart", iso(DEPART), "--aircraft", "20", "--seed", "3", "--json"]
+    cmd += ["--depart", iso(DEPART), "--mode", "service", "--aircraft", "30", "--seed", "3", "--json"]
     proc = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["route"]["length_m"] > 8000 and out["route"]["departure"] == iso_ms(DEPART)
     assert set(out["seconds"]) == {"simulate", "fit", "total"} and 0.99 <= out["accuracy"] <= 1.0
+    model = FlightModel.from_json(out["flight_model"])
+    assert out["mode"] == "service" and model.schedule_keeping and model.along_track_tolerance_m == 30.0
+    assert (model.speed_min_mps, model.speed_max_mps, model.window_s) == (14.0, 16.0, 10.0)
+    assert "continuous" in out["accuracy_test"]
     ovs = out["ovs"]
-    assert len(ovs) >= 9 and ovs[0]["time_start"] == iso_ms(DEPART)
+    assert len(ovs) >= 50 and ovs[0]["time_start"] == iso_ms(DEPART)
     for ov in ovs:
-        assert ov["altitude_lower_m"] < 120.0 < ov["altitude_upper_m"]
+        assert ov["altitude_lower_m"] < 90.0 < ov["altitude_upper_m"]
         poly = Polygon(ov["polygon"])
         assert poly.is_valid and ov["ellipses"]
         centres = [e["center"] for e in ov["ellipses"]]
