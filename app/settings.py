@@ -173,6 +173,27 @@ class UssSettings(BaseSettings):
     outbox_interval_s: float = Field(0.5, gt=0, description="idle poll interval of the outbox loop")
 
 
+class ConformanceSettings(BaseSettings):
+    """Flight conformance: activation window, telemetry limits, the monitor (``CONFORMANCE_*``)."""
+
+    model_config = SettingsConfigDict(env_prefix="CONFORMANCE_")
+
+    activate_before_s: float = Field(600.0, ge=0, description="activation opens this long before departure")
+    activate_after_s: float = Field(300.0, ge=0, description="... and closes this long after it")
+    max_gap_s: float = Field(10.0, gt=0, description="an Activated flight silent this long is Nonconforming")
+    contingent_after_s: float = Field(60.0, gt=0, description="continuous non-conformance -> Contingent")
+    lateral_slack_m: float = Field(5.0, ge=0, description="least horizontal slack (or the report's accuracy)")
+    vertical_slack_m: float = Field(5.0, ge=0, description="least vertical slack (or the report's accuracy)")
+    off_nominal_horizon_s: float = Field(60.0, gt=0, description="off-nominal volume: H in r = v H + a + m")
+    off_nominal_margin_m: float = Field(20.0, ge=0, description="off-nominal volume: the margin m")
+    off_nominal_vertical_margin_m: float = Field(
+        10.0, ge=0, description="off-nominal band: alt +- (a_v + this)"
+    )
+    max_batch: int = Field(1000, ge=1, le=100_000, description="most reports in one telemetry batch")
+    max_future_s: float = Field(5.0, ge=0, description="a report more than this ahead of now is refused")
+    end_grace_s: float = Field(600.0, ge=0, description="reports accepted this long after the contract ends")
+
+
 @dataclass(frozen=True)
 class Settings:
     """All settings of one process."""
@@ -185,6 +206,7 @@ class Settings:
     auth: AuthSettings = field(default_factory=AuthSettings)
     limits: LimitSettings = field(default_factory=LimitSettings)
     uss: UssSettings = field(default_factory=UssSettings)
+    conformance: ConformanceSettings = field(default_factory=ConformanceSettings)
 
 
 def load_settings() -> Settings:
@@ -198,4 +220,5 @@ def load_settings() -> Settings:
         auth=AuthSettings(),
         limits=LimitSettings(),
         uss=UssSettings(),
+        conformance=ConformanceSettings(),
     )
