@@ -551,8 +551,8 @@ def generate_contracts(
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
-    With a simulator that streams finished jobs (``simulate_iter``, as the BlueSky adapter does), each
-    contract is fitted as soon as its traces arrive, overlapping the rest of the run.
+    The simulator streams finished jobs (:meth:`Simulator.simulate_iter`), so each contract is fitted
+    as soon as its traces arrive, overlapping the rest of the run.
     ``seconds["simulate"]`` is the wall time from the call until that contract's traces arrived,
     ``"fit"`` its own fitting time and ``"total"`` their sum (its end-to-end latency).
 
@@ -577,9 +577,7 @@ def generate_contracts(
     n = len(routes)
     traces: dict[int, Traces] = {}
     built: dict[int, tuple[Contract, list[EllipseFit], dict[str, float]]] = {}
-    stream = getattr(simulator, "simulate_iter", None)
-    arrivals = stream(jobs) if stream is not None else enumerate(simulator.simulate(jobs))
-    for k, tr in arrivals:
+    for k, tr in simulator.simulate_iter(jobs):
         traces[k] = tr
         if k >= n:
             continue
