@@ -183,6 +183,14 @@ class Schedule:
         """Metres along the route the schedule asks for at POSIX time(s) t (clipped to [0, length])."""
         return np.interp(np.asarray(t, dtype=float), self.eta, self._cum)  # type: ignore[attr-defined]
 
+    def point_at(self, progress_m: float) -> tuple[float, float]:
+        """The route point (local metres) ``progress_m`` metres along it (clipped to the route)."""
+        cum = self._cum  # type: ignore[attr-defined]
+        return (
+            float(np.interp(progress_m, cum, self.waypoints[:, 0])),
+            float(np.interp(progress_m, cum, self.waypoints[:, 1])),
+        )
+
     def progress_of(self, x: np.ndarray, y: np.ndarray, near: np.ndarray, window_m: float) -> np.ndarray:
         """Along-route metres of points (x, y): projection on the nearest leg among those that pass
         within ``window_m`` of progress ``near`` (so a route that doubles back is not confused).

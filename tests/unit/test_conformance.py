@@ -172,6 +172,13 @@ def test_progress_before_the_origin_is_negative():
     assert p[0] == pytest.approx(-20.0)
 
 
+def test_point_at_interpolates_along_the_route():
+    s = Schedule.from_cruise(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 50.0]]), 0.0, 10.0)
+    assert s.point_at(120.0) == pytest.approx((100.0, 20.0))
+    assert s.point_at(-5.0) == pytest.approx((0.0, 0.0))
+    assert s.point_at(1e6) == pytest.approx((100.0, 50.0))
+
+
 def test_schedule_validates_its_input():
     with pytest.raises(ValueError):
         Schedule(np.array([[0.0, 0.0]]), np.array([0.0]))

@@ -218,6 +218,13 @@ class FlightStatusRepository:
             {"id": operation_id, "fm": None if flight_model is None else _json(flight_model)},
         )
 
+    def touch_report(self, operation_id: UUID, last_report_at: float) -> None:
+        """Record the newest report time (never moves back)."""
+        self.conn.execute(
+            text("UPDATE operations SET last_report_at = greatest(last_report_at, :r) WHERE id = :id"),
+            {"id": operation_id, "r": to_dt(last_report_at)},
+        )
+
     def silent(self, states: list[str], before: float) -> list[UUID]:
         """Operations in one of ``states`` whose last report (or activation) is older than ``before``."""
         rows = self.conn.execute(
