@@ -30,7 +30,8 @@ DC_SCENARIO = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
 SERVICE_TABLES = (
     "volumes, operations, constraints, procrastinate_events, procrastinate_periodic_defers, "
     "procrastinate_jobs, procrastinate_workers, foreign_intents, uss_subscriptions, uss_outbox, "
-    "telemetry, operator_events, flight_plans, flight_planning_requests, user_notifications, uss_reports"
+    "telemetry, operator_events, flight_plans, flight_planning_requests, user_notifications, uss_reports, "
+    "airspace_changes"
 )
 
 
