@@ -1,4 +1,8 @@
-"""The baseline of the paper's Table II: DryVR-style reachtube OVs from the same Monte-Carlo traces.
+"""The baselines of the paper's Table II: reachtube OVs from the same Monte-Carlo traces.
+
+Two variants: the *additive* reachtube below (the project's earlier baseline, not DryVR), and
+:func:`dryvr_contract`, DryVR as published (Fan et al., CAV 2017: a global discrepancy learnt from the
+traces, piecewise exponential, per dimension; see :func:`dryvr_segment`), which is what the paper used.
 
 Frames and units: local metres, seconds after departure (``tau``: seconds since the first sample of a
 chunk), POSIX seconds for the published OVs.
@@ -149,3 +153,143 @@ def reachtube_contract(
         if hi >= end:
             break
     return Contract(tuple(ovs)), disc
+
+
+# --- DryVR as published (Fan et al., CAV 2017): a global discrepancy learnt from the traces ----------
+
+DRYVR_EPS = 1e-10  # floor of the sensitivities before the logarithm (and of initial distances)
+
+
+@dataclass(frozen=True, eq=False)
+class DryVRSegment:
+    """The reachtube of one initial set (one Monte-Carlo chunk).
+
+    ``center`` (T, 3): the centre trace's (x m, y m, speed m/s) at the chunk's samples; ``radii`` (3,):
+    the initial set's radii per dimension (largest distance of an initial state from the centre
+    trace's); ``log_env`` (T, 3): the learnt piecewise-linear upper envelope of the log sensitivities
+    (so the discrepancy is ``beta_d(t) = radii[d] exp(log_env[t, d])``, piecewise exponential);
+    ``df`` (T, 3): ``beta`` itself, the half-widths of the tube around the centre trace.
+    """
+
+    rows: np.ndarray
+    center: np.ndarray
+    radii: np.ndarray
+    log_env: np.ndarray
+    df: np.ndarray
+
+
+def _upper_envelope(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The upper convex hull of the points (t, y), evaluated at ``t`` (t sorted, strictly increasing).
+
+    Piecewise linear and concave, on or above every point: DryVR's piecewise-exponential global
+    discrepancy in log space ("PWGlobal").
+    """
+    hull: list[int] = []
+    for i in range(len(t)):
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            # drop b if it lies on or below the chord a -> i
+            if (y[b] - y[a]) * (t[i] - t[a]) <= (y[i] - y[a]) * (t[b] - t[a]):
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    return np.interp(t, t[hull], y[hull])
+
+
+def dryvr_segment(rows: np.ndarray, states: np.ndarray, tau: np.ndarray) -> DryVRSegment:
+    """Learn the global discrepancy of one initial set and bloat its centre trace (DryVR, per dimension).
+
+    ``states`` (T, n, 3): the n traces (x, y, speed) sampled at ``tau`` (s since the chunk's start).
+    The initial set is the box of the traces' initial states; the centre trace is the one whose initial
+    state is nearest (normalised Chebyshev distance) to the box centre. For every pair of traces (i, j)
+    and dimension d the sensitivity is ``|x_i(t)[d] - x_j(t)[d]| / r_d`` over their normalised initial
+    (Chebyshev) distance ``max_e |x_i(0)[e] - x_j(0)[e]| / r_e``; its maximum over pairs at each sample
+    is enveloped, in log space, by the upper convex hull (with the point (0, 0): the tube starts as the
+    initial set), and the tube's half-width is ``beta_d(t) = r_d exp(env_d(t))``. Every training trace
+    starts within normalised distance 1 of the centre's, so the tube contains every training trace.
+    """
+    x0 = states[0]
+    lo, hi = x0.min(axis=0), x0.max(axis=0)
+    mid = (lo + hi) / 2.0
+    half = np.where(hi - lo > 0, (hi - lo) / 2.0, 1.0)
+    c = int(np.argmin(np.abs((x0 - mid) / half).max(axis=1)))
+    radii = np.abs(x0 - x0[c]).max(axis=0)
+    norm = np.where(radii > 0, radii, 1.0)
+    n = states.shape[1]
+    i, j = np.triu_indices(n, 1)
+    d0 = np.maximum(np.abs((x0[i] - x0[j]) / norm).max(axis=1), DRYVR_EPS)  # (pairs,)
+    sens = np.abs(states[:, i, :] - states[:, j, :]) / norm / d0[None, :, None]  # (T, pairs, 3)
+    y = np.log(np.maximum(sens.max(axis=1), DRYVR_EPS))  # (T, 3)
+    y[0] = np.maximum(y[0], 0.0)  # the tube holds the initial set at t = 0
+    env = np.column_stack([_upper_envelope(tau, y[:, d]) for d in range(y.shape[1])])
+    df = radii[None, :] * np.exp(env)
+    return DryVRSegment(rows, states[:, c, :], radii, env, df)
+
+
+def dryvr_segments(traces: Traces) -> list[DryVRSegment]:
+    """One :class:`DryVRSegment` per chunk: the initial set is the chunk's first sample.
+
+    The chunk's first sample (1 s after its re-injection) is the initial set; the teleport at the
+    boundary is no motion and is not swept. Traces are the aircraft flying then (x, y, true
+    airspeed); an aircraft that
+    arrives during the chunk stays on its parked position (a real end state). A chunk with fewer than
+    two such aircraft falls back to the bounding box of its positions (zero-width tube).
+    """
+    out = []
+    for c in np.unique(traces.chunk):
+        rows = np.flatnonzero(traces.chunk == c)  # the boundary sample closes the previous chunk
+        start = traces.flying[rows[0]]
+        who = np.flatnonzero(start)
+        if len(who) < 2:
+            continue
+        states = np.stack([traces.x[rows][:, who], traces.y[rows][:, who], traces.tas[rows][:, who]], axis=-1)
+        out.append(dryvr_segment(rows, states, traces.t[rows] - traces.t[rows[0]]))
+    return out
+
+
+def dryvr_contract(
+    traces: Traces, departure: float, window_s: float = 60.0, altitude_margin_m: float = 5.0
+) -> tuple[Contract, list[DryVRSegment]]:
+    """DryVR reachtube OVs with the ellipse OVs' windows: per interval between consecutive samples the
+    box ``[min, max]`` of ``centre +- beta`` at both ends (x, y), per window the union of its boxes."""
+    segs = dryvr_segments(traces)
+    t = traces.t
+    boxes: dict[int, list[np.ndarray]] = {}
+    for s in segs:
+        lo = s.center[:, :2] - s.df[:, :2]
+        hi = s.center[:, :2] + s.df[:, :2]
+        b = np.column_stack(
+            [
+                np.minimum(lo[:-1, 0], lo[1:, 0]),
+                np.minimum(lo[:-1, 1], lo[1:, 1]),
+                np.maximum(hi[:-1, 0], hi[1:, 0]),
+                np.maximum(hi[:-1, 1], hi[1:, 1]),
+            ]
+        )
+        first = np.array([lo[0, 0], lo[0, 1], hi[0, 0], hi[0, 1]])
+        boxes.setdefault(int(s.rows[0]), []).append(first)
+        for r, box in zip(s.rows[1:], b, strict=True):
+            boxes.setdefault(int(r), []).append(box)
+    end = float(t[-1])
+    ovs = []
+    k = 0
+    while True:
+        lo_t, hi_t = k * window_s, min((k + 1) * window_s, end)
+        sel = np.flatnonzero((t >= lo_t - 1e-9) & (t <= hi_t + 1e-9))
+        k += 1
+        mine = [b for r in sel for b in boxes.get(int(r), [])]
+        if len(sel) and mine:
+            a = np.array(mine)
+            geom = shapely.union_all(shapely.box(a[:, 0], a[:, 1], a[:, 2], a[:, 3]))
+            if geom.geom_type != "Polygon":
+                geom = shapely.convex_hull(geom)
+            alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
+            ovs.append(
+                OperationalVolume(
+                    departure + lo_t, departure + hi_t, shapely.Polygon(geom.exterior), alt_lo, alt_hi
+                )
+            )
+        if hi_t >= end:
+            break
+    return Contract(tuple(ovs)), segs

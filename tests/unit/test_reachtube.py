@@ -7,7 +7,15 @@ import shapely
 
 from app.domain.contracting import build_contract, contract_accuracy, fit_samples
 from app.domain.fitting import FitSettings
-from app.domain.reachtube import Discrepancy, fit_discrepancy, reachtube_boxes, reachtube_contract
+from app.domain.reachtube import (
+    Discrepancy,
+    _upper_envelope,
+    dryvr_contract,
+    dryvr_segment,
+    fit_discrepancy,
+    reachtube_boxes,
+    reachtube_contract,
+)
 from app.domain.simulation import ARRIVED, Traces
 
 
@@ -76,3 +84,38 @@ def test_degenerate_discrepancy_without_flying_traces() -> None:
     assert isinstance(d, Discrepancy) and float(d(30.0)) == 0.0
     contract, _ = reachtube_contract(parked, 0.0)
     assert len(contract.ovs) == 1
+
+
+def test_dryvr_envelope_bounds_every_pair_and_the_tube_holds_its_traces() -> None:
+    tr = _traces(angle=0.6)
+    contract, segs = dryvr_contract(tr, 0.0, 60.0)
+    assert len(segs) == 3 and len(contract.ovs) == 3
+    for s in segs:
+        assert s.df.shape == (len(s.rows), 3)
+        # the tube holds every training trace (x, y) at every sample of its chunk
+        who = np.flatnonzero(tr.flying[s.rows[0]])
+        px, py = tr.x[s.rows][:, who], tr.y[s.rows][:, who]
+        assert np.all(np.abs(px - s.center[:, :1]) <= s.df[:, :1] + 1e-6)
+        assert np.all(np.abs(py - s.center[:, 1:2]) <= s.df[:, 1:2] + 1e-6)
+        np.testing.assert_allclose(s.df[0, :2], s.radii[:2])  # starts as the initial set
+    assert contract_accuracy(contract, tr, 0.0) == 1.0
+
+
+def test_dryvr_speed_spread_grows_the_tube_linearly_not_from_initial_ratios() -> None:
+    # two dimensions of state drift apart only through the speed: d(t) = |dv| t; a ratio to the initial
+    # *position* distance alone would explode, DryVR's normalised state distance includes the speed
+    t = np.arange(61, dtype=float)
+    v = np.linspace(13.0, 17.0, 20)
+    p0 = np.linspace(-1.0, 1.0, 20)
+    states = np.stack([p0[None, :] + v[None, :] * t[:, None], np.zeros((61, 20)), np.tile(v, (61, 1))], -1)
+    seg = dryvr_segment(np.arange(61), states, t)
+    spread = np.ptp(states[:, :, 0], axis=1)
+    assert np.all(seg.df[:, 0] >= spread / 2.0 - 1e-6)
+    assert seg.df[-1, 0] < 10 * spread[-1]  # bounded: no kilometre boxes from tiny initial distances
+
+
+def test_upper_envelope_is_concave_and_above_its_points() -> None:
+    tt = np.arange(10, dtype=float)
+    y = np.array([0.0, 2.0, 1.0, 3.0, 2.5, 2.0, 4.0, 1.0, 0.0, 0.5])
+    env = _upper_envelope(tt, y)
+    assert np.all(env >= y - 1e-12) and np.all(np.diff(env, 2) <= 1e-12)
