@@ -16,8 +16,6 @@ from sqlalchemy import Connection, Row, text
 from app.adapters.db.convert import from_dt, to_dt
 from app.services.flight_records import FlightStatus, OperatorEvent, TelemetryBatch, TelemetryRecord
 
-EVENTS_CHANNEL = "uam_operator_events"
-
 _INSERT = text(
     """
     INSERT INTO telemetry (operation_id, time, position, altitude_m, ground_speed_mps, track_deg,

@@ -1,0 +1,234 @@
+"""The operation in flight: activate, end, telemetry in and out, the operation's event history.
+
+* ``POST /operations/{id}/activate?ovn=…``: Accepted -> Activated inside the activation window
+  (``CONFORMANCE_ACTIVATE_BEFORE_S`` before to ``CONFORMANCE_ACTIVATE_AFTER_S`` after the departure).
+* ``POST /operations/{id}/end?ovn=…``: -> Ended; its volumes are freed for planning from now on.
+* ``POST /operations/{id}/telemetry``: a batch of position reports; the answer is the operation's state
+  after the batch. Bad reports: 422 problem+json and nothing stored.
+* ``GET /operations/{id}/telemetry?after=…``: the stored reports, oldest first.
+* ``GET /operations/{id}/events``: the operation's operator events (history of ``GET /events``).
+
+Only the owner may activate, end, post or read telemetry (403 otherwise); a stale OVN or the wrong
+state or time gives 409.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+from uuid import UUID
+
+from fastapi import APIRouter, Depends, Query
+from pydantic import AwareDatetime, BaseModel, Field
+
+from app.api.auth import Principal, authenticate
+from app.api.deps import service_context
+from app.api.errors import PROBLEM_RESPONSES
+from app.api.render import operation_out
+from app.api.schemas import OperationOut
+from app.services import lifecycle, telemetry
+from app.services.context import ServiceContext
+from app.services.events import event_out, operation_events
+
+router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
+
+OVN_QUERY = Query(..., min_length=1, max_length=200, description="the operation's current OVN")
+
+
+def _t(ts: float) -> str:
+    return datetime.fromtimestamp(ts, UTC).isoformat().replace("+00:00", "Z")
+
+
+def _owner(principal: Principal) -> str | None:
+    """The caller as owner; None when authentication is off (every operation is the caller's)."""
+    from app.api.auth import ANONYMOUS
+
+    return None if principal.subject == ANONYMOUS else principal.subject
+
+
+class ReportIn(BaseModel):
+    """One position report: WGS84 lon/lat degrees, altitude metres W84."""
+
+    time: AwareDatetime = Field(description="RFC 3339 time of the measurement")
+    lon: float
+    lat: float
+    altitude_m: float = Field(description="metres above the WGS84 ellipsoid")
+    ground_speed_mps: float | None = None
+    track_deg: float | None = Field(None, description="degrees clockwise from true north")
+    accuracy_h_m: float | None = Field(None, description="horizontal accuracy, metres (95 %)")
+    accuracy_v_m: float | None = Field(None, description="vertical accuracy, metres (95 %)")
+
+
+class TelemetryIn(BaseModel):
+    reports: list[ReportIn]
+
+
+class ViolationOut(BaseModel):
+    kind: str
+    time: str
+    detail: str
+    metres: float | None = None
+    seconds: float | None = None
+
+
+class TelemetryAnswer(BaseModel):
+    """The operation's state after the batch, what was stored, and what the monitor found."""
+
+    operation_id: str
+    state: str
+    ovn: str
+    version: int
+    received: int
+    stored: int = Field(description="reports stored now (a retried batch stores none again)")
+    violations: list[ViolationOut]
+
+
+class ReportOut(BaseModel):
+    time: str
+    lon: float
+    lat: float
+    altitude_m: float
+    ground_speed_mps: float | None
+    track_deg: float | None
+    accuracy_h_m: float | None
+    accuracy_v_m: float | None
+    conforming: bool
+
+
+class TelemetryList(BaseModel):
+    operation_id: str
+    state: str
+    reports: list[ReportOut]
+
+
+class EventOut(BaseModel):
+    id: int
+    operation_id: str | None
+    kind: str
+    time: str
+    payload: dict[str, Any]
+
+
+class EventList(BaseModel):
+    events: list[EventOut]
+
+
+@router.post(
+    "/operations/{operation_id}/activate",
+    response_model=OperationOut,
+    summary="Activate: Accepted -> Activated, inside the activation window around the departure",
+)
+def activate(
+    operation_id: UUID,
+    ovn: str = OVN_QUERY,
+    ctx: ServiceContext = Depends(service_context),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    return operation_out(lifecycle.activate(ctx, operation_id, _owner(principal), ovn))
+
+
+@router.post(
+    "/operations/{operation_id}/end",
+    response_model=OperationOut,
+    summary="End the flight: -> Ended; its volumes are freed for planning",
+)
+def end(
+    operation_id: UUID,
+    ovn: str = OVN_QUERY,
+    ctx: ServiceContext = Depends(service_context),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    return operation_out(lifecycle.end_flight(ctx, operation_id, _owner(principal), ovn))
+
+
+@router.post(
+    "/operations/{operation_id}/telemetry",
+    response_model=TelemetryAnswer,
+    summary="Post a batch of position reports; the answer is the operation's state after it",
+)
+def post_telemetry(
+    operation_id: UUID,
+    body: TelemetryIn,
+    ctx: ServiceContext = Depends(service_context),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    reports = [
+        telemetry.ReportIn(
+            time=r.time.timestamp(),
+            lon=r.lon,
+            lat=r.lat,
+            altitude_m=r.altitude_m,
+            ground_speed_mps=r.ground_speed_mps,
+            track_deg=r.track_deg,
+            accuracy_h_m=r.accuracy_h_m,
+            accuracy_v_m=r.accuracy_v_m,
+        )
+        for r in body.reports
+    ]
+    res = telemetry.ingest(ctx, operation_id, _owner(principal), reports)
+    op = res.operation
+    return TelemetryAnswer(
+        operation_id=str(op.id),
+        state=op.state.value,
+        ovn=op.ovn,
+        version=op.version,
+        received=res.received,
+        stored=res.stored,
+        violations=[
+            ViolationOut(
+                kind=v.kind.value, time=_t(v.time), detail=v.detail, metres=v.metres, seconds=v.seconds
+            )
+            for v in res.violations
+        ],
+    )
+
+
+@router.get(
+    "/operations/{operation_id}/telemetry",
+    response_model=TelemetryList,
+    summary="Stored position reports after a time, oldest first",
+)
+def get_telemetry(
+    operation_id: UUID,
+    after: AwareDatetime | None = Query(None, description="only reports later than this"),
+    limit: int = Query(1000, ge=1, le=10_000),
+    ctx: ServiceContext = Depends(service_context),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    op, recs = telemetry.telemetry_after(
+        ctx, operation_id, _owner(principal), None if after is None else after.timestamp(), limit
+    )
+    return TelemetryList(
+        operation_id=str(op.id),
+        state=op.state.value,
+        reports=[
+            ReportOut(
+                time=_t(r.time),
+                lon=r.lon,
+                lat=r.lat,
+                altitude_m=r.altitude_m,
+                ground_speed_mps=r.ground_speed_mps,
+                track_deg=r.track_deg,
+                accuracy_h_m=r.accuracy_h_m,
+                accuracy_v_m=r.accuracy_v_m,
+                conforming=r.conforming,
+            )
+            for r in recs
+        ],
+    )
+
+
+@router.get(
+    "/operations/{operation_id}/events",
+    response_model=EventList,
+    summary="The operation's operator events (state changes, conformance alerts), oldest first",
+)
+def get_operation_events(
+    operation_id: UUID,
+    after: int = Query(0, ge=0, le=2**62, description="only events with a larger id"),
+    limit: int = Query(1000, ge=1, le=1000),
+    ctx: ServiceContext = Depends(service_context),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    events = operation_events(ctx, operation_id, _owner(principal), after, limit)
+    return EventList(events=[EventOut(**event_out(e)) for e in events])

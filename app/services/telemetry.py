@@ -1,0 +1,281 @@
+"""Telemetry ingest and conformance monitoring of operations in flight (Activated, Nonconforming, Contingent).
+
+:func:`ingest` takes one batch of position reports (WGS84 lon/lat degrees, metres W84, POSIX seconds)
+of one operation, in one transaction: the batch is validated whole (any bad report: 422 and nothing is
+stored), checked against the contract's promise (:mod:`app.domain.conformance`), stored (idempotent on
+(operation, time): a retried batch is stored once), and the monitor's state change, if any, is applied
+by :mod:`app.services.lifecycle` in the same transaction (off-nominal volumes, outbox notifications,
+operator event). The hot path (no state change) takes only the operation's row lock; a state change
+re-runs the batch under the airspace lock (airspace lock first, then the row, like every other writer).
+
+The janitor's gap monitor is :mod:`app.services.gap_monitor`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+from uuid import UUID
+
+import numpy as np
+
+from app.domain.conformance import (
+    Check,
+    FlightState,
+    Reports,
+    Violation,
+    check_reports,
+    run_batch,
+)
+from app.domain.conformance import ConformanceSettings as MonitorSettings
+from app.domain.geo import LocalFrame
+from app.services import lifecycle
+from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
+from app.services.flight_records import TelemetryBatch, TelemetryRecord
+from app.services.model import OperationRecord, OperationState
+from app.services.promise import PROMISES, Promise
+from app.settings import ConformanceSettings
+
+IN_FLIGHT = (OperationState.ACTIVATED, OperationState.NONCONFORMING, OperationState.CONTINGENT)
+MAX_VIOLATIONS_OUT = 20
+
+
+@dataclass(frozen=True)
+class ReportIn:
+    """One position report as received (POSIX s, degrees, metres W84, m/s, degrees from north)."""
+
+    time: float
+    lon: float
+    lat: float
+    altitude_m: float
+    ground_speed_mps: float | None = None
+    track_deg: float | None = None
+    accuracy_h_m: float | None = None
+    accuracy_v_m: float | None = None
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    operation: OperationRecord
+    received: int
+    stored: int
+    violations: list[Violation] = field(default_factory=list)
+
+
+def monitor_settings(s: ConformanceSettings) -> MonitorSettings:
+    return MonitorSettings(
+        lateral_slack_m=s.lateral_slack_m,
+        vertical_slack_m=s.vertical_slack_m,
+        max_gap_s=s.max_gap_s,
+        contingent_after_s=s.contingent_after_s,
+        off_nominal_horizon_s=s.off_nominal_horizon_s,
+        off_nominal_margin_m=s.off_nominal_margin_m,
+        off_nominal_vertical_margin_m=s.off_nominal_vertical_margin_m,
+    )
+
+
+# -------------------------------------------------------------------- validation
+
+
+def validate(reports: list[ReportIn], settings: ConformanceSettings, now: float) -> None:
+    """The batch's own sanity (422 naming every bad report): size, finite values, ranges, no far future."""
+    if not reports:
+        raise InvalidInput("invalid telemetry", ["reports: at least one report is needed"])
+    if len(reports) > settings.max_batch:
+        raise InvalidInput("invalid telemetry", [f"reports: at most {settings.max_batch} in one batch"])
+    problems: list[str] = []
+    seen: set[float] = set()
+    for k, r in enumerate(reports):
+        where = f"reports[{k}]"
+        values = {"time": r.time, "lon": r.lon, "lat": r.lat, "altitude_m": r.altitude_m}
+        for name in ("ground_speed_mps", "track_deg", "accuracy_h_m", "accuracy_v_m"):
+            if getattr(r, name) is not None:
+                values[name] = getattr(r, name)
+        bad = [n for n, v in values.items() if not math.isfinite(v)]
+        if bad:
+            problems.append(f"{where}: not a finite number: {', '.join(bad)}")
+            continue
+        if not -180.0 <= r.lon <= 180.0 or not -90.0 <= r.lat <= 90.0:
+            problems.append(f"{where}: lon must be in [-180, 180] and lat in [-90, 90]")
+        if not -500.0 <= r.altitude_m <= 20_000.0:
+            problems.append(f"{where}: altitude_m must be in [-500, 20000]")
+        if r.time > now + settings.max_future_s:
+            problems.append(f"{where}: time is {r.time - now:.1f} s in the future")
+        if r.ground_speed_mps is not None and not 0.0 <= r.ground_speed_mps <= 200.0:
+            problems.append(f"{where}: ground_speed_mps must be in [0, 200]")
+        if r.track_deg is not None and not 0.0 <= r.track_deg <= 360.0:
+            problems.append(f"{where}: track_deg must be in [0, 360]")
+        for name in ("accuracy_h_m", "accuracy_v_m"):
+            v = getattr(r, name)
+            if v is not None and not 0.0 <= v <= 1000.0:
+                problems.append(f"{where}: {name} must be in [0, 1000]")
+        if r.time in seen:
+            problems.append(f"{where}: two reports at the same time")
+        seen.add(r.time)
+    if problems:
+        raise InvalidInput("invalid telemetry", problems[:50])
+
+
+def _check_life(op: OperationRecord, reports: list[ReportIn], life: tuple[float, float]) -> None:
+    t0, t1 = life
+    problems = [
+        f"reports[{k}]: time outside the operation's life ({t0:.0f} .. {t1:.0f} POSIX s)"
+        for k, r in enumerate(reports)
+        if not t0 <= r.time <= t1
+    ]
+    if problems:
+        raise InvalidInput("telemetry outside the operation's life", problems[:50])
+
+
+# -------------------------------------------------------------------- ingest
+
+
+def _reports_local(frame: LocalFrame, reports: list[ReportIn]) -> Reports:
+    lon = np.array([r.lon for r in reports])
+    lat = np.array([r.lat for r in reports])
+    x, y = frame.to_local(lon, lat)
+
+    def col(name: str) -> list[float]:
+        return [np.nan if getattr(r, name) is None else float(getattr(r, name)) for r in reports]
+
+    return Reports.of(
+        [r.time for r in reports],
+        np.atleast_1d(x),
+        np.atleast_1d(y),
+        [r.altitude_m for r in reports],
+        col("accuracy_h_m"),
+        col("accuracy_v_m"),
+        col("ground_speed_mps"),
+    )
+
+
+def _batch(reports: list[ReportIn], check: Check) -> TelemetryBatch:
+    rs = sorted(reports, key=lambda r: r.time)
+    return TelemetryBatch(
+        time=[r.time for r in rs],
+        lon=[r.lon for r in rs],
+        lat=[r.lat for r in rs],
+        altitude_m=[r.altitude_m for r in rs],
+        ground_speed_mps=[r.ground_speed_mps for r in rs],
+        track_deg=[r.track_deg for r in rs],
+        accuracy_h_m=[r.accuracy_h_m for r in rs],
+        accuracy_v_m=[r.accuracy_v_m for r in rs],
+        conforming=check.conforming,
+    )
+
+
+def life_of(
+    op: OperationRecord, promise: Promise, settings: ConformanceSettings, activated_at: float | None
+) -> tuple[float, float]:
+    """The times a report may carry: from the activation window's opening to the contract's end + grace."""
+    start = min(promise.time_start, (op.departure or promise.time_start)) - settings.activate_before_s
+    if activated_at is not None:
+        start = min(start, activated_at)
+    return start, promise.time_end + settings.end_grace_s
+
+
+def ingest(ctx: Any, operation_id: UUID, owner: str | None, reports: list[ReportIn]) -> IngestResult:
+    """Store and check one batch (module docstring). ``owner`` None: no ownership check (auth off)."""
+    settings = ctx.settings.conformance
+    validate(reports, settings, time.time())
+    result = _ingest(ctx, operation_id, owner, reports, locked=False)
+    if result is None:  # the batch changes the state: again under the airspace lock
+        result = _ingest(ctx, operation_id, owner, reports, locked=True)
+    assert result is not None
+    return result
+
+
+def _ingest(
+    ctx: Any, operation_id: UUID, owner: str | None, reports: list[ReportIn], locked: bool
+) -> IngestResult | None:
+    settings = ctx.settings.conformance
+    mon = monitor_settings(settings)
+    with ctx.locked() if locked else ctx.uow() as uow:
+        op = uow.operations.get(operation_id, for_update=True)
+        if op is None:
+            raise NotFound(f"operation {operation_id} not found")
+        if owner is not None and op.owner != owner:
+            raise NotManager(f"operation {operation_id} belongs to another operator")
+        if op.state not in IN_FLIGHT:
+            raise Conflict(
+                f"operation {operation_id} is {op.state.value}: telemetry needs an activated operation"
+            )
+        promise = PROMISES.get(uow, op, ctx)
+        status = uow.flight.get(op.id)
+        _check_life(op, reports, life_of(op, promise, settings, status.activated_at if status else None))
+        local = _reports_local(promise.frame, reports)
+        last = status.last_report_at if status else None
+        previous = last if last is not None and last < local.t[0] else None
+        check = check_reports(
+            local,
+            promise.volumes,
+            promise.schedule,
+            promise.model,
+            mon,
+            previous_time=previous if op.state is OperationState.ACTIVATED else None,
+        )
+        state = FlightState(op.state.value)
+        since = status.nonconforming_since if status else None
+        transitions = run_batch(state, since, check, local.t, mon.contingent_after_s)
+        final = transitions[-1] if transitions else None
+        new_state = final.state if final else state
+        refresh = new_state is not FlightState.ACTIVATED and lifecycle.off_nominal_due(uow, op, local, mon)
+        if (final is not None or refresh) and not locked:
+            return None  # roll back (nothing written), re-run under the airspace lock
+        stored = uow.telemetry.add_batch(op.id, _batch(reports, check))
+        newest = float(local.t[-1])
+        violations = check.all()
+        if final is not None or refresh:
+            op = lifecycle.flight_state_change(
+                uow,
+                op,
+                new_state,
+                reason=_reason(violations),
+                violations=violations,
+                last=_last_report(local),
+                settings=mon,
+                nonconforming_since=final.nonconforming_since if final else since,
+            )
+        uow.flight.touch_report(op.id, max(newest, last or newest))
+        return IngestResult(op, len(reports), stored, violations[:MAX_VIOLATIONS_OUT])
+
+
+def _reason(violations: list[Violation]) -> str | None:
+    return violations[0].detail if violations else None
+
+
+def _last_report(local: Reports) -> dict[str, float]:
+    i = len(local) - 1
+    gs = local.ground_speed_mps[i]
+    return {
+        "t": float(local.t[i]),
+        "x": float(local.x[i]),
+        "y": float(local.y[i]),
+        "alt": float(local.alt[i]),
+        "gs": float(gs) if math.isfinite(gs) else math.nan,
+        "acc_h": float(np.nan_to_num(local.accuracy_h_m[i], nan=0.0)),
+        "acc_v": float(np.nan_to_num(local.accuracy_v_m[i], nan=0.0)),
+    }
+
+
+def telemetry_after(
+    ctx: Any, operation_id: UUID, owner: str | None, after: float | None, limit: int = 1000
+) -> tuple[OperationRecord, list[TelemetryRecord]]:
+    """Stored reports of one operation after ``after`` (POSIX s), oldest first."""
+    with ctx.uow() as uow:
+        op = uow.operations.get(operation_id)
+        if op is None:
+            raise NotFound(f"operation {operation_id} not found")
+        if owner is not None and op.owner != owner:
+            raise NotManager(f"operation {operation_id} belongs to another operator")
+        return op, uow.telemetry.after(operation_id, after, limit)
+
+
+def latest_positions(ctx: Any, limit: int = 2000) -> list[tuple[OperationRecord, TelemetryRecord | None]]:
+    """Operations in flight with their newest report (the map's live layer)."""
+    with ctx.uow() as uow:
+        ops = [o for s in IN_FLIGHT for o in uow.operations.list(state=s, limit=limit)]
+        latest = uow.telemetry.latest_of([o.id for o in ops])
+    return [(o, latest.get(o.id)) for o in ops]

@@ -1,0 +1,298 @@
+"""Telemetry ingest benchmark: reports/s and batch latency of POST /operations/{id}/telemetry over HTTP.
+
+Starts its own uvicorn (``python -m app serve``, one process) on a throwaway database
+``uam_bench_telemetry`` next to ``DATABASE_URL``, loads the DC airspace, and prepares ``--operations``
+Activated operations: each planned by the service's own ``submit_operation`` and accepted with a
+contract made of its reservation corridors (no Monte-Carlo, as in ``benchmarks/service_load.py``),
+then activated through the lifecycle use case. Their nominal positions (along the route at cruise
+speed, 1 Hz) are posted in batches of ``--batch`` reports by ``--clients`` concurrent HTTP clients:
+every batch is checked by the conformance monitor and stored in one transaction.
+
+Targets (issue 12): >= 5,000 reports/s on one API process in batches of 100, p95 <= 50 ms a batch.
+Also printed: batches whose answer was not Activated (the nominal positions conform), a retried batch
+(stored 0 the second time), and a kill -9 of the API mid-load: afterwards every batch is stored whole
+or not at all (counted per batch in the database).
+
+The reports run ahead of the wall clock (whole flights are posted in seconds), so the server runs with
+``CONFORMANCE_MAX_FUTURE_S`` of a day and the gap monitor off (no worker runs).
+
+    python benchmarks/telemetry_ingest.py [--operations 40] [--batch 100] [--clients 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import httpx
+import numpy as np
+import psycopg
+from psycopg import sql
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # run from a checkout without installing
+DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
+DB = "uam_bench_telemetry"
+
+
+def pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(q / 100 * (len(xs) - 1))))]
+
+
+def iso(t: float) -> str:
+    return datetime.fromtimestamp(t, UTC).isoformat().replace("+00:00", "Z")
+
+
+def setup_db(admin_url: str) -> str:
+    from app.adapters.db.migrate import upgrade_to_head
+    from app.settings import DatabaseSettings
+
+    base = admin_url.rpartition("/")[0]
+    with psycopg.connect(f"{base}/postgres", autocommit=True) as conn:
+        conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(DB)))
+        conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(DB)))
+    url = f"{base}/{DB}"
+    upgrade_to_head(DatabaseSettings(url=url).sqlalchemy_url)
+    return url
+
+
+def prepare(ctx, n: int, ids: list[str]) -> list:
+    """``n`` Activated operations with corridor contracts, departing in 30 s."""
+    import random
+
+    from app.domain.volumes import OperationalVolume
+    from app.services import lifecycle
+    from app.services.conversions import contract_records
+    from app.services.model import Endpoint, Intent, OperationState, VolumeKind
+    from app.services.submit_operation import submit_operation
+
+    rng = random.Random(3)
+    out = []
+    t0 = time.time() + 30.0
+    while len(out) < n:
+        o, d = rng.sample(ids, 2)
+        op = submit_operation(
+            ctx,
+            Intent(
+                origin=Endpoint(vertiport=o),
+                destination=Endpoint(vertiport=d),
+                earliest_departure=t0,
+                latest_departure=t0 + 300.0,
+                cruise_speed_mps=15.0,
+            ),
+        )
+        if op.state is not OperationState.PLANNED:
+            continue
+        with ctx.locked() as uow:
+            frame = ctx.view.base_airspace.frame
+            res = uow.volumes.of(op.id, VolumeKind.RESERVATION)
+            ovs = tuple(
+                OperationalVolume(
+                    r.time_start,
+                    r.time_end,
+                    frame.geometry_to_local(r.footprint),
+                    r.altitude_lower_m,
+                    r.altitude_upper_m,
+                )
+                for r in res
+            )
+            from app.domain.volumes import Contract
+
+            op = uow.operations.get(op.id, for_update=True)
+            accepted = lifecycle.accept_operation(
+                uow, op, contract_records(op.id, Contract(ovs), frame), uow.next_seq(), ctx.settings.uss
+            )
+        out.append(lifecycle.activate(ctx, accepted.id, None, accepted.ovn))
+    return out
+
+
+def nominal_batches(op, batch: int) -> list[tuple[str, dict]]:
+    """The operation's nominal 1-Hz positions (route at cruise, mid-band), cut into batches."""
+    r = op.route
+    wp = np.asarray(r.waypoints_wgs84, dtype=float)
+    eta = np.asarray(r.eta, dtype=float)
+    ts = np.arange(np.ceil(eta[0]), np.floor(eta[-1]) + 1.0)
+    lon, lat = np.interp(ts, eta, wp[:, 0]), np.interp(ts, eta, wp[:, 1])
+    alt = (op.altitude_lower_m + op.altitude_upper_m) / 2.0
+    reports = [
+        {"time": iso(t), "lon": float(x), "lat": float(y), "altitude_m": alt, "ground_speed_mps": 15.0}
+        for t, x, y in zip(ts, lon, lat, strict=True)
+    ]
+    return [
+        (str(op.id), {"reports": reports[k : k + batch]}) for k in range(0, len(reports) - batch + 1, batch)
+    ]
+
+
+def start_server(url: str, port: int) -> subprocess.Popen:
+    env = {
+        **os.environ,
+        "DATABASE_URL": url,
+        "PYTHONPATH": str(REPO),
+        "AUTH_MODE": "none",
+        "CONFORMANCE_MAX_FUTURE_S": "86400",
+        "CONFORMANCE_MAX_GAP_S": "86400",
+    }
+    server = subprocess.Popen(
+        [sys.executable, "-m", "app", "serve", "--port", str(port), "--log-level", "warning"],
+        env=env,
+        cwd=REPO,
+    )
+    base = f"http://127.0.0.1:{port}"
+    for _ in range(300):
+        if server.poll() is not None:
+            raise SystemExit("the API server exited (port in use?)")
+        try:
+            httpx.get(f"{base}/healthz", timeout=1)
+            return server
+        except httpx.HTTPError:
+            time.sleep(0.2)
+    raise SystemExit("the API server did not start")
+
+
+def post_all(base: str, batches: list[tuple[str, dict]], clients: int, stop: threading.Event | None = None):
+    """POST every batch with ``clients`` threads; returns (latencies s, states, errors, wall s)."""
+    work: queue.Queue = queue.Queue()
+    for b in batches:
+        work.put(b)
+    lat: list[float] = []
+    states: dict[str, int] = {}
+    errors: list[str] = []
+    mutex = threading.Lock()
+
+    def run() -> None:
+        with httpx.Client(base_url=base, timeout=30) as client:
+            while not (stop is not None and stop.is_set()):
+                try:
+                    op_id, body = work.get_nowait()
+                except queue.Empty:
+                    return
+                t = time.perf_counter()
+                try:
+                    r = client.post(f"/operations/{op_id}/telemetry", json=body)
+                except httpx.HTTPError as exc:
+                    with mutex:
+                        errors.append(type(exc).__name__)
+                    continue
+                dt = time.perf_counter() - t
+                with mutex:
+                    lat.append(dt)
+                    if r.status_code == 200:
+                        s = r.json()["state"]
+                        states[s] = states.get(s, 0) + 1
+                    else:
+                        errors.append(f"{r.status_code} {r.text[:120]}")
+
+    threads = [threading.Thread(target=run) for _ in range(clients)]
+    t0 = time.perf_counter()
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    return lat, states, errors, time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--operations", type=int, default=40)
+    ap.add_argument("--batch", type=int, default=100)
+    ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--port", type=int, default=0)
+    args = ap.parse_args()
+
+    from app.bootstrap import build
+    from app.services.import_airspace import import_airspace
+    from app.settings import ConformanceSettings, DatabaseSettings, Settings
+
+    url = setup_db(os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam"))
+    container = build(
+        Settings(database=DatabaseSettings(url=url), conformance=ConformanceSettings(max_future_s=86400))
+    )
+    _, airspace = import_airspace(container.ctx, json.loads(DC.read_text()))
+    t = time.perf_counter()
+    ops = prepare(container.ctx, args.operations, sorted(airspace.vertiports))
+    prep_s = time.perf_counter() - t
+    batches = [b for op in ops for b in nominal_batches(op, args.batch)]
+    # interleave operations, as 1-Hz traffic from many aircraft would arrive
+    batches.sort(key=lambda b: (b[1]["reports"][0]["time"], b[0]))
+    if not args.port:
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            args.port = sock.getsockname()[1]
+    base = f"http://127.0.0.1:{args.port}"
+    server = start_server(url, args.port)
+    try:
+        warm, rest = batches[: args.clients], batches[args.clients :]
+        post_all(base, warm, args.clients)  # warm-up: connections, promise cache of a few operations
+        half = len(rest) // 2
+        measured, killed = rest[:half], rest[half:]
+        lat, states, errors, wall = post_all(base, measured, args.clients)
+        n_reports = sum(len(b[1]["reports"]) for b in measured)
+        # a retried batch is stored once
+        with httpx.Client(base_url=base, timeout=30) as c:
+            again = [
+                c.post(f"/operations/{op_id}/telemetry", json=body).json()["stored"] for op_id, body in warm
+            ]
+        # kill -9 mid-load: every batch whole or absent afterwards
+        stop = threading.Event()
+        poster = threading.Thread(target=post_all, args=(base, killed, args.clients, stop))
+        poster.start()
+        time.sleep(min(3.0, max(0.5, wall / 4)))
+        server.send_signal(signal.SIGKILL)
+        server.wait()
+        stop.set()
+        poster.join()
+    finally:
+        if server.poll() is None:
+            server.kill()
+    with psycopg.connect(url) as conn:
+        rows = conn.execute("SELECT operation_id, time FROM telemetry ORDER BY operation_id, time").fetchall()
+    stored = {(str(op_id), ts.timestamp()) for op_id, ts in rows}
+    whole = partial = absent = 0
+    for op_id, body in killed:
+        have = sum(
+            (op_id, datetime.fromisoformat(r["time"].replace("Z", "+00:00")).timestamp()) in stored
+            for r in body["reports"]
+        )
+        if have == len(body["reports"]):
+            whole += 1
+        elif have == 0:
+            absent += 1
+        else:
+            partial += 1
+    container.close()
+
+    print(
+        f"operations: {len(ops)} Activated (prepared in {prep_s:.1f} s); batch {args.batch} reports; "
+        f"{args.clients} HTTP clients; one API process"
+    )
+    print()
+    print("| measure | value | target |")
+    print("|---|---|---|")
+    print(f"| batches posted | {len(lat)} ({n_reports} reports) | |")
+    print(f"| ingest throughput | {n_reports / wall:,.0f} reports/s | >= 5,000 |")
+    print(
+        f"| batch latency p50 / p95 / max | {1000 * pct(lat, 50):.1f} / {1000 * pct(lat, 95):.1f} / "
+        f"{1000 * max(lat):.1f} ms | p95 <= 50 ms |"
+    )
+    print(f"| answers by state | {states} | all Activated |")
+    print(f"| errors | {len(errors)} {errors[:3]} | 0 |")
+    print(f"| retried batches stored again | {sum(again)} of {len(again)} batches | 0 |")
+    print(
+        f"| kill -9 mid-load: batches whole / absent / partial | {whole} / {absent} / {partial} | partial 0 |"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
