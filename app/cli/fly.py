@@ -15,8 +15,9 @@ alarms (Nonconforming on a flight not deviated, or before its deviation), the in
 latency, and the latency from posting the batch to the state-change answer (the state change and its
 outbox notifications are committed with the batch).
 
-In scaled time the reports carry the simulated times, ahead of the wall clock: the service must allow
-them (``CONFORMANCE_MAX_FUTURE_S``).
+In scaled time the simulated clock starts at the first activation (even when that is still ahead) and
+the reports carry the simulated times, ahead of the wall clock: the service must allow them
+(``CONFORMANCE_MAX_FUTURE_S``) and the early activations (``CONFORMANCE_ACTIVATE_BEFORE_S``).
 """
 
 from __future__ import annotations
@@ -312,8 +313,8 @@ def _loop(
 ) -> None:
     wall0 = time.time()
     sim0 = max(wall0, live.t0 - args.activate_lead_s)  # the simulated clock starts here
-    if sim0 > wall0:
-        time.sleep(sim0 - wall0)  # nothing departs before the first activation: wait in real time
+    if sim0 > wall0 and args.speedup == 1.0:
+        time.sleep(sim0 - wall0)  # real time: nothing departs before the first activation, wait
         wall0 = time.time()
     first_dep = min(f.departure for f in flights.values())
     est_end = max(f.departure for f in flights.values()) + 900.0
