@@ -33,7 +33,7 @@ from app.domain.conformance import ConformanceSettings as MonitorSettings
 from app.domain.geo import LocalFrame
 from app.services import lifecycle
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
-from app.services.flight_records import TelemetryBatch, TelemetryRecord
+from app.services.flight_records import FlightStatus, TelemetryBatch, TelemetryRecord
 from app.services.model import OperationRecord, OperationState
 from app.services.promise import PROMISES, Promise
 from app.settings import ConformanceSettings
@@ -273,9 +273,12 @@ def telemetry_after(
         return op, uow.telemetry.after(operation_id, after, limit)
 
 
-def latest_positions(ctx: Any, limit: int = 2000) -> list[tuple[OperationRecord, TelemetryRecord | None]]:
-    """Operations in flight with their newest report (the map's live layer)."""
+def latest_positions(
+    ctx: Any, limit: int = 2000
+) -> list[tuple[OperationRecord, TelemetryRecord | None, str | None]]:
+    """Operations in flight with their newest report and why they are off-nominal (the map's live layer)."""
     with ctx.uow() as uow:
         ops = [o for s in IN_FLIGHT for o in uow.operations.list(state=s, limit=limit)]
         latest = uow.telemetry.latest_of([o.id for o in ops])
-    return [(o, latest.get(o.id)) for o in ops]
+        why = {o.id: (uow.flight.get(o.id) or FlightStatus()).conformance_reason for o in ops}
+    return [(o, latest.get(o.id), why[o.id]) for o in ops]

@@ -7,6 +7,7 @@
   after the batch. Bad reports: 422 problem+json and nothing stored.
 * ``GET /operations/{id}/telemetry?after=…``: the stored reports, oldest first.
 * ``GET /operations/{id}/events``: the operation's operator events (history of ``GET /events``).
+* ``GET /flights/live``: operations in flight at their newest reported position (the map).
 
 Only the owner may activate, end, post or read telemetry (403 otherwise); a stale OVN or the wrong
 state or time gives 409.
@@ -99,6 +100,21 @@ class TelemetryList(BaseModel):
     operation_id: str
     state: str
     reports: list[ReportOut]
+
+
+class LiveFlight(BaseModel):
+    operation_id: str
+    state: str
+    owner: str
+    time: str | None
+    lon: float | None
+    lat: float | None
+    altitude_m: float | None
+    reason: str | None
+
+
+class LiveFlights(BaseModel):
+    flights: list[LiveFlight]
 
 
 class EventOut(BaseModel):
@@ -232,3 +248,26 @@ def get_operation_events(
 ) -> Any:
     events = operation_events(ctx, operation_id, _owner(principal), after, limit)
     return EventList(events=[EventOut(**event_out(e)) for e in events])
+
+
+@router.get(
+    "/flights/live",
+    response_model=LiveFlights,
+    summary="Operations in flight with their newest reported position and state (the map's live layer)",
+)
+def live_flights(ctx: ServiceContext = Depends(service_context)) -> Any:
+    out = []
+    for op, rec, why in telemetry.latest_positions(ctx):
+        out.append(
+            LiveFlight(
+                operation_id=str(op.id),
+                state=op.state.value,
+                owner=op.owner,
+                time=None if rec is None else _t(rec.time),
+                lon=None if rec is None else rec.lon,
+                lat=None if rec is None else rec.lat,
+                altitude_m=None if rec is None else rec.altitude_m,
+                reason=why,
+            )
+        )
+    return LiveFlights(flights=out)

@@ -154,7 +154,7 @@
     state.view = [ax - pad, ay - pad, bx - ax + 2 * pad, by - ay + 2 * pad];
     $("title").textContent = "Airspace map: " + (state.airspace.name || "airspace");
     for (const id of ["layer-bounds", "layer-nfz", "layer-constraints", "layer-routes", "layer-ovs",
-      "layer-aircraft", "layer-vertiports"]) $(id).replaceChildren();
+      "layer-aircraft", "layer-live", "layer-vertiports"]) $(id).replaceChildren();
     drawAirspace();
     drawConstraints();
     drawOperations();
@@ -352,6 +352,14 @@
         <tr><td>from</td><td>${escapeHtml(v.time_start)}</td></tr><tr><td>to</td><td>${escapeHtml(v.time_end)}</td></tr>
         <tr><td>altitudes</td><td>${escapeHtml(v.altitude_lower_m)}-${escapeHtml(v.altitude_upper_m)} m</td></tr></table>`;
     }
+    if (extra && extra.live) {
+      const f = extra.live;
+      html += `<h3>Last report</h3><table><tr><td>time</td><td>${escapeHtml(f.time)}</td></tr>
+        <tr><td>position</td><td>${escapeHtml(f.lon.toFixed(6))}, ${escapeHtml(f.lat.toFixed(6))}</td></tr>
+        <tr><td>altitude</td><td>${escapeHtml(f.altitude_m.toFixed(1))} m</td></tr>
+        <tr><td>state</td><td>${escapeHtml(f.state)}</td></tr>
+        <tr><td>why</td><td>${escapeHtml(f.reason || "")}</td></tr></table>`;
+    }
     showDetails("Operation", info, html + '<p class="hint" id="contract-info"></p>');
     if (op.state === "Accepted") {
       try {
@@ -385,6 +393,13 @@
       t.setAttribute("dy", 4 * unit);
     }
     for (const c of $("layer-aircraft").children) c.setAttribute("r", 4 * unit);
+    for (const c of document.querySelectorAll(".live circle")) c.setAttribute("r", 6 * unit);
+    for (const t of document.querySelectorAll(".live text")) {
+      t.style.fontSize = 12 * unit + "px";
+      t.style.strokeWidth = 3 * unit + "px";
+      t.setAttribute("dx", 8 * unit);
+      t.setAttribute("dy", -8 * unit);
+    }
   }
 
   function setupPanZoom() {
@@ -436,8 +451,43 @@
     });
   }
 
+  // ------------------------------------------------------------------ live flights
+
+  // Operations in flight (Activated, Nonconforming, Contingent) at their newest reported position,
+  // coloured by state, polled every LIVE_S seconds from GET /flights/live while the page is visible.
+  const LIVE_S = 2;
+  async function refreshLive() {
+    if (document.hidden || !state.view) return;
+    let live;
+    try {
+      live = await api("/flights/live");
+    } catch (e) {
+      return; // the static layers keep working without it
+    }
+    state.live = live.flights || [];
+    const layer = $("layer-live");
+    layer.replaceChildren();
+    for (const f of state.live) {
+      const op = state.opsById.get(f.operation_id);
+      if (op && op.state !== f.state) op.state = f.state;
+      if (f.lon == null || f.lat == null) continue;
+      const [x, y] = project(f.lon, f.lat);
+      const g = el("g", { class: "live st-" + f.state, "data-op": f.operation_id, "data-state": f.state }, layer);
+      el("circle", { cx: x, cy: y, r: 1 }, g);
+      const label = el("text", { x: x, y: y }, g);
+      label.textContent = f.state === "Activated" ? "" : f.state;
+      g.addEventListener("click", (ev) => { ev.stopPropagation(); selectOperation(f.operation_id, { live: f }); });
+    }
+    $("map").dataset.live = String(state.live.length);
+    const counts = {};
+    for (const f of state.live) counts[f.state] = (counts[f.state] || 0) + 1;
+    $("live-counts").textContent = Object.entries(counts).map(([k, v]) => `${k} ${v}`).join(", ") || "none";
+    applyView();
+  }
+
   takeTokenFromFragment();
   setupControls();
   setupPanZoom();
   loadAll();
+  setInterval(refreshLive, LIVE_S * 1000);
 })();
