@@ -1,31 +1,43 @@
-"""Table II of the paper, reproduced: ellipse OV contracts vs the DryVR-style reachtube, plus accuracy.
+"""Table II of the paper, side by side: every contract mode against a continuous flight of its model.
 
-    python benchmarks/ov_table.py [--aircraft 100] [--seed 0] [--inclusion 0.995]
+    python benchmarks/ov_table.py [--seeds 1,2,3] [--routes 0-2,6-4,4-5,8-1,0-9] [--no-timing]
 
-For the paper's five DC routes (planned by our A*, cruise 15 m/s, departure an hour ahead) it
-prints, side by side from one run: the end-to-end contract time with a warm BlueSky worker
-(simulate + fit, N aircraft), the number of 60-s OVs, the mean OV footprint (km2) and footprint per km
-of route, for our ellipse OVs and for the reachtube baseline fitted to the same traces, the accuracy
-of both against a fresh fleet (independent seed, added position and speed noise), and the paper's
-Table II values. Then the batched throughput: all five contracts from one BlueSky run.
+For the paper's five DC routes (planned by our A*, cruise 15 m/s, departure an hour ahead) and each
+seed, each mode's contract is generated with BlueSky and its accuracy measured the same way: an
+independent fleet of the mode's *flight model* (the contract's promise) flies the route
+**continuously** (another seed, no re-injection, no teleport; schedule keeping only where the model
+assumes it) and "incl %" is the share of its 1-Hz positions inside a valid OV.
 
-The paper's own code, run on this machine by the lead, took 69.5 s on 4-5 and 79.8 s on 0-9, with
-mean areas 0.0436 and 0.0452 km2 (quoted, not re-run here).
+Modes (app/domain/contract_modes.py; every model sentence below is printed from the parameters used):
+
+* paper: the paper's rules as they are (group-centroid re-injection every 60 s);
+* sound: the same promise, made with the resampling re-injection and progress-group ellipses;
+* service: the service's default model (read from app.settings defaults: MC_* and PLANNING_*);
+* DryVR: DryVR as published (app/domain/reachtube.py: dryvr_contract) on the paper mode's own traces,
+  with the same 60-s windows, checked against the paper model's continuous fleet; "DryVR@paper" uses
+  windows of (flight time / the paper's DryVR OV count), the paper's OV length for DryVR.
+
+The sound mode's settings were chosen on seed 0 of route 4-5 (docs/experiments.md); the table reports
+the seeds given (default 1, 2, 3), not seed 0. Areas: mean OV footprint, km2. The paper's Table II:
+ellipse OVs 0.043-0.045 km2 (60-s OVs), DryVR 0.028-0.057 km2; the paper reports no continuous-flight
+inclusion. Targets (issue 13): service >= 99.5 % on all five routes; sound >= 99.5 % on all five with
+mean area <= 3x the paper's 0.043 km2 = 0.129 km2.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
+import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
-ROUTES = [("0", "2"), ("6", "4"), ("4", "5"), ("8", "1"), ("0", "9")]
+ROUTES = ["0-2", "6-4", "4-5", "8-1", "0-9"]
 # The paper's Table II: time (s) ours / DryVR, number of OVs ours / DryVR, mean area km2 ours / DryVR.
 PAPER = {
     "0-2": (88.01, 424.51, 15, 27, 0.045, 0.032),
@@ -34,140 +46,218 @@ PAPER = {
     "8-1": (67.53, 320.56, 13, 23, 0.044, 0.057),
     "0-9": (50.62, 302.76, 12, 21, 0.044, 0.037),
 }
+PAPER_AREA_KM2 = 0.043  # issue 13: the paper's mean area per 60-s OV
+# The paper's own code, run on this machine by the lead (issue text; quoted, not re-run here).
 PAPER_CODE_HERE = {"4-5": (69.5, 0.0436), "0-9": (79.8, 0.0452)}
+
+
+def service_mode_from_settings(seed: int):
+    from app.domain.contract_modes import service_mode
+    from app.settings import load_settings
+
+    st = load_settings()
+    mc, pl = st.monte_carlo, st.planning
+    return service_mode(
+        aircraft=mc.aircraft,
+        seed=seed,
+        altitude_m=(pl.altitude_lower_m + pl.altitude_upper_m) / 2.0,
+        speed_spread_mps=mc.speed_spread_mps,
+        initial_radius_m=mc.initial_radius_m,
+        chunk_s=mc.chunk_s,
+        window_s=pl.window_s,
+        window_margin_s=pl.window_margin_s,
+        footprint_margin_m=pl.footprint_margin_m,
+        along_track_tolerance_m=pl.along_track_tolerance_m,
+        aircraft_type=mc.aircraft_type,
+    )
+
+
+def mode_sentence(mode) -> str:
+    """How a mode makes its contract, from its own parameters."""
+    s, f = mode.settings, mode.fit
+    lo, hi = s.speed_bounds(15.0)
+    how = {
+        "groups": f"re-injected every {s.chunk_s:g} s in {s.reinjection_radius_m:g}-m discs around the "
+        "active-waypoint group centroids",
+        "resample": f"re-injected every {s.chunk_s:g} s by resampling its own states (each aircraft keeps "
+        f"its position, jittered in a {s.reinjection_radius_m:g}-m disc, and its speed)",
+        "none": "flown continuously",
+    }[s.reinjection]
+    anchor = ", anchored on the schedule" if s.anchored else ""
+    shape = (
+        f"ellipses of progress groups of {mode.group_size} aircraft"
+        if mode.group_size
+        else "fleet ellipses (bends: halves)"
+    )
+    return (
+        f"{mode.name}: Monte-Carlo of {s.aircraft} {s.aircraft_type} at {lo:g}-{hi:g} m/s from a "
+        f"{s.initial_radius_m:g}-m disc, {how}{anchor}; {shape}, x = {f.inclusion:g}, {mode.window_s:g}-s "
+        f"OVs (+-{f.time_margin_s:g} s), footprint margin {f.footprint_margin_m:g} m"
+    )
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--aircraft", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--inclusion", type=float, default=0.995)
-    ap.add_argument("--repeat", type=int, default=2, help="runs per route; the fastest is reported")
+    ap.add_argument("--seeds", default="1,2,3", help="seeds to report (sound settings chosen on seed 0)")
+    ap.add_argument("--routes", default=",".join(ROUTES))
+    ap.add_argument("--no-timing", action="store_true", help="skip the single-contract timing lines")
     args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    names = [r for r in args.routes.split(",") if r.strip()]
 
     from app.adapters.bluesky import BlueSkySimulator
     from app.domain.airspace import load_scenario
-    from app.domain.contracting import contract_accuracy, generate_contract, generate_contracts
+    from app.domain.contract_modes import paper_mode, sound_mode
+    from app.domain.contracting import (
+        continuous_settings,
+        contract_accuracy,
+        generate_contract,
+        generate_contracts,
+    )
     from app.domain.planning import Planner
-    from app.domain.reachtube import reachtube_contract
-    from app.domain.simulation import MonteCarloSettings, SimulationJob
+    from app.domain.reachtube import dryvr_contract
+    from app.domain.simulation import SimulationJob
 
     airspace = load_scenario(DC)
     frame = airspace.frame
     planner = Planner(airspace)
     departure = float(int(time.time() // 3600) * 3600 + 3600)  # an hour ahead (POSIX s)
     routes = {}
-    for a, b in ROUTES:
-        routes[f"{a}-{b}"] = planner.plan(airspace.vertiport(a).xy, airspace.vertiport(b).xy, departure, 15.0)
-    settings = MonteCarloSettings(aircraft=args.aircraft, seed=args.seed)
+    for name in names:
+        a, b = name.split("-")
+        routes[name] = planner.plan(airspace.vertiport(a).xy, airspace.vertiport(b).xy, departure, 15.0)
+    rl = list(routes.values())
 
-    t0 = time.perf_counter()
+    makers = {"paper": paper_mode, "sound": sound_mode, "service": service_mode_from_settings}
+    print("Contract modes (each row's model is the promise its accuracy fleet flies):")
+    for m in makers.values():
+        mode = m(seed=0)
+        print(f"  {mode_sentence(mode)}")
+        print(f"    promise: {mode.model(15.0).describe()}")
+    print("  DryVR: DryVR (global discrepancy, piecewise exponential) on the paper mode's traces, 60-s OVs")
+    print("Accuracy fleet: same N as the mode, plain uniform draws, one speed each for the whole flight,")
+    print("no re-injection, no teleport; schedule keeping (proportional, tau 10 s) only if the model has it.")
+    print()
+
+    rows: dict[tuple[str, int], dict[str, tuple[float, float, int]]] = {}
+    run_s: dict[str, list[float]] = {m: [] for m in makers}
+    t_start = time.perf_counter()
     with BlueSkySimulator(processes=1) as sim:
         sim.wait_ready()
-        init_s = time.perf_counter() - t0
-        # warm-up: one short run (first-use imports and caches in the worker)
-        generate_contract(routes["4-5"], frame, sim, MonteCarloSettings(aircraft=10, max_duration_s=60.0))
-
-        rows = []
-        results = {}
-        for name, route in routes.items():
-            best = None
-            for _ in range(max(1, args.repeat)):
-                c0 = time.process_time()
-                t1 = time.perf_counter()
-                res = generate_contract(
-                    route, frame, sim, settings, inclusion=args.inclusion, keep_traces=True
+        for seed in seeds:
+            for mname, maker in makers.items():
+                mode = maker(seed=seed)
+                t0 = time.perf_counter()
+                res = generate_contracts(
+                    rl,
+                    frame,
+                    sim,
+                    mode.settings,
+                    window_s=mode.window_s,
+                    fit_settings=mode.fit,
+                    check_accuracy=True,
+                    keep_traces=mname == "paper",
+                    along_track_tolerance_m=mode.along_track_tolerance_m,
+                    group_size=mode.group_size,
+                    flight_model=mode.model(15.0),
                 )
-                wall = time.perf_counter() - t1
-                cpu = sim.last_cpu_s + time.process_time() - c0  # worker CPU + this process's CPU
-                if best is not None:
-                    assert [o.ellipses for o in res.contract.ovs] == [
-                        o.ellipses for o in best[0].contract.ovs
-                    ]
-                if best is None or wall < best[1]:
-                    best = (res, wall, cpu)
-            res, wall, cpu = best
-            t2 = time.perf_counter()
-            tube, _ = reachtube_contract(res.traces, route.departure, 60.0)
-            tube_fit = time.perf_counter() - t2
-            results[name] = (res, tube, wall, tube_fit, cpu)
+                run_s[mname].append(time.perf_counter() - t0)
+                for name, route, r in zip(routes, rl, res, strict=True):
+                    c = r.contract
+                    rows.setdefault((name, seed), {})[mname] = (
+                        r.accuracy,
+                        c.mean_area_m2() / 1e6,
+                        len(c.ovs),
+                    )
+                    if mname == "paper":
+                        tube, _ = dryvr_contract(r.traces, route.departure, 60.0)
+                        acc = contract_accuracy(tube, r.accuracy_traces, route.departure)
+                        rows[(name, seed)]["dryvr"] = (acc, tube.mean_area_m2() / 1e6, len(tube.ovs))
+                        w = (r.traces.t[-1]) / PAPER[name][3]
+                        tube2, _ = dryvr_contract(r.traces, route.departure, float(w))
+                        acc2 = contract_accuracy(tube2, r.accuracy_traces, route.departure)
+                        rows[(name, seed)]["dryvr_p"] = (acc2, tube2.mean_area_m2() / 1e6, len(tube2.ovs))
+                print(
+                    f"  seed {seed} {mname}: 5 contracts + 5 accuracy fleets in {run_s[mname][-1]:.1f} s",
+                    flush=True,
+                )
 
-        # the accuracy fleets of all five routes in one run
-        acc_jobs = [SimulationJob.from_route(r, frame, settings.for_accuracy()) for r in routes.values()]
-        t3 = time.perf_counter()
-        acc_traces = sim.simulate(acc_jobs)
-        acc_sim = time.perf_counter() - t3
-
-        # batched throughput: the five contracts from one BlueSky run
-        c4 = time.process_time()
-        t4 = time.perf_counter()
-        batch = generate_contracts(list(routes.values()), frame, sim, settings, inclusion=args.inclusion)
-        batch_s = time.perf_counter() - t4
-        batch_cpu = sim.last_cpu_s + time.process_time() - c4
-        load = os.getloadavg()[0]
-
-    print(f"BlueSky worker start (init once): {init_s:.1f} s; N = {args.aircraft}, AMZN, seed {args.seed}, ")
-    print(
-        f"x = {args.inclusion}, 60-s OVs, re-injection disc {settings.reinjection_radius_m:.0f} m, "
-        f"departure disc {settings.initial_radius_m:.0f} m, speeds 13-17 m/s, simdt {settings.simdt_s} s"
-    )
+        timing = []
+        if not args.no_timing:
+            paper = paper_mode(seed=0)
+            generate_contract(rl[0], frame, sim, replace(paper.settings, aircraft=10, max_duration_s=60.0))
+            for name in ("4-5", "0-9"):
+                if name not in routes:
+                    continue
+                best = None
+                for _ in range(2):
+                    r = generate_contract(routes[name], frame, sim, paper.settings, fit_settings=paper.fit)
+                    if best is None or r.seconds["total"] < best.seconds["total"]:
+                        best = r
+                timing.append((name, best))
+        # an extra check that the accuracy fleet is the model's: its speeds span the model's range
+        sound = sound_mode(seed=seeds[0])
+        acc_job = SimulationJob.from_route(
+            rl[0], frame, continuous_settings(sound.model(15.0), sound.settings)
+        )
+        (acc_tr,) = sim.simulate([acc_job])
     print()
-    head = (
-        f"{'route':>5} {'km':>6} | {'time s':>6} {'cpu s':>5} {'sim':>5} {'fit':>5} {'tube fit':>8} | "
-        f"{'OVs':>3} {'tube':>4} | {'km2':>6} {'tube km2':>8} {'km2/km':>6} {'tube':>6} | "
-        f"{'acc %':>7} {'tube %':>7} || "
-        f"{'paper s':>7} {'DryVR s':>7} {'OVs':>3} {'DryVR':>5} {'km2':>5} {'DryVR':>5}"
-    )
+
+    cols = [
+        ("paper", "paper"),
+        ("sound", "sound"),
+        ("service", "service"),
+        ("dryvr", "DryVR"),
+        ("dryvr_p", "DryVR@paper"),
+    ]
+    head = f"{'route':>5} {'seed':>4} |"
+    for _, label in cols:
+        head += f" {label + ' incl%':>17} {'km2':>6} {'OVs':>3} |"
+    head += f"| {'paper km2':>9} {'OVs':>3} {'DryVR km2':>9} {'OVs':>3}"
+    print("Table II, continuous-flight inclusion (incl %) and mean OV area (km2), beside the paper")
     print(head)
     print("-" * len(head))
-    speedups = []
-    for i, (name, route) in enumerate(routes.items()):
-        res, tube, wall, tube_fit, cpu = results[name]
-        acc = contract_accuracy(res.contract, acc_traces[i], route.departure)
-        tube_acc = contract_accuracy(tube, acc_traces[i], route.departure)
-        km = route.length_m / 1000.0
-        ours_km2 = res.contract.mean_area_m2() / 1e6
-        tube_km2 = tube.mean_area_m2() / 1e6
-        total_ours = sum(ov.footprint.area for ov in res.contract.ovs) / 1e6 / km
-        total_tube = sum(ov.footprint.area for ov in tube.ovs) / 1e6 / km
-        p = PAPER[name]
-        rows.append((name, wall, ours_km2, acc))
-        print(
-            f"{name:>5} {km:6.2f} | {res.seconds['total']:6.2f} {cpu:5.2f} {res.seconds['simulate']:5.2f} "
-            f"{res.seconds['fit']:5.2f} {tube_fit:8.2f} | {len(res.contract.ovs):3d} {len(tube.ovs):4d} | "
-            f"{ours_km2:6.4f} {tube_km2:8.4f} {total_ours:6.4f} {total_tube:6.4f} | {100 * acc:7.3f} "
-            f"{100 * tube_acc:7.3f} || {p[0]:7.2f} {p[1]:7.2f} {p[2]:3d} {p[3]:5d} {p[4]:5.3f} {p[5]:5.3f}"
-        )
-        if name in PAPER_CODE_HERE:
-            speedups.append((name, PAPER_CODE_HERE[name][0] / res.seconds["total"], PAPER_CODE_HERE[name]))
+    for name in routes:
+        for seed in seeds:
+            r = rows[(name, seed)]
+            line = f"{name:>5} {seed:>4} |"
+            for key, _ in cols:
+                acc, area, n = r[key]
+                line += f" {100 * acc:17.3f} {area:6.4f} {n:3d} |"
+            p = PAPER[name]
+            line += f"| {p[4]:9.3f} {p[2]:3d} {p[5]:9.3f} {p[3]:3d}"
+            print(line)
     print()
-    print(f"accuracy fleets (5 routes, one run): {acc_sim:.2f} s")
-    for name, ratio, (secs, area) in speedups:
-        res = results[name][0]
+    print(f"{'mode':>11} | {'min incl %':>10} {'mean incl %':>11} | {'mean km2':>8} {'x paper':>7} | target")
+    for key, label in cols:
+        accs = [rows[(n, s)][key][0] for n in routes for s in seeds]
+        areas = [rows[(n, s)][key][1] for n in routes for s in seeds]
+        target = {
+            "sound": f">= 99.5 % all routes, <= {3 * PAPER_AREA_KM2:.3f} km2: "
+            + ("met" if min(accs) >= 0.995 and statistics.mean(areas) <= 3 * PAPER_AREA_KM2 else "NOT met"),
+            "service": ">= 99.5 % all routes: " + ("met" if min(accs) >= 0.995 else "NOT met"),
+        }.get(key, "-")
         print(
-            f"route {name}: paper's code here {secs:.1f} s / {area:.4f} km2 -> ours "
-            f"{res.seconds['total']:.2f} s / {res.contract.mean_area_m2() / 1e6:.4f} km2 "
-            f"= {ratio:.1f}x faster"
+            f"{label:>11} | {100 * min(accs):10.3f} {100 * statistics.mean(accs):11.3f} | "
+            f"{statistics.mean(areas):8.4f} {statistics.mean(areas) / PAPER_AREA_KM2:7.2f} | {target}"
         )
-    last_traces = max(r.seconds["simulate"] for r in batch)
     print(
-        f"batched: {len(batch)} contracts in {batch_s:.2f} s from one BlueSky run = "
-        f"{len(batch) / batch_s:.2f} contracts/s per worker (last traces after {last_traces:.2f} s; fits "
-        f"{sum(r.seconds['fit'] for r in batch):.2f} s, overlapping the run); "
-        f"CPU {batch_cpu:.2f} s = {len(batch) / batch_cpu:.2f} contracts per CPU-second"
+        f"(x paper = mean area / the paper's {PAPER_AREA_KM2} km2 per 60-s OV; service OVs are "
+        f"{service_mode_from_settings(0).window_s:g}-s windows, so their areas are per shorter OV)"
     )
-    same = all(
-        [ov.ellipses for ov in b.contract.ovs] == [ov.ellipses for ov in results[n][0].contract.ovs]
-        for b, n in zip(batch, routes, strict=True)
-    )
-    print(f"batched contracts identical to the single runs: {same}")
-    print(
-        f"load average at the end: {load:.1f} on {os.cpu_count()} cores (time = wall clock, best of "
-        f"{args.repeat}; cpu = BlueSky worker CPU + fitting CPU)"
-    )
-    worst = max(r[1] for r in rows)
-    mean_area = sum(r[2] for r in rows) / len(rows)
-    print(f"worst single-contract wall time {worst:.2f} s; mean area {mean_area:.4f} km2")
+    v = acc_tr.tas[acc_tr.flying & (acc_tr.t > 5.0)[:, None]]
+    print(f"accuracy fleet check (sound, {names[0]}): flown speeds {v.min():.2f}-{v.max():.2f} m/s")
+    for m, ts in run_s.items():
+        print(f"BlueSky + fitting wall time per seed, {m}: {statistics.mean(ts):.1f} s (contracts + fleets)")
+    for name, r in timing:
+        secs, area = PAPER_CODE_HERE[name]
+        print(
+            f"route {name} (paper mode, N = 100, no accuracy fleet, best of 2): {r.seconds['total']:.2f} s, "
+            f"{r.contract.mean_area_m2() / 1e6:.4f} km2; the paper's code on this machine (issue constant, "
+            f"not re-run): {secs} s -> {secs / r.seconds['total']:.0f}x "
+            f"({secs} s / our {r.seconds['total']:.2f} s)"
+        )
+    print(f"total wall time {time.perf_counter() - t_start:.0f} s")
     return 0
 
 
