@@ -6,8 +6,10 @@ from __future__ import annotations
 import pytest
 
 from tests.spec_validation import f3548_errors, flight_planning_errors
+from tests.timeutil import at, iso
 
-TIME = {"value": "2030-01-01T00:00:00Z", "format": "RFC3339"}
+T0 = at(hours=1)
+TIME = {"value": iso(T0), "format": "RFC3339"}
 VOLUME = {
     "volume": {
         "outline_polygon": {
@@ -21,7 +23,7 @@ VOLUME = {
         "altitude_upper": {"value": 100, "reference": "W84", "units": "M"},
     },
     "time_start": TIME,
-    "time_end": {"value": "2030-01-01T00:10:00Z", "format": "RFC3339"},
+    "time_end": {"value": iso(T0 + 600), "format": "RFC3339"},
 }
 
 
