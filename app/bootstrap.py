@@ -1,13 +1,20 @@
-"""Composition root shared by the API, the worker and the CLI: settings -> engine -> use-case context."""
+"""Composition root shared by the API, the worker and the CLI: settings -> adapters -> use-case context.
+
+The only module (with :mod:`app.cli`) that wires adapters to use cases: the API reaches the adapters
+through it alone (import-linter contract), and the worker's task and loops are composed here.
+"""
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass
 from functools import partial
+from uuid import UUID
 
 from sqlalchemy import Engine
 
 from app.adapters.db.engine import make_engine
+from app.adapters.db.notify import wait_until
 from app.adapters.db.uow import UnitOfWork
 from app.services.airspace_view import AirspaceView
 from app.services.context import ServiceContext
@@ -27,9 +34,39 @@ class Container:
 
 
 def build(settings: Settings | None = None) -> Container:
+    """The container: engine, unit-of-work factory, airspace view, decision waiter."""
     settings = settings or load_settings()
     engine = make_engine(settings.database)
     ctx = ServiceContext(
-        uow=partial(UnitOfWork, engine), view=AirspaceView(settings.planning), settings=settings
+        uow=partial(UnitOfWork, engine),
+        view=AirspaceView(settings.planning),
+        settings=settings,
+        wait_decided=partial(wait_until, settings.database),
     )
     return Container(settings=settings, engine=engine, ctx=ctx)
+
+
+def run_worker(settings: Settings | None = None) -> None:
+    """One contract worker process until SIGINT/SIGTERM: one BlueSky simulator reused for every job,
+    the procrastinate task calling :func:`app.services.generate_contract.generate_contract`, the janitor
+    calling :func:`app.services.maintenance.reject_stuck`, and the F3548 outbox loop."""
+    from app.adapters import jobs
+    from app.adapters.bluesky import BlueSkySimulator
+    from app.adapters.outbox_worker import run_outbox
+    from app.services.generate_contract import generate_contract
+    from app.services.maintenance import reject_stuck
+
+    container = build(settings)
+    conf, ctx = container.settings, container.ctx
+    try:
+        with BlueSkySimulator(processes=conf.worker.bluesky_processes) as simulator:
+
+            def decide(operation_id: UUID, attempt: int) -> str | None:
+                state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                return None if state is None else state.value
+
+            app = jobs.make_app(conf, decide)
+            outbox = partial(run_outbox, container.engine, conf.uss, conf.auth)
+            asyncio.run(jobs.run_worker(app, conf.worker, partial(reject_stuck, ctx), [outbox]))
+    finally:
+        container.close()

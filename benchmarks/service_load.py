@@ -76,7 +76,8 @@ def accept_with_corridor_contract(ctx, op) -> None:
             )
             for r in res
         )
-        accept_operation(uow, op, contract_records(op.id, Contract(ovs), frame), uow.next_seq())
+        records = contract_records(op.id, Contract(ovs), frame)
+        accept_operation(uow, op, records, uow.next_seq(), ctx.settings.uss)
 
 
 def intent_body(rng: random.Random, ids: list[str]) -> dict:

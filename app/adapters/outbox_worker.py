@@ -1,8 +1,8 @@
 """The worker's notification loop: deliver the F3548 outbox to peer USSs (retries and backoff).
 
-Runs as an asyncio task beside the procrastinate worker (:mod:`app.adapters.jobs`); the HTTP calls and
-the database work run in a thread. Several workers share the outbox safely (rows are leased with
-``FOR UPDATE SKIP LOCKED``). A database outage only pauses the loop.
+Runs as an asyncio task beside the procrastinate worker (wired in :func:`app.bootstrap.run_worker`);
+the HTTP calls and the database work run in a thread. Several workers share the outbox safely (rows
+are leased with ``FOR UPDATE SKIP LOCKED``). A database outage only pauses the loop.
 """
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import asyncio
 import logging
 import time
 from pathlib import Path
-from typing import Any
 
 from sqlalchemy import Engine
 
 from app.adapters.db.uss_repositories import OutboxStore
 from app.adapters.notifier import DrainStats, Notifier, RetryPolicy, drain_outbox
+from app.settings import AuthSettings, UssSettings
 
 log = logging.getLogger(__name__)
 
@@ -26,7 +26,7 @@ SCOPE = "utm.strategic_coordination"
 class PeerTokens:
     """Bearer tokens for calling peers: a configured token file, or (AUTH_MODE=dev) a minted dev token."""
 
-    def __init__(self, uss: Any, auth: Any) -> None:
+    def __init__(self, uss: UssSettings, auth: AuthSettings) -> None:
         self.uss = uss
         self.auth = auth
         self._cached: tuple[str, float] | None = None
@@ -51,7 +51,7 @@ class PeerTokens:
         return None
 
 
-def policy_for(uss: Any) -> RetryPolicy:
+def policy_for(uss: UssSettings) -> RetryPolicy:
     return RetryPolicy(
         max_attempts=uss.notify_max_attempts,
         base_delay_s=uss.notify_base_delay_s,
@@ -63,7 +63,7 @@ def drain_once(engine: Engine, notifier: Notifier, policy: RetryPolicy, limit: i
     return drain_outbox(OutboxStore(engine), notifier, policy, limit=limit)
 
 
-async def run_outbox(engine: Engine, uss: Any, auth: Any) -> None:
+async def run_outbox(engine: Engine, uss: UssSettings, auth: AuthSettings) -> None:
     """Deliver due notifications until cancelled."""
     policy = policy_for(uss)
     with Notifier(token_provider=PeerTokens(uss, auth), timeout_s=uss.notify_timeout_s) as notifier:

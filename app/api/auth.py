@@ -60,6 +60,7 @@ from app.adapters.tokens import (  # noqa: F401  (re-exported: the API's scopes 
     mint_dev_token,
     mint_token,
 )
+from app.api.errors import PROBLEM, PROBLEM_SCHEMA, problem_body
 from app.settings import AuthSettings
 
 log = logging.getLogger(__name__)
@@ -101,7 +102,7 @@ class AuthError(Exception):
         return {}
 
     def problem(self) -> dict[str, Any]:
-        return {"type": "about:blank", "title": self.title, "status": self.status, "detail": self.detail}
+        return problem_body(self.status, self.title, self.detail)
 
 
 def unauthorized(detail: str, error: str | None = "invalid_token") -> AuthError:
@@ -287,24 +288,14 @@ bearer_scheme = HTTPBearer(
     ),
 )
 
-PROBLEM_SCHEMA: dict[str, Any] = {
-    "type": "object",
-    "properties": {
-        "type": {"type": "string"},
-        "title": {"type": "string"},
-        "status": {"type": "integer"},
-        "detail": {"type": "string"},
-    },
-    "required": ["title", "status"],
-}
 AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
     401: {
         "description": "Missing, malformed, expired, tampered or wrong-audience bearer token",
-        "content": {"application/problem+json": {"schema": PROBLEM_SCHEMA}},
+        "content": {PROBLEM: {"schema": PROBLEM_SCHEMA}},
     },
     403: {
         "description": "The token lacks the required scope, or the caller does not own the resource",
-        "content": {"application/problem+json": {"schema": PROBLEM_SCHEMA}},
+        "content": {PROBLEM: {"schema": PROBLEM_SCHEMA}},
     },
 }
 
@@ -337,9 +328,7 @@ def start_auth(app: FastAPI) -> None:
 
 async def auth_error_handler(_request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, AuthError)
-    return JSONResponse(
-        exc.problem(), status_code=exc.status, headers=exc.headers(), media_type="application/problem+json"
-    )
+    return JSONResponse(exc.problem(), status_code=exc.status, headers=exc.headers(), media_type=PROBLEM)
 
 
 def _verifier(request: Request) -> TokenVerifier | None:

@@ -1,16 +1,15 @@
-"""FastAPI dependencies: the process's container (built in the app's lifespan)."""
+"""FastAPI dependencies: the use cases' context (the container is built in the app's lifespan)."""
 
 from __future__ import annotations
 
 from fastapi import Request
 
-from app.bootstrap import Container
 from app.services.context import ServiceContext
 
 
-def container(request: Request) -> Container:
-    return request.app.state.container
-
-
-def ctx(request: Request) -> ServiceContext:
+def service_context(request: Request) -> ServiceContext:
+    """The process's :class:`ServiceContext`: all a route may reach of the service."""
     return request.app.state.container.ctx
+
+
+ctx = service_context  # the short name routes use: ``ctx: ServiceContext = Depends(deps.ctx)``

@@ -1,4 +1,6 @@
-"""RFC 9457 problem+json for every error: one place maps error classes to HTTP statuses."""
+"""RFC 9457 problem+json for every error: one schema, one body builder, one map of error classes to
+HTTP statuses (use-case errors here; authentication errors in :mod:`app.api.auth` and the body-size
+middleware in :mod:`app.api.limits` build their bodies with :func:`problem_body` too)."""
 
 from __future__ import annotations
 
@@ -11,12 +13,18 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DBAPIError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.services.errors import Conflict, InvalidInput, NoAirspace, NotFound, ServiceError
+from app.services.errors import Conflict, InvalidInput, NoAirspace, NotFound, NotManager, ServiceError
 
 log = logging.getLogger(__name__)
 
 PROBLEM = "application/problem+json"
-STATUS: dict[type[ServiceError], int] = {InvalidInput: 422, NotFound: 404, Conflict: 409, NoAirspace: 409}
+STATUS: dict[type[ServiceError], int] = {
+    InvalidInput: 422,
+    NotFound: 404,
+    Conflict: 409,
+    NoAirspace: 409,
+    NotManager: 403,
+}
 
 PROBLEM_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -36,23 +44,28 @@ PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
+def problem_body(
+    status: int, title: str, detail: str, instance: str | None = None, problems: list[str] | None = None
+) -> dict[str, Any]:
+    """A problem+json body (:data:`PROBLEM_SCHEMA`)."""
+    body: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "detail": detail}
+    if instance is not None:
+        body["instance"] = instance
+    if problems:
+        body["problems"] = problems
+    return body
+
+
 def problem(
     status: int,
     title: str,
     detail: str,
-    instance: str,
+    instance: str | None = None,
     problems: list[str] | None = None,
     headers: dict[str, str] | None = None,
 ) -> JSONResponse:
-    body: dict[str, Any] = {
-        "type": "about:blank",
-        "title": title,
-        "status": status,
-        "detail": detail,
-        "instance": instance,
-    }
-    if problems:
-        body["problems"] = problems
+    """A problem+json response."""
+    body = problem_body(status, title, detail, instance, problems)
     return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
 
 

@@ -27,6 +27,7 @@ from pyproj import Geod
 from shapely.geometry import Polygon
 from shapely.validation import explain_validity
 
+from app.api.errors import PROBLEM, problem_body
 from app.settings import F3548_MAX_VERTICES, F3548_PLAN_HORIZON_DAYS
 from app.settings import LimitSettings as LimitSettings  # re-exported: the limits API
 
@@ -195,10 +196,6 @@ LonLatRing = Annotated[
 # -------------------------------------------------------------------- request body size (ASGI)
 
 
-def _problem_body(status: int, title: str, detail: str) -> bytes:
-    return json.dumps({"type": "about:blank", "title": title, "status": status, "detail": detail}).encode()
-
-
 class BodySizeLimitMiddleware:
     """Refuse request bodies over ``max_bytes`` with 413 problem+json, before the app reads them.
 
@@ -263,13 +260,13 @@ class BodySizeLimitMiddleware:
 
     @staticmethod
     async def _reply(send: Any, status: int, title: str, detail: str) -> None:
-        body = _problem_body(status, title, detail)
+        body = json.dumps(problem_body(status, title, detail)).encode()
         await send(
             {
                 "type": "http.response.start",
                 "status": status,
                 "headers": [
-                    (b"content-type", b"application/problem+json"),
+                    (b"content-type", PROBLEM.encode()),
                     (b"content-length", str(len(body)).encode()),
                     (b"connection", b"close"),
                 ],

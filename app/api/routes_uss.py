@@ -9,7 +9,8 @@
   ``uss_base_url`` of our intents meeting the area (through the outbox, delivered by the worker).
 
 Handlers stay thin: validation is in :mod:`app.api.f3548_models` and :mod:`app.api.limits`, the work in
-:mod:`app.services.uss`.
+:mod:`app.services` (``foreign_intents``, ``publishing``, ``subscriptions``, ``lifecycle``).
+A caller that does not manage the entity gets 403 (``NotManager``, mapped in :mod:`app.api.errors`).
 """
 
 from __future__ import annotations
@@ -29,15 +30,14 @@ from app.api.auth import (
     SCOPE_STRATEGIC_COORDINATION,
     Principal,
     ensure_owner,
-    forbidden,
     require_scopes,
 )
-from app.api.deps import container
+from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES
-from app.api.limits import LimitError, check_area, check_time_window, check_vertex_count
-from app.bootstrap import Container
+from app.api.limits import LimitError, LimitSettings, check_area, check_time_window, check_vertex_count
 from app.domain.volume4d import Volume4D
-from app.services import uss
+from app.services import foreign_intents, lifecycle, publishing, subscriptions
+from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.query_volumes import get_operation
 
@@ -49,21 +49,20 @@ def _volume(v: m.Volume4D, where: str) -> Volume4D:
     return Volume4D.from_f3548(v.model_dump(exclude_none=True))
 
 
-def _check_area(c: Container, v: Volume4D, where: str) -> None:
+def _check_area(lim: LimitSettings, v: Volume4D, where: str) -> None:
     """The configured limits on one volume: vertex count (``LIMITS_MAX_VERTICES``) and area."""
     try:
-        check_vertex_count(len(v.outline), c.settings.limits.max_vertices, where)
-        check_area(v.polygon_wgs84(), c.settings.limits.max_area_km2, where)
+        check_vertex_count(len(v.outline), lim.max_vertices, where)
+        check_area(v.polygon_wgs84(), lim.max_area_km2, where)
     except LimitError as exc:
         raise InvalidInput(str(exc)) from None
 
 
-def _check_intent_volumes(c: Container, body: m.PutOperationalIntentDetailsParameters) -> None:
+def _check_intent_volumes(lim: LimitSettings, body: m.PutOperationalIntentDetailsParameters) -> None:
     oi = body.operational_intent
     if oi is None:
         return
     now = time.time()
-    lim = c.settings.limits
     for name in ("volumes", "off_nominal_volumes"):
         items = getattr(oi.details, name)
         if len(items) > lim.max_volumes:
@@ -82,7 +81,7 @@ def _check_intent_volumes(c: Container, body: m.PutOperationalIntentDetailsParam
                 check_time_window(vol.time_start, vol.time_end, now, lim.max_plan_horizon_days, where)
             except LimitError as exc:
                 raise InvalidInput(str(exc)) from None
-            _check_area(c, vol, where)
+            _check_area(lim, vol, where)
 
 
 @router.get(
@@ -92,9 +91,9 @@ def _check_intent_volumes(c: Container, body: m.PutOperationalIntentDetailsParam
     summary="Details of one of our operational intents (F3548 getOperationalIntentDetails)",
 )
 def get_operational_intent_details(
-    entityid: UUID, _p: Principal = Depends(uss_principal), c: Container = Depends(container)
+    entityid: UUID, _p: Principal = Depends(uss_principal), ctx: ServiceContext = Depends(service_context)
 ) -> Any:
-    return uss.get_operational_intent(c.ctx, entityid)
+    return publishing.get_operational_intent(ctx, entityid)
 
 
 @router.post(
@@ -106,13 +105,10 @@ def get_operational_intent_details(
 def notify_operational_intent_details_changed(
     body: m.PutOperationalIntentDetailsParameters,
     p: Principal = Depends(uss_principal),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Response:
-    _check_intent_volumes(c, body)
-    try:
-        uss.receive_notification(c.ctx, p.subject, body.model_dump(exclude_none=True))
-    except uss.NotManager as exc:
-        raise forbidden(exc.detail) from None
+    _check_intent_volumes(ctx.settings.limits, body)
+    foreign_intents.receive_notification(ctx, p.subject, body.model_dump(exclude_none=True))
     return Response(status_code=204)
 
 
@@ -125,13 +121,13 @@ def notify_operational_intent_details_changed(
 def query_operational_intent_references(
     body: m.QueryOperationalIntentReferenceParameters,
     _p: Principal = Depends(uss_principal),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     if body.area_of_interest is None:
         raise InvalidInput("area_of_interest is required")
     area = _volume(body.area_of_interest, "area_of_interest")
-    _check_area(c, area, "area_of_interest")
-    return uss.query_references(c.ctx, area)
+    _check_area(ctx.settings.limits, area, "area_of_interest")
+    return publishing.query_references(ctx, area)
 
 
 @router.put(
@@ -147,21 +143,18 @@ def put_subscription(
         None, ge=1, le=2**31 - 1, description="the current version, to update safely"
     ),
     p: Principal = Depends(uss_principal),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     area = _volume(body.extents, "extents")
-    _check_area(c, area, "extents")
+    _check_area(ctx.settings.limits, area, "extents")
     if (
         math.isfinite(area.time_start)
-        and area.time_start > time.time() + c.settings.limits.max_plan_horizon_days * 86400
+        and area.time_start > time.time() + ctx.settings.limits.max_plan_horizon_days * 86400
     ):
         raise InvalidInput("extents.time_start is beyond the plan horizon")
-    try:
-        return uss.put_subscription(
-            c.ctx, p.subject, subscription_id, body.model_dump(exclude_none=True), version
-        )
-    except uss.NotManager as exc:
-        raise forbidden(exc.detail) from None
+    return subscriptions.put_subscription(
+        ctx, p.subject, subscription_id, body.model_dump(exclude_none=True), version
+    )
 
 
 @router.delete(
@@ -171,12 +164,11 @@ def put_subscription(
     summary="Delete a peer's subscription",
 )
 def delete_subscription(
-    subscription_id: UUID, p: Principal = Depends(uss_principal), c: Container = Depends(container)
+    subscription_id: UUID,
+    p: Principal = Depends(uss_principal),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
-    try:
-        return uss.delete_subscription(c.ctx, p.subject, subscription_id)
-    except uss.NotManager as exc:
-        raise forbidden(exc.detail) from None
+    return subscriptions.delete_subscription(ctx, p.subject, subscription_id)
 
 
 # -------------------------------------------------------------------- F3548 lifecycle (operators)
@@ -209,10 +201,10 @@ def put_f3548_state(
     operation_id: UUID,
     body: F3548StateIn,
     p: Principal = Depends(require_scopes(SCOPE_OPERATIONS_WRITE)),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
-    ensure_owner(p, get_operation(c.ctx, operation_id).owner)  # 403 for another operator
-    op, state = uss.change_state(c.ctx, operation_id, p.subject, body.state, body.ovn)
+    ensure_owner(p, get_operation(ctx, operation_id).owner)  # 403 for another operator
+    op, state = lifecycle.change_state(ctx, operation_id, p.subject, body.state, body.ovn)
     return F3548StateOut(
         id=str(op.id), state=op.state.value, f3548_state=state, ovn=op.ovn, version=op.version
     )

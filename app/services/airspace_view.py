@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
-from typing import Any
+from uuid import UUID
 
 from app.domain.airspace import Airspace, parse_scenario
-from app.services.conversions import constraint_nfz, obstacles
+from app.domain.geo import LocalFrame
+from app.domain.occupancy import OccupancyIndex
+from app.domain.planning import Planner, PlannerParams
+from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
 from app.services.model import AirspaceState, ConstraintRecord
-from app.services.uss import sync_foreign
+from app.services.ports import UnitOfWork
 from app.settings import PlanningSettings
 
 
@@ -35,11 +38,11 @@ class AirspaceView:
         self.settings = settings
         self.mutex = threading.RLock()
         self._loaded: _Loaded | None = None
-        self._constraints: dict[Any, ConstraintRecord] = {}
+        self._constraints: dict[UUID, ConstraintRecord] = {}
         self._seq = -1
-        self._index: Any = None
-        self._planner: Any = None
-        self._planner_key: tuple[int, frozenset[Any]] | None = None
+        self._index: OccupancyIndex | None = None
+        self._planner: Planner | None = None
+        self._planner_key: tuple[int, frozenset[UUID]] | None = None
 
     # -- coherence ---------------------------------------------------------------------------------
     def invalidate(self) -> None:
@@ -51,7 +54,7 @@ class AirspaceView:
             self._planner = None
             self._planner_key = None
 
-    def sync(self, uow: Any, state: AirspaceState) -> None:
+    def sync(self, uow: UnitOfWork, state: AirspaceState) -> None:
         """Bring the view up to ``state`` (the caller holds the airspace lock, or accepts a snapshot)."""
         if state.airspace_id is None:
             raise NoAirspace()
@@ -61,24 +64,25 @@ class AirspaceView:
             elif state.seq != self._seq:
                 self._apply_changes(uow, state)
 
-    def _rebuild(self, uow: Any, state: AirspaceState) -> None:
-        from app.domain.occupancy import OccupancyIndex
-
+    def _rebuild(self, uow: UnitOfWork, state: AirspaceState) -> None:
+        assert state.airspace_id is not None
         stored = uow.airspaces.get(state.airspace_id)
+        assert stored is not None, "airspace_state names a stored airspace"
         base = parse_scenario(stored.scenario, stored.clearance_m)
         self._loaded = _Loaded(state.airspace_version, base, stored.clearance_m)
         self._constraints = {c.id: c for c in uow.constraints.active()}
-        self._index = OccupancyIndex(bin_s=self.settings.bin_s)
+        index = self._index = OccupancyIndex(bin_s=self.settings.bin_s)
         live = uow.operations.live_ids()
         for op_id, records in uow.volumes.for_operations(live).items():
-            self._index.add(str(op_id), obstacles(str(op_id), records, base.frame))
-        sync_foreign(uow, self._index, base.frame, None)  # other USSs' intents (issue 5)
+            index.add(str(op_id), obstacles(str(op_id), records, base.frame))
+        self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
         self._planner = None
         self._seq = state.seq
 
-    def _apply_changes(self, uow: Any, state: AirspaceState) -> None:
-        assert self._loaded is not None
+    def _apply_changes(self, uow: UnitOfWork, state: AirspaceState) -> None:
+        assert self._loaded is not None and self._index is not None
         frame = self._loaded.base.frame
+        index = self._index
         for c in uow.constraints.changed_since(self._seq):
             if c.deleted_at is None:
                 self._constraints[c.id] = c
@@ -88,11 +92,25 @@ class AirspaceView:
         live = [op_id for op_id, st in changed if st.live]
         for op_id, st in changed:
             if not st.live:
-                self._index.remove(str(op_id))
+                index.remove(str(op_id))
         for op_id, records in uow.volumes.for_operations(live).items():
-            self._index.add(str(op_id), obstacles(str(op_id), records, frame))
-        sync_foreign(uow, self._index, frame, self._seq)
+            index.add(str(op_id), obstacles(str(op_id), records, frame))
+        self._sync_foreign(uow, index, frame, self._seq)
         self._seq = state.seq
+
+    @staticmethod
+    def _sync_foreign(
+        uow: UnitOfWork, index: OccupancyIndex, frame: LocalFrame, since_seq: int | None
+    ) -> None:
+        """Other USSs' intents as obstacles ``foreign:<id>``: all live ones, or those changed since a seq."""
+        repo = uow.foreign_intents
+        records = repo.live() if since_seq is None or since_seq < 0 else repo.changed_since(since_seq)
+        for rec in records:
+            owner = FOREIGN_PREFIX + str(rec.id)
+            if rec.deleted:
+                index.remove(owner)
+            else:
+                index.add(owner, foreign_obstacles(rec, frame))
 
     # -- what planning uses ------------------------------------------------------------------------
     @property
@@ -108,17 +126,16 @@ class AirspaceView:
         return base.with_nfzs(constraint_nfz(c, frame) for c in self._constraints.values())
 
     @property
-    def index(self) -> Any:
+    def index(self) -> OccupancyIndex:
+        assert self._index is not None, "sync() first"
         return self._index
 
     @property
     def seq(self) -> int:
         return self._seq
 
-    def planner(self) -> Any:
+    def planner(self) -> Planner:
         """The planner for the current airspace and constraints (rebuilt only when they change)."""
-        from app.domain.planning import Planner, PlannerParams
-
         assert self._loaded is not None
         key = (self._loaded.version, frozenset(self._constraints))
         if self._planner is None or self._planner_key != key:

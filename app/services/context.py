@@ -3,25 +3,30 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
 
 from app.services.airspace_view import AirspaceView
 from app.services.errors import ServiceError
+from app.services.ports import DecisionWaiter, UnitOfWork, UnitOfWorkFactory
 from app.settings import Settings
-
-CONTRACT_TASK = "generate_contract"
 
 
 @dataclass
 class ServiceContext:
-    uow: Callable[[], Any]  # () -> UnitOfWork (context manager)
+    """The use cases' view of the process: built once by the composition root (:mod:`app.bootstrap`).
+
+    ``wait_decided`` blocks until a decision notice (or a time-out); it is separate from the unit of
+    work because it holds its own listening connection while no transaction is open.
+    """
+
+    uow: UnitOfWorkFactory
     view: AirspaceView
     settings: Settings
+    wait_decided: DecisionWaiter
 
     @contextlib.contextmanager
-    def locked(self) -> Iterator[Any]:
+    def locked(self) -> Iterator[UnitOfWork]:
         """A unit of work holding the airspace lock, with the view synced to it.
 
         The view's mutex is held for the whole transaction. When the transaction fails for any reason

@@ -6,6 +6,7 @@ so a later airspace with another local frame can still rebuild the ellipses.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 from uuid import UUID
 
@@ -13,11 +14,17 @@ import numpy as np
 
 from app.domain.airspace import NoFlyZone
 from app.domain.geo import LocalFrame
+from app.domain.occupancy import Obstacle4D, obstacles_from_contract
+from app.domain.planning.route import Route
+from app.domain.volume4d import PREFILTER_MARGIN_DEG as PREFILTER_MARGIN_DEG  # (re-exported)
+from app.domain.volume4d import Volume4D
 from app.domain.volumes import Contract, Ellipse, OperationalVolume
-from app.services.model import ConstraintRecord, RouteRecord, VolumeKind, VolumeRecord
+from app.services.model import ConstraintRecord, ForeignIntentRecord, RouteRecord, VolumeKind, VolumeRecord
+
+FOREIGN_PREFIX = "foreign:"  # occupancy owner prefix of other USSs' intents
 
 
-def route_record(route: Any, frame: LocalFrame) -> RouteRecord:
+def route_record(route: Route, frame: LocalFrame) -> RouteRecord:
     """A domain :class:`~app.domain.planning.route.Route` as a WGS84 record."""
     return RouteRecord(
         waypoints_wgs84=route.waypoints_wgs84(frame),
@@ -30,10 +37,8 @@ def route_record(route: Any, frame: LocalFrame) -> RouteRecord:
     )
 
 
-def route_domain(rec: RouteRecord, frame: LocalFrame) -> Any:
+def route_domain(rec: RouteRecord, frame: LocalFrame) -> Route:
     """A stored route back in the local frame (a domain Route)."""
-    from app.domain.planning.route import Route
-
     xy = np.asarray(rec.waypoints_wgs84, dtype=float)
     x, y = frame.to_local(xy[:, 0], xy[:, 1])
     return Route(
@@ -85,7 +90,12 @@ def ellipses_from_json(items: list[dict[str, Any]], frame: LocalFrame) -> tuple[
     return tuple(out)
 
 
-def volume_records(operation_id: UUID, kind: VolumeKind, items: Any, frame: LocalFrame) -> list[VolumeRecord]:
+def volume_records(
+    operation_id: UUID,
+    kind: VolumeKind,
+    items: Sequence[OperationalVolume] | Sequence[Obstacle4D],
+    frame: LocalFrame,
+) -> list[VolumeRecord]:
     """Local-frame volumes (OperationalVolume or Obstacle4D: footprint, times, altitudes) as WGS84 records."""
     return [
         VolumeRecord(
@@ -122,17 +132,17 @@ def contract_domain(records: list[VolumeRecord], frame: LocalFrame) -> Contract:
     return Contract(tuple(operational_volume(r, frame) for r in sorted(records, key=lambda r: r.ordinal)))
 
 
-def reservation_records(operation_id: UUID, obstacles: list[Any], frame: LocalFrame) -> list[VolumeRecord]:
+def reservation_records(
+    operation_id: UUID, obstacles: list[Obstacle4D], frame: LocalFrame
+) -> list[VolumeRecord]:
     """The planner's reservation obstacles (:class:`Obstacle4D`, local) as WGS84 volume records."""
     return volume_records(operation_id, VolumeKind.RESERVATION, obstacles, frame)
 
 
-def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> list[Any]:
+def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> list[Obstacle4D]:
     """Occupancy obstacles (local frame) of one operation's stored volumes."""
-    from app.domain.occupancy import Obstacle4D, obstacles_from_contract
-
     contract = [r for r in records if r.kind is VolumeKind.CONTRACT]
-    out: list[Any] = []
+    out: list[Obstacle4D] = []
     if contract:
         out.extend(obstacles_from_contract(owner, contract_domain(contract, frame)))
     for r in records:
@@ -162,3 +172,21 @@ def constraint_nfz(rec: ConstraintRecord, frame: LocalFrame) -> NoFlyZone:
         time_start=rec.time_start,
         time_end=rec.time_end,
     )
+
+
+def foreign_obstacles(rec: ForeignIntentRecord, frame: LocalFrame) -> list[Obstacle4D]:
+    """A foreign intent's volumes as planner obstacles (local metres), owner ``foreign:<id>``."""
+    out = []
+    for d in rec.volumes:
+        v = Volume4D.from_f3548(d)
+        out.append(
+            Obstacle4D(
+                owner=FOREIGN_PREFIX + str(rec.id),
+                footprint=v.footprint_local(frame),
+                time_start=v.time_start,
+                time_end=v.time_end,
+                altitude_lower_m=v.altitude_lower,
+                altitude_upper_m=v.altitude_upper,
+            )
+        )
+    return out

@@ -31,3 +31,9 @@ class NoAirspace(ServiceError):
 
     def __init__(self) -> None:
         super().__init__("no airspace is loaded; PUT /airspace a scenario first")
+
+
+class NotManager(ServiceError):
+    """The caller is not the USS or operator that manages this entity (the API answers 403)."""
+
+    title = "Forbidden"

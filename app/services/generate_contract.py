@@ -8,30 +8,34 @@ domain's 4D intersection in the local metric frame. A clean contract replaces th
 
 from __future__ import annotations
 
+import dataclasses
 import logging
-from typing import Any
 from uuid import UUID
 
+from app.domain.contracting import generate_contract as fit_contract
+from app.domain.fitting import FitSettings
+from app.domain.planning.route import NoRoute
+from app.domain.simulation import MonteCarloSettings, Simulator
+from app.domain.volumes import Contract
 from app.services.context import ServiceContext
-from app.services.conversions import contract_records, operational_volume, route_domain, route_record
+from app.services.conversions import (
+    PREFILTER_MARGIN_DEG,
+    contract_records,
+    operational_volume,
+    route_domain,
+    route_record,
+)
+from app.services.foreign_intents import foreign_conflicts
 from app.services.lifecycle import accept_operation, end_operation, replanned
-from app.services.model import OperationRecord, OperationState, VolumeKind
-from app.services.submit_operation import plan_route, reservation
-from app.services.uss import foreign_conflicts
+from app.services.model import JobStage, OperationRecord, OperationState, VolumeKind
+from app.services.planning import PlanRequest, plan, reserve
+from app.services.ports import UnitOfWork
 
 log = logging.getLogger(__name__)
 
-# A prefilter margin around footprints in degrees (~1 m), so PostGIS's planar lon/lat test can only
-# over-select; the exact decision is made in the local metric frame.
-PREFILTER_MARGIN_DEG = 1e-5
 
-
-def monte_carlo_settings(op: OperationRecord) -> Any:
+def monte_carlo_settings(op: OperationRecord) -> MonteCarloSettings:
     """The operation's Monte-Carlo settings (unknown keys are ignored), flown mid-band."""
-    import dataclasses
-
-    from app.domain.simulation import MonteCarloSettings
-
     names = {f.name for f in dataclasses.fields(MonteCarloSettings)}
     kwargs = {k: v for k, v in op.monte_carlo.items() if k in names and k != "wind"}
     kwargs["aircraft_type"] = op.aircraft_type
@@ -39,7 +43,7 @@ def monte_carlo_settings(op: OperationRecord) -> Any:
     return MonteCarloSettings(**kwargs)
 
 
-def find_conflicts(uow: Any, ctx: ServiceContext, op_id: UUID, contract: Any) -> list[str]:
+def find_conflicts(uow: UnitOfWork, ctx: ServiceContext, op_id: UUID, contract: Contract) -> list[str]:
     """Ids of other operations whose committed contract volumes intersect ours in 4D."""
     frame = ctx.view.base_airspace.frame
     found: set[str] = set()
@@ -61,18 +65,16 @@ def find_conflicts(uow: Any, ctx: ServiceContext, op_id: UUID, contract: Any) ->
             ):
                 found.add(str(rec.operation_id))
     op = uow.operations.get(op_id)  # other USSs' intents, under the F3548 priority rule (issue 5)
-    found.update(foreign_conflicts(uow, frame, contract, op.priority if op is not None else 0))
+    priority = op.priority if op is not None else 0
+    allow_same = ctx.settings.uss.allow_same_priority_conflicts
+    found.update(foreign_conflicts(uow, frame, contract, priority, allow_same))
     return sorted(found)
 
 
 def generate_contract(
-    ctx: ServiceContext, simulator: Any, operation_id: UUID, attempt: int = 0
+    ctx: ServiceContext, simulator: Simulator, operation_id: UUID, attempt: int = 0
 ) -> OperationState | None:
     """Decide one Planned operation. Returns its final state, or None when there was nothing to do."""
-    from app.domain.contracting import generate_contract as fit_contract
-    from app.domain.fitting import FitSettings
-    from app.domain.planning.route import NoRoute
-
     max_attempts = ctx.settings.worker.max_attempts
     while True:
         with ctx.uow() as uow:
@@ -81,7 +83,7 @@ def generate_contract(
                 return None
             if attempt >= max_attempts:
                 break
-            uow.operations.set_stage(operation_id, "simulating", 10)
+            uow.operations.set_stage(operation_id, JobStage.SIMULATING, 10)
             ctx.view.sync(uow, uow.state.peek())
             frame = ctx.view.base_airspace.frame
         assert op.route is not None
@@ -107,11 +109,12 @@ def generate_contract(
             op = uow.operations.get(operation_id, for_update=True)
             if op is None or op.state is not OperationState.PLANNED:
                 return None
-            uow.operations.set_stage(operation_id, "committing", 90)
+            uow.operations.set_stage(operation_id, JobStage.COMMITTING, 90)
             conflicts = find_conflicts(uow, ctx, operation_id, result.contract)
             if not conflicts:
                 seq = uow.next_seq()
-                accept_operation(uow, op, contract_records(operation_id, result.contract, frame), seq)
+                records = contract_records(operation_id, result.contract, frame)
+                accept_operation(uow, op, records, seq, ctx.settings.uss)
                 return OperationState.ACCEPTED
             who = ", ".join(conflicts)
             if op.replans >= ctx.settings.planning.max_replans:
@@ -122,15 +125,9 @@ def generate_contract(
                     f"contract conflicts with operation(s) {who} after {op.replans} re-plan(s)",
                 )
                 return OperationState.REJECTED
-            xy = route.waypoints
-            plan_in = {
-                "earliest": op.earliest_departure,
-                "latest": op.latest_departure,
-                "speed": op.cruise_speed_mps,
-                "band": (op.altitude_lower_m, op.altitude_upper_m),
-            }
+            req = PlanRequest.replan_of(op, route)
             try:
-                new_route = plan_route(ctx, tuple(xy[0]), tuple(xy[-1]), plan_in, exclude=str(operation_id))
+                new_route = plan(ctx, req)
             except NoRoute as exc:
                 end_operation(
                     uow,
@@ -140,8 +137,7 @@ def generate_contract(
                 )
                 return OperationState.REJECTED
             seq = uow.next_seq()
-            band = (op.altitude_lower_m, op.altitude_upper_m)
-            uow.volumes.replace(operation_id, reservation(ctx, operation_id, new_route, band), seq)
+            uow.volumes.replace(operation_id, reserve(ctx, operation_id, new_route, req.altitude_band), seq)
             uow.operations.save(replanned(op, route_record(new_route, frame), seq))
             log.info("operation %s: conflict with %s, re-planned", operation_id, who)
     with ctx.locked() as uow:

@@ -1,6 +1,8 @@
 """Records the use cases exchange with the repositories and the API (no ORM, no HTTP).
 
 Geometry in records is WGS84 lon/lat (shapely, degrees); times are POSIX seconds; altitudes metres W84.
+This module and :mod:`app.services.ports` are the only parts of ``app.services`` the adapters may
+import (import-linter contract "Adapters do not import the use cases").
 """
 
 from __future__ import annotations
@@ -29,6 +31,19 @@ class OperationState(StrEnum):
     @property
     def decided(self) -> bool:
         return self is not OperationState.PLANNED
+
+
+CONTRACT_TASK = "generate_contract"  # the queued task that decides a Planned operation
+
+
+class JobStage(StrEnum):
+    """Progress of an operation's contract job, as reported on the operation."""
+
+    QUEUED = "queued"
+    SIMULATING = "simulating"
+    COMMITTING = "committing"
+    REPLANNED = "replanned"
+    DONE = "done"
 
 
 class VolumeKind(StrEnum):
@@ -99,7 +114,7 @@ class OperationRecord:
     departure: float | None
     arrival: float | None
     job_id: int | None
-    job_stage: str | None
+    job_stage: JobStage | None
     job_progress: int
     replans: int
     rejection_reason: str | None
@@ -169,6 +184,49 @@ class JobStatus:
     status: str
     attempts: int
     operation_id: UUID | None
-    stage: str | None
+    stage: JobStage | None
     progress: int
     operation_state: OperationState | None
+
+
+# -------------------------------------------------------------------- USS-to-USS side (ASTM F3548-21)
+# Foreign intents and peer subscriptions. Volumes are kept as F3548 ``Volume4D`` dicts, as published.
+
+F3548_STATES = ("Accepted", "Activated", "Nonconforming", "Contingent")
+
+
+@dataclass(frozen=True)
+class ForeignIntentRecord:
+    """Another USS's operational intent (its nominal and off-nominal volumes are obstacles to us)."""
+
+    id: UUID
+    manager: str
+    uss_base_url: str
+    ovn: str
+    version: int
+    state: str
+    priority: int
+    time_start: float
+    time_end: float
+    extent: Polygon
+    volumes: list[dict[str, Any]] = field(default_factory=list)
+    deleted: bool = False
+    seq: int = 0
+
+
+@dataclass(frozen=True)
+class SubscriptionRecord:
+    """A peer USS's area of interest: we notify ``uss_base_url`` of our intents intersecting it."""
+
+    id: UUID
+    owner: str
+    uss_base_url: str
+    extents: dict[str, Any]
+    area: Polygon
+    time_start: float
+    time_end: float
+    altitude_lower_m: float
+    altitude_upper_m: float
+    notify_for_operational_intents: bool = True
+    notification_index: int = 0
+    version: int = 1

@@ -1,4 +1,4 @@
-"""Use cases: read operations, contracts and volumes (no lock: committed snapshots)."""
+"""Use cases: read operations, contracts and volumes (no lock: committed snapshots); wait for a decision."""
 
 from __future__ import annotations
 
@@ -64,6 +64,20 @@ def get_operation(ctx: ServiceContext, operation_id: UUID) -> OperationRecord:
     return op
 
 
+def wait_decided(ctx: ServiceContext, op: OperationRecord, timeout_s: float) -> OperationRecord:
+    """The operation once decided (Accepted, Rejected, Cancelled), or as it stands after ``timeout_s``."""
+    if op.state.decided:
+        return op
+    latest = [op]
+
+    def decided() -> bool:
+        latest[0] = get_operation(ctx, op.id)
+        return latest[0].state.decided
+
+    ctx.wait_decided(str(op.id), decided, timeout_s)
+    return latest[0]
+
+
 def list_operations(
     ctx: ServiceContext, state: OperationState | None, owner: str | None, limit: int, offset: int
 ) -> list[OperationRecord]:
@@ -73,14 +87,11 @@ def list_operations(
 
 def get_contract(ctx: ServiceContext, operation_id: UUID) -> tuple[OperationRecord, list[VolumeRecord]]:
     """The operation and its contract OVs (404 while it has no contract)."""
-    with ctx.uow() as uow:
-        op = uow.operations.get(operation_id)
-        if op is None:
-            raise NotFound(f"operation {operation_id} not found")
-        vols = uow.volumes.of(operation_id, VolumeKind.CONTRACT)
+    op = get_operation(ctx, operation_id)
     if op.state is not OperationState.ACCEPTED:
         raise NotFound(f"operation {operation_id} has no contract (state {op.state.value})")
-    return op, vols
+    with ctx.uow() as uow:
+        return op, uow.volumes.of(operation_id, VolumeKind.CONTRACT)
 
 
 def get_job(ctx: ServiceContext, job_id: int) -> JobStatus:

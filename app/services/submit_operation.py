@@ -4,21 +4,24 @@ from __future__ import annotations
 
 import time
 import uuid
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 from shapely.geometry import Point
 
-from app.services.context import CONTRACT_TASK, ServiceContext
-from app.services.conversions import reservation_records, route_record
+from app.domain.airspace import Airspace
+from app.domain.planning.route import NoRoute
+from app.services.context import ServiceContext
+from app.services.conversions import route_record
 from app.services.errors import InvalidInput
 from app.services.lifecycle import new_ovn
-from app.services.model import Endpoint, Intent, OperationRecord, OperationState
+from app.services.model import CONTRACT_TASK, Endpoint, Intent, JobStage, OperationRecord, OperationState
+from app.services.planning import PlanRequest, plan, reserve
+
+Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
 
 
-def resolve_endpoint(
-    airspace: Any, ep: Endpoint, which: str
-) -> tuple[str | None, tuple[float, float], tuple[float, float]]:
+def resolve_endpoint(airspace: Airspace, ep: Endpoint, which: str) -> Resolved:
     """(vertiport id or None, local xy in metres, WGS84 lon/lat) of an origin or destination."""
     if ep.vertiport is not None:
         try:
@@ -66,33 +69,8 @@ def altitude_band(intent: Intent, ctx: ServiceContext) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def plan_route(ctx: ServiceContext, origin_xy: Any, dest_xy: Any, op: Any, exclude: str | None = None) -> Any:
-    """Planner.schedule inside the departure window against the current occupancy (view synced)."""
-    index = ctx.view.index
-    if exclude is not None:
-        index.remove(exclude)
-    return ctx.view.planner().schedule(
-        origin_xy,
-        dest_xy,
-        op["earliest"],
-        op["latest"],
-        op["speed"],
-        occupancy=index,
-        altitude_band=op["band"],
-        step_s=ctx.settings.planning.step_s,
-    )
-
-
-def reservation(ctx: ServiceContext, operation_id: uuid.UUID, route: Any, band: tuple[float, float]) -> list:
-    """The route's provisional corridor as records: exactly what the planner's windowed check kept clear."""
-    obs = ctx.view.planner().corridor(str(operation_id), route, band)
-    return reservation_records(operation_id, obs, ctx.view.base_airspace.frame)
-
-
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
     """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route)."""
-    from app.domain.planning.route import NoRoute
-
     now = time.time()
     with ctx.locked() as uow:
         airspace = ctx.view.airspace
@@ -116,16 +94,18 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
             intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
         )
         op_id = uuid.uuid4()
-        plan_in = {
-            "earliest": intent.earliest_departure,
-            "latest": intent.latest_departure,
-            "speed": intent.cruise_speed_mps,
-            "band": band,
-        }
+        req = PlanRequest(
+            origin_xy=origin[1],
+            destination_xy=dest[1],
+            earliest_departure=intent.earliest_departure,
+            latest_departure=intent.latest_departure,
+            cruise_speed_mps=intent.cruise_speed_mps,
+            altitude_band=band,
+        )
         route = None
         reason = None
         try:
-            route = plan_route(ctx, origin[1], dest[1], plan_in)
+            route = plan(ctx, req)
         except NoRoute as exc:
             reason = f"no route: {exc.reason}"
         seq = uow.next_seq()
@@ -165,7 +145,7 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
         uow.operations.add(rec)
         if route is None:
             return rec
-        uow.volumes.replace(op_id, reservation(ctx, op_id, route, band), seq)
+        uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
         job_id = uow.jobs.defer(
             CONTRACT_TASK,
             ctx.settings.worker.queue,
@@ -174,13 +154,13 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
             priority=intent.priority,
         )
         uow.operations.set_job(op_id, job_id)
-        return OperationRecord(**{**rec.__dict__, "job_id": job_id, "job_stage": "queued"})
+        return replace(rec, job_id=job_id, job_stage=JobStage.QUEUED)
 
 
 MIN_TRIP_M = 1.0  # endpoints closer than this (local metres) are one place
 
 
-def _same_place(origin: tuple, dest: tuple) -> bool:
+def _same_place(origin: Resolved, dest: Resolved) -> bool:
     """True when two resolved endpoints (see :func:`resolve_endpoint`) are one vertiport or point."""
     if origin[0] is not None and origin[0] == dest[0]:
         return True

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from app.services.uss import TRANSITIONS, may_conflict
+from app.services.foreign_intents import may_conflict
+from app.services.lifecycle import TRANSITIONS
 
 
 def test_priority_rule_follows_f3548():

@@ -11,10 +11,12 @@ from shapely.geometry import LineString, Point, Polygon
 from sqlalchemy import Connection, Float, Row, and_, delete, func, insert, literal, select, text, update
 
 from app.adapters.db import tables as t
-from app.adapters.db.convert import from_dt, geom, range_bounds, shape, to_dt, trange
+from app.adapters.db.convert import from_dt, geom, shape, to_dt, trange
+from app.adapters.db.rows import record, row_values
 from app.services.model import (
     AirspaceState,
     ConstraintRecord,
+    JobStage,
     JobStatus,
     OperationRecord,
     OperationState,
@@ -128,18 +130,10 @@ class ConstraintRepository:
         self.conn = conn
 
     def add(self, rec: ConstraintRecord) -> None:
-        self.conn.execute(
-            insert(t.constraints).values(
-                id=rec.id,
-                name=rec.name,
-                owner=rec.owner,
-                polygon=geom(rec.polygon),
-                altitude_lower_m=rec.altitude_lower_m,
-                altitude_upper_m=rec.altitude_upper_m,
-                during=trange(rec.time_start, rec.time_end),
-                seq=rec.seq,
-            )
-        )
+        values = row_values(rec, t.constraints)
+        for server_side in ("created_at", "deleted_at"):  # the database's clock
+            values.pop(server_side, None)
+        self.conn.execute(insert(t.constraints).values(**values))
 
     def delete(self, constraint_id: UUID, seq: int) -> bool:
         result = self.conn.execute(
@@ -169,20 +163,7 @@ class ConstraintRepository:
 
 
 def _constraint(row: Row) -> ConstraintRecord:
-    t0, t1 = range_bounds(row.during)
-    return ConstraintRecord(
-        id=row.id,
-        name=row.name,
-        owner=row.owner,
-        polygon=shape(row.polygon),
-        time_start=float(t0 or 0.0),
-        time_end=float(t1 or 0.0),
-        altitude_lower_m=row.altitude_lower_m,
-        altitude_upper_m=row.altitude_upper_m,
-        created_at=from_dt(row.created_at) or 0.0,
-        deleted_at=from_dt(row.deleted_at),
-        seq=row.seq,
-    )
+    return record(ConstraintRecord, row)
 
 
 class OperationRepository:
@@ -190,7 +171,9 @@ class OperationRepository:
         self.conn = conn
 
     def add(self, rec: OperationRecord) -> None:
-        self.conn.execute(insert(t.operations).values(**_operation_values(rec)))
+        values = _operation_values(rec)
+        values.pop("updated_at")  # the database's clock
+        self.conn.execute(insert(t.operations).values(**values))
 
     def save(self, rec: OperationRecord) -> None:
         values = _operation_values(rec)
@@ -203,15 +186,15 @@ class OperationRepository:
         self.conn.execute(
             update(t.operations)
             .where(t.operations.c.id == operation_id)
-            .values(job_id=job_id, job_stage="queued")
+            .values(job_id=job_id, job_stage=JobStage.QUEUED.value)
         )
 
-    def set_stage(self, operation_id: UUID, stage: str, progress: int) -> None:
+    def set_stage(self, operation_id: UUID, stage: JobStage, progress: int) -> None:
         """Progress report of the contract job (no sequence bump: planning does not read it)."""
         self.conn.execute(
             update(t.operations)
             .where(t.operations.c.id == operation_id)
-            .values(job_stage=stage, job_progress=progress)
+            .values(job_stage=JobStage(stage).value, job_progress=progress)
         )
 
     def get(self, operation_id: UUID, for_update: bool = False) -> OperationRecord | None:
@@ -219,10 +202,6 @@ class OperationRepository:
         if for_update:
             q = q.with_for_update()
         row = self.conn.execute(q).one_or_none()
-        return None if row is None else _operation(row)
-
-    def get_by_job(self, job_id: int) -> OperationRecord | None:
-        row = self.conn.execute(select(t.operations).where(t.operations.c.job_id == job_id)).first()
         return None if row is None else _operation(row)
 
     def list(
@@ -267,62 +246,28 @@ class OperationRepository:
         )
         return [(r.id, r.status) for r in rows]
 
-    def count_by_state(self) -> dict[str, int]:
-        rows = self.conn.execute(select(t.operations.c.state, func.count()).group_by(t.operations.c.state))
-        return {r[0]: int(r[1]) for r in rows}
-
 
 def _operation_values(rec: OperationRecord) -> dict[str, Any]:
     route = rec.route
-    return {
-        "id": rec.id,
-        "owner": rec.owner,
-        "state": rec.state.value,
-        "ovn": rec.ovn,
-        "version": rec.version,
-        "priority": rec.priority,
-        "intent": rec.intent,
-        "origin_ref": rec.origin_ref,
-        "destination_ref": rec.destination_ref,
-        "origin": geom(Point(*rec.origin_lonlat)),
-        "destination": geom(Point(*rec.destination_lonlat)),
-        "earliest_departure": to_dt(rec.earliest_departure),
-        "latest_departure": to_dt(rec.latest_departure),
-        "cruise_speed_mps": rec.cruise_speed_mps,
-        "aircraft_type": rec.aircraft_type,
-        "altitude_lower_m": rec.altitude_lower_m,
-        "altitude_upper_m": rec.altitude_upper_m,
-        "monte_carlo": rec.monte_carlo,
-        "route": None if route is None else geom(LineString(route.waypoints_wgs84)),
-        "route_times": None
+    return row_values(
+        rec,
+        t.operations,
+        origin=geom(Point(*rec.origin_lonlat)),
+        destination=geom(Point(*rec.destination_lonlat)),
+        route=None if route is None else geom(LineString(route.waypoints_wgs84)),
+        route_times=None
         if route is None
-        else {
-            "eta": route.eta,
-            "eta_early": route.eta_early,
-            "eta_late": route.eta_late,
-        },
-        "departure": to_dt(rec.departure),
-        "arrival": to_dt(rec.arrival),
-        "length_m": None if route is None else route.length_m,
-        "job_id": rec.job_id,
-        "job_stage": rec.job_stage,
-        "job_progress": rec.job_progress,
-        "replans": rec.replans,
-        "rejection_reason": rec.rejection_reason,
-        "created_at": to_dt(rec.created_at),
-        "decided_at": to_dt(rec.decided_at),
-        "deadline_at": to_dt(rec.deadline_at),
-        "seq": rec.seq,
-    }
+        else {"eta": route.eta, "eta_early": route.eta_early, "eta_late": route.eta_late},
+        length_m=None if route is None else route.length_m,
+    )
 
 
 def _operation(row: Row) -> OperationRecord:
     route = None
     if row.route is not None and row.route_times is not None:
-        line = shape(row.route)
         times = row.route_times
         route = RouteRecord(
-            waypoints_wgs84=[[float(x), float(y)] for x, y in line.coords],
+            waypoints_wgs84=[[float(x), float(y)] for x, y in shape(row.route).coords],
             eta=list(times["eta"]),
             eta_early=list(times["eta_early"]),
             eta_late=list(times["eta_late"]),
@@ -330,40 +275,13 @@ def _operation(row: Row) -> OperationRecord:
             length_m=float(row.length_m or 0.0),
             cruise_speed_mps=row.cruise_speed_mps,
         )
-    origin = shape(row.origin)
-    dest = shape(row.destination)
-    return OperationRecord(
-        id=row.id,
-        owner=row.owner,
-        state=OperationState(row.state),
-        ovn=row.ovn,
-        version=row.version,
-        priority=row.priority,
-        intent=row.intent,
-        origin_ref=row.origin_ref,
-        destination_ref=row.destination_ref,
+    origin, dest = shape(row.origin), shape(row.destination)
+    return record(
+        OperationRecord,
+        row,
+        route=route,
         origin_lonlat=(origin.x, origin.y),
         destination_lonlat=(dest.x, dest.y),
-        earliest_departure=from_dt(row.earliest_departure) or 0.0,
-        latest_departure=from_dt(row.latest_departure) or 0.0,
-        cruise_speed_mps=row.cruise_speed_mps,
-        aircraft_type=row.aircraft_type,
-        altitude_lower_m=row.altitude_lower_m,
-        altitude_upper_m=row.altitude_upper_m,
-        monte_carlo=row.monte_carlo,
-        route=route,
-        departure=from_dt(row.departure),
-        arrival=from_dt(row.arrival),
-        job_id=row.job_id,
-        job_stage=row.job_stage,
-        job_progress=row.job_progress,
-        replans=row.replans,
-        rejection_reason=row.rejection_reason,
-        created_at=from_dt(row.created_at) or 0.0,
-        updated_at=from_dt(row.updated_at) or 0.0,
-        decided_at=from_dt(row.decided_at),
-        deadline_at=from_dt(row.deadline_at) or 0.0,
-        seq=row.seq,
     )
 
 
@@ -425,38 +343,15 @@ class VolumeRepository:
     def query_4d(self, *args: Any, **kwargs: Any) -> list[VolumeRecord]:
         return [_volume(r) for r in self.conn.execute(self.query_4d_statement(*args, **kwargs))]
 
-    def count(self) -> int:
-        return int(self.conn.execute(select(func.count()).select_from(t.volumes)).scalar_one())
-
 
 def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
-    return {
-        "operation_id": v.operation_id,
-        "kind": v.kind.value,
-        "ordinal": v.ordinal,
-        "footprint": geom(v.footprint),
-        "during": trange(v.time_start, v.time_end),
-        "altitude_lower_m": v.altitude_lower_m,
-        "altitude_upper_m": v.altitude_upper_m,
-        "ellipses": v.ellipses,
-        "seq": seq,
-    }
+    values = row_values(v, t.volumes, seq=seq)
+    values.pop("id", None)  # the database numbers them
+    return values
 
 
 def _volume(row: Row) -> VolumeRecord:
-    t0, t1 = range_bounds(row.during)
-    return VolumeRecord(
-        id=row.id,
-        operation_id=row.operation_id,
-        kind=VolumeKind(row.kind),
-        ordinal=row.ordinal,
-        footprint=shape(row.footprint),
-        time_start=float(t0 or 0.0),
-        time_end=float(t1 or 0.0),
-        altitude_lower_m=row.altitude_lower_m,
-        altitude_upper_m=row.altitude_upper_m,
-        ellipses=list(row.ellipses or []),
-    )
+    return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
 
 
 class JobRepository:
@@ -498,7 +393,7 @@ class JobRepository:
             status=row.status,
             attempts=row.attempts,
             operation_id=row.operation_id,
-            stage=row.job_stage,
+            stage=None if row.job_stage is None else JobStage(row.job_stage),
             progress=int(row.job_progress or 0),
             operation_state=None if row.state is None else OperationState(row.state),
         )

@@ -82,6 +82,13 @@ class UnitOfWork:
             self._seq = self.state.bump(new_airspace_id)
         return self._seq
 
+    def schema_revisions(self) -> tuple[str | None, str]:
+        """(current, head) Alembic revision of the database schema."""
+        from app.adapters.db.migrate import current_revision, head_revision
+
+        assert self.conn is not None
+        return current_revision(self.conn), head_revision()
+
     def notify_decided(self, operation_id: str) -> None:
         """NOTIFY waiting clients at commit that this operation's contract was decided."""
         self._notify.append(operation_id)

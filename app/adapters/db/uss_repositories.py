@@ -10,13 +10,14 @@ from shapely.geometry import Polygon
 from sqlalchemy import Connection, Engine, Row, and_, delete, func, insert, literal, select, text, update
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 
-from app.adapters.db.convert import geom, range_bounds, shape, trange
+from app.adapters.db.convert import trange
+from app.adapters.db.rows import record, row_values
 from app.adapters.db.uss_tables import foreign_intents as fi
 from app.adapters.db.uss_tables import uss_intent_states as ist
 from app.adapters.db.uss_tables import uss_outbox as ob
 from app.adapters.db.uss_tables import uss_subscriptions as sub
 from app.adapters.notifier import OutboxItem
-from app.services.uss_model import ForeignIntentRecord, SubscriptionRecord
+from app.services.model import ForeignIntentRecord, SubscriptionRecord
 
 
 class ForeignIntentRepository:
@@ -31,20 +32,7 @@ class ForeignIntentRepository:
         return None if row is None else _foreign(row)
 
     def upsert(self, rec: ForeignIntentRecord, seq: int) -> None:
-        values = {
-            "id": rec.id,
-            "manager": rec.manager,
-            "uss_base_url": rec.uss_base_url,
-            "ovn": rec.ovn,
-            "version": rec.version,
-            "state": rec.state,
-            "priority": rec.priority,
-            "during": trange(rec.time_start, rec.time_end),
-            "extent": geom(rec.extent),
-            "volumes": rec.volumes,
-            "seq": seq,
-            "deleted_at": None,
-        }
+        values = row_values(rec, fi, seq=seq, deleted_at=None)
         stmt = pg_insert(fi).values(**values)
         update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
         update_cols["updated_at"] = func.now()
@@ -79,21 +67,8 @@ class ForeignIntentRepository:
 
 
 def _foreign(row: Row) -> ForeignIntentRecord:
-    t0, t1 = range_bounds(row.during)
-    return ForeignIntentRecord(
-        id=row.id,
-        manager=row.manager,
-        uss_base_url=row.uss_base_url,
-        ovn=row.ovn,
-        version=row.version,
-        state=row.state,
-        priority=row.priority,
-        time_start=float(t0 or 0.0),
-        time_end=float(t1 or 0.0),
-        extent=shape(row.extent),
-        volumes=list(row.volumes or []),
-        deleted=row.deleted_at is not None,
-        seq=row.seq,
+    return record(
+        ForeignIntentRecord, row, volumes=list(row.volumes or []), deleted=row.deleted_at is not None
     )
 
 
@@ -109,19 +84,7 @@ class SubscriptionRepository:
         return None if row is None else _subscription(row)
 
     def save(self, rec: SubscriptionRecord) -> None:
-        values = {
-            "id": rec.id,
-            "owner": rec.owner,
-            "uss_base_url": rec.uss_base_url,
-            "extents": rec.extents,
-            "area": geom(rec.area),
-            "during": trange(rec.time_start, rec.time_end),
-            "altitude_lower_m": rec.altitude_lower_m,
-            "altitude_upper_m": rec.altitude_upper_m,
-            "notify_for_operational_intents": rec.notify_for_operational_intents,
-            "notification_index": rec.notification_index,
-            "version": rec.version,
-        }
+        values = row_values(rec, sub)
         stmt = pg_insert(sub).values(**values)
         update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
         update_cols["updated_at"] = func.now()
@@ -158,21 +121,7 @@ class SubscriptionRepository:
 
 
 def _subscription(row: Row) -> SubscriptionRecord:
-    t0, t1 = range_bounds(row.during)
-    return SubscriptionRecord(
-        id=row.id,
-        owner=row.owner,
-        uss_base_url=row.uss_base_url,
-        extents=dict(row.extents),
-        area=shape(row.area),
-        time_start=float(t0 or 0.0),
-        time_end=float(t1 or 0.0),
-        altitude_lower_m=row.altitude_lower_m,
-        altitude_upper_m=row.altitude_upper_m,
-        notify_for_operational_intents=row.notify_for_operational_intents,
-        notification_index=row.notification_index,
-        version=row.version,
-    )
+    return record(SubscriptionRecord, row, extents=dict(row.extents))
 
 
 class OutboxWriter:
@@ -264,22 +213,6 @@ class OutboxStore:
                 .where(ob.c.id == item_id)
                 .values(attempts=attempts, failed_at=func.now(), last_error=(error or "")[:1000])
             )
-
-    def counts(self) -> dict[str, int]:
-        """Numbers of pending, delivered and failed notifications."""
-        with self.engine.connect() as conn:
-            row = conn.execute(
-                select(
-                    func.count().filter(and_(ob.c.delivered_at.is_(None), ob.c.failed_at.is_(None))),
-                    func.count().filter(ob.c.delivered_at.is_not(None)),
-                    func.count().filter(ob.c.failed_at.is_not(None)),
-                )
-            ).one()
-        return {"pending": int(row[0]), "delivered": int(row[1]), "failed": int(row[2])}
-
-    def items_for(self, intent_ids: Sequence[UUID]) -> list[Row]:
-        with self.engine.connect() as conn:
-            return list(conn.execute(select(ob).where(ob.c.operational_intent_id.in_(list(intent_ids)))))
 
 
 def to_dt_now_plus(delay_s: float) -> Any:

@@ -10,13 +10,13 @@ from fastapi import APIRouter, Body, Depends, Path, Query, Response
 from fastapi.responses import JSONResponse
 from shapely.geometry import Polygon, box, shape
 
-from app.api.deps import container
+from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, check_vertex_count
 from app.api.render import constraint_feature, feature_collection, volume_feature
 from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
-from app.bootstrap import Container
 from app.services import constraints as uc
+from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.import_airspace import current_airspace, import_airspace
 from app.services.model import VolumeKind
@@ -34,10 +34,10 @@ GEOJSON = "application/geo+json"
 )
 def put_airspace(
     doc: dict[str, Any] = Body(..., description="scenario GeoJSON FeatureCollection"),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
-    airspace_id, airspace = import_airspace(c.ctx, doc)
-    _, _, imported = current_airspace(c.ctx)
+    airspace_id, airspace = import_airspace(ctx, doc)
+    _, _, imported = current_airspace(ctx)
     return AirspaceOut(
         id=airspace_id,
         name=airspace.name,
@@ -54,8 +54,8 @@ def put_airspace(
     response_class=JSONResponse,
     responses={200: {"content": {GEOJSON: {}}}},
 )
-def get_airspace(c: Container = Depends(container)) -> Any:
-    airspace_id, doc, imported = current_airspace(c.ctx)
+def get_airspace(ctx: ServiceContext = Depends(service_context)) -> Any:
+    airspace_id, doc, imported = current_airspace(ctx)
     return JSONResponse({**doc, "airspace_id": airspace_id, "imported_at": t(imported)}, media_type=GEOJSON)
 
 
@@ -109,7 +109,7 @@ def get_volumes(
     kind: VolumeKind | None = Query(None, description="contract or reservation; default both"),
     ellipses: bool = Query(False, description="include the ellipse data"),
     limit: int = Query(1000, ge=1, le=10_000),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     from app.domain.airspace import parse_time
 
@@ -119,7 +119,7 @@ def get_volumes(
     except ValueError as exc:
         raise InvalidInput("invalid volume query", [f"time: {exc}"]) from None
     q = VolumeQuery(
-        area=_area(bbox, polygon, c.settings.limits.max_vertices),
+        area=_area(bbox, polygon, ctx.settings.limits.max_vertices),
         time_start=t0,
         time_end=t1,
         altitude_lower_m=altitude_lower_m,
@@ -127,7 +127,7 @@ def get_volumes(
         kinds=(kind,) if kind else tuple(VolumeKind),
         limit=limit,
     )
-    vols = query_volumes(c.ctx, q)
+    vols = query_volumes(ctx, q)
     return JSONResponse(feature_collection([volume_feature(v, ellipses) for v in vols]), media_type=GEOJSON)
 
 
@@ -139,18 +139,20 @@ def get_volumes(
     responses={201: {"content": {GEOJSON: {}}}},
     summary="Add a temporary NFZ with a time window; planning respects it from now on",
 )
-def post_constraint(body: ConstraintIn, response: Response, c: Container = Depends(container)) -> Any:
+def post_constraint(
+    body: ConstraintIn, response: Response, ctx: ServiceContext = Depends(service_context)
+) -> Any:
     try:
         poly = shape(body.geometry.model_dump())
     except Exception as exc:  # shapely raises several types for malformed rings
         raise InvalidInput("invalid constraint", [f"geometry: {exc}"]) from None
     try:
         vertices = sum(len(r.coords) - 1 for r in (poly.exterior, *poly.interiors))
-        check_vertex_count(vertices, c.settings.limits.max_vertices, "geometry")
+        check_vertex_count(vertices, ctx.settings.limits.max_vertices, "geometry")
     except LimitError as exc:
         raise InvalidInput("invalid constraint", [str(exc)]) from None
     rec = uc.add_constraint(
-        c.ctx,
+        ctx,
         body.name,
         poly,
         body.time_start.timestamp(),
@@ -174,8 +176,8 @@ def post_constraint(body: ConstraintIn, response: Response, c: Container = Depen
     responses={200: {"content": {GEOJSON: {}}}},
     summary="Active constraints",
 )
-def get_constraints(c: Container = Depends(container)) -> Any:
-    feats = [constraint_feature(r) for r in uc.list_constraints(c.ctx)]
+def get_constraints(ctx: ServiceContext = Depends(service_context)) -> Any:
+    feats = [constraint_feature(r) for r in uc.list_constraints(ctx)]
     return JSONResponse(feature_collection(feats), media_type=GEOJSON)
 
 
@@ -185,13 +187,13 @@ def get_constraints(c: Container = Depends(container)) -> Any:
     response_class=JSONResponse,
     responses={200: {"content": {GEOJSON: {}}}},
 )
-def get_constraint(constraint_id: UUID, c: Container = Depends(container)) -> Any:
-    return JSONResponse(constraint_feature(uc.get_constraint(c.ctx, constraint_id)), media_type=GEOJSON)
+def get_constraint(constraint_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+    return JSONResponse(constraint_feature(uc.get_constraint(ctx, constraint_id)), media_type=GEOJSON)
 
 
 @router.delete("/constraints/{constraint_id}", status_code=204, tags=["constraints"])
-def delete_constraint(constraint_id: UUID, c: Container = Depends(container)) -> Response:
-    uc.delete_constraint(c.ctx, constraint_id)
+def delete_constraint(constraint_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Response:
+    uc.delete_constraint(ctx, constraint_id)
     return Response(status_code=204)
 
 
@@ -201,8 +203,10 @@ def delete_constraint(constraint_id: UUID, c: Container = Depends(container)) ->
     tags=["jobs"],
     summary="A contract job: state, stage and progress",
 )
-def get_job_route(job_id: int = Path(ge=1, le=2**63 - 1), c: Container = Depends(container)) -> Any:
-    job = get_job(c.ctx, job_id)
+def get_job_route(
+    job_id: int = Path(ge=1, le=2**63 - 1), ctx: ServiceContext = Depends(service_context)
+) -> Any:
+    job = get_job(ctx, job_id)
     return JobOut(
         id=job.id,
         state=job.status,

@@ -8,17 +8,16 @@ from uuid import UUID
 from fastapi import APIRouter, Depends, Query, Response
 from fastapi.responses import JSONResponse
 
-from app.adapters.db.notify import wait_until
 from app.api.auth import Principal, authenticate, ensure_owner
-from app.api.deps import container
+from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import feature_collection, operation_out, volume_feature
 from app.api.schemas import IntentIn, LonLat, OperationList, OperationOut, t
-from app.bootstrap import Container
 from app.services.cancel_operation import cancel_operation
+from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.model import Endpoint, Intent, OperationState
-from app.services.query_volumes import get_contract, get_operation, list_operations
+from app.services.query_volumes import get_contract, get_operation, list_operations, wait_decided
 from app.services.submit_operation import submit_operation
 
 router = APIRouter(tags=["operations"], responses=PROBLEM_RESPONSES)
@@ -42,10 +41,10 @@ def post_operation(
     response: Response,
     wait: bool = Query(False, description="answer only once the contract is decided"),
     timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
     principal: Principal = Depends(authenticate),
 ) -> Any:
-    api = c.settings.api
+    api = ctx.settings.api
     if timeout is not None and timeout > api.max_wait_s:
         raise InvalidInput("invalid query", [f"timeout must be at most {api.max_wait_s:g} s"])
     intent = Intent(
@@ -61,16 +60,9 @@ def post_operation(
         altitude_upper_m=body.altitude_upper_m,
         monte_carlo={} if body.monte_carlo is None else body.monte_carlo.model_dump(exclude_none=True),
     )
-    op = submit_operation(c.ctx, intent)
-    if wait and op.state is OperationState.PLANNED:
-        holder: dict[str, Any] = {"op": op}
-
-        def decided() -> bool:
-            holder["op"] = get_operation(c.ctx, op.id)
-            return holder["op"].state.decided
-
-        wait_until(c.settings.database, str(op.id), decided, timeout or api.default_wait_s)
-        op = holder["op"]
+    op = submit_operation(ctx, intent)
+    if wait:
+        op = wait_decided(ctx, op, timeout or api.default_wait_s)
     response.headers["Location"] = f"/operations/{op.id}"
     if op.state.decided:
         response.status_code = 201
@@ -83,27 +75,27 @@ def get_operations(
     owner: str | None = Query(None, max_length=200),
     limit: int = Query(100, ge=1, le=1000),
     offset: int = Query(0, ge=0, le=2**31 - 1),  # bounded: a huge offset overflowed bigint (fuzzing)
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     return OperationList(
-        operations=[operation_out(o) for o in list_operations(c.ctx, state, owner, limit, offset)]
+        operations=[operation_out(o) for o in list_operations(ctx, state, owner, limit, offset)]
     )
 
 
 @router.get("/operations/{operation_id}", response_model=OperationOut, summary="One operation")
-def get_one(operation_id: UUID, c: Container = Depends(container)) -> Any:
-    return operation_out(get_operation(c.ctx, operation_id))
+def get_one(operation_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+    return operation_out(get_operation(ctx, operation_id))
 
 
 @router.delete("/operations/{operation_id}", response_model=OperationOut, summary="Cancel; frees its volumes")
 def delete_one(
     operation_id: UUID,
     ovn: str | None = Query(None, max_length=200, description="the OVN you last saw: 409 when it is stale"),
-    c: Container = Depends(container),
+    ctx: ServiceContext = Depends(service_context),
     principal: Principal = Depends(authenticate),
 ) -> Any:
-    ensure_owner(principal, get_operation(c.ctx, operation_id).owner)  # 403 for another operator
-    return operation_out(cancel_operation(c.ctx, operation_id, owner=principal.subject, ovn=ovn))
+    ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
+    return operation_out(cancel_operation(ctx, operation_id, owner=principal.subject, ovn=ovn))
 
 
 @router.get(
@@ -112,8 +104,8 @@ def delete_one(
     response_class=JSONResponse,
     responses={200: {"content": {"application/geo+json": {}}}},
 )
-def get_contract_route(operation_id: UUID, c: Container = Depends(container)) -> Any:
-    op, vols = get_contract(c.ctx, operation_id)
+def get_contract_route(operation_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+    op, vols = get_contract(ctx, operation_id)
     body = feature_collection(
         [volume_feature(v, ellipses=True) for v in vols],
         operation_id=str(op.id),

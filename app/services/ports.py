@@ -1,0 +1,169 @@
+"""Ports: what the use cases need from the outside, as ``typing.Protocol``s (adapters implement them).
+
+The unit of work is one database transaction with its repositories; the use cases only ever reach
+storage through it. Geometry WGS84 lon/lat (shapely, degrees), times POSIX seconds, altitudes metres
+W84, as in :mod:`app.services.model`. The adapters may import this module and the records (and nothing
+else of ``app.services``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from types import TracebackType
+from typing import Any, Protocol
+from uuid import UUID
+
+from shapely.geometry import Polygon
+
+from app.domain.airspace import Airspace
+from app.services.model import (
+    AirspaceState,
+    ConstraintRecord,
+    ForeignIntentRecord,
+    JobStage,
+    JobStatus,
+    OperationRecord,
+    OperationState,
+    StoredAirspace,
+    SubscriptionRecord,
+    VolumeKind,
+    VolumeRecord,
+)
+
+JsonDict = dict[str, Any]
+
+
+class StateRepository(Protocol):
+    def lock(self) -> AirspaceState: ...
+    def peek(self) -> AirspaceState: ...
+    def bump(self, new_airspace_id: int | None = None) -> int: ...
+
+
+class AirspaceRepository(Protocol):
+    def add(self, scenario: JsonDict, airspace: Airspace, clearance_m: float) -> int: ...
+    def get(self, airspace_id: int) -> StoredAirspace | None: ...
+
+
+class ConstraintRepository(Protocol):
+    def add(self, rec: ConstraintRecord) -> None: ...
+    def delete(self, constraint_id: UUID, seq: int) -> bool: ...
+    def get(self, constraint_id: UUID) -> ConstraintRecord | None: ...
+    def active(self) -> list[ConstraintRecord]: ...
+    def changed_since(self, seq: int) -> list[ConstraintRecord]: ...
+
+
+class OperationRepository(Protocol):
+    def add(self, rec: OperationRecord) -> None: ...
+    def save(self, rec: OperationRecord) -> None: ...
+    def set_job(self, operation_id: UUID, job_id: int) -> None: ...
+    def set_stage(self, operation_id: UUID, stage: JobStage, progress: int) -> None: ...
+    def get(self, operation_id: UUID, for_update: bool = False) -> OperationRecord | None: ...
+    def list(
+        self, state: OperationState | None = None, owner: str | None = None, limit: int = 100, offset: int = 0
+    ) -> list[OperationRecord]: ...
+    def changed_since(self, seq: int) -> list[tuple[UUID, OperationState]]: ...
+    def live_ids(self) -> list[UUID]: ...
+    def overdue(self, now: float) -> list[UUID]: ...
+    def with_dead_jobs(self) -> list[tuple[UUID, str]]: ...
+
+
+class VolumeRepository(Protocol):
+    def replace(self, operation_id: UUID, volumes: Sequence[VolumeRecord], seq: int) -> None: ...
+    def delete_for(self, operation_id: UUID) -> None: ...
+    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]: ...
+    def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]: ...
+    def query_4d(
+        self,
+        area: Polygon,
+        time_start: float,
+        time_end: float,
+        altitude_lower_m: float,
+        altitude_upper_m: float,
+        kinds: Sequence[VolumeKind],
+        exclude_operation: UUID | None = None,
+        limit: int = 1000,
+    ) -> list[VolumeRecord]: ...
+
+
+class JobRepository(Protocol):
+    def defer(
+        self, task_name: str, queue: str, args: JsonDict, lock: str | None = None, priority: int = 0
+    ) -> int: ...
+    def status(self, job_id: int) -> JobStatus | None: ...
+    def cancel_pending(self, job_id: int) -> None: ...
+    def live_workers(self, within_s: float) -> int: ...
+
+
+class ForeignIntentRepository(Protocol):
+    def get(self, intent_id: UUID, for_update: bool = False) -> ForeignIntentRecord | None: ...
+    def upsert(self, rec: ForeignIntentRecord, seq: int) -> None: ...
+    def mark_deleted(self, intent_id: UUID, seq: int) -> bool: ...
+    def live(self) -> list[ForeignIntentRecord]: ...
+    def changed_since(self, seq: int) -> list[ForeignIntentRecord]: ...
+    def overlapping(self, area: Polygon, time_start: float, time_end: float) -> list[ForeignIntentRecord]: ...
+
+
+class SubscriptionRepository(Protocol):
+    def get(self, subscription_id: UUID, for_update: bool = False) -> SubscriptionRecord | None: ...
+    def save(self, rec: SubscriptionRecord) -> None: ...
+    def delete(self, subscription_id: UUID) -> None: ...
+    def matching(
+        self, footprint: Polygon, time_start: float, time_end: float, lower_m: float, upper_m: float
+    ) -> list[SubscriptionRecord]: ...
+    def next_notification_index(self, subscription_id: UUID) -> int: ...
+
+
+class OutboxWriter(Protocol):
+    def add(
+        self, subscription_id: UUID | None, peer_base_url: str, intent_id: UUID, payload: JsonDict
+    ) -> None: ...
+
+
+class IntentStateRepository(Protocol):
+    def get(self, operation_id: UUID) -> str | None: ...
+    def many(self, operation_ids: Sequence[UUID]) -> dict[UUID, str]: ...
+    def set(self, operation_id: UUID, state: str) -> None: ...
+
+
+class UnitOfWork(Protocol):
+    """One transaction: commits when the ``with`` block ends normally, rolls back on an exception."""
+
+    state: StateRepository
+    airspaces: AirspaceRepository
+    constraints: ConstraintRepository
+    operations: OperationRepository
+    volumes: VolumeRepository
+    jobs: JobRepository
+    foreign_intents: ForeignIntentRepository
+    subscriptions: SubscriptionRepository
+    outbox: OutboxWriter
+    intent_states: IntentStateRepository
+
+    def __enter__(self) -> UnitOfWork: ...
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None: ...
+    def lock(self) -> AirspaceState:
+        """Take the airspace lock for the rest of the transaction (idempotent)."""
+        ...
+
+    def next_seq(self, new_airspace_id: int | None = None) -> int:
+        """The change sequence number of this transaction (takes the lock)."""
+        ...
+
+    def notify_decided(self, operation_id: str) -> None:
+        """Wake clients waiting for this operation's decision when the transaction commits."""
+        ...
+
+    def schema_revisions(self) -> tuple[str | None, str]:
+        """(current, head) migration revision of the database."""
+        ...
+
+
+UnitOfWorkFactory = Callable[[], UnitOfWork]
+
+
+class DecisionWaiter(Protocol):
+    """Blocks until ``decided()`` is true (re-checked on each decision notice) or ``timeout_s`` passes."""
+
+    def __call__(self, operation_id: str, decided: Callable[[], bool], timeout_s: float) -> bool: ...
