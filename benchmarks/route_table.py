@@ -1,13 +1,17 @@
-"""The paper's Table I on the Washington DC airspace, beside our planner, the exact reference and OMPL's RRTs.
+"""The paper's Table I on the Washington DC airspace: our planner, the paper's A*, a reference optimum, RRTs.
 
 Run: ``python benchmarks/route_table.py [--rrt-runs 5] [--rrt-time 1.0] [--no-rrt]``
 
 Columns (lengths km, times as stated):
   pDir / direct the paper's direct distance / ours between the vertiports
   paper A*/RRT  the paper's Table I (A* length and time on a 2020 MacBook Pro, RRT length)
-  ours          our A* route (visibility heuristic, default parameters), clearance 50 m
-  exact         the exact shortest length among the same buffered NFZs (visibility graph)
-  ratio         ours / exact
+  ours          our A* route (improved variant, visibility heuristic, default parameters), clearance 50 m
+  ref           the optimality reference: the shortest length among the same buffered NFZs from
+                pyvisgraph (app/verification/optimum.py), code that is not the planner's
+  ratio         ours / ref
+  vis/ref       the planner's own visibility-graph length (Planner.shortest_length) / ref - 1
+  pA*           the paper's A* (PlannerParams.paper(): arc successors only, g-based merge, no rope
+                pull, extreme-vertex heuristic omega 1.2): length, ratio to ref, warm ms
   cold / warm   planning time in ms: cold = first plan to that goal (builds the goal's distance table),
                 warm = median of 5 further plans
   EV            the paper's extreme-vertex heuristic (omega 1.2) in our A*: length and warm ms
@@ -83,7 +87,24 @@ def main() -> int:
     planner = Planner(airspace)
     build = time.perf_counter() - t0
     ev = Planner(airspace, PlannerParams(heuristic="extreme_vertex", omega=1.2))
+    paper = Planner(airspace, PlannerParams.paper())
     g = planner.geom
+    from app.verification.optimum import ReferenceOptimum
+
+    t1 = time.perf_counter()
+    ref = ReferenceOptimum(g.obstacles, g.free)
+    ref_build = time.perf_counter() - t1
+    ref_cache: dict = {}
+
+    def ref_length(o, d) -> float:
+        key = (tuple(o), tuple(d))
+        if key not in ref_cache:
+            path = ref.path(o, d)
+            if path.inside_free is False:
+                raise SystemExit(f"reference path {key} leaves the free space (bounds not modelled)")
+            ref_cache[key] = path.length_m
+        return ref_cache[key]
+
     print(
         f"Airspace {airspace.name}: {len(airspace.nfzs)} NFZs, {len(airspace.vertiports)} vertiports, "
         f"clearance {planner.params.clearance_m:g} m (buffer {g.buffer_m:.2f} m), cruise {SPEED:g} m/s"
@@ -92,6 +113,7 @@ def main() -> int:
         f"Planner build (buffers, free space, visibility graph): {build * 1000:.0f} ms; "
         f"{len(g.corner_xy)} corners, {g.graph_edges} visibility edges"
     )
+    print(f"Reference (pyvisgraph) build on the same buffered NFZs: {ref_build:.1f} s")
     p = planner.params
     print(
         f"A* parameters: r {p.step_m:g} m, alpha {p.arc_angle_deg:g} deg, {p.branches} branches, merge "
@@ -109,29 +131,39 @@ def main() -> int:
     print()
     print("Table I (km, s) - paper beside ours")
     hdr = (
-        f"{'route':>5} {'pDir':>5} {'direct':>6} | {'pA*':>6} {'pA* s':>6} {'pRRT':>6} | {'ours':>6} "
-        f"{'exact':>6} {'ratio':>6} {'cold':>6} {'warm':>6} {'exp':>4} | {'EV':>6} {'EVrat':>6} {'EV ms':>7}"
+        f"{'route':>5} {'pDir':>5} {'direct':>6} | {'paper':>6} {'pap. s':>6} {'pRRT':>6} | {'ours':>6} "
+        f"{'ref':>6} {'ratio':>6} {'vis/ref':>7} {'cold':>6} {'warm':>6} {'exp':>4} | {'EV':>6} {'EVrat':>6} "
+        f"{'EV ms':>7} | {'pA*':>6} {'pA*rat':>6} {'pA* ms':>7}"
     )
     if have_rrt:
         hdr += f" | {'RRT*':>7} {'RRT* s':>6} {'RRTC':>7} {'RRTC s':>6}"
     print(hdr)
     print("-" * len(hdr))
     five_warm = []
+    five_paper: list[float] = []
     for (a, b), (pd, pa, pat, prr, _prt) in PAPER.items():
         o, d = vp[a].xy, vp[b].xy
         cold, warm = timed_plan(planner, o, d)
         five_warm.append(warm)
-        exact = planner.shortest_length(o, d)
+        exact = ref_length(o, d)
+        vis = planner.shortest_length(o, d)
         direct = math.dist(o, d)
         try:
             evc, evw = timed_plan(ev, o, d, warm_runs=3)
             ev_cols = f"{evc.length_m / 1000:6.2f} {evc.length_m / exact:6.3f} {evw * 1000:7.1f}"
         except NoRoute:
             ev_cols = f"{'fail':>6} {'-':>6} {'-':>7}"
+        try:
+            pac, paw = timed_plan(paper, o, d, warm_runs=3)
+            pa_cols = f"{pac.length_m / 1000:6.2f} {pac.length_m / exact:6.3f} {paw * 1000:7.1f}"
+            five_paper.append(paw)
+        except NoRoute:
+            pa_cols = f"{'fail':>6} {'-':>6} {'-':>7}"
         line = (
             f"{a + '-' + b:>5} {pd:5.2f} {direct / 1000:6.2f} | {pa:6.2f} {pat:6.2f} {prr:6.2f} | "
             f"{cold.length_m / 1000:6.2f} {exact / 1000:6.2f} {cold.length_m / exact:6.3f} "
-            f"{cold.seconds * 1000:6.1f} {warm * 1000:6.1f} {cold.expanded:4d} | {ev_cols}"
+            f"{vis / exact - 1:7.0e} {cold.seconds * 1000:6.1f} {warm * 1000:6.1f} {cold.expanded:4d} | "
+            f"{ev_cols} | {pa_cols}"
         )
         if have_rrt:
             s_len, s_t = rrt_stats(planner, o, d, "rrtstar", args.rrt_runs, args.rrt_time)
@@ -141,6 +173,12 @@ def main() -> int:
     print("(times: ours and EV in ms; paper and RRT in s; * = some RRT runs found no path in time)")
     mean5 = statistics.mean(five_warm)
     paper_mean = statistics.mean(v[2] for v in PAPER.values())
+    if five_paper:
+        print(
+            f"Five routes, side by side: the paper's A* (our implementation) mean warm "
+            f"{statistics.mean(five_paper) * 1000:.1f} ms / our improved A* {mean5 * 1000:.1f} ms = "
+            f"{statistics.mean(five_paper) / mean5:.1f}x"
+        )
     print(
         f"Five routes: our mean warm time {mean5 * 1000:.1f} ms; speed-up vs the paper's A* on this machine "
         f"(mean {PAPER_ASTAR_HERE_MEAN_S:g} s): {PAPER_ASTAR_HERE_MEAN_S / mean5:.0f}x; vs the paper's own "
@@ -148,12 +186,13 @@ def main() -> int:
     )
 
     print()
-    print("All 45 pairs, both heuristics (lengths vs exact; times in ms)")
+    print("All 45 pairs: improved A* with both heuristics and the paper's A* (lengths vs ref; times in ms)")
     print(
         f"{'heuristic':>15} {'solved':>6} {'max ratio':>9} {'mean ratio':>10} {'mean cold':>9} "
         f"{'mean warm':>9} {'med warm':>8} {'max warm':>8} {'mean exp':>8}"
     )
-    for name, pl in (("visibility", planner), ("extreme_vertex", ev)):
+    worst_vis = 0.0
+    for name, pl in (("visibility", planner), ("extreme_vertex", ev), ("paper A*", paper)):
         ratios, colds, warms, exps, solved = [], [], [], [], 0
         for a, b in itertools.combinations(sorted(vp), 2):
             o, d = vp[a].xy, vp[b].xy
@@ -162,7 +201,9 @@ def main() -> int:
             except NoRoute:
                 continue
             solved += 1
-            ratios.append(cold.length_m / planner.shortest_length(o, d))
+            best = ref_length(o, d)
+            worst_vis = max(worst_vis, abs(planner.shortest_length(o, d) / best - 1.0))
+            ratios.append(cold.length_m / best)
             colds.append(cold.seconds)
             warms.append(warm)
             exps.append(cold.expanded)
@@ -172,6 +213,7 @@ def main() -> int:
             f"{statistics.median(warms) * 1000:8.1f} {max(warms) * 1000:8.1f} {statistics.mean(exps):8.1f}",
             flush=True,
         )
+    print(f"planner's own visibility-graph length vs the reference: worst |vis/ref - 1| = {worst_vis:.1e}")
     return 0
 
 
