@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from app.domain.airspace import Airspace, ScenarioError, parse_scenario
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput, NoAirspace
+from app.services.ports import JsonDict
 
 
-def import_airspace(ctx: ServiceContext, doc: Any) -> tuple[int, Airspace]:
+def import_airspace(ctx: ServiceContext, doc: JsonDict) -> tuple[int, Airspace]:
     """Validate (every problem reported at once) and store; planning uses it from the next request.
 
     Operations already stored keep their volumes (WGS84), which stay obstacles in the new airspace.
@@ -28,7 +27,7 @@ def import_airspace(ctx: ServiceContext, doc: Any) -> tuple[int, Airspace]:
     return airspace_id, airspace
 
 
-def current_airspace(ctx: ServiceContext) -> tuple[int, dict[str, Any], float]:
+def current_airspace(ctx: ServiceContext) -> tuple[int, JsonDict, float]:
     """(id, scenario document, import time) of the airspace in force."""
     with ctx.uow() as uow:
         state = uow.state.peek()

@@ -1,8 +1,8 @@
 """Records the use cases exchange with the repositories and the API (no ORM, no HTTP).
 
 Geometry in records is WGS84 lon/lat (shapely, degrees); times are POSIX seconds; altitudes metres W84.
-This module and :mod:`app.services.ports` are the only parts of ``app.services`` the adapters may
-import (import-linter contract "Adapters do not import the use cases").
+The adapters may import this module (the records), and no other part of ``app.services``
+(import-linter contract "Adapters do not import the use cases").
 """
 
 from __future__ import annotations

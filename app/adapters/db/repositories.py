@@ -8,7 +8,20 @@ from typing import Any
 from uuid import UUID
 
 from shapely.geometry import LineString, Point, Polygon
-from sqlalchemy import Connection, Float, Row, and_, delete, func, insert, literal, select, text, update
+from sqlalchemy import (
+    Connection,
+    Float,
+    Row,
+    Select,
+    and_,
+    delete,
+    func,
+    insert,
+    literal,
+    select,
+    text,
+    update,
+)
 
 from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, shape, to_dt, trange
@@ -326,7 +339,7 @@ class VolumeRepository:
         kinds: Sequence[VolumeKind],
         exclude_operation: UUID | None = None,
         limit: int = 1000,
-    ):
+    ) -> Select:
         """The 4D query: footprint intersects ``area`` (WGS84), time ranges and altitude bands overlap."""
         area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
         conds = [
@@ -340,8 +353,22 @@ class VolumeRepository:
             conds.append(t.volumes.c.operation_id != exclude_operation)
         return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(limit)
 
-    def query_4d(self, *args: Any, **kwargs: Any) -> list[VolumeRecord]:
-        return [_volume(r) for r in self.conn.execute(self.query_4d_statement(*args, **kwargs))]
+    def query_4d(
+        self,
+        area: Polygon,
+        time_start: float,
+        time_end: float,
+        altitude_lower_m: float,
+        altitude_upper_m: float,
+        kinds: Sequence[VolumeKind],
+        exclude_operation: UUID | None = None,
+        limit: int = 1000,
+    ) -> list[VolumeRecord]:
+        """The volumes the 4D query (:meth:`query_4d_statement`) finds, in id order."""
+        q = self.query_4d_statement(
+            area, time_start, time_end, altitude_lower_m, altitude_upper_m, kinds, exclude_operation, limit
+        )
+        return [_volume(r) for r in self.conn.execute(q)]
 
 
 def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
