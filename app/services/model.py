@@ -16,22 +16,45 @@ from shapely.geometry import Polygon
 
 
 class OperationState(StrEnum):
-    """The life of an operation. ``Planned``: route and reservation stored, contract pending."""
+    """The life of an operation. ``Planned``: route and reservation stored, contract pending.
+
+    Accepted (contract committed) -> Activated (flying, conforming) <-> Nonconforming -> Contingent;
+    a flight ends Ended; Rejected and Cancelled end it before. The F3548 states of a published intent
+    are Accepted, Activated, Nonconforming and Contingent.
+    """
 
     PLANNED = "Planned"
     ACCEPTED = "Accepted"
+    ACTIVATED = "Activated"
+    NONCONFORMING = "Nonconforming"
+    CONTINGENT = "Contingent"
+    ENDED = "Ended"
     REJECTED = "Rejected"
     CANCELLED = "Cancelled"
 
     @property
     def live(self) -> bool:
-        """True while the operation occupies airspace (reservation or contract)."""
-        return self in (OperationState.PLANNED, OperationState.ACCEPTED)
+        """True while the operation occupies airspace (reservation, contract or off-nominal volumes)."""
+        return self in _LIVE
+
+    @property
+    def published(self) -> bool:
+        """True while the operation is an F3548 operational intent (Accepted or in flight)."""
+        return self in _PUBLISHED
+
+    @property
+    def in_flight(self) -> bool:
+        """Activated, Nonconforming or Contingent."""
+        return self in _IN_FLIGHT
 
     @property
     def decided(self) -> bool:
         return self is not OperationState.PLANNED
 
+
+_IN_FLIGHT = frozenset({OperationState.ACTIVATED, OperationState.NONCONFORMING, OperationState.CONTINGENT})
+_PUBLISHED = frozenset({OperationState.ACCEPTED}) | _IN_FLIGHT
+_LIVE = frozenset({OperationState.PLANNED}) | _PUBLISHED
 
 CONTRACT_TASK = "generate_contract"  # the queued task that decides a Planned operation
 
@@ -49,6 +72,7 @@ class JobStage(StrEnum):
 class VolumeKind(StrEnum):
     CONTRACT = "contract"
     RESERVATION = "reservation"
+    OFF_NOMINAL = "off_nominal"  # F3548 off-nominal volumes of a Nonconforming / Contingent flight
 
 
 @dataclass(frozen=True)
@@ -123,6 +147,7 @@ class OperationRecord:
     decided_at: float | None
     deadline_at: float
     seq: int
+    flight_model: dict[str, Any] | None = None  # the contract's promise (app.domain.flight_model JSON)
 
 
 @dataclass(frozen=True)

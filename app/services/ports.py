@@ -16,6 +16,12 @@ from uuid import UUID
 from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace
+from app.services.flight_records import (
+    FlightStatus,
+    OperatorEvent,
+    TelemetryBatch,
+    TelemetryRecord,
+)
 from app.services.model import (
     AirspaceState,
     ConstraintRecord,
@@ -125,6 +131,30 @@ class IntentStateRepository(Protocol):
     def set(self, operation_id: UUID, state: str) -> None: ...
 
 
+class TelemetryRepository(Protocol):
+    def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int: ...
+    def after(
+        self, operation_id: UUID, after: float | None = None, limit: int = 1000
+    ) -> list[TelemetryRecord]: ...
+    def latest(self, operation_id: UUID) -> TelemetryRecord | None: ...
+    def latest_of(self, operation_ids: list[UUID]) -> dict[UUID, TelemetryRecord]: ...
+
+
+class OperatorEventRepository(Protocol):
+    def add(self, owner: str, operation_id: UUID | None, kind: str, payload: JsonDict) -> OperatorEvent: ...
+    def after(self, owner: str, after_id: int = 0, limit: int = 1000) -> list[OperatorEvent]: ...
+    def of_operation(
+        self, operation_id: UUID, after_id: int = 0, limit: int = 1000
+    ) -> list[OperatorEvent]: ...
+
+
+class FlightStatusRepository(Protocol):
+    def get(self, operation_id: UUID) -> FlightStatus | None: ...
+    def save(self, operation_id: UUID, status: FlightStatus) -> None: ...
+    def touch_report(self, operation_id: UUID, last_report_at: float) -> None: ...
+    def silent(self, states: list[str], before: float) -> list[UUID]: ...
+
+
 class UnitOfWork(Protocol):
     """One transaction: commits when the ``with`` block ends normally, rolls back on an exception."""
 
@@ -138,6 +168,9 @@ class UnitOfWork(Protocol):
     subscriptions: SubscriptionRepository
     outbox: OutboxWriter
     intent_states: IntentStateRepository
+    telemetry: TelemetryRepository
+    events: OperatorEventRepository
+    flight: FlightStatusRepository
 
     def __enter__(self) -> UnitOfWork: ...
     def __exit__(
@@ -153,6 +186,10 @@ class UnitOfWork(Protocol):
 
     def notify_decided(self, operation_id: str) -> None:
         """Wake clients waiting for this operation's decision when the transaction commits."""
+        ...
+
+    def notify_event(self, owner: str, event_id: int) -> None:
+        """Wake the owner's event streams (every API replica) when the transaction commits."""
         ...
 
     def schema_revisions(self) -> tuple[str | None, str]:

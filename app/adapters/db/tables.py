@@ -128,6 +128,13 @@ operations = Table(
     Column("decided_at", DateTime(timezone=True)),
     Column("deadline_at", DateTime(timezone=True), nullable=False),
     Column("seq", BigInteger, nullable=False),
+    # flight conformance (migration 0102): the contract's promise and the monitor's book-keeping
+    Column("flight_model", JSONB),
+    Column("activated_at", DateTime(timezone=True)),
+    Column("ended_at", DateTime(timezone=True)),
+    Column("last_report_at", DateTime(timezone=True)),
+    Column("nonconforming_since", DateTime(timezone=True)),
+    Column("conformance_reason", Text),
     Index("operations_seq_idx", "seq"),
     Index("operations_state_idx", "state"),
     Index("operations_job_idx", "job_id"),

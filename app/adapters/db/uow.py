@@ -14,6 +14,11 @@ from app.adapters.db.repositories import (
     StateRepository,
     VolumeRepository,
 )
+from app.adapters.db.telemetry_repository import (
+    FlightStatusRepository,
+    OperatorEventRepository,
+    TelemetryRepository,
+)
 from app.adapters.db.uss_repositories import (
     ForeignIntentRepository,
     IntentStateRepository,
@@ -23,6 +28,7 @@ from app.adapters.db.uss_repositories import (
 from app.services.model import AirspaceState
 
 NOTIFY_CHANNEL = "uam_operation_decided"
+EVENTS_CHANNEL = "uam_operator_events"  # payload "<owner> <event id>" (app.adapters.db.event_listener)
 
 
 class UnitOfWork:
@@ -38,6 +44,7 @@ class UnitOfWork:
         self._seq: int | None = None
         self._locked: AirspaceState | None = None
         self._notify: list[str] = []
+        self._events: list[str] = []
 
     def __enter__(self) -> UnitOfWork:
         self.conn = self.engine.connect()
@@ -53,6 +60,9 @@ class UnitOfWork:
         self.subscriptions = SubscriptionRepository(c)
         self.outbox = OutboxWriter(c)
         self.intent_states = IntentStateRepository(c)
+        self.telemetry = TelemetryRepository(c)  # flight conformance (issue 12)
+        self.events = OperatorEventRepository(c)
+        self.flight = FlightStatusRepository(c)
         return self
 
     def __exit__(
@@ -63,6 +73,8 @@ class UnitOfWork:
             if exc_type is None:
                 for payload in self._notify:
                     self.conn.execute(text("SELECT pg_notify(:c, :p)"), {"c": NOTIFY_CHANNEL, "p": payload})
+                for payload in self._events:
+                    self.conn.execute(text("SELECT pg_notify(:c, :p)"), {"c": EVENTS_CHANNEL, "p": payload})
                 self.conn.commit()
             else:
                 self.conn.rollback()
@@ -92,3 +104,7 @@ class UnitOfWork:
     def notify_decided(self, operation_id: str) -> None:
         """NOTIFY waiting clients at commit that this operation's contract was decided."""
         self._notify.append(operation_id)
+
+    def notify_event(self, owner: str, event_id: int) -> None:
+        """NOTIFY the owner's event streams at commit (every API replica LISTENs)."""
+        self._events.append(f"{owner} {event_id}")
