@@ -3,7 +3,9 @@
 Every accepted contract is flown in **one** BlueSky run: ``aircraft_per_contract`` aircraft per
 contract take off at the operation's departure time from its origin (with a Gaussian position offset,
 clipped to the initial-uncertainty disc) and follow its route with LNAV at its cruise speed plus a
-speed error redrawn every ``speed_redraw_s`` (Gaussian, ``speed_sigma_mps``). By default they keep to
+speed error redrawn every ``speed_redraw_s`` (Gaussian, ``speed_sigma_mps``), or, with
+``spread="uniform"``, the Monte-Carlo's own spread (take-off uniform in the disc, one speed per aircraft
+uniform in cruise +- ``speed_spread_mps``). By default they keep to
 their schedule (``schedule_tau_s``: at each redraw the speed command also corrects the along-track error
 against cruise x time since departure over ``schedule_tau_s``, as a 4D-conformant operator would); with
 ``schedule_tau_s=None`` they fly free and the error accumulates. The along-track position is measured
@@ -75,6 +77,11 @@ class FlightModel:
     initial_radius_m: float = 30.0  # ... clipped to this disc
     speed_sigma_mps: float = 0.3  # Gaussian error on the cruise speed
     speed_redraw_s: float = 10.0  # ... redrawn this often
+    # "uniform": the Monte-Carlo's own spread instead: each aircraft flies cruise + U(-spread, +spread),
+    # drawn once for the whole flight, and takes off uniformly in the initial disc (position_sigma_m
+    # and speed_sigma_mps are then unused). "gaussian": the Gaussian model above.
+    spread: str = "gaussian"
+    speed_spread_mps: float = 1.0
     # Schedule keeping (4D conformance, like an RTA): at each redraw the speed command also corrects the
     # along-track error (true position projected on the route, module docstring) against the nominal
     # schedule (cruise x time since departure) over this many seconds, within +- schedule_max_mps.
@@ -94,8 +101,36 @@ class FlightModel:
             raise VerificationError("need 0 < simdt_s <= sample_s")
         if abs(self.sample_s / self.simdt_s - round(self.sample_s / self.simdt_s)) > 1e-9:
             raise VerificationError("sample_s must be a whole multiple of simdt_s")
-        if min(self.position_sigma_m, self.initial_radius_m, self.speed_sigma_mps) < 0:
+        if min(self.position_sigma_m, self.initial_radius_m, self.speed_sigma_mps, self.speed_spread_mps) < 0:
             raise VerificationError("uncertainties must be >= 0")
+        if self.spread not in ("gaussian", "uniform"):
+            raise VerificationError("spread must be 'gaussian' or 'uniform'")
+
+    def describe(self) -> str:
+        """One sentence stating how this fleet flies, from its own fields (for reports)."""
+        if self.spread == "uniform":
+            how = (
+                f"each takes off uniformly in a {self.initial_radius_m:g}-m disc and flies one speed, "
+                f"cruise + U(-{self.speed_spread_mps:g}, +{self.speed_spread_mps:g}) m/s, for the whole "
+                "flight"
+            )
+        else:
+            how = (
+                f"take-off offset Gaussian sigma {self.position_sigma_m:g} m (clipped to "
+                f"{self.initial_radius_m:g} m), speed cruise + N(0, {self.speed_sigma_mps:g} m/s) redrawn "
+                f"every {self.speed_redraw_s:g} s"
+            )
+        keep = (
+            f"with schedule keeping (the speed command corrects the along-track error against cruise x t "
+            f"over tau = {self.schedule_tau_s:g} s, within +-{self.schedule_max_mps:g} m/s, every "
+            f"{self.speed_redraw_s:g} s)"
+            if self.schedule_tau_s
+            else "without schedule keeping (free flight: the along-track error accumulates)"
+        )
+        return (
+            f"{self.aircraft_per_contract} {self.aircraft_type} per contract: {how}, {keep}; BlueSky step "
+            f"{self.simdt_s:g} s, positions every {self.sample_s:g} s"
+        )
 
 
 @dataclass(frozen=True)
@@ -276,11 +311,18 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
         duration = _route_length_m(f.waypoints) / max(f.cruise_speed_mps, 0.5)
         n_draws = int(min(duration * 1.5, model.max_flight_s) / model.speed_redraw_s) + 2
         for a in range(m):
-            off = rng.normal(0.0, model.position_sigma_m, 2)
-            r = float(np.hypot(*off))
-            if r > model.initial_radius_m > 0:
-                off *= model.initial_radius_m / r
-            speeds = f.cruise_speed_mps + rng.normal(0.0, model.speed_sigma_mps, n_draws)
+            if model.spread == "uniform":
+                r = model.initial_radius_m * math.sqrt(rng.random())
+                th = 2.0 * math.pi * rng.random()
+                off = np.array([r * math.cos(th), r * math.sin(th)])
+                own = f.cruise_speed_mps + rng.uniform(-model.speed_spread_mps, model.speed_spread_mps)
+                speeds = np.full(n_draws, own)
+            else:
+                off = rng.normal(0.0, model.position_sigma_m, 2)
+                r = float(np.hypot(*off))
+                if r > model.initial_radius_m > 0:
+                    off *= model.initial_radius_m / r
+                speeds = f.cruise_speed_mps + rng.normal(0.0, model.speed_sigma_mps, n_draws)
             # BlueSky creates aircraft on its time grid: the first grid time at or after the departure,
             # already flown the fraction of a step along the first leg.
             depart_s = math.ceil((f.departure - t0) / model.simdt_s - 1e-9) * model.simdt_s

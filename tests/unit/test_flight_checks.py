@@ -195,3 +195,29 @@ def test_schedule_progress_is_the_true_position_on_the_flying_leg() -> None:
     # the last leg is not clipped beyond the destination; a far leg is never used
     assert _progress_m(route, 2, -10.0, 1000.0) == pytest.approx(3010.0)
     assert _progress_m(route, 2, 500.0, 1001.0) == pytest.approx(2500.0)
+
+
+def test_uniform_spread_fleet_draws_the_monte_carlos_spread() -> None:
+    import math
+
+    import numpy as np
+
+    from app.verification.flights import ContractFlight, FlightModel, VerificationError, _plan
+
+    wp = np.array([[-77.03, 38.88], [-77.0, 38.88]])
+    flight = ContractFlight("op", wp, 1.8e9, 15.0, 100.0, [])
+    model = FlightModel(aircraft_per_contract=400, spread="uniform", speed_spread_mps=1.0, seed=3)
+    plan = _plan([flight], model)
+    speeds = np.array([a["speeds"] for a in plan["aircraft"]])
+    assert np.all(speeds == speeds[:, :1])  # one speed per aircraft for the whole flight
+    assert 14.0 <= speeds.min() < 14.05 and 15.95 < speeds.max() <= 16.0
+    coslat = math.cos(math.radians(38.88))
+    dx = np.array([(a["lon"] - wp[0, 0]) * 111_320.0 * coslat for a in plan["aircraft"]])
+    dy = np.array([(a["lat"] - wp[0, 1]) * 111_320.0 for a in plan["aircraft"]])
+    r = np.hypot(dx, dy)
+    assert r.max() <= 30.0 + 1.0 and np.mean(r < 15.0) < 0.4  # uniform in the disc (1/4 inside r/2)
+    assert "schedule keeping" in model.describe() and "U(-1, +1)" in model.describe()
+    free = FlightModel(schedule_tau_s=None)
+    assert "without schedule keeping" in free.describe()
+    with pytest.raises(VerificationError):
+        FlightModel(spread="triangular")
