@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import enum
+import typing
 from typing import Any
 
 from shapely.geometry import mapping
 
 from app.api.schemas import JobLink, LineStringGeo, OperationOut, WaypointEta, t
-from app.services.model import ConstraintRecord, OperationRecord, OperationState, VolumeRecord
+from app.services.model import ConstraintRecord, OperationRecord, VolumeRecord
 
 
 def operation_out(op: OperationRecord) -> OperationOut:
@@ -18,7 +20,7 @@ def operation_out(op: OperationRecord) -> OperationOut:
         links["job"] = f"/jobs/{op.job_id}"
         job = JobLink(id=op.job_id, href=links["job"], stage=op.job_stage, progress=op.job_progress)
     contract = None
-    if op.state is OperationState.ACCEPTED:
+    if op.state.published:
         contract = links["contract"] = f"{href}/contract"
     route = etas = None
     if op.route is not None:
@@ -36,33 +38,39 @@ def operation_out(op: OperationRecord) -> OperationOut:
         return out
 
     return OperationOut(
+        **_same_named(op),
         id=str(op.id),
-        state=op.state.value,
-        owner=op.owner,
-        ovn=op.ovn,
-        priority=op.priority,
         origin=endpoint(op.origin_ref, op.origin_lonlat),
         destination=endpoint(op.destination_ref, op.destination_lonlat),
-        earliest_departure=t(op.earliest_departure),
-        latest_departure=t(op.latest_departure),
-        cruise_speed_mps=op.cruise_speed_mps,
-        aircraft_type=op.aircraft_type,
-        altitude_lower_m=op.altitude_lower_m,
-        altitude_upper_m=op.altitude_upper_m,
         route=route,
-        departure=t(op.departure),
-        arrival=t(op.arrival),
         etas=etas or [],
         length_m=None if op.route is None else op.route.length_m,
-        replans=op.replans,
-        rejection_reason=op.rejection_reason,
-        created_at=t(op.created_at),
-        updated_at=t(op.updated_at),
-        decided_at=t(op.decided_at),
         job=job,
+        flight_model=op.flight_model,
         contract=contract,
         links=links,
     )
+
+
+_DERIVED = frozenset(
+    {"id", "origin", "destination", "route", "etas", "length_m", "job", "flight_model", "contract", "links"}
+)
+
+
+def _same_named(op: OperationRecord) -> dict[str, Any]:
+    """The record's fields that :class:`OperationOut` has under the same name: enums as their values,
+    POSIX times (a float into a text field) as RFC 3339."""
+    out: dict[str, Any] = {}
+    for name, f in OperationOut.model_fields.items():
+        if name in _DERIVED:
+            continue
+        value = getattr(op, name)
+        if isinstance(value, enum.Enum):
+            value = value.value
+        elif isinstance(value, float) and str in (typing.get_args(f.annotation) or (f.annotation,)):
+            value = t(value)
+        out[name] = value
+    return out
 
 
 def volume_feature(v: VolumeRecord, ellipses: bool = False) -> dict[str, Any]:
