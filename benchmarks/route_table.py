@@ -96,13 +96,12 @@ def main() -> int:
     ref_build = time.perf_counter() - t1
     ref_cache: dict = {}
 
-    def ref_length(o, d) -> float:
+    def ref_length(o, d) -> float | None:
+        """The reference length, or None where its path leaves the free space (it knows no bounds)."""
         key = (tuple(o), tuple(d))
         if key not in ref_cache:
             path = ref.path(o, d)
-            if path.inside_free is False:
-                raise SystemExit(f"reference path {key} leaves the free space (bounds not modelled)")
-            ref_cache[key] = path.length_m
+            ref_cache[key] = path.length_m if path.inside_free else None
         return ref_cache[key]
 
     print(
@@ -145,8 +144,8 @@ def main() -> int:
         o, d = vp[a].xy, vp[b].xy
         cold, warm = timed_plan(planner, o, d)
         five_warm.append(warm)
-        exact = ref_length(o, d)
         vis = planner.shortest_length(o, d)
+        exact = ref_length(o, d) or math.nan
         direct = math.dist(o, d)
         try:
             evc, evw = timed_plan(ev, o, d, warm_runs=3)
@@ -186,12 +185,13 @@ def main() -> int:
     )
 
     print()
-    print("All 45 pairs: improved A* with both heuristics and the paper's A* (lengths vs ref; times in ms)")
+    print("All 45 pairs: improved A* (both heuristics) and the paper's A* (ratios vs ref where it has one)")
     print(
         f"{'heuristic':>15} {'solved':>6} {'max ratio':>9} {'mean ratio':>10} {'mean cold':>9} "
         f"{'mean warm':>9} {'med warm':>8} {'max warm':>8} {'mean exp':>8}"
     )
     worst_vis = 0.0
+    outside: set = set()
     for name, pl in (("visibility", planner), ("extreme_vertex", ev), ("paper A*", paper)):
         ratios, colds, warms, exps, solved = [], [], [], [], 0
         for a, b in itertools.combinations(sorted(vp), 2):
@@ -202,8 +202,12 @@ def main() -> int:
                 continue
             solved += 1
             best = ref_length(o, d)
-            worst_vis = max(worst_vis, abs(planner.shortest_length(o, d) / best - 1.0))
-            ratios.append(cold.length_m / best)
+            if best is not None:
+                worst_vis = max(worst_vis, abs(planner.shortest_length(o, d) / best - 1.0))
+            else:
+                outside.add((a, b))
+            if best is not None:
+                ratios.append(cold.length_m / best)
             colds.append(cold.seconds)
             warms.append(warm)
             exps.append(cold.expanded)
@@ -213,7 +217,11 @@ def main() -> int:
             f"{statistics.median(warms) * 1000:8.1f} {max(warms) * 1000:8.1f} {statistics.mean(exps):8.1f}",
             flush=True,
         )
-    print(f"planner's own visibility-graph length vs the reference: worst |vis/ref - 1| = {worst_vis:.1e}")
+    print(
+        f"planner's own visibility-graph length vs the reference: worst |vis/ref - 1| = {worst_vis:.1e} over "
+        f"{45 - len(outside)} pairs; {len(outside)} pair(s) without a reference (its path, which knows no "
+        f"bounds, left the airspace): {sorted(outside)}"
+    )
     return 0
 
 

@@ -53,3 +53,17 @@ def test_the_reference_detours_around_a_wall() -> None:
     path = ref.path((-50, 0), (50, 0))
     assert path.length_m == pytest.approx(2 * math.hypot(40, 100) + 20, rel=1e-9)
     assert path.inside_free is None
+
+
+def test_a_reference_path_outside_the_bounds_is_flagged() -> None:
+    # a wall from beyond the southern bound to 1800 m north: inside the bounds the only way is north of
+    # it; the reference knows obstacles only, so its path passes south, outside, and says so
+    airspace = simple_airspace(
+        [("wall", box(-200, -2100, 200, 1800), {})], {"W": (-1500.0, -1500.0), "E": (1500.0, -1500.0)}
+    )
+    planner = Planner(airspace, PlannerParams(quad_segs=2))
+    ref = ReferenceOptimum(planner.geom.obstacles, planner.geom.free)
+    o, d = airspace.vertiport("W").xy, airspace.vertiport("E").xy
+    path = ref.path(o, d)
+    assert path.inside_free is False and min(y for _, y in path.points) < -2000.0
+    assert path.length_m < planner.shortest_length(o, d)  # shorter only by leaving the airspace
