@@ -38,6 +38,7 @@ import statistics
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,7 @@ DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
 RESULTS = REPO / "benchmarks" / "results"
 SCOPES = ("uam.operations.write", "uam.operations.read", "uam.airspace.write", "utm.strategic_coordination")
 PAPER_CONTRACTS = 31
+SPEEDS_MPS = (13.0, 20.0)  # cruise speeds of the intents, uniform
 TARGET_CONTRACTS = 100
 
 
@@ -179,7 +181,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             passes += 1
             for offset in poisson_points(rng, args.rate, window_s):
                 o, d = rng.sample(vertiports, 2)
-                speed = rng.uniform(13.0, 20.0)
+                speed = rng.uniform(*SPEEDS_MPS)
                 body = {
                     "origin": o,
                     "destination": d,
@@ -232,9 +234,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     elapsed = time.perf_counter() - t_run
 
     verification = None
+    verification_free = None
     snapshot = None
     if placed:
-        from app.verification.flights import FlightModel, fetch_snapshot, verify
+        from app.verification.flights import fetch_snapshot, verify
 
         ids = {r["id"] for r in records if r.get("id")}
         vbar = progress(placed, "fetching published volumes")
@@ -247,9 +250,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "volumes": snap.volumes,
         }
         if not args.no_verify:
-            print("congested: flying every accepted contract in BlueSky ...", file=sys.stderr)
-            report = verify(snap, FlightModel(aircraft_per_contract=args.verify_aircraft, seed=args.seed))
-            verification = report.to_dict()
+            fleet = verification_fleet(args, mc)
+            print(
+                "congested: flying every accepted contract in BlueSky (schedule keeping) ...", file=sys.stderr
+            )
+            verification = verify(snap, fleet).to_dict()
+            verification["model_sentence"] = fleet.describe()
+            if not args.no_verify_free:
+                free = replace(fleet, schedule_tau_s=None)
+                print("congested: ... and again without schedule keeping ...", file=sys.stderr)
+                verification_free = verify(snap, free).to_dict()
+                verification_free["model_sentence"] = free.describe()
     http.close()
 
     acc = [r for r in records if r["state"] == "Accepted"]
@@ -282,7 +293,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "window_s": window_s,
             "rate_per_s": args.rate,
             "paper_rate_per_s": 0.1,
-            "speeds_mps": [13.0, 20.0],
+            "speeds_mps": list(SPEEDS_MPS),
             "monte_carlo": mc,
             "seed": args.seed,
             "saturation": args.saturation,
@@ -291,9 +302,30 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         },
         "summary": summary,
         "verification": verification,
+        "verification_free": verification_free,
         "records": records,
         "snapshot": snapshot,
     }
+
+
+def verification_fleet(args: argparse.Namespace, mc: dict[str, Any]) -> Any:
+    """The verification fleet: the Monte-Carlo's own spread (issue 13).
+
+    Take-off uniform in the service's initial disc, one speed per aircraft uniform in cruise +- the
+    Monte-Carlo's spread; schedule keeping as the verification module's default (the service's model
+    assumes it). The free-flight variant is the same fleet with ``schedule_tau_s=None``.
+    """
+    from app.settings import load_settings
+    from app.verification.flights import FlightModel
+
+    d = load_settings().monte_carlo
+    return FlightModel(
+        aircraft_per_contract=args.verify_aircraft,
+        seed=args.seed,
+        spread="uniform",
+        speed_spread_mps=float(mc.get("speed_spread_mps", d.speed_spread_mps)),
+        initial_radius_m=float(mc.get("initial_radius_m", d.initial_radius_m)),
+    )
 
 
 def print_table(out: dict[str, Any]) -> None:
@@ -359,6 +391,19 @@ def print_table(out: dict[str, Any]) -> None:
             ),
             ("unfinished aircraft", f(v["unfinished_aircraft"], "{}"), "0", ""),
         ]
+    vf = out.get("verification_free")
+    if vf:
+        rows += [
+            (
+                "inside own OV, no schedule keeping",
+                f"{100 * vf['inside_share']:.3f} % ({vf['samples_outside_own_ov']} outside)",
+                "not promised",
+                "",
+            )
+        ]
+    for key, label in (("verification", "schedule keeping"), ("verification_free", "free flight")):
+        if out.get(key):
+            print(f"verification fleet ({label}): {out[key].get('model_sentence', '-')}")
     w = max(len(r[0]) for r in rows)
     print(f"\n{'metric':<{w}}  {'ours':<34} {'target':<9} paper")
     print("-" * (w + 60))
@@ -399,6 +444,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--job-timeout-s", type=float, default=300.0)
     p.add_argument("--verify-aircraft", type=int, default=5, help="verification aircraft per contract")
     p.add_argument("--no-verify", action="store_true")
+    p.add_argument("--no-verify-free", action="store_true", help="skip the free-flight verification")
     p.add_argument("--seed", type=int, default=2024)
     p.add_argument("--output", default=str(RESULTS / "congested.json"))
     args = p.parse_args(argv)

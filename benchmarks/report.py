@@ -237,6 +237,80 @@ def _milestone(summary: dict[str, Any], n: str) -> Any:
     return summary["milestones"].get(n, {}).get("attempts", "-")
 
 
+def fleet_sentence(v: dict[str, Any] | None) -> str:
+    """The verification fleet, described from the parameters the run used (never a fixed sentence)."""
+    if not v:
+        return "_no verification in this run_"
+    if v.get("model_sentence"):
+        return str(v["model_sentence"]) + "."
+    from app.verification.flights import FlightModel
+
+    names = set(FlightModel.__dataclass_fields__)
+    return FlightModel(**{k: x for k, x in (v.get("model") or {}).items() if k in names}).describe() + "."
+
+
+def free_sentence(vf: dict[str, Any] | None) -> str:
+    if not vf:
+        return ""
+    return (
+        f" The same contracts flown again by {fleet_sentence(vf)} Inside their own valid OV: "
+        f"{100 * vf['inside_share']:.3f} % ({vf['samples_outside_own_ov']} of {vf['samples']} samples "
+        "outside); the service's model promises schedule keeping, so this run measures what the "
+        "promise rests on."
+    )
+
+
+def speeds(c: dict[str, Any]) -> str:
+    lo, hi = c.get("speeds_mps") or ("?", "?")
+    return f"{lo:g}-{hi:g}" if isinstance(lo, float | int) else f"{lo}-{hi}"
+
+
+def seeds_section(runs: dict[str, dict[str, Any]]) -> str:
+    """Congested runs on several seeds (settings chosen on another), both verification fleets."""
+    if not runs:
+        return ""
+    rows = []
+    for name, c in runs.items():
+        s, v, vf = c["summary"], c.get("verification") or {}, c.get("verification_free") or {}
+        rows.append(
+            [
+                name,
+                c["config"]["seed"],
+                f"{c['config']['window_s']:.0f}",
+                s["placed_in_window"],
+                fmt(s["mean_wall_s_per_placed"]),
+                f"{100 * v['inside_share']:.3f} %" if v else "-",
+                f"{100 * vf['inside_share']:.3f} %" if vf else "-",
+                v.get("intersecting_contract_pairs", "-"),
+                v.get("nfz_incursion_samples", "-"),
+            ]
+        )
+    header = [
+        "run",
+        "seed",
+        "window s",
+        "placed",
+        "wall s",
+        "inside own OV (schedule keeping)",
+        "inside own OV (free flight)",
+        "intersecting pairs",
+        "NFZ samples",
+    ]
+    first = next(iter(runs.values()))
+    text = (
+        "## Congested runs on other seeds\n\nThe service's settings were chosen on seed 2024 (the main run); "
+        "these runs use other seeds. Verification fleets: "
+        + fleet_sentence(first.get("verification"))
+        + (
+            " Free-flight variant: " + fleet_sentence(first.get("verification_free"))
+            if first.get("verification_free")
+            else ""
+        )
+        + "\n\n"
+    )
+    return text + md_table(header, rows) + "\n"
+
+
 def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
     s, v, c = cong["summary"], cong["verification"], cong["config"]
     rows = [
@@ -332,24 +406,19 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
         ]
         for r in cong["records"]
     ]
-    model = (v or {}).get("model", {})
     text = f"""## Congested airspace (the paper's section VI-C at 3x its density)
 
 Run against the service over HTTP (`benchmarks/congested.py`): window start {c["window_start"]},
 {c["window_s"]:.0f}-s window, Poisson requests at {c["rate_per_s"]:.3f}/s
 (the paper: {c["paper_rate_per_s"]}/s),
-vertiport pairs uniform, cruise speeds uniform 13-20 m/s, Monte-Carlo settings {json.dumps(c["monte_carlo"])},
+vertiport pairs uniform, cruise speeds uniform {speeds(c)} m/s,
+Monte-Carlo settings {json.dumps(c["monte_carlo"])},
 the service's 30-s shift scheduler inside the window, rejected intents dropped and redrawn, seed {c["seed"]}.
 
 {md_table(["metric", "ours", "target", "paper"], rows)}
 
 The verification (`app/verification/flights.py`) flew every accepted contract at once in BlueSky:
-{model.get("aircraft_per_contract", "-")} aircraft per contract,
-take-off offset sigma {model.get("position_sigma_m", "-")} m
-(clipped to {model.get("initial_radius_m", "-")} m),
-cruise speed + N(0, {model.get("speed_sigma_mps", "-")} m/s)
-redrawn every {model.get("speed_redraw_s", "-")} s,
-positions every {model.get("sample_s", "-")} s, no re-synchronisation with the schedule.
+{fleet_sentence(v)}{free_sentence(cong.get("verification_free"))}
 
 ![departures]({figs["departures"]})
 
@@ -511,6 +580,12 @@ def main(argv: list[str] | None = None) -> int:
     ):
         if (RESULTS / fname).exists():
             runs[name] = json.loads((RESULTS / fname).read_text())
+    seed_runs = {
+        f.stem.replace("congested_", ""): json.loads(f.read_text())
+        for f in sorted(RESULTS.glob("congested_seed*.json"))
+        if ".partial" not in f.name
+    }
+    cross = RESULTS / "ov_crosscheck.txt"
     sc_path = RESULTS / "scaling.json"
     sc = json.loads(sc_path.read_text()) if sc_path.exists() else None
 
@@ -545,7 +620,12 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "Ours, as printed by `benchmarks/ov_table.py`:",
         f"```\n{t2.strip()}\n```" if t2 else "_not run (benchmarks/ov_table.py)_",
+        "Cross-check of Table II by the independent verification module (`benchmarks/ov_crosscheck.py`):",
+        f"```\n{cross.read_text().strip()}\n```"
+        if cross.exists()
+        else "_not run (benchmarks/ov_crosscheck.py)_",
         density_section(runs) if runs else "",
+        seeds_section(seed_runs),
         congested_section(cong, figs)
         if cong
         else "## Congested airspace\n\n_not run (benchmarks/congested.py)_",
