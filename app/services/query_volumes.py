@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 from uuid import UUID
 
 from shapely.geometry import Polygon
@@ -12,6 +13,7 @@ from app.services.errors import InvalidInput, NotFound
 from app.services.model import JobStatus, OperationRecord, OperationState, VolumeKind, VolumeRecord
 
 MAX_VOLUMES = 10_000
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -56,12 +58,16 @@ def query_volumes(ctx: ServiceContext, q: VolumeQuery) -> list[VolumeRecord]:
         )
 
 
+def found(value: T | None, what: str) -> T:
+    """``value``, or 404 "``what`` not found" when it is None."""
+    if value is None:
+        raise NotFound(f"{what} not found")
+    return value
+
+
 def get_operation(ctx: ServiceContext, operation_id: UUID) -> OperationRecord:
     with ctx.uow() as uow:
-        op = uow.operations.get(operation_id)
-    if op is None:
-        raise NotFound(f"operation {operation_id} not found")
-    return op
+        return found(uow.operations.get(operation_id), f"operation {operation_id}")
 
 
 def wait_decided(ctx: ServiceContext, op: OperationRecord, timeout_s: float) -> OperationRecord:
@@ -88,7 +94,7 @@ def list_operations(
 def get_contract(ctx: ServiceContext, operation_id: UUID) -> tuple[OperationRecord, list[VolumeRecord]]:
     """The operation and its contract OVs (404 while it has no contract)."""
     op = get_operation(ctx, operation_id)
-    if op.state is not OperationState.ACCEPTED:
+    if not op.state.published:
         raise NotFound(f"operation {operation_id} has no contract (state {op.state.value})")
     with ctx.uow() as uow:
         return op, uow.volumes.of(operation_id, VolumeKind.CONTRACT)
@@ -96,7 +102,4 @@ def get_contract(ctx: ServiceContext, operation_id: UUID) -> tuple[OperationReco
 
 def get_job(ctx: ServiceContext, job_id: int) -> JobStatus:
     with ctx.uow() as uow:
-        job = uow.jobs.status(job_id)
-    if job is None:
-        raise NotFound(f"job {job_id} not found")
-    return job
+        return found(uow.jobs.status(job_id), f"job {job_id}")

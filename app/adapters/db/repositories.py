@@ -298,6 +298,24 @@ def _operation(row: Row) -> OperationRecord:
     )
 
 
+def query_4d_statement(
+    area: Polygon, t0: float, t1: float, lower_m: float, upper_m: float, kinds: Sequence[VolumeKind],
+    exclude_operation: UUID | None = None, limit: int = 1000,
+) -> Select:  # fmt: skip
+    """The 4D query: footprint intersects ``area`` (WGS84), time ranges and altitude bands overlap."""
+    area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
+    conds = [
+        func.ST_Intersects(t.volumes.c.footprint, area_geom),
+        t.volumes.c.during.op("&&")(trange(t0, t1)),
+        t.volumes.c.altitude_lower_m < literal(float(upper_m), Float),
+        t.volumes.c.altitude_upper_m > literal(float(lower_m), Float),
+        t.volumes.c.kind.in_([k.value for k in kinds]),
+    ]
+    if exclude_operation is not None:
+        conds.append(t.volumes.c.operation_id != exclude_operation)
+    return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(limit)
+
+
 class VolumeRepository:
     def __init__(self, conn: Connection) -> None:
         self.conn = conn
@@ -329,30 +347,6 @@ class VolumeRepository:
             q = q.where(t.volumes.c.kind == kind.value)
         return [_volume(r) for r in self.conn.execute(q)]
 
-    def query_4d_statement(
-        self,
-        area: Polygon,
-        time_start: float,
-        time_end: float,
-        altitude_lower_m: float,
-        altitude_upper_m: float,
-        kinds: Sequence[VolumeKind],
-        exclude_operation: UUID | None = None,
-        limit: int = 1000,
-    ) -> Select:
-        """The 4D query: footprint intersects ``area`` (WGS84), time ranges and altitude bands overlap."""
-        area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
-        conds = [
-            func.ST_Intersects(t.volumes.c.footprint, area_geom),
-            t.volumes.c.during.op("&&")(trange(time_start, time_end)),
-            t.volumes.c.altitude_lower_m < literal(float(altitude_upper_m), Float),
-            t.volumes.c.altitude_upper_m > literal(float(altitude_lower_m), Float),
-            t.volumes.c.kind.in_([k.value for k in kinds]),
-        ]
-        if exclude_operation is not None:
-            conds.append(t.volumes.c.operation_id != exclude_operation)
-        return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(limit)
-
     def query_4d(
         self,
         area: Polygon,
@@ -364,11 +358,13 @@ class VolumeRepository:
         exclude_operation: UUID | None = None,
         limit: int = 1000,
     ) -> list[VolumeRecord]:
-        """The volumes the 4D query (:meth:`query_4d_statement`) finds, in id order."""
-        q = self.query_4d_statement(
+        """The volumes the 4D query (:func:`query_4d_statement`) finds, in id order."""
+        q = query_4d_statement(
             area, time_start, time_end, altitude_lower_m, altitude_upper_m, kinds, exclude_operation, limit
         )
         return [_volume(r) for r in self.conn.execute(q)]
+
+    query_4d_statement = staticmethod(query_4d_statement)  # (the statement itself, for EXPLAIN)
 
 
 def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
