@@ -26,12 +26,18 @@ SCOPE_STRATEGIC_COORDINATION = "utm.strategic_coordination"
 SCOPE_OPERATIONS_WRITE = "uam.operations.write"
 SCOPE_OPERATIONS_READ = "uam.operations.read"
 SCOPE_AIRSPACE_WRITE = "uam.airspace.write"
+# InterUSS flight_planning v1 (uas_standards ...flight_planning.v1.constants.Scope): the test driver's
+# virtual user, and the test director (status, clear area, delete).
+SCOPE_FLIGHT_PLANNING_PLAN = "interuss.flight_planning.plan"
+SCOPE_FLIGHT_PLANNING_TEST = "interuss.flight_planning.direct_automated_test"
 OPERATOR_SCOPES: tuple[str, ...] = (SCOPE_OPERATIONS_WRITE, SCOPE_OPERATIONS_READ)
 ALL_SCOPES: tuple[str, ...] = (
     SCOPE_STRATEGIC_COORDINATION,
     SCOPE_OPERATIONS_WRITE,
     SCOPE_OPERATIONS_READ,
     SCOPE_AIRSPACE_WRITE,
+    SCOPE_FLIGHT_PLANNING_PLAN,
+    SCOPE_FLIGHT_PLANNING_TEST,
 )
 ALGORITHM = "RS256"
 DEV_PRIVATE_KEY = "dev-private.pem"

@@ -12,6 +12,9 @@ Scopes:
 * ``uam.operations.write``: an operator submitting, modifying and cancelling its own operations.
 * ``uam.operations.read``: reading operations, contracts, jobs and volumes.
 * ``uam.airspace.write``: an airspace manager importing the airspace and managing constraints.
+* ``interuss.flight_planning.plan``: the InterUSS test driver's virtual user (``/flight_planning/v1``
+  flight plans and user notifications).
+* ``interuss.flight_planning.direct_automated_test``: the test director (status, clear area, delete).
 
 Modes (``AUTH_MODE``):
 
@@ -52,6 +55,8 @@ from app.adapters.tokens import (  # noqa: F401  (re-exported: the API's scopes 
     DEV_PUBLIC_KEY,
     OPERATOR_SCOPES,
     SCOPE_AIRSPACE_WRITE,
+    SCOPE_FLIGHT_PLANNING_PLAN,
+    SCOPE_FLIGHT_PLANNING_TEST,
     SCOPE_OPERATIONS_READ,
     SCOPE_OPERATIONS_WRITE,
     SCOPE_STRATEGIC_COORDINATION,
@@ -284,7 +289,8 @@ bearer_scheme = HTTPBearer(
     scheme_name="BearerAuth",
     description=(
         "OAuth2 bearer JWT (RS256). Scopes: utm.strategic_coordination (USS-to-USS, ASTM F3548-21), "
-        "uam.operations.write, uam.operations.read, uam.airspace.write."
+        "uam.operations.write, uam.operations.read, uam.airspace.write, interuss.flight_planning.plan, "
+        "interuss.flight_planning.direct_automated_test (InterUSS flight_planning v1)."
     ),
 )
 

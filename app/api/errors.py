@@ -13,7 +13,15 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DBAPIError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.services.errors import Conflict, InvalidInput, NoAirspace, NotFound, NotManager, ServiceError
+from app.services.errors import (
+    BadRequest,
+    Conflict,
+    InvalidInput,
+    NoAirspace,
+    NotFound,
+    NotManager,
+    ServiceError,
+)
 
 log = logging.getLogger(__name__)
 
@@ -24,6 +32,7 @@ STATUS: dict[type[ServiceError], int] = {
     Conflict: 409,
     NoAirspace: 409,
     NotManager: 403,
+    BadRequest: 400,
 }
 
 PROBLEM_SCHEMA: dict[str, Any] = {

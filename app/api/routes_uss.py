@@ -36,7 +36,7 @@ from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, LimitSettings, check_area, check_time_window, check_vertex_count
 from app.domain.volume4d import Volume4D
-from app.services import foreign_intents, lifecycle, publishing, subscriptions
+from app.services import foreign_intents, lifecycle, publishing, subscriptions, uss_reports
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.query_volumes import get_operation
@@ -169,6 +169,60 @@ def delete_subscription(
     ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     return subscriptions.delete_subscription(ctx, p.subject, subscription_id)
+
+
+# -------------------------------------------------------------------- F3548 makeUssReport
+
+#: utm.yaml lets a peer holding any of these F3548 scopes report to us.
+REPORT_SCOPES = (
+    SCOPE_STRATEGIC_COORDINATION,
+    "utm.constraint_processing",
+    "utm.constraint_management",
+    "utm.conformance_monitoring_sa",
+    "utm.availability_arbitration",
+)
+
+
+class ExchangeRecord(BaseModel):
+    """F3548 ``ExchangeRecord``: the request (by the reporting USS) and response it reports on."""
+
+    model_config = ConfigDict(extra="ignore")
+    url: str = Field(max_length=4096)
+    method: str = Field(max_length=16)
+    headers: list[str] = Field(default_factory=list, max_length=200)
+    recorder_role: Literal["Client", "Server"]
+    request_time: m.Time
+    request_body: str = Field("", max_length=1_000_000)
+    response_time: m.Time | None = None
+    response_body: str = Field("", max_length=1_000_000)
+    response_code: int = Field(0, ge=0, le=2**31 - 1)
+    problem: str | None = Field(None, max_length=10_000)
+    request_source: str | None = Field(None, max_length=1000)
+
+
+class ErrorReport(BaseModel):
+    """F3548 ``ErrorReport``; ``report_id`` is assigned by us (ignored when submitted)."""
+
+    model_config = ConfigDict(extra="ignore")
+    report_id: str | None = Field(None, max_length=128)
+    exchange: ExchangeRecord
+
+
+@router.post(
+    "/uss/v1/reports",
+    status_code=201,
+    response_model=ErrorReport,
+    response_model_exclude_none=True,
+    summary="A peer reports a communication problem to us (F3548 makeUssReport); archived, 201",
+)
+def make_uss_report(
+    body: ErrorReport,
+    p: Principal = Depends(require_scopes(*REPORT_SCOPES, any_of=True)),
+    ctx: ServiceContext = Depends(service_context),
+) -> Any:
+    report = body.model_dump(exclude_none=True)
+    report.pop("report_id", None)
+    return uss_reports.make_report(ctx, p.subject, report)
 
 
 # -------------------------------------------------------------------- F3548 lifecycle (operators)

@@ -37,3 +37,9 @@ class NotManager(ServiceError):
     """The caller is not the USS or operator that manages this entity (the API answers 403)."""
 
     title = "Forbidden"
+
+
+class BadRequest(ServiceError):
+    """A request the interface answers with 400 (e.g. a missing required query parameter)."""
+
+    title = "Bad request"

@@ -16,6 +16,7 @@ from uuid import UUID
 from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace
+from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
 from app.services.flight_records import (
     FlightStatus,
     OperatorEvent,
@@ -155,6 +156,30 @@ class FlightStatusRepository(Protocol):
     def silent(self, states: list[str], before: float) -> list[UUID]: ...
 
 
+class FlightPlanRepository(Protocol):
+    def get(self, flight_plan_id: UUID, for_update: bool = False) -> FlightPlanRecord | None: ...
+    def save(self, rec: FlightPlanRecord) -> None: ...
+    def delete(self, flight_plan_id: UUID) -> bool: ...
+    def with_operations(self, operation_ids: list[UUID]) -> list[FlightPlanRecord]: ...
+
+
+class PlanningRequestRepository(Protocol):
+    def get(self, request_id: str) -> tuple[str, UUID | None, JsonDict] | None: ...
+    def add(self, request_id: str, kind: str, flight_plan_id: UUID | None, response: JsonDict) -> bool: ...
+
+
+class UserNotificationRepository(Protocol):
+    def add(self, owner: str, rec: UserNotificationRecord) -> None: ...
+    def between(
+        self, owner: str | None, t0: float, t1: float, limit: int = 10_000
+    ) -> list[UserNotificationRecord]: ...
+
+
+class UssReportRepository(Protocol):
+    def add(self, report_id: str, reporter: str, report: JsonDict) -> None: ...
+    def get(self, report_id: str) -> tuple[str, JsonDict] | None: ...
+
+
 class UnitOfWork(Protocol):
     """One transaction: commits when the ``with`` block ends normally, rolls back on an exception."""
 
@@ -171,6 +196,10 @@ class UnitOfWork(Protocol):
     telemetry: TelemetryRepository
     events: OperatorEventRepository
     flight: FlightStatusRepository
+    flight_plans: FlightPlanRepository  # flight_planning v1 (issue 15)
+    planning_requests: PlanningRequestRepository
+    user_notifications: UserNotificationRepository
+    uss_reports: UssReportRepository
 
     def __enter__(self) -> UnitOfWork: ...
     def __exit__(

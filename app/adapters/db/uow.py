@@ -6,6 +6,12 @@ from types import TracebackType
 
 from sqlalchemy import Connection, Engine, text
 
+from app.adapters.db.flight_planning_repositories import (
+    FlightPlanRepository,
+    PlanningRequestRepository,
+    UserNotificationRepository,
+    UssReportRepository,
+)
 from app.adapters.db.repositories import (
     AirspaceRepository,
     ConstraintRepository,
@@ -63,6 +69,10 @@ class UnitOfWork:
         self.telemetry = TelemetryRepository(c)  # flight conformance (issue 12)
         self.events = OperatorEventRepository(c)
         self.flight = FlightStatusRepository(c)
+        self.flight_plans = FlightPlanRepository(c)  # flight_planning v1 (issue 15)
+        self.planning_requests = PlanningRequestRepository(c)
+        self.user_notifications = UserNotificationRepository(c)
+        self.uss_reports = UssReportRepository(c)
         return self
 
     def __exit__(

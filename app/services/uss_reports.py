@@ -1,0 +1,20 @@
+"""F3548 ``makeUssReport`` (``POST /uss/v1/reports``): a peer tells us of a communication problem.
+
+The ``ErrorReport`` is archived as received, under a ``report_id`` we assign, and answered (201) with
+that id filled in, as utm.yaml says. The reporter is the caller's token subject.
+"""
+
+from __future__ import annotations
+
+import uuid
+
+from app.services.context import ServiceContext
+from app.services.ports import JsonDict
+
+
+def make_report(ctx: ServiceContext, reporter: str, report: JsonDict) -> JsonDict:
+    """Store one ``ErrorReport`` dict; returns it with its new ``report_id``."""
+    stored = {**report, "report_id": str(uuid.uuid4())}
+    with ctx.uow() as uow:
+        uow.uss_reports.add(stored["report_id"], reporter, stored)
+    return stored

@@ -1,0 +1,298 @@
+"""uss_qualifier's planning-side steps, replayed over HTTP against the running service (real PostGIS).
+
+FlightIntentValidation, ConflictHigherPriority and ConflictEqualPriorityNotPermitted
+(../shared/interfaces/uss_qualifier/*.md), step by step as those documents say, with the service as the
+tested USS. What needs a DSS is replaced: the control USS's flights reach us as F3548 notifications,
+and "validate sharing" reads our DSS-shaped query and the F3548 details endpoint. Requests are built
+only from ``uas-standards`` types; every response is validated against the shared YAML (0 schema errors,
+or the call fails). Test names follow the scenarios' test cases.
+"""
+
+from __future__ import annotations
+
+import uuid
+
+import pytest
+
+from app.api.auth import (
+    SCOPE_FLIGHT_PLANNING_PLAN,
+    SCOPE_FLIGHT_PLANNING_TEST,
+    SCOPE_STRATEGIC_COORDINATION,
+    AuthSettings,
+    mint_dev_token,
+)
+from tests.integration.flight_planning_driver import (
+    ControlUss,
+    Driver,
+    f3548_volume,
+    flight_plan,
+    fp_volume,
+    now,
+)
+
+pytestmark = [pytest.mark.db]
+
+DRIVER_SCOPES = (SCOPE_FLIGHT_PLANNING_PLAN, SCOPE_FLIGHT_PLANNING_TEST, SCOPE_STRATEGIC_COORDINATION)
+HOUR = 3600.0
+
+
+@pytest.fixture
+def uss(processes, tmp_path):
+    """(driver, control USS) against one API process in AUTH_MODE=dev."""
+    keys = tmp_path / "keys"
+    base = processes.api(
+        AUTH_MODE="dev", AUTH_DEV_KEY_DIR=str(keys), USS_ALLOW_SAME_PRIORITY_CONFLICTS="false"
+    )
+    settings = AuthSettings(mode="dev", dev_key_dir=keys)
+    driver = Driver(base, mint_dev_token(settings, "uss_qualifier", DRIVER_SCOPES))
+    control = ControlUss(base, mint_dev_token(settings, "control_uss", (SCOPE_STRATEGIC_COORDINATION,)))
+    assert driver.status().status == "Ready"  # PrepareFlightPlanners: readiness
+    yield driver, control
+    driver.close()
+    control.close()
+
+
+def everything(t0: float, t1: float):
+    """The 4D extent of every flight of these scenarios (for clear-area and sharing checks)."""
+    return f3548_volume(-100.0, 500.0, t0 - 60, t1 + 60, lo=0.0, hi=500.0)
+
+
+def ids_shared(driver: Driver, t0: float, t1: float) -> list[str]:
+    return [oi.reference.id for oi in driver.shared(everything(t0, t1))]
+
+
+# ==================================================================== FlightIntentValidation
+
+
+def test_flight_intent_validation(uss):
+    driver, _ = uss
+    t0 = now() + 60
+    t1 = t0 + HOUR
+    assert driver.clear_area(fp_volume(-100, 500, t0 - 60, t1 + 60, 0, 500)).outcome.success
+    assert ids_shared(driver, t0, t1) == []  # Verify area is clear
+
+    # Attempt to plan invalid flights: Too Far Away Flight (OPIN0030)
+    far = now() + 31 * 86400
+    r = driver.upsert(str(uuid.uuid4()), flight_plan([fp_volume(0, 100, far, far + HOUR)]))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "NotPlanned"
+    assert "OPIN0030" in r.notes
+
+    # Recently Ended Flight: ended 7 s ago (USS0105,1; GEN0100/GEN0105)
+    ended = now() - 7
+    r = driver.upsert(str(uuid.uuid4()), flight_plan([fp_volume(0, 100, ended - 600, ended)]))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "NotPlanned"
+    assert ids_shared(driver, ended - 600, t1) == []  # neither flight was shared
+
+    # Validate transition to Ended state after cancellation: plan Valid Flight, then cancel it
+    valid_id = str(uuid.uuid4())
+    valid = flight_plan([fp_volume(0, 100, t0, t1)])
+    r = driver.upsert(valid_id, valid)
+    assert r.planning_result == "Completed" and r.flight_plan_status == "Planned"
+    shared = driver.shared(everything(t0, t1))
+    assert len(shared) == 1 and shared[0].reference.state == "Accepted"
+    assert shared[0].details.off_nominal_volumes == []  # OPIN0015
+    d = driver.delete(valid_id)
+    assert d.planning_result == "Completed" and d.flight_plan_status == "Closed"
+    assert ids_shared(driver, t0, t1) == []  # OPIN0040: non-discoverable once ended
+
+    # Validate precision of intersection computations (GEN0500): 1.1-cm overlap is a conflict
+    r = driver.upsert(valid_id, valid)
+    assert r.planning_result == "Completed"
+    tiny = flight_plan([fp_volume(100 - 0.011, 200, t0, t1)])
+    r = driver.upsert(str(uuid.uuid4()), tiny)
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "NotPlanned", r.notes
+    assert len(ids_shared(driver, t0, t1)) == 1  # Tiny Overlap Conflict Flight not shared
+
+    # Cleanup: successful flight deletion
+    assert driver.delete(valid_id).planning_result == "Completed"
+    assert ids_shared(driver, t0, t1) == []
+
+
+# ==================================================================== ConflictHigherPriority
+
+LOW, HIGH = 10, 20
+
+
+def flight_boxes(t0, t1):
+    """Flight 2 [0,200] m; 2m [0,50]; Flight 1 [150,350]; 1m [180,380]; 1c [30,380] (metres east)."""
+    return {
+        "2": [f3548_volume(0, 200, t0, t1)],
+        "2m": [f3548_volume(0, 50, t0, t1)],
+        "1": [fp_volume(150, 350, t0, t1)],
+        "1m": [fp_volume(180, 380, t0, t1)],
+        "1c": [fp_volume(30, 380, t0, t1)],
+    }
+
+
+def test_conflict_higher_priority(uss):
+    driver, control = uss
+    t0 = now() + 30
+    t1 = t0 + HOUR
+    box = flight_boxes(t0, t1)
+    flight1, flight2 = str(uuid.uuid4()), str(uuid.uuid4())
+    assert ids_shared(driver, t0, t1) == []  # Prerequisites: area is clear
+
+    # Attempt to plan flight in conflict
+    control.put(flight2, box["2"], HIGH)  # Plan Flight 2 (control USS)
+    r = driver.upsert(flight1, flight_plan(box["1"], priority=LOW))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "NotPlanned", r.notes  # SCD0015
+    assert "SCD0015" in r.notes
+    assert ids_shared(driver, t0, t1) == []  # Flight 1 not shared
+    control.remove(flight2)
+
+    # Attempt to modify planned flight in conflict
+    r = driver.upsert(flight1, flight_plan(box["1"], priority=LOW))
+    assert r.planning_result == "Completed" and r.flight_plan_status == "Planned"
+    [before] = driver.shared(everything(t0, t1))
+    driver.notifications(now() - 60)  # Retrieve pre-existing notifications
+    control.put(flight2, box["2"], HIGH)
+    driver.notifications(now() - 60)  # Retrieve notifications
+    r = driver.upsert(flight1, flight_plan(box["1m"], priority=LOW))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "Planned", r.notes  # SCD0020
+    assert "SCD0020" in r.notes
+    [after] = driver.shared(everything(t0, t1))
+    assert after.reference.version == before.reference.version  # Flight 1 not modified
+    assert after.reference.ovn == before.reference.ovn
+
+    # Attempt to activate flight in conflict (SCD0025)
+    r = driver.upsert(flight1, flight_plan(box["1"], usage="InUse", priority=LOW))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "Planned", r.notes
+    assert "SCD0025" in r.notes
+    [after] = driver.shared(everything(t0, t1))
+    assert after.reference.state == "Accepted"
+
+    # Modify activated flight with pre-existing conflict
+    control.remove(flight2)
+    r = driver.upsert(flight1, flight_plan(box["1"], usage="InUse", priority=LOW))
+    assert r.planning_result == "Completed" and r.flight_plan_status == "OkToFly"
+    [activated] = driver.shared(everything(t0, t1))
+    assert activated.reference.state == "Activated" and activated.reference.id == before.reference.id
+    control.put(flight2, box["2"], HIGH)  # Plan Flight 2
+    control.put(flight2, box["2"], HIGH, state="Activated")  # Activate Flight 2
+    driver.notifications(now() - 60)
+    r = driver.upsert(flight1, flight_plan(box["1m"], usage="InUse", priority=LOW))
+    assert r.planning_result == "Completed" and r.flight_plan_status == "OkToFly", r.notes  # SCD0030
+    [modified] = driver.shared(everything(t0, t1))
+    assert modified.reference.id == activated.reference.id  # same operation...
+    assert modified.reference.version > activated.reference.version  # ...new version and OVN
+    assert modified.reference.ovn != activated.reference.ovn
+
+    # Attempt to modify activated flight into conflict
+    control.put(flight2, box["2m"], HIGH, state="Activated")  # Flight 2m clears Flight 1m
+    r = driver.upsert(flight1, flight_plan(box["1c"], usage="InUse", priority=LOW))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "OkToFly", r.notes  # SCD0030
+    assert "SCD0030" in r.notes
+    [kept] = driver.shared(everything(t0, t1))
+    assert kept.reference.version == modified.reference.version  # not modified, not removed
+
+    # Cleanup
+    assert driver.delete(flight1).flight_plan_status == "Closed"
+    control.remove(flight2)
+    assert ids_shared(driver, t0, t1) == []
+
+
+# ==================================================================== ConflictEqualPriorityNotPermitted
+
+EQUAL = 5
+
+
+def test_conflict_equal_priority_not_permitted(uss):
+    driver, control = uss
+    t0 = now() + 30
+    t1 = t0 + HOUR
+    f2 = [f3548_volume(0, 200, t0, t1)]
+    f2m = [f3548_volume(0, 100, t0, t1)]
+    f1 = [fp_volume(150, 350, t0, t1)]
+    f1_longer = [fp_volume(150, 350, t0, t1 + 600)]
+    f1c = [fp_volume(200 + 0.011, 350, t0, t1)]  # 1.1 cm clear of Flight 2
+    flight1, flight2 = str(uuid.uuid4()), str(uuid.uuid4())
+    assert ids_shared(driver, t0, t1) == []
+
+    # Attempt to plan flight into conflict: Flight 2 planned then activated by the control USS
+    control.put(flight2, f2, EQUAL)
+    control.put(flight2, f2, EQUAL, state="Activated")
+    r = driver.upsert(flight1, flight_plan(f1, priority=EQUAL))
+    assert r.planning_result == "Rejected" and "SCD0035" in r.notes  # SCD0035
+    assert ids_shared(driver, t0, t1) == []
+
+    # Attempt to directly activate conflicting Flight 1 (SCD0045)
+    r = driver.upsert(flight1, flight_plan(f1, usage="InUse", priority=EQUAL))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "NotPlanned" and "SCD0045" in r.notes
+    assert ids_shared(driver, t0, t1) == []
+
+    # Attempt to modify planned flight into conflict: Flight 1c plans (GEN0500: > 1 cm apart)
+    r = driver.upsert(flight1, flight_plan(f1c, priority=EQUAL))
+    assert r.planning_result == "Completed" and r.flight_plan_status == "Planned", r.notes
+    [planned] = driver.shared(everything(t0, t1))
+    r = driver.upsert(flight1, flight_plan(f1, priority=EQUAL))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "Planned" and "SCD0040" in r.notes
+    [same] = driver.shared(everything(t0, t1))
+    assert same.reference.version == planned.reference.version
+
+    # Attempt to modify activated flight into conflict: activate 1c, then enlarge it (SCD0050)
+    r = driver.upsert(flight1, flight_plan(f1c, usage="InUse", priority=EQUAL))
+    assert r.planning_result == "Completed" and r.flight_plan_status == "OkToFly"
+    [active] = driver.shared(everything(t0, t1))
+    r = driver.upsert(flight1, flight_plan(f1, usage="InUse", priority=EQUAL))
+    assert r.planning_result == "Rejected" and r.flight_plan_status == "OkToFly" and "SCD0050" in r.notes
+    [same] = driver.shared(everything(t0, t1))
+    assert same.reference.version == active.reference.version and same.reference.state == "Activated"
+    control.remove(flight2)  # Delete Flight 2
+
+    # Modify activated flight with pre-existing conflict
+    r = driver.upsert(flight1, flight_plan(f1, usage="InUse", priority=EQUAL))  # Activate Flight 1
+    assert r.planning_result == "Completed" and r.flight_plan_status == "OkToFly"
+    control.put(flight2, f2m, EQUAL)  # Plan Flight 2m (clear of Flight 1)
+    control.put(flight2, f2m, EQUAL, state="Nonconforming", off_nominal=f2)  # declared non-conforming
+    r = driver.upsert(flight1, flight_plan(f1_longer, usage="InUse", priority=EQUAL))
+    assert r.planning_result in ("Completed", "Rejected", "NotSupported"), r.notes  # never Failed
+    assert r.planning_result == "Completed"  # this service: the conflict pre-existed (SCD0050)
+    [final] = driver.shared(everything(t0, t1 + 600))
+    assert final.reference.state == "Activated"
+
+    # Cleanup
+    assert driver.delete(flight1).planning_result == "Completed"
+    control.remove(flight2)
+    assert ids_shared(driver, t0, t1 + 600) == []
+
+
+# ==================================================================== interface behaviour
+
+
+def test_hypothetical_repeated_request_and_off_nominal(uss):
+    driver, _ = uss
+    t0 = now() + 30
+    t1 = t0 + HOUR
+    plan_id = str(uuid.uuid4())
+    r = driver.upsert(plan_id, flight_plan([fp_volume(0, 100, t0, t1)]), style="Hypothetical")
+    assert r.planning_result == "Completed" and r.flight_plan_status == "Planned"
+    assert ids_shared(driver, t0, t1) == []  # Hypothetical: checks only
+
+    import json
+
+    from uas_standards.interuss.automated_testing.flight_planning.v1 import api as fp
+
+    req = fp.UpsertFlightPlanRequest(
+        flight_plan=flight_plan([fp_volume(0, 100, t0, t1)]),
+        execution_style=fp.ExecutionStyle.IfAllowed,
+        request_id=str(uuid.uuid4()),
+    )
+    body = json.loads(json.dumps(req))
+    first = driver.upsert_raw(plan_id, body)
+    again = driver.upsert_raw(plan_id, body)
+    assert first.status_code == again.status_code == 200 and first.json() == again.json()
+    assert driver.upsert_raw(str(uuid.uuid4()), body).status_code == 409  # same request_id, other plan
+    [oi] = driver.shared(everything(t0, t1))
+
+    # the operator reports the UAS off-nominal (InReality): Nonconforming with off-nominal volumes
+    r = driver.upsert(plan_id, flight_plan([fp_volume(0, 120, t0, t1)], "InUse", "OffNominal"), "InReality")
+    assert r.planning_result == "Completed" and r.flight_plan_status == "OffNominal", r.notes
+    [nc] = driver.shared(everything(t0, t1))
+    assert nc.reference.id == oi.reference.id and nc.reference.state == "Nonconforming"
+    assert len(nc.details.off_nominal_volumes) == 1
+
+    r = driver.upsert(plan_id, flight_plan([fp_volume(0, 120, t0, t1)], "Closed"))
+    assert r.planning_result == "Completed" and r.flight_plan_status == "Closed"
+    assert ids_shared(driver, t0, t1) == []
+    r = driver.http.delete(f"/flight_planning/v1/flight_plans/{uuid.uuid4()}")
+    assert r.status_code == 404
