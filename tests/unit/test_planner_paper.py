@@ -51,7 +51,7 @@ def test_the_improved_planner_is_not_restricted_to_arc_steps(dc):
 
 
 def _offer(merge, nodes, x, y, g, h):
-    merge.offer(merge.key(x, y, False, False), x, y, 0.0, g, g, 0, h, True, None)
+    merge.offer(x, y, False, False, 0.0, g, g, 0, h, True, None)
 
 
 def test_paper_merge_compares_g_and_improved_compares_f():

@@ -25,6 +25,12 @@ Successors whose connection is invalid (crosses free-space edges, or conflicts i
 closed side at once: no node is created for them and no heuristic is evaluated (the paper caches their
 heuristic; not computing it at all is cheaper still).
 
+Pieces (the loop in :func:`search` only pops, tests and merges): :class:`SearchProblem` (the typed query),
+:class:`Arcs` and :func:`static_successors` (successor generation, memoised by :class:`SuccessorMemo`),
+:func:`check_legs_in_time` and :func:`check_endpoints_in_time` (time checks), :class:`Expander` (all three
+for one node), :func:`successor_h` (the heuristic, lazy or eager), :class:`Nodes` (the graph and the heap,
+whose entries carry a counter) and :class:`CellMerge` / :class:`RadiusMerge` (the two merge rules).
+
 Time awareness: a connection is checked over its ETA window (see deconflict). Before searching, the
 origin must be free at departure and the destination free over at least one arrival window that a path
 of length L in [shortest, max_detour_ratio * shortest] could have; the smallest such L (a proven lower
@@ -39,6 +45,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -243,7 +250,9 @@ class Nodes:
         self.target.append(tg)
         self.alive.append(True)
         self.closed.append(False)
-        self.push(nid)
+        self.counter += 1  # push(nid), inlined: this is the hot path
+        f = round(gc + self.w * max(hv, self.l_arr - dc), 4)
+        heapq.heappush(self.heap, (f, not ex, -dc, self.counter, nid))
         return nid
 
     def push(self, nid: int) -> None:
@@ -251,9 +260,6 @@ class Nodes:
         d = self.dist[nid]
         f = round(self.g[nid] + self.w * max(self.h[nid], self.l_arr - d), 4)
         heapq.heappush(self.heap, (f, not self.exact[nid], -d, self.counter, nid))
-
-    def f_unweighted(self, nid: int) -> float:
-        return self.g[nid] + max(self.h[nid], self.l_arr - self.dist[nid])
 
     def path(self, nid: int) -> np.ndarray:
         out = []
@@ -272,19 +278,19 @@ class CellMerge:
         self.nodes, self.cell = nodes, cell
         self.cells: dict[object, int] = {}
 
-    def key(self, x: float, y: float, is_goal: bool, is_corner: bool) -> object:
+    def offer(self, x, y, is_goal: bool, is_corner: bool, hd, gc, dc, par, hv, ex, tg) -> None:
+        """Offer a successor at (x, y) (the goal, or a corner the aimed successor landed on)."""
         if is_goal:
-            return _GOAL_KEY
-        if is_corner:
-            return ("corner", x, y)  # corners are discrete points: merge only with themselves
-        return (math.floor(x / self.cell), math.floor(y / self.cell))
-
-    def offer(self, key: object, x, y, hd, gc, dc, par, hv, ex, tg) -> None:
+            key: object = _GOAL_KEY
+        elif is_corner:
+            key = ("corner", x, y)  # corners are discrete points: merge only with themselves
+        else:
+            key = (math.floor(x / self.cell), math.floor(y / self.cell))
         n = self.nodes
         old = self.cells.get(key)
         if old is not None:
             fnew = gc + max(hv, n.l_arr - dc)
-            fold = n.f_unweighted(old)
+            fold = n.g[old] + max(n.h[old], n.l_arr - n.dist[old])
             if not (fnew < fold - 1e-6 or (ex and not n.exact[old] and fnew <= fold + 1e-6)):
                 return
             n.alive[old] = False
@@ -301,9 +307,6 @@ class RadiusMerge:
         self.grid: dict[tuple[int, int], list[int]] = {}
         self.goal: int | None = None
 
-    def key(self, x: float, y: float, is_goal: bool, is_corner: bool) -> object:
-        return _GOAL_KEY if is_goal else None
-
     def _nearest(self, x: float, y: float) -> int | None:
         n, r = self.nodes, self.radius
         cx, cy = math.floor(x / r), math.floor(y / r)
@@ -316,19 +319,20 @@ class RadiusMerge:
                         best, best_d = nid, d
         return best
 
-    def offer(self, key: object, x, y, hd, gc, dc, par, hv, ex, tg) -> None:
+    def offer(self, x, y, is_goal: bool, is_corner: bool, hd, gc, dc, par, hv, ex, tg) -> None:
+        """Offer a successor at (x, y) (``is_corner`` does not occur: the paper has no aimed successor)."""
         n = self.nodes
-        old = self.goal if key is _GOAL_KEY else self._nearest(x, y)
+        old = self.goal if is_goal else self._nearest(x, y)
         if old is not None:
             if not gc < n.g[old] - 1e-6:
                 return
             n.alive[old] = False
-            if key is not _GOAL_KEY:
+            if not is_goal:
                 self.grid[(math.floor(n.x[old] / self.radius), math.floor(n.y[old] / self.radius))].remove(
                     old
                 )
         nid = n.add(x, y, hd, gc, dc, par, hv, ex, tg)
-        if key is _GOAL_KEY:
+        if is_goal:
             self.goal = nid
         else:
             self.grid.setdefault((math.floor(x / self.radius), math.floor(y / self.radius)), []).append(nid)
@@ -364,27 +368,96 @@ def _refine(n: Nodes, nid: int, evaluate: Evaluate) -> None:
         n.push(b)
 
 
+class Expansion(NamedTuple):
+    """The successors of one node: candidate positions (m, 2) and step lengths (m,) in metres, the
+    probabilistic terms delta (m,) in [0, 1] of their connections (see deconflict), the indices ``valid``
+    of the candidates whose connection is clear in space and time, and the index of the aimed (or goal)
+    candidate or -1; ``reached``: that successor lands on its target ``target``."""
+
+    points: np.ndarray
+    steps: np.ndarray
+    delta: np.ndarray
+    valid: np.ndarray
+    aimed: int
+    target: Point
+    reached: bool
+
+
+class Expander:
+    """Successor generation: the static pattern (memoised), then the time checks and the cost.
+
+    ``improved``: the arcs plus the successor aimed at the node's heuristic target; ``paper``: the arcs
+    plus the goal itself once it is within r (and the turn limit)."""
+
+    def __init__(self, problem: SearchProblem, arcs: Arcs, goal: Point) -> None:
+        self.geom, self.timing, self.arcs, self.goal = problem.geom, problem.timing, arcs, goal
+        self.paper = problem.params.variant == "paper"
+        self.memo = SuccessorMemo(problem.succ_memo)
+
+    def __call__(
+        self, px: float, py: float, ph: float, target: Point | None, dist0: float
+    ) -> Expansion | None:
+        arcs = self.arcs
+        hkey = None if math.isnan(ph) else ph
+        if self.paper:
+            tx, ty = self.goal
+            mkey: tuple = (px, py, hkey)
+        else:
+            tx, ty = target  # type: ignore[misc]
+            mkey = (px, py, hkey, tx, ty)
+        dt = math.hypot(tx - px, ty - py)
+        static = self.memo.get(mkey)
+        if static is None:
+            extra = None if self.paper and dt > arcs.r else arcs.toward(px, py, ph, tx, ty, dt)
+            static = self.memo.put(mkey, static_successors(self.geom, arcs, px, py, ph, extra))
+        cand, static_ok, steps, aimed = static
+        ok, delta = check_legs_in_time(self.timing, (px, py), cand, static_ok, steps, dist0)
+        if not ok.any():
+            return None
+        return Expansion(cand, steps, delta, np.nonzero(ok)[0], aimed, (tx, ty), dt <= arcs.r)
+
+
+def successor_h(
+    n: Nodes, nid: int, e: Expansion, goal: Point, evaluate: Evaluate, lazy: bool
+) -> tuple[np.ndarray, list[Point | None], list[bool]]:
+    """Heuristic values of an expansion's successors, their first targets and whether h is exact.
+
+    ``lazy``: lower bounds max(h(parent) - step, |successor - goal|), the aimed successor the exact
+    h(parent) - step (target: the parent's, or None once reached); else one vectorised evaluation."""
+    idx = e.valid
+    if not lazy:
+        hs, tv = evaluate(e.points[idx])
+        return hs, [(float(a), float(b)) for a, b in tv], [True] * len(idx)
+    hp = n.h[nid]
+    hs = np.maximum(hp - e.steps[idx], np.hypot(e.points[idx, 0] - goal[0], e.points[idx, 1] - goal[1]))
+    tgs: list[Point | None] = [None] * len(idx)
+    exs = [False] * len(idx)
+    if e.aimed >= 0 and idx[-1] == e.aimed:  # the aimed candidate is the last one
+        hs[-1] = max(hp - e.steps[e.aimed], 0.0)
+        tgs[-1] = None if e.reached else e.target
+        exs[-1] = True
+    return hs, tgs, exs
+
+
 def search(problem: SearchProblem) -> SearchResult:
     """Run the A* (variant ``problem.params.variant``). Raises NoRoute when the open list empties, every
     open path exceeds the detour limit, the expansion cap is reached, or the deadline passes."""
     p = problem.params
-    geom, evaluate, timing = problem.geom, problem.evaluate, problem.timing
+    evaluate = problem.evaluate
     paper = p.variant == "paper"
     lazy = problem.consistent and not paper
-    arcs = Arcs.of(p)
-    r, beta = arcs.r, p.beta
+    beta = p.beta
     start = (float(problem.start[0]), float(problem.start[1]))
-    gx, gy = float(problem.goal[0]), float(problem.goal[1])
-    memo = SuccessorMemo(problem.succ_memo)
+    goal = gx, gy = float(problem.goal[0]), float(problem.goal[1])
+    expand = Expander(problem, Arcs.of(p), goal)
 
     h0, t0 = evaluate(np.array([start], dtype=float))
     if not math.isfinite(h0[0]):
         raise NoRoute("the destination cannot be reached from the origin through free space")
     lmin = float(h0[0]) if problem.shortest_m is None else float(problem.shortest_m)
     f_limit = p.max_detour_ratio * lmin + 1e-6
-    l_arr = (
-        0.0 if timing is None else check_endpoints_in_time(start, (gx, gy), lmin, p.max_detour_ratio, timing)
-    )
+    timing = problem.timing
+    l_arr = 0.0 if timing is None else check_endpoints_in_time(start, goal, lmin, p.max_detour_ratio, timing)
 
     n = Nodes(p.weight if problem.consistent else 1.0, l_arr)
     merge: CellMerge | RadiusMerge = (
@@ -416,67 +489,40 @@ def search(problem: SearchProblem) -> SearchResult:
         if lazy and (not n.exact[nid] or n.target[nid] is None):
             _refine(n, nid, evaluate)
             continue
-        px, py, ph = n.x[nid], n.y[nid], n.head[nid]
+        px, py = n.x[nid], n.y[nid]
         if px == gx and py == gy:
             return SearchResult(n.path(nid), expanded)
         n.closed[nid] = True
         expanded += 1
-
-        # successors: static (memoised) then in time
-        if paper:
-            tx, ty = gx, gy
-            mkey: tuple = (px, py, None if math.isnan(ph) else ph)
-        else:
-            tx, ty = n.target[nid]
-            mkey = (px, py, None if math.isnan(ph) else ph, tx, ty)
-        dt = math.hypot(tx - px, ty - py)
-        static = memo.get(mkey)
-        if static is None:  # paper: the goal once within r; improved: the aimed successor
-            extra = None if paper and dt > r else arcs.toward(px, py, ph, tx, ty, dt)
-            static = memo.put(mkey, static_successors(geom, arcs, px, py, ph, extra))
-        cand, static_ok, steps, aimed = static
-        ok, delta = check_legs_in_time(timing, (px, py), cand, static_ok, steps, n.dist[nid])
-        if not ok.any():
+        e = expand(px, py, n.head[nid], n.target[nid], n.dist[nid])
+        if e is None:
             continue
-        idx = np.nonzero(ok)[0]
-        reached = dt <= r  # the aimed (or goal) successor lands on its target
-        # heuristic values of the successors
-        if lazy:
-            hs = np.maximum(n.h[nid] - steps[idx], np.hypot(cand[idx, 0] - gx, cand[idx, 1] - gy))
-            tgs: list[Point | None] = [None] * len(idx)
-            exs = [False] * len(idx)
-            for k, j in enumerate(idx):
-                if j == aimed:
-                    hs[k] = max(n.h[nid] - steps[j], 0.0)
-                    tgs[k] = None if reached else (tx, ty)
-                    exs[k] = True
-        else:
-            hs, tv = evaluate(cand[idx])
-            tgs = [(float(a), float(b)) for a, b in tv]
-            exs = [True] * len(idx)
+        hs, tgs, exs = successor_h(n, nid, e, goal, evaluate, lazy)
+        on_goal = e.reached and e.target == goal
         g0, d0 = n.g[nid], n.dist[nid]
-        for k, j in enumerate(idx):
+        pts, steps, delta, aimed = e.points, e.steps, e.delta, e.aimed
+        for k, j in enumerate(e.valid):
             hv = float(hs[k])
             if not math.isfinite(hv):
                 continue
-            x, y = float(cand[j, 0]), float(cand[j, 1])
-            on_target = j == aimed and reached
-            is_goal = on_target and tx == gx and ty == gy
+            on_target = j == aimed and e.reached
+            is_goal = on_target and on_goal
             if is_goal:
-                x, y, hv = gx, gy, 0.0
-                tgs[k] = (gx, gy)
-            step = float(steps[j])
+                x, y, hv, tg = gx, gy, 0.0, goal
+            else:
+                x, y, tg = float(pts[j, 0]), float(pts[j, 1]), tgs[k]
             merge.offer(
-                merge.key(x, y, is_goal, on_target),
                 x,
                 y,
+                is_goal,
+                on_target,
                 math.atan2(y - py, x - px),
-                g0 + step + beta * float(delta[j]),
-                d0 + step,
+                g0 + float(steps[j]) + beta * float(delta[j]),  # the cost: length + beta * delta
+                d0 + float(steps[j]),
                 nid,
                 hv,
                 exs[k],
-                tgs[k],
+                tg,
             )
     raise NoRoute(
         f"no conflict-free route: the search exhausted the reachable airspace ({expanded} expansions)",
