@@ -25,6 +25,8 @@ def dc():
 def test_paper_params_are_the_papers():
     p = PlannerParams.paper()
     assert (p.variant, p.heuristic, p.omega) == ("paper", "extreme_vertex", 1.2)
+    assert math.pi * p.merge_radius_m**2 == pytest.approx(PlannerParams().merge_radius_m ** 2)  # equal area
+    assert PlannerParams.paper(merge_radius_m=50.0).merge_radius_m == 50.0
     assert PlannerParams.paper(heuristic="visibility").heuristic == "visibility"
     with pytest.raises(ValueError, match="variant"):
         PlannerParams(variant="fast")

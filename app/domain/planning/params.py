@@ -129,7 +129,14 @@ class PlannerParams:
     @classmethod
     def paper(cls, **overrides: object) -> PlannerParams:
         """The paper's A* (section IV): its variant and its heuristic (the extreme-vertex one, equation 3,
-        omega 1.2); other fields as given, else the defaults."""
-        fields: dict[str, object] = {"variant": "paper", "heuristic": "extreme_vertex", "omega": 1.2}
+        omega 1.2); other fields as given, else the defaults. The paper gives no merge distance: its disc
+        gets the area of the improved planner's merge cell (radius = cell / sqrt(pi), 67.7 m for 120 m), so
+        both keep about the same node density."""
+        fields: dict[str, object] = {
+            "variant": "paper",
+            "heuristic": "extreme_vertex",
+            "omega": 1.2,
+            "merge_radius_m": cls.merge_radius_m / math.sqrt(math.pi),
+        }
         fields.update(overrides)
         return cls(**fields)  # type: ignore[arg-type]
