@@ -21,7 +21,9 @@ from app.settings import F3548_MAX_VERTICES
 
 API_NAME = "Flight Planning Automated Testing Interface"
 API_VERSION = "v0.7.0"
-FLIGHT_PLAN_ID = r"^[0-9a-fA-F]{8}\-[0-9a-fA-F]{4}\-4[0-9a-fA-F]{3}\-[8-b][0-9a-fA-F]{3}\-[0-9a-fA-F]{12}$"
+#: The interface's FlightPlanID pattern writes the variant nibble as ``[8-b]``, an ASCII range that also
+#: admits ``:;<=>?@A-Z[\]^_`` and backtick; we take the intended RFC 4122 variant (8, 9, a, b).
+FLIGHT_PLAN_ID = r"^[0-9a-fA-F]{8}-[0-9a-fA-F]{4}-4[0-9a-fA-F]{3}-[89abAB][0-9a-fA-F]{3}-[0-9a-fA-F]{12}$"
 
 
 class _Model(BaseModel):

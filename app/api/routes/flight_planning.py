@@ -33,7 +33,7 @@ from app.api.errors import PROBLEM_RESPONSES
 from app.domain.volume4d import Volume4DError, parse_rfc3339
 from app.services import flight_planning as fp
 from app.services.context import ServiceContext
-from app.services.errors import BadRequest
+from app.services.errors import BadRequest, InvalidInput
 
 router = APIRouter(
     prefix="/flight_planning/v1",
@@ -49,6 +49,13 @@ FlightPlanIdPath = Path(
     max_length=36,
     pattern=m.FLIGHT_PLAN_ID,
 )
+
+
+def _plan_id(value: str) -> UUID:
+    try:
+        return UUID(value)
+    except ValueError:
+        raise InvalidInput(f"flight_plan_id {value!r} is not a UUID") from None
 
 
 @router.get(
@@ -88,7 +95,7 @@ def upsert_flight_plan(
     p: Principal = Depends(plan_principal),
     c: ServiceContext = Depends(ctx),
 ) -> Any:
-    return fp.upsert_flight_plan(c, p.subject, UUID(flight_plan_id), body.model_dump(exclude_none=True))
+    return fp.upsert_flight_plan(c, p.subject, _plan_id(flight_plan_id), body.model_dump(exclude_none=True))
 
 
 @router.delete(
@@ -103,7 +110,7 @@ def delete_flight_plan(
     _p: Principal = Depends(test_director),
     c: ServiceContext = Depends(ctx),
 ) -> Any:
-    return fp.delete_flight_plan(c, UUID(flight_plan_id))
+    return fp.delete_flight_plan(c, _plan_id(flight_plan_id))
 
 
 @router.get(
