@@ -296,3 +296,110 @@ def test_hypothetical_repeated_request_and_off_nominal(uss):
     assert ids_shared(driver, t0, t1) == []
     r = driver.http.delete(f"/flight_planning/v1/flight_plans/{uuid.uuid4()}")
     assert r.status_code == 404
+
+
+# ==================================================================== makeUssReport, scopes, CLI tokens
+
+
+def test_make_uss_report_is_stored_and_answered_as_utm_yaml_says(processes, tmp_path):
+    import json
+
+    import httpx
+    import psycopg
+    from implicitdict import ImplicitDict, StringBasedDateTime
+    from uas_standards.astm.f3548.v21 import api as f3548
+
+    from tests.spec_validation import f3548_errors
+
+    keys = tmp_path / "keys"
+    base = processes.api(AUTH_MODE="dev", AUTH_DEV_KEY_DIR=str(keys))
+    settings = AuthSettings(mode="dev", dev_key_dir=keys)
+    peer = mint_dev_token(settings, "uss_qualifier", (SCOPE_STRATEGIC_COORDINATION,))
+    t = f3548.Time(value=StringBasedDateTime(f"{driver_time()}"), format=f3548.TimeFormat.RFC3339)
+    report = f3548.ErrorReport(
+        exchange=f3548.ExchangeRecord(
+            url=f"{base}/uss/v1/operational_intents/{uuid.uuid4()}",
+            method="GET",
+            headers=["Authorization: Bearer <redacted>"],
+            recorder_role=f3548.ExchangeRecordRecorderRole.Client,
+            request_time=t,
+            response_time=t,
+            response_code=500,
+            problem="the details did not match the reference",
+        )
+    )
+    body = json.loads(json.dumps(report))
+    r = httpx.post(f"{base}/uss/v1/reports", json=body, headers={"Authorization": f"Bearer {peer}"})
+    assert r.status_code == 201, r.text
+    assert f3548_errors("ErrorReport", r.json()) == []
+    answer = ImplicitDict.parse(r.json(), f3548.ErrorReport)
+    assert answer.report_id and answer.exchange.problem == "the details did not match the reference"
+    with psycopg.connect(processes.url) as conn:
+        reporter, stored = conn.execute(
+            "SELECT reporter, report FROM uss_reports WHERE report_id = %s", (answer.report_id,)
+        ).fetchone()
+    assert reporter == "uss_qualifier" and stored["exchange"]["response_code"] == 500
+    # no token: 401; a token without any F3548 scope: 403
+    assert httpx.post(f"{base}/uss/v1/reports", json=body).status_code == 401
+    fp_only = mint_dev_token(settings, "x", (SCOPE_FLIGHT_PLANNING_PLAN,))
+    r = httpx.post(f"{base}/uss/v1/reports", json=body, headers={"Authorization": f"Bearer {fp_only}"})
+    assert r.status_code == 403
+
+
+def driver_time() -> str:
+    from datetime import UTC, datetime
+
+    return datetime.now(UTC).isoformat().replace("+00:00", "Z")
+
+
+def test_scopes_and_cli_minted_tokens(processes, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    import httpx
+
+    from tests.conftest import REPO
+
+    keys = tmp_path / "keys"
+    base = processes.api(AUTH_MODE="dev", AUTH_DEV_KEY_DIR=str(keys))
+
+    def cli_token(*scopes: str) -> str:
+        args = [sys.executable, "-m", "app", "token", "--subject", "uss_qualifier"]
+        for s in scopes:
+            args += ["--scope", s]
+        env = {**os.environ, "AUTH_MODE": "dev", "AUTH_DEV_KEY_DIR": str(keys)}
+        out = subprocess.run(args, capture_output=True, text=True, env=env, cwd=REPO, check=True)
+        return out.stdout.strip().splitlines()[-1]
+
+    plan = {"Authorization": f"Bearer {cli_token(SCOPE_FLIGHT_PLANNING_PLAN)}"}
+    director = {"Authorization": f"Bearer {cli_token(SCOPE_FLIGHT_PLANNING_TEST)}"}
+    assert httpx.get(f"{base}/flight_planning/v1/status", headers=director).status_code == 200
+    assert httpx.get(f"{base}/flight_planning/v1/status", headers=plan).status_code == 403
+    assert httpx.get(f"{base}/flight_planning/v1/status").status_code == 401
+    after = {"after": driver_time()}
+    assert (
+        httpx.get(f"{base}/flight_planning/v1/user_notifications", params=after, headers=plan).status_code
+        == 200
+    )
+    r = httpx.get(f"{base}/flight_planning/v1/user_notifications", params=after, headers=director)
+    assert r.status_code == 403
+    r = httpx.get(f"{base}/flight_planning/v1/user_notifications", headers=plan)
+    assert r.status_code == 400  # 'after' is required
+    t0 = now() + 60
+    body = {
+        "request_id": str(uuid.uuid4()),
+        "execution_style": "IfAllowed",
+        "flight_plan": flight_plan([fp_volume(0, 100, t0, t0 + HOUR)]),
+    }
+    import json
+
+    body = json.loads(json.dumps(body))
+    plan_id = str(uuid.uuid4())
+    url = f"{base}/flight_planning/v1/flight_plans/{plan_id}"
+    assert httpx.put(url, json=body, headers=director).status_code == 403  # PUT needs the plan scope
+    r = httpx.put(url, json=body, headers=plan)
+    assert r.status_code == 200 and r.json()["planning_result"] == "Completed"
+    assert httpx.delete(url, headers=plan).status_code == 403  # DELETE is the test director's
+    assert httpx.delete(url, headers=director).status_code == 200
+    assert httpx.delete(url, headers=director).status_code == 404
