@@ -14,6 +14,7 @@ from uuid import UUID
 from sqlalchemy import Engine
 
 from app.adapters.db.engine import make_engine
+from app.adapters.db.event_listener import EventListener
 from app.adapters.db.notify import wait_until
 from app.adapters.db.uow import UnitOfWork
 from app.services.airspace_view import AirspaceView
@@ -28,8 +29,11 @@ class Container:
     settings: Settings
     engine: Engine
     ctx: ServiceContext
+    events: EventListener | None = None  # operator events across replicas (LISTEN), for GET /events
 
     def close(self) -> None:
+        if self.events is not None:
+            self.events.close()
         self.engine.dispose()
 
 
@@ -43,7 +47,7 @@ def build(settings: Settings | None = None) -> Container:
         settings=settings,
         wait_decided=partial(wait_until, settings.database),
     )
-    return Container(settings=settings, engine=engine, ctx=ctx)
+    return Container(settings=settings, engine=engine, ctx=ctx, events=EventListener(settings.database))
 
 
 def run_worker(settings: Settings | None = None) -> None:
@@ -53,6 +57,7 @@ def run_worker(settings: Settings | None = None) -> None:
     from app.adapters import jobs
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
+    from app.services.gap_monitor import check_silent
     from app.services.generate_contract import generate_contract
     from app.services.maintenance import reject_stuck
 
@@ -67,6 +72,10 @@ def run_worker(settings: Settings | None = None) -> None:
 
             app = jobs.make_app(conf, decide)
             outbox = partial(run_outbox, container.engine, conf.uss, conf.auth)
-            asyncio.run(jobs.run_worker(app, conf.worker, partial(reject_stuck, ctx), [outbox]))
+
+            def janitor() -> int:  # stuck Planned operations, and flights that stopped reporting
+                return reject_stuck(ctx) + check_silent(ctx)
+
+            asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
     finally:
         container.close()

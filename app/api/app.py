@@ -12,6 +12,9 @@ from app.api.auth import AIRSPACE_ACCESS, OPERATOR_ACCESS, install_auth, start_a
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimitMiddleware
 from app.api.routes import airspace, flight_planning, health, map, operations
+from app.api.routes import events as event_routes
+from app.api.routes import flight as flight_routes
+from app.api.routes import uss_telemetry as uss_telemetry_routes
 from app.bootstrap import Container, build
 from app.settings import Settings, load_settings
 
@@ -47,6 +50,9 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     app.include_router(airspace.router, dependencies=[Depends(AIRSPACE_ACCESS)])
     app.include_router(routes_uss.router)
     app.include_router(routes_uss.lifecycle_router, dependencies=[Depends(OPERATOR_ACCESS)])
+    app.include_router(uss_telemetry_routes.router)  # F3548 telemetry of off-nominal intents (issue 12)
+    app.include_router(flight_routes.router, dependencies=[Depends(OPERATOR_ACCESS)])  # in flight
+    app.include_router(event_routes.router, dependencies=[Depends(OPERATOR_ACCESS)])  # GET /events (SSE)
     app.include_router(flight_planning.router)  # InterUSS flight_planning v1 (scopes per endpoint)
     app.include_router(health.router)
     app.include_router(map.router)  # the offline /map page (app/api/static)

@@ -96,6 +96,10 @@ class OperationOut(BaseModel):
     updated_at: Rfc3339
     decided_at: Rfc3339 | None
     job: JobLink | None
+    flight_model: dict[str, Any] | None = Field(
+        None,
+        description="the contract's promise: speeds, take-off disc, schedule tolerance, band, x, OV window",
+    )
     contract: str | None = Field(description="link to the contract once Accepted")
     links: dict[str, str]
 

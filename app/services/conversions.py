@@ -146,7 +146,7 @@ def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> lis
     if contract:
         out.extend(obstacles_from_contract(owner, contract_domain(contract, frame)))
     for r in records:
-        if r.kind is VolumeKind.RESERVATION:
+        if r.kind in (VolumeKind.RESERVATION, VolumeKind.OFF_NOMINAL):
             out.append(
                 Obstacle4D(
                     owner=owner,

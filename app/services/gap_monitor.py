@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from app.domain.conformance import FlightState, Schedule, gap_violation, next_state
-from app.domain.geo import LocalFrame
-from app.services import lifecycle
+from app.services import off_nominal
 from app.services.model import OperationRecord, OperationState
+from app.services.promise import operation_frame
 from app.services.telemetry import monitor_settings
 
 
@@ -49,7 +49,7 @@ def check_silent(ctx: Any, now: float | None = None) -> int:
             last = (
                 _nominal_last(uow, op, now) if status.last_report_at is None else _stored_last(uow, op, now)
             )
-            lifecycle.flight_state_change(
+            off_nominal.flight_state_change(
                 uow,
                 op,
                 tr.state,
@@ -57,6 +57,7 @@ def check_silent(ctx: Any, now: float | None = None) -> int:
                 violations=[v],
                 last=last,
                 settings=mon,
+                uss=ctx.settings.uss,
                 nonconforming_since=tr.nonconforming_since,
             )
             changed += 1
@@ -66,7 +67,7 @@ def check_silent(ctx: Any, now: float | None = None) -> int:
 def _stored_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:
     rec = uow.telemetry.latest(op.id)
     assert rec is not None and op.route is not None
-    frame = LocalFrame(*op.route.waypoints_wgs84[0])
+    frame = operation_frame(op)
     x, y = frame.point_to_local(rec.lon, rec.lat)
     # the aircraft may have flown on since its last report: the volume starts now, grown by the silence
     silence = max(now - rec.time, 0.0)
@@ -85,7 +86,7 @@ def _stored_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:
 def _nominal_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:
     """No report ever: the nominal position now, with the whole schedule tolerance as its accuracy."""
     assert op.route is not None
-    frame = LocalFrame(*op.route.waypoints_wgs84[0])
+    frame = operation_frame(op)
     wp = np.asarray(op.route.waypoints_wgs84, dtype=float)
     x, y = frame.to_local(wp[:, 0], wp[:, 1])
     s = Schedule(np.column_stack([x, y]), np.asarray(op.route.eta, dtype=float))

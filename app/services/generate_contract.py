@@ -55,7 +55,7 @@ def find_conflicts(uow: UnitOfWork, ctx: ServiceContext, op_id: UUID, contract: 
             ov.time_end,
             ov.altitude_lower_m,
             ov.altitude_upper_m,
-            kinds=[VolumeKind.CONTRACT],
+            kinds=[VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL],
             exclude_operation=op_id,
             limit=10_000,
         )
@@ -114,7 +114,9 @@ def generate_contract(
             if not conflicts:
                 seq = uow.next_seq()
                 records = contract_records(operation_id, result.contract, frame)
-                accept_operation(uow, op, records, seq, ctx.settings.uss)
+                model = result.contract.flight_model
+                fm = None if model is None else model.to_json()
+                accept_operation(uow, op, records, seq, ctx.settings.uss, flight_model=fm)
                 return OperationState.ACCEPTED
             who = ", ".join(conflicts)
             if op.replans >= ctx.settings.planning.max_replans:

@@ -126,12 +126,6 @@ class OutboxWriter(Protocol):
     ) -> None: ...
 
 
-class IntentStateRepository(Protocol):
-    def get(self, operation_id: UUID) -> str | None: ...
-    def many(self, operation_ids: Sequence[UUID]) -> dict[UUID, str]: ...
-    def set(self, operation_id: UUID, state: str) -> None: ...
-
-
 class TelemetryRepository(Protocol):
     def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int: ...
     def after(
@@ -192,7 +186,6 @@ class UnitOfWork(Protocol):
     foreign_intents: ForeignIntentRepository
     subscriptions: SubscriptionRepository
     outbox: OutboxWriter
-    intent_states: IntentStateRepository
     telemetry: TelemetryRepository
     events: OperatorEventRepository
     flight: FlightStatusRepository

@@ -67,12 +67,19 @@ class PromiseCache:
 PROMISES = PromiseCache()
 
 
+def operation_frame(op: OperationRecord) -> LocalFrame:
+    """The operation's own local metric frame: centred on its route's origin (its airspace's centre
+    when it has no route)."""
+    if op.route is not None:
+        return LocalFrame(*op.route.waypoints_wgs84[0])
+    return LocalFrame(*op.origin_lonlat)
+
+
 def load_promise(uow: Any, op: OperationRecord, ctx: Any) -> Promise:
     """The operation's contract OVs, schedule and flight model, in a frame centred on its origin."""
     if op.route is None:
         raise Conflict(f"operation {op.id} has no route")
-    lon0, lat0 = op.route.waypoints_wgs84[0]
-    frame = LocalFrame(lon0, lat0)
+    frame = operation_frame(op)
     records = uow.volumes.of(op.id, VolumeKind.CONTRACT)
     if not records:
         raise Conflict(f"operation {op.id} has no contract")

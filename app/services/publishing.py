@@ -1,7 +1,9 @@
 """Publishing our intents (ASTM F3548-21): their wire shape, the reads peers make, notifications.
 
-* Our Accepted operations are published as F3548 operational intents (``reference`` + ``details`` with
-  the contract's OVs as ``Volume4D``s); the OVN is the operation's, changing on every modification.
+* Our Accepted and flying operations are published as F3548 operational intents (``reference`` +
+  ``details`` with the contract's OVs as ``Volume4D``s); the OVN is the operation's, changing on every
+  modification. The intent's state is the operation's (Accepted, Activated, Nonconforming,
+  Contingent); Nonconforming and Contingent ones also publish their off-nominal volumes.
 * Peer subscriptions (areas of interest, :mod:`app.services.subscriptions`) make us write an F3548
   notification into the outbox, in the same transaction, whenever one of our intents meeting the area
   is accepted, modified or ended (:func:`on_operation_published`, :func:`on_operation_ending`, called by
@@ -18,7 +20,7 @@ from app.domain.volume4d import Volume4D, f3548_time, from_polygon_wgs84
 from app.services.context import ServiceContext
 from app.services.conversions import PREFILTER_MARGIN_DEG
 from app.services.errors import NotFound
-from app.services.model import OperationRecord, OperationState, SubscriptionRecord, VolumeKind, VolumeRecord
+from app.services.model import OperationRecord, SubscriptionRecord, VolumeKind, VolumeRecord
 from app.services.ports import JsonDict, UnitOfWork
 from app.settings import UssSettings
 
@@ -38,23 +40,22 @@ def clamped(v: Volume4D) -> tuple[float, float, float, float]:
     return t0, t1, lo, hi
 
 
-def published_volumes(volumes: Iterable[VolumeRecord]) -> list[Volume4D]:
-    """The contract OVs of one operation as Volume4Ds (WGS84 footprints, metres W84, POSIX s)."""
-    contract = sorted((v for v in volumes if v.kind is VolumeKind.CONTRACT), key=lambda v: v.ordinal)
+def published_volumes(
+    volumes: Iterable[VolumeRecord], kind: VolumeKind = VolumeKind.CONTRACT
+) -> list[Volume4D]:
+    """One operation's volumes of ``kind`` (the contract OVs by default) as Volume4Ds (WGS84 footprints,
+    metres W84, POSIX s)."""
+    chosen = sorted((v for v in volumes if v.kind is kind), key=lambda v: (v.ordinal, v.time_start))
     return [
         from_polygon_wgs84(v.footprint, v.altitude_lower_m, v.altitude_upper_m, v.time_start, v.time_end)
-        for v in contract
+        for v in chosen
     ]
 
 
-def f3548_state(op: OperationRecord, sub_state: str | None = None) -> str:
-    """Our operation's F3548 OperationalIntentState (only Accepted, i.e. published, ones have one).
-
-    ``sub_state`` is the lifecycle state stored for it (Activated, Nonconforming, Contingent); none
-    means "Accepted".
-    """
-    if op.state is OperationState.ACCEPTED:
-        return sub_state or "Accepted"
+def f3548_state(op: OperationRecord) -> str:
+    """Our operation's F3548 OperationalIntentState: its own state, while it is published."""
+    if op.state.published:
+        return op.state.value
     raise NotFound(f"operational intent {op.id} is not published (state {op.state.value})")
 
 
@@ -63,7 +64,6 @@ def intent_reference(
     vols: list[Volume4D],
     settings: UssSettings,
     with_ovn: bool = True,
-    sub_state: str | None = None,
 ) -> JsonDict:
     """F3548 ``OperationalIntentReference`` of one of our operations."""
     ref: JsonDict = {
@@ -71,7 +71,7 @@ def intent_reference(
         "manager": settings.manager,
         "uss_availability": "Normal",
         "version": int(op.version),
-        "state": f3548_state(op, sub_state),
+        "state": f3548_state(op),
         "time_start": f3548_time(min(v.time_start for v in vols)),
         "time_end": f3548_time(max(v.time_end for v in vols), round_up=True),
         "uss_base_url": settings.base_url.rstrip("/"),
@@ -82,24 +82,28 @@ def intent_reference(
     return ref
 
 
-def operational_intent(
-    op: OperationRecord, volumes: list[VolumeRecord], settings: UssSettings, sub_state: str | None = None
-) -> JsonDict:
-    """F3548 ``OperationalIntent`` ({reference, details}) of one of our Accepted operations.
+def operational_intent(op: OperationRecord, volumes: list[VolumeRecord], settings: UssSettings) -> JsonDict:
+    """F3548 ``OperationalIntent`` ({reference, details}) of one of our published operations.
 
-    The contract's OVs are the nominal volumes; Nonconforming also publishes them as off-nominal
-    volumes, and Contingent only as off-nominal volumes (F3548: no nominal volumes then).
+    The contract's OVs are the nominal volumes. Nonconforming publishes them and its off-nominal
+    volumes (:mod:`app.services.off_nominal`); Contingent only the off-nominal volumes (F3548: no
+    nominal volumes then). Declared off-nominal without any (``PUT .../f3548_state``), the contract's
+    OVs stand in for them.
     """
     vols = published_volumes(volumes)
     if not vols:
         raise NotFound(f"operational intent {op.id} has no contract")
-    state = f3548_state(op, sub_state)
-    wire = [v.to_f3548() for v in vols]
+    state = f3548_state(op)
+    off_nominal = state in ("Nonconforming", "Contingent")
+    off = published_volumes(volumes, VolumeKind.OFF_NOMINAL) if off_nominal else []
+    if off_nominal and not off:
+        off = vols
+    nominal = [] if state == "Contingent" else vols
     return {
-        "reference": intent_reference(op, vols, settings, sub_state=sub_state),
+        "reference": intent_reference(op, nominal + off, settings),
         "details": {
-            "volumes": [] if state == "Contingent" else wire,
-            "off_nominal_volumes": wire if state in ("Nonconforming", "Contingent") else [],
+            "volumes": [v.to_f3548() for v in nominal],
+            "off_nominal_volumes": [v.to_f3548() for v in off],
             "priority": int(op.priority),
         },
     }
@@ -112,9 +116,8 @@ def get_operational_intent(ctx: ServiceContext, intent_id: UUID) -> JsonDict:
         if op is None:
             raise NotFound(f"operational intent {intent_id} not found")
         f3548_state(op)
-        vols = uow.volumes.of(intent_id, VolumeKind.CONTRACT)
-        sub_state = uow.intent_states.get(intent_id)
-    return {"operational_intent": operational_intent(op, vols, ctx.settings.uss, sub_state)}
+        vols = uow.volumes.of(intent_id)
+    return {"operational_intent": operational_intent(op, vols, ctx.settings.uss)}
 
 
 def query_references(ctx: ServiceContext, area: Volume4D) -> JsonDict:
@@ -131,20 +134,20 @@ def query_references(ctx: ServiceContext, area: Volume4D) -> JsonDict:
             t1,
             lo,
             hi,
-            kinds=[VolumeKind.CONTRACT],
+            kinds=[VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL],
             limit=100_000,
         )
         ids = sorted({v.operation_id for v in hits}, key=str)
         refs = []
         by_op = uow.volumes.for_operations(ids)
-        states = uow.intent_states.many(ids)
         for op_id in ids:
             op = uow.operations.get(op_id)
-            if op is None or op.state is not OperationState.ACCEPTED:
+            if op is None or not op.state.published:
                 continue
-            vols = published_volumes(by_op.get(op_id, []))
-            if any(area.intersects(v) for v in vols):
-                refs.append(intent_reference(op, vols, settings, with_ovn=False, sub_state=states.get(op_id)))
+            stored = by_op.get(op_id, [])
+            vols = published_volumes(stored) + published_volumes(stored, VolumeKind.OFF_NOMINAL)
+            if vols and any(area.intersects(v) for v in vols):
+                refs.append(intent_reference(op, vols, settings, with_ovn=False))
     return {"operational_intent_references": refs}
 
 
@@ -156,20 +159,19 @@ def on_operation_published(
     op: OperationRecord,
     volumes: list[VolumeRecord],
     settings: UssSettings,
-    sub_state: str | None = None,
 ) -> int:
-    """Our operation was accepted or modified: notify subscribers whose area it meets."""
+    """Our operation was accepted, modified or changed state: notify subscribers whose area it meets."""
     subscribers = _subscribers(uow, volumes)
     if not subscribers:
         return 0
-    return _enqueue(uow, op.id, subscribers, operational_intent(op, volumes, settings, sub_state))
+    return _enqueue(uow, op.id, subscribers, operational_intent(op, volumes, settings))
 
 
 def on_operation_ending(uow: UnitOfWork, op: OperationRecord) -> int:
     """Our operation is about to end (its volumes still stored): notify the deletion to subscribers."""
-    if op.state is not OperationState.ACCEPTED:
+    if not op.state.published:
         return 0  # never published
-    subscribers = _subscribers(uow, uow.volumes.of(op.id, VolumeKind.CONTRACT))
+    subscribers = _subscribers(uow, uow.volumes.of(op.id))
     if not subscribers:
         return 0
     return _enqueue(uow, op.id, subscribers, None)
@@ -194,7 +196,7 @@ def _subscribers(uow: UnitOfWork, volumes: list[VolumeRecord]) -> dict[str, list
     repo = uow.subscriptions
     by_peer: dict[str, dict[UUID, SubscriptionRecord]] = {}
     for v in volumes:
-        if v.kind is not VolumeKind.CONTRACT:
+        if v.kind is VolumeKind.RESERVATION:
             continue
         for s in repo.matching(v.footprint, v.time_start, v.time_end, v.altitude_lower_m, v.altitude_upper_m):
             by_peer.setdefault(s.uss_base_url, {})[s.id] = s

@@ -4,7 +4,7 @@
 of one operation, in one transaction: the batch is validated whole (any bad report: 422 and nothing is
 stored), checked against the contract's promise (:mod:`app.domain.conformance`), stored (idempotent on
 (operation, time): a retried batch is stored once), and the monitor's state change, if any, is applied
-by :mod:`app.services.lifecycle` in the same transaction (off-nominal volumes, outbox notifications,
+by :mod:`app.services.off_nominal` in the same transaction (off-nominal volumes, outbox notifications,
 operator event). The hot path (no state change) takes only the operation's row lock; a state change
 re-runs the batch under the airspace lock (airspace lock first, then the row, like every other writer).
 
@@ -31,7 +31,7 @@ from app.domain.conformance import (
 )
 from app.domain.conformance import ConformanceSettings as MonitorSettings
 from app.domain.geo import LocalFrame
-from app.services import lifecycle
+from app.services import off_nominal
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
 from app.services.flight_records import FlightStatus, TelemetryBatch, TelemetryRecord
 from app.services.model import OperationRecord, OperationState
@@ -218,17 +218,28 @@ def _ingest(
         )
         state = FlightState(op.state.value)
         since = status.nonconforming_since if status else None
-        transitions = run_batch(state, since, check, local.t, mon.contingent_after_s)
+        # only reports newer than the newest stored one drive the state (a late retry does not)
+        fresh = np.ones(len(local), dtype=bool) if last is None else local.t > last
+        idx = np.flatnonzero(fresh)
+        if len(idx):
+            sub = Check(tuple(check.violations[i] for i in idx))
+            transitions = run_batch(state, since, sub, local.t[idx], mon.contingent_after_s)
+        else:
+            transitions = []
         final = transitions[-1] if transitions else None
         new_state = final.state if final else state
-        refresh = new_state is not FlightState.ACTIVATED and lifecycle.off_nominal_due(uow, op, local, mon)
+        refresh = (
+            len(idx) > 0
+            and new_state is not FlightState.ACTIVATED
+            and off_nominal.off_nominal_due(uow, op, local)
+        )
         if (final is not None or refresh) and not locked:
             return None  # roll back (nothing written), re-run under the airspace lock
         stored = uow.telemetry.add_batch(op.id, _batch(reports, check))
         newest = float(local.t[-1])
-        violations = check.all()
+        violations = [v for i in idx for v in check.violations[i]]
         if final is not None or refresh:
-            op = lifecycle.flight_state_change(
+            op = off_nominal.flight_state_change(
                 uow,
                 op,
                 new_state,
@@ -236,6 +247,7 @@ def _ingest(
                 violations=violations,
                 last=_last_report(local),
                 settings=mon,
+                uss=ctx.settings.uss,
                 nonconforming_since=final.nonconforming_since if final else since,
             )
         uow.flight.touch_report(op.id, max(newest, last or newest))

@@ -102,23 +102,10 @@ ALTER TABLE operations
     DROP COLUMN conformance_reason;
 """
 
-# Until the services read the lifecycle state from operations (phase B of issue 12), the F3548
-# sub-state table stays: set KEEP_INTENT_STATES to False when they do.
-KEEP_INTENT_STATES = True
-
 
 def upgrade() -> None:
-    sql = UPGRADE
-    if KEEP_INTENT_STATES:
-        sql = sql.split("ALTER TABLE operations", 1)
-        sql = "ALTER TABLE operations" + sql[1]
-    op.execute(sql)
+    op.execute(UPGRADE)
 
 
 def downgrade() -> None:
-    sql = DOWNGRADE
-    if KEEP_INTENT_STATES:
-        start = sql.index("CREATE TABLE uss_intent_states")
-        end = sql.index("UPDATE operations SET state = 'Accepted'")
-        sql = sql[:start] + sql[end:]
-    op.execute(sql)
+    op.execute(DOWNGRADE)

@@ -79,6 +79,7 @@ def _public_methods(cls: type) -> dict[str, inspect.Signature]:
 def test_the_database_adapters_implement_the_ports():
     """Each repository of the unit of work has every method of its port, with the same parameters."""
     from app.adapters.db import repositories as r
+    from app.adapters.db import telemetry_repository as f
     from app.adapters.db import uss_repositories as u
     from app.adapters.db.uow import UnitOfWork
 
@@ -93,7 +94,9 @@ def test_the_database_adapters_implement_the_ports():
         ports.ForeignIntentRepository: u.ForeignIntentRepository,
         ports.SubscriptionRepository: u.SubscriptionRepository,
         ports.OutboxWriter: u.OutboxWriter,
-        ports.IntentStateRepository: u.IntentStateRepository,
+        ports.TelemetryRepository: f.TelemetryRepository,
+        ports.OperatorEventRepository: f.OperatorEventRepository,
+        ports.FlightStatusRepository: f.FlightStatusRepository,
     }
     mismatches = []
     for port, impl in implementations.items():

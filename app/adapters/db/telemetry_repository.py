@@ -210,12 +210,6 @@ class FlightStatusRepository:
             },
         )
 
-    def set_flight_model(self, operation_id: UUID, flight_model: dict[str, Any] | None) -> None:
-        self.conn.execute(
-            text("UPDATE operations SET flight_model = CAST(:fm AS jsonb) WHERE id = :id"),
-            {"id": operation_id, "fm": None if flight_model is None else _json(flight_model)},
-        )
-
     def touch_report(self, operation_id: UUID, last_report_at: float) -> None:
         """Record the newest report time (never moves back)."""
         self.conn.execute(

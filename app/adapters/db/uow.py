@@ -27,7 +27,6 @@ from app.adapters.db.telemetry_repository import (
 )
 from app.adapters.db.uss_repositories import (
     ForeignIntentRepository,
-    IntentStateRepository,
     OutboxWriter,
     SubscriptionRepository,
 )
@@ -65,7 +64,6 @@ class UnitOfWork:
         self.foreign_intents = ForeignIntentRepository(c)  # F3548 side (issue 5)
         self.subscriptions = SubscriptionRepository(c)
         self.outbox = OutboxWriter(c)
-        self.intent_states = IntentStateRepository(c)
         self.telemetry = TelemetryRepository(c)  # flight conformance (issue 12)
         self.events = OperatorEventRepository(c)
         self.flight = FlightStatusRepository(c)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 from uuid import UUID
 
@@ -13,7 +12,6 @@ from sqlalchemy.dialects.postgresql import insert as pg_insert
 from app.adapters.db.convert import trange
 from app.adapters.db.rows import record, row_values
 from app.adapters.db.uss_tables import foreign_intents as fi
-from app.adapters.db.uss_tables import uss_intent_states as ist
 from app.adapters.db.uss_tables import uss_outbox as ob
 from app.adapters.db.uss_tables import uss_subscriptions as sub
 from app.adapters.notifier import OutboxItem
@@ -218,31 +216,3 @@ class OutboxStore:
 def to_dt_now_plus(delay_s: float) -> Any:
     """``now() + delay`` computed by the database (one clock for every worker)."""
     return func.now() + text(f"interval '{float(delay_s)} seconds'")
-
-
-class IntentStateRepository:
-    """The F3548 state of our Accepted operations (absent: "Accepted")."""
-
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
-    def get(self, operation_id: UUID) -> str | None:
-        return self.conn.execute(
-            select(ist.c.state).where(ist.c.operation_id == operation_id)
-        ).scalar_one_or_none()
-
-    def many(self, operation_ids: Sequence[UUID]) -> dict[UUID, str]:
-        ids = list(operation_ids)
-        if not ids:
-            return {}
-        rows = self.conn.execute(select(ist.c.operation_id, ist.c.state).where(ist.c.operation_id.in_(ids)))
-        return {r.operation_id: r.state for r in rows}
-
-    def set(self, operation_id: UUID, state: str) -> None:
-        stmt = pg_insert(ist).values(operation_id=operation_id, state=state)
-        self.conn.execute(
-            stmt.on_conflict_do_update(
-                index_elements=[ist.c.operation_id],
-                set_={"state": stmt.excluded.state, "updated_at": func.now()},
-            )
-        )

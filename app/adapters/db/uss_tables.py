@@ -9,7 +9,6 @@ from sqlalchemy import (
     Column,
     DateTime,
     Float,
-    ForeignKey,
     Index,
     Integer,
     Table,
@@ -87,14 +86,4 @@ uss_outbox = Table(
         "id",
         postgresql_where=text("delivered_at IS NULL AND failed_at IS NULL"),
     ),
-)
-
-uss_intent_states = Table(
-    "uss_intent_states",
-    metadata,
-    Column(
-        "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), primary_key=True
-    ),
-    Column("state", Text, nullable=False),
-    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
 )

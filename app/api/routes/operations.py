@@ -113,5 +113,6 @@ def get_contract_route(operation_id: UUID, ctx: ServiceContext = Depends(service
         state=op.state.value,
         time_start=t(vols[0].time_start) if vols else None,
         time_end=t(vols[-1].time_end) if vols else None,
+        flight_model=op.flight_model,  # the promise the OVs were made for (app.domain.flight_model)
     )
     return JSONResponse(body, media_type="application/geo+json")
