@@ -85,6 +85,7 @@ class LiveAircraft:
     departure: float
     cruise_mps: float
     altitude_m: float
+    initial_radius_m: float | None = None  # the take-off disc (default: the fleet model's)
 
 
 @dataclass(frozen=True)
@@ -232,7 +233,8 @@ class _Sim:
             wp = np.asarray(a["waypoints"], dtype=float)
             plane = _Plane(float(wp[0, 0]), float(wp[0, 1]))
             rx, ry = plane.xy(wp[:, 0], wp[:, 1])
-            r = m["initial_radius_m"] * math.sqrt(rng.uniform())
+            radius = a["initial_radius_m"] if a.get("initial_radius_m") is not None else m["initial_radius_m"]
+            r = radius * math.sqrt(rng.uniform())
             ang = rng.uniform(0.0, 2 * math.pi)
             depart_s = math.ceil((a["departure"] - t0) / self.simdt - 1e-9) * self.simdt
             coslat = math.cos(math.radians(wp[0, 1]))

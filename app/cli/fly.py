@@ -264,6 +264,13 @@ def _deviations(ops: list[dict[str, Any]], args: argparse.Namespace) -> dict[str
     return {k: Deviation("lateral", args.deviate_at, args.by, duration) for k in chosen}
 
 
+def _take_off_radius(op: dict[str, Any]) -> float | None:
+    """The take-off scatter: 30 m, or the contract's promised disc when that is smaller."""
+    fm = op.get("flight_model") or {}
+    r = fm.get("initial_radius_m")
+    return None if r is None else min(30.0, float(r))
+
+
 def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> Summary:
     """Fly the operations to the end and return what was measured (module docstring)."""
     from app.adapters.live_flight import FleetModel, LiveAircraft, LiveFlight
@@ -276,6 +283,7 @@ def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> 
             departure=_parse(o["departure"]),
             cruise_mps=float(o["cruise_speed_mps"]),
             altitude_m=(float(o["altitude_lower_m"]) + float(o["altitude_upper_m"])) / 2.0,
+            initial_radius_m=_take_off_radius(o),
         )
         for o in ops
     ]
