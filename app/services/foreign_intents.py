@@ -21,6 +21,7 @@ from shapely.geometry import Polygon
 from app.domain.geo import LocalFrame
 from app.domain.volume4d import Volume4D, Volume4DError, from_operational_volume
 from app.domain.volumes import Contract
+from app.services import flight_planning_notices
 from app.services.context import ServiceContext
 from app.services.conversions import FOREIGN_PREFIX, PREFILTER_MARGIN_DEG
 from app.services.errors import InvalidInput, NotManager
@@ -62,6 +63,7 @@ def receive_notification(ctx: ServiceContext, manager: str, body: JsonDict) -> s
         if existing is not None and not existing.deleted and rec.version < existing.version:
             return "stale"
         repo.upsert(rec, uow.next_seq())
+        flight_planning_notices.on_foreign_intent(uow, rec)  # SCD0095: our users told of the conflict
         return "updated" if existing is not None else "created"
 
 

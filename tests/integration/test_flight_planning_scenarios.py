@@ -144,9 +144,12 @@ def test_conflict_higher_priority(uss):
     r = driver.upsert(flight1, flight_plan(box["1"], priority=LOW))
     assert r.planning_result == "Completed" and r.flight_plan_status == "Planned"
     [before] = driver.shared(everything(t0, t1))
-    driver.notifications(now() - 60)  # Retrieve pre-existing notifications
+    since = now() - 1
+    pre = driver.notifications(since)  # Retrieve pre-existing notifications
     control.put(flight2, box["2"], HIGH)
-    driver.notifications(now() - 60)  # Retrieve notifications
+    got = driver.notifications(since)  # Retrieve notifications: SCD0095, our user told of Flight 2
+    new = [n for n in got.user_notifications if n not in pre.user_notifications]
+    assert [n.conflicts for n in new if flight1 in n.message] == ["Single"]
     r = driver.upsert(flight1, flight_plan(box["1m"], priority=LOW))
     assert r.planning_result == "Rejected" and r.flight_plan_status == "Planned", r.notes  # SCD0020
     assert "SCD0020" in r.notes
