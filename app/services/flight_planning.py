@@ -100,7 +100,8 @@ def upsert_flight_plan(ctx: ServiceContext, owner: str, flight_plan_id: UUID, re
         earlier = uow.planning_requests.get(request_id)
     if earlier is not None:
         return _repeat(earlier, "upsert", flight_plan_id)
-    plan: JsonDict = request["flight_plan"]
+    # as planned: what was asked, minus the telemetry, which this service does not inject
+    plan: JsonDict = {k: v for k, v in request["flight_plan"].items() if k != "telemetry"}
     style = str(request["execution_style"])
     basic = plan["basic_information"]
     priority = int((plan.get("astm_f3548_21") or {}).get("priority") or 0)

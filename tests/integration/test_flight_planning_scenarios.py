@@ -269,21 +269,29 @@ def test_hypothetical_repeated_request_and_off_nominal(uss):
     plan_id = str(uuid.uuid4())
     r = driver.upsert(plan_id, flight_plan([fp_volume(0, 100, t0, t1)]), style="Hypothetical")
     assert r.planning_result == "Completed" and r.flight_plan_status == "Planned"
+    assert r.as_planned.basic_information.usage_state == "Planned"
     assert ids_shared(driver, t0, t1) == []  # Hypothetical: checks only
 
     import json
 
     from uas_standards.interuss.automated_testing.flight_planning.v1 import api as fp
 
+    from tests.spec_validation import flight_planning_errors
+
+    with_telemetry = flight_plan([fp_volume(0, 100, t0, t1)])
+    with_telemetry.telemetry = fp.FlightTelemetry(
+        states=[fp.AircraftState(id="s1", timestamp=fp.Time(value=f"{driver_time()}", format="RFC3339"))]
+    )
     req = fp.UpsertFlightPlanRequest(
-        flight_plan=flight_plan([fp_volume(0, 100, t0, t1)]),
-        execution_style=fp.ExecutionStyle.IfAllowed,
-        request_id=str(uuid.uuid4()),
+        flight_plan=with_telemetry, execution_style=fp.ExecutionStyle.IfAllowed, request_id=str(uuid.uuid4())
     )
     body = json.loads(json.dumps(req))
     first = driver.upsert_raw(plan_id, body)
     again = driver.upsert_raw(plan_id, body)
     assert first.status_code == again.status_code == 200 and first.json() == again.json()
+    assert flight_planning_errors("UpsertFlightPlanResponse", first.json()) == []
+    assert first.json()["planning_result"] == "Completed"
+    assert "telemetry" not in first.json()["as_planned"]  # not injected, so not as planned
     assert driver.upsert_raw(str(uuid.uuid4()), body).status_code == 409  # same request_id, other plan
     [oi] = driver.shared(everything(t0, t1))
 
