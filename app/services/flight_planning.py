@@ -31,7 +31,7 @@ from app.domain import f3548_rules as rules
 from app.domain.volume4d import f3548_time
 from app.services import flight_planning_ops as ops
 from app.services.context import ServiceContext
-from app.services.errors import Conflict, NotFound
+from app.services.errors import Conflict, NoAirspace, NotFound
 from app.services.flight_planning_checks import (
     InvalidArea,
     NotSupportedArea,
@@ -106,6 +106,26 @@ def upsert_flight_plan(ctx: ServiceContext, owner: str, flight_plan_id: UUID, re
     basic = plan["basic_information"]
     priority = int((plan.get("astm_f3548_21") or {}).get("priority") or 0)
     target = _target(basic)
+    try:
+        return _upsert_locked(ctx, owner, flight_plan_id, request_id, plan, style, priority, target)
+    except NoAirspace as exc:  # a USS with no airspace loaded cannot check anything: Failed
+        with ctx.uow() as uow:
+            existing = uow.flight_plans.get(flight_plan_id)
+        status = existing.flight_plan_status if existing is not None else "NotPlanned"
+        return _response(Outcome("Failed", status, exc.detail), None)
+
+
+def _upsert_locked(
+    ctx: ServiceContext,
+    owner: str,
+    flight_plan_id: UUID,
+    request_id: str,
+    plan: JsonDict,
+    style: str,
+    priority: int,
+    target: str | None,
+) -> JsonDict:
+    basic = plan["basic_information"]
     with ctx.locked() as uow:
         again = uow.planning_requests.get(request_id)
         if again is not None:
@@ -238,16 +258,19 @@ def clear_area(ctx: ServiceContext, request: JsonDict) -> JsonDict:
     except InvalidArea as exc:
         body = {"outcome": {"success": False, "message": str(exc)}}
         return body
-    with ctx.locked() as uow:
-        ended = ops.clear(uow, ctx, extent)
-        body = {
-            "outcome": {
-                "success": True,
-                "message": f"{len(ended)} operation(s) ended",
-                "details": {"ended_operations": ended},
+    try:
+        with ctx.locked() as uow:
+            ended = ops.clear(uow, ctx, extent)
+            body = {
+                "outcome": {
+                    "success": True,
+                    "message": f"{len(ended)} operation(s) ended",
+                    "details": {"ended_operations": ended},
+                }
             }
-        }
-        uow.planning_requests.add(request_id, "clear_area", None, body)
+            uow.planning_requests.add(request_id, "clear_area", None, body)
+    except NoAirspace:
+        return {"outcome": {"success": True, "message": "no airspace is loaded, so no flight of ours exists"}}
     return body
 
 

@@ -414,3 +414,16 @@ def test_scopes_and_cli_minted_tokens(processes, tmp_path):
     assert httpx.delete(url, headers=plan).status_code == 403  # DELETE is the test director's
     assert httpx.delete(url, headers=director).status_code == 200
     assert httpx.delete(url, headers=director).status_code == 404
+
+
+def test_without_an_airspace_planning_fails_and_says_why(uss, processes):
+    import psycopg
+
+    driver, _ = uss
+    with psycopg.connect(processes.url, autocommit=True) as conn:
+        conn.execute("UPDATE airspace_state SET airspace_id = NULL")
+    t0 = now() + 60
+    r = driver.upsert(str(uuid.uuid4()), flight_plan([fp_volume(0, 100, t0, t0 + HOUR)]))
+    assert r.planning_result == "Failed" and r.flight_plan_status == "NotPlanned"
+    assert "airspace" in r.notes
+    assert driver.clear_area(fp_volume(-100, 500, t0, t0 + HOUR, 0, 500)).outcome.success
