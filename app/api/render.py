@@ -8,7 +8,7 @@ from typing import Any
 
 from shapely.geometry import mapping
 
-from app.api.schemas import JobLink, LineStringGeo, OperationOut, WaypointEta, t
+from app.api.schemas import FlaggedOut, JobLink, LineStringGeo, OperationOut, ReplanOut, WaypointEta, t
 from app.services.model import ConstraintRecord, OperationRecord, VolumeRecord
 
 
@@ -49,11 +49,39 @@ def operation_out(op: OperationRecord) -> OperationOut:
         flight_model=op.flight_model,
         contract=contract,
         links=links,
+        replan=None
+        if op.replan_cause is None
+        else ReplanOut(
+            cause=op.replan_cause,
+            constraint_id=None if op.replan_constraint_id is None else str(op.replan_constraint_id),
+            reason=op.replan_reason,
+            since=None if op.replan_at is None else t(op.replan_at),
+        ),
+        flagged=None
+        if op.flagged_reason is None
+        else FlaggedOut(
+            reason=op.flagged_reason,
+            constraint_id=None if op.flagged_constraint_id is None else str(op.flagged_constraint_id),
+            since=None if op.flagged_at is None else t(op.flagged_at),
+        ),
     )
 
 
 _DERIVED = frozenset(
-    {"id", "origin", "destination", "route", "etas", "length_m", "job", "flight_model", "contract", "links"}
+    {
+        "id",
+        "origin",
+        "destination",
+        "route",
+        "etas",
+        "length_m",
+        "job",
+        "flight_model",
+        "contract",
+        "links",
+        "replan",
+        "flagged",
+    }
 )
 
 

@@ -71,6 +71,32 @@ class JobLink(BaseModel):
     progress: int
 
 
+class ReplanOut(BaseModel):
+    cause: str = Field(description="constraint, airspace or modification")
+    constraint_id: str | None = None
+    reason: str | None = None
+    since: Rfc3339 | None = None
+
+
+class FlaggedOut(BaseModel):
+    reason: str
+    constraint_id: str | None = None
+    since: Rfc3339 | None = None
+
+
+class OperationChangeIn(BaseModel):
+    """A changed intent: the current OVN and at least one field (the others keep their values)."""
+
+    model_config = ConfigDict(extra="forbid")
+    ovn: str = Field(min_length=1, max_length=200, description="the OVN you last saw: 409 when it is stale")
+    earliest_departure: AwareDatetime | None = None
+    latest_departure: AwareDatetime | None = None
+    cruise_speed_mps: float | None = Field(None, gt=0, le=100)
+    altitude_lower_m: float | None = Field(None, ge=-500, le=20000)
+    altitude_upper_m: float | None = Field(None, ge=-500, le=20000)
+    priority: int | None = Field(None, ge=0, le=100)
+
+
 class OperationOut(BaseModel):
     id: str
     state: str
@@ -102,6 +128,12 @@ class OperationOut(BaseModel):
     )
     contract: str | None = Field(description="link to the contract once Accepted")
     links: dict[str, str]
+    route_version: int = Field(1, description="bumped by every (re-)plan of the route")
+    contract_route_version: int | None = Field(None, description="the route version of the contract")
+    replan: ReplanOut | None = Field(
+        None, description="a pending re-plan (the contract in force stays valid until the new one commits)"
+    )
+    flagged: FlaggedOut | None = Field(None, description="an airspace change met this flight (not moved)")
 
 
 class OperationList(BaseModel):
@@ -135,6 +167,9 @@ class AirspaceOut(BaseModel):
     vertiports: list[str]
     nfzs: int
     imported_at: Rfc3339
+    affected_operations: list[dict[str, Any]] = Field(
+        default_factory=list, description="operations the new NFZs meet: re-planned or flagged"
+    )
 
 
 class Health(BaseModel):

@@ -12,7 +12,10 @@ A contract is accepted only if every OV k meets all of these (:func:`check_contr
   (:func:`~app.domain.volumes.intersects_4d`).
 * **The reservation corridor.** The planner kept its corridor pieces (:meth:`Planner.corridor`) clear of
   everything else. The OV is covered by the corridor when some pieces each span the OV's *whole* time
-  range and their union contains the footprint, and their altitude bands contain the OV's. (Requiring
+  range and their union contains the footprint, and their altitude bands contain the OV's. The
+  footprint's outer navigation margin (``footprint_margin_m``, added by the contract assembly around the
+  fleet's ellipses) may lie outside; the fleet's footprint may not. (Conflicts with committed
+  contracts are checked separately at commit, so the margin can never hide one.) (Requiring
   each covering piece to span the whole time range is what makes containment imply "conflict-free":
   another volume that meets the OV in 4D then meets a covering piece in 4D too.) No covering piece:
   the OV lies outside the corridor's time span; footprint not contained: it lies outside the corridor by
@@ -159,8 +162,13 @@ def corridor_violations(
     corridor: Sequence[Obstacle4D],
     tolerance_m: float = TOLERANCE_M,
     tolerance_s: float = TOLERANCE_S,
+    margin_m: float = 0.0,
 ) -> list[Violation]:
-    """Every OV not covered by the corridor in time, space or altitude (see the module docstring)."""
+    """Every OV not covered by the corridor in time, space or altitude (see the module docstring).
+
+    ``margin_m``: the footprint margin the contract assembly added around the fleet's footprint (the
+    navigation error the fleet does not model); that outer band may lie outside the corridor, the
+    fleet's footprint may not (an OV is outside when it reaches more than ``margin_m`` beyond)."""
     out: list[Violation] = []
     if not corridor:
         return [Violation(ViolationKind.CORRIDOR_TIME, None, "the operation holds no reservation corridor")]
@@ -192,13 +200,14 @@ def corridor_violations(
             )
             continue
         union = shapely.union_all([p.footprint for p in cover])
-        d = _outside_by(ov.footprint, union, tolerance_m)
+        d = _outside_by(ov.footprint, union, tolerance_m + margin_m)
         if d > 0:
             out.append(
                 Violation(
                     ViolationKind.CORRIDOR_SPACE,
                     k,
-                    f"OV {k} extends {d:.1f} m outside its reservation corridor",
+                    f"OV {k} extends {d:.1f} m outside its reservation corridor"
+                    + (f" (its {margin_m:g}-m footprint margin allowed)" if margin_m > 0 else ""),
                     amount=d,
                 )
             )
@@ -259,7 +268,8 @@ class CommitFacts:
     ``corridor``: the reservation pieces of the route it was simulated for; ``zones``: the airspace's
     NFZs and the active constraints as NFZs (local metres); ``intent_band``: the intent's altitude band
     (metres W84); ``simulated_version`` / ``stored_version``: the route versions; ``zone_margin_m``:
-    the distance an OV must keep from every zone (0: must not meet it).
+    the distance an OV must keep from every zone (0: must not meet it); ``footprint_margin_m``: the
+    OVs' navigation margin, allowed outside the corridor (see :func:`corridor_violations`).
     """
 
     corridor: Sequence[Obstacle4D]
@@ -268,6 +278,7 @@ class CommitFacts:
     simulated_version: int
     stored_version: int
     zone_margin_m: float = 0.0
+    footprint_margin_m: float = 0.0
 
 
 def check_contract(contract: Contract, facts: CommitFacts) -> list[Violation]:
@@ -276,15 +287,21 @@ def check_contract(contract: Contract, facts: CommitFacts) -> list[Violation]:
     if not contract.ovs:
         return [*out, Violation(ViolationKind.EMPTY, None, "the contract has no OVs")]
     out += zone_violations(contract, facts.zones, facts.zone_margin_m)
-    out += corridor_violations(contract, facts.corridor)
+    out += corridor_violations(contract, facts.corridor, margin_m=facts.footprint_margin_m)
     out += altitude_violations(contract, facts.intent_band)
     return out
 
 
-def summary(violations: Sequence[Violation], limit: int = 3) -> str:
-    """One line for a rejection reason or a log: the first ``limit`` messages and how many more."""
+def summary(violations: Sequence[Violation]) -> str:
+    """One line for a rejection reason or a log: the first violation of each kind, with how many more
+    of that kind there are."""
     if not violations:
         return "no violations"
-    head = "; ".join(v.message for v in violations[:limit])
-    more = len(violations) - limit
-    return head + (f" (and {more} more)" if more > 0 else "")
+    by_kind: dict[ViolationKind, list[Violation]] = {}
+    for v in violations:
+        by_kind.setdefault(v.kind, []).append(v)
+    parts = []
+    for same in by_kind.values():
+        more = len(same) - 1
+        parts.append(same[0].message + (f" (and {more} more like it)" if more else ""))
+    return "; ".join(parts)

@@ -1,9 +1,16 @@
 """Use case run by the worker: simulate and fit the contract outside the lock, commit it under the lock.
 
-The commit re-checks every OV against every committed contract volume of other operations: PostGIS
-narrows the candidates (GiST on footprint and time range, altitude filter), and the exact test is the
-domain's 4D intersection in the local metric frame. A clean contract replaces the reservation
-(Accepted). A conflicting one is re-planned (at most ``PLANNING_MAX_REPLANS`` times), then Rejected.
+The job decides a Planned operation, or an Accepted one with a pending re-plan (an airspace change met
+its contract, or its operator changed it: :mod:`app.services.contract_commit`). A stale route (a change
+met it) is re-planned first. The contract is fitted to the intent's altitude band and ends with the
+route's corridor. The commit re-checks every OV against every committed contract volume of other
+operations (PostGIS narrows the candidates: GiST on footprint and time range, altitude filter; the exact
+test is the domain's 4D intersection in the local metric frame) and foreign intents under the F3548
+priority rule, and proves it (:func:`app.services.contract_commit.prove`: NFZs and constraints,
+corridor, altitude band, route version). A clean, proven contract replaces the operation's volumes
+(Accepted). Otherwise it is re-planned with the reason (at most ``PLANNING_MAX_REPLANS`` times), then
+Rejected (or, for an operator's change, the change is dropped). A contract simulated for a route
+version that was replaced meanwhile is never committed: the stored route is simulated instead.
 """
 
 from __future__ import annotations
@@ -12,23 +19,18 @@ import dataclasses
 import logging
 from uuid import UUID
 
+from app.domain.contract_check import summary
+from app.domain.contracting import ContractResult
 from app.domain.contracting import generate_contract as fit_contract
 from app.domain.fitting import FitSettings
 from app.domain.planning.route import NoRoute
 from app.domain.simulation import MonteCarloSettings, Simulator
 from app.domain.volumes import Contract
+from app.services import contract_commit as commit
 from app.services.context import ServiceContext
-from app.services.conversions import (
-    PREFILTER_MARGIN_DEG,
-    contract_records,
-    operational_volume,
-    route_domain,
-    route_record,
-)
+from app.services.conversions import PREFILTER_MARGIN_DEG, operational_volume, route_domain
 from app.services.foreign_intents import foreign_conflicts
-from app.services.lifecycle import accept_operation, end_operation, replanned
 from app.services.model import JobStage, OperationRecord, OperationState, VolumeKind
-from app.services.planning import PlanRequest, plan, reserve
 from app.services.ports import UnitOfWork
 
 log = logging.getLogger(__name__)
@@ -71,85 +73,93 @@ def find_conflicts(uow: UnitOfWork, ctx: ServiceContext, op_id: UUID, contract: 
     return sorted(found)
 
 
+def _simulated(
+    op: OperationRecord, ctx: ServiceContext, simulator: Simulator, corridor_end: float
+) -> ContractResult:
+    """The contract of the operation's stored route, simulated and fitted (outside the lock)."""
+    frame = ctx.view.base_airspace.frame
+    assert op.route is not None
+    route = route_domain(op.route, frame)
+    planning = ctx.settings.planning
+    return fit_contract(
+        route,
+        frame,
+        simulator,
+        monte_carlo_settings(op),
+        window_s=planning.window_s,
+        fit_settings=FitSettings(
+            time_margin_s=planning.window_margin_s, footprint_margin_m=planning.footprint_margin_m
+        ),
+        altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
+        until=corridor_end,
+    )
+
+
 def generate_contract(
     ctx: ServiceContext, simulator: Simulator, operation_id: UUID, attempt: int = 0
 ) -> OperationState | None:
-    """Decide one Planned operation. Returns its final state, or None when there was nothing to do."""
+    """Decide one operation (Planned, or Accepted with a pending re-plan). Returns its final state, or
+    None when there was nothing to do."""
     max_attempts = ctx.settings.worker.max_attempts
     while True:
         with ctx.uow() as uow:
             op = uow.operations.get(operation_id)
-            if op is None or op.state is not OperationState.PLANNED:
+            if not commit.pending(op):
                 return None
             if attempt >= max_attempts:
                 break
-            uow.operations.set_stage(operation_id, JobStage.SIMULATING, 10)
-            ctx.view.sync(uow, uow.state.peek())
-            frame = ctx.view.base_airspace.frame
-        assert op.route is not None
-        route = route_domain(op.route, frame)
-        planning = ctx.settings.planning
-        result = fit_contract(
-            route,
-            frame,
-            simulator,
-            monte_carlo_settings(op),
-            window_s=planning.window_s,
-            fit_settings=FitSettings(
-                time_margin_s=planning.window_margin_s, footprint_margin_m=planning.footprint_margin_m
-            ),
-        )
+            if not op.route_stale:
+                uow.operations.set_stage(operation_id, JobStage.SIMULATING, 10)
+                ctx.view.sync(uow, uow.state.peek())
+                corridor = commit.corridor(uow, ctx, op)
+        if op.route_stale:  # a change met the stored route: re-plan it before simulating anything
+            with ctx.locked() as uow:
+                op = uow.operations.get(operation_id, for_update=True)
+                if commit.pending(op) and op.route_stale:
+                    try:
+                        commit.replan(uow, ctx, op, counted=False)
+                    except NoRoute as exc:
+                        return commit.fail(uow, ctx, op, f"no route: {exc.reason}")
+            continue
+        version = op.route_version
+        result = _simulated(op, ctx, simulator, max(p.time_end for p in corridor))
         log.info(
-            "operation %s: contract of %d OVs in %.1f s",
+            "operation %s: contract of %d OVs (route version %d) in %.1f s",
             operation_id,
             len(result.contract.ovs),
+            version,
             result.seconds.get("total", 0.0),
         )
         with ctx.locked() as uow:
             op = uow.operations.get(operation_id, for_update=True)
-            if op is None or op.state is not OperationState.PLANNED:
+            if not commit.pending(op):
                 return None
+            if op.route_version != version:  # overtaken: simulate the stored route (or re-plan a stale one)
+                log.info(
+                    "operation %s: route version %d replaced by %d", operation_id, version, op.route_version
+                )
+                continue
             uow.operations.set_stage(operation_id, JobStage.COMMITTING, 90)
             conflicts = find_conflicts(uow, ctx, operation_id, result.contract)
-            if not conflicts:
-                seq = uow.next_seq()
-                records = contract_records(operation_id, result.contract, frame)
-                model = result.contract.flight_model
-                fm = None if model is None else model.to_json()
-                accept_operation(uow, op, records, seq, ctx.settings.uss, flight_model=fm)
+            violations = commit.prove(uow, ctx, op, result.contract, version)
+            if not conflicts and not violations:
+                commit.accept(uow, ctx, op, result.contract, version)
                 return OperationState.ACCEPTED
-            who = ", ".join(conflicts)
+            why = "; ".join(
+                ([f"contract conflicts with operation(s) {', '.join(conflicts)}"] if conflicts else [])
+                + ([summary(violations)] if violations else [])
+            )
             if op.replans >= ctx.settings.planning.max_replans:
-                end_operation(
-                    uow,
-                    op,
-                    OperationState.REJECTED,
-                    f"contract conflicts with operation(s) {who} after {op.replans} re-plan(s)",
-                )
-                return OperationState.REJECTED
-            req = PlanRequest.replan_of(op, route)
+                return commit.fail(uow, ctx, op, f"{why} after {op.replans} re-plan(s)")
             try:
-                new_route = plan(ctx, req)
+                commit.replan(uow, ctx, op, counted=True)
             except NoRoute as exc:
-                end_operation(
-                    uow,
-                    op,
-                    OperationState.REJECTED,
-                    f"contract conflicts with operation(s) {who}; re-plan found no route: {exc.reason}",
-                )
-                return OperationState.REJECTED
-            seq = uow.next_seq()
-            uow.volumes.replace(operation_id, reserve(ctx, operation_id, new_route, req.altitude_band), seq)
-            uow.operations.save(replanned(op, route_record(new_route, frame), seq))
-            log.info("operation %s: conflict with %s, re-planned", operation_id, who)
+                return commit.fail(uow, ctx, op, f"{why}; re-plan found no route: {exc.reason}")
+            log.info("operation %s: %s; re-planned", operation_id, why)
     with ctx.locked() as uow:
         op = uow.operations.get(operation_id, for_update=True)
-        if op is None or op.state is not OperationState.PLANNED:
+        if not commit.pending(op):
             return None
-        end_operation(
-            uow,
-            op,
-            OperationState.REJECTED,
-            f"contract generation failed {attempt} time(s) (worker crash or error)",
+        return commit.fail(
+            uow, ctx, op, f"contract generation failed {attempt} time(s) (worker crash or error)"
         )
-        return OperationState.REJECTED

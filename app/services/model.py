@@ -148,6 +148,23 @@ class OperationRecord:
     deadline_at: float
     seq: int
     flight_model: dict[str, Any] | None = None  # the contract's promise (app.domain.flight_model JSON)
+    # airspace changes and modifications (issue 14): every stored route has the next ``route_version``;
+    # ``contract_route_version`` is the committed contract's. ``route_stale``: a change met the stored
+    # route, re-plan before simulating. A pending re-plan of an Accepted operation (its old contract in
+    # force until the new one commits): ``replan_cause`` ('constraint', 'airspace', 'modification'),
+    # the constraint, the reason, when, and (modification) the intent and route to restore on failure.
+    # ``flagged_*``: an in-flight operation a change met (flagged, not moved).
+    route_version: int = 1
+    contract_route_version: int | None = None
+    route_stale: bool = False
+    replan_cause: str | None = None
+    replan_constraint_id: UUID | None = None
+    replan_reason: str | None = None
+    replan_at: float | None = None
+    replan_previous: dict[str, Any] | None = None
+    flagged_reason: str | None = None
+    flagged_at: float | None = None
+    flagged_constraint_id: UUID | None = None
 
 
 @dataclass(frozen=True)

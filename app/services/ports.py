@@ -128,6 +128,7 @@ class OutboxWriter(Protocol):
 
 class TelemetryRepository(Protocol):
     def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int: ...
+    def lock_operation(self, operation_id: UUID) -> tuple[OperationRecord, FlightStatus] | None: ...
     def after(
         self, operation_id: UUID, after: float | None = None, limit: int = 1000
     ) -> list[TelemetryRecord]: ...
@@ -148,6 +149,34 @@ class FlightStatusRepository(Protocol):
     def save(self, operation_id: UUID, status: FlightStatus) -> None: ...
     def touch_report(self, operation_id: UUID, last_report_at: float) -> None: ...
     def silent(self, states: list[str], before: float) -> list[UUID]: ...
+
+
+class AirspaceChangeRepository(Protocol):
+    """Propagation of airspace changes (issue 14): the live operations' volumes a change meets, the
+    change log, constraints changed in place."""
+
+    def volumes_meeting_area(
+        self,
+        area_wkt: str,
+        time_start: float,
+        time_end: float,
+        altitude_lower_m: float | None,
+        altitude_upper_m: float | None,
+        states: Sequence[str],
+        kinds: Sequence[str],
+    ) -> list[tuple[UUID, str, VolumeRecord]]: ...
+    def volumes_meeting_nfzs(
+        self, airspace_id: int, states: Sequence[str], kinds: Sequence[str]
+    ) -> list[tuple[UUID, str, str, VolumeRecord]]: ...
+    def log(
+        self,
+        kind: str,
+        affected: list[JsonDict],
+        constraint_id: UUID | None = None,
+        airspace_version: int | None = None,
+    ) -> int: ...
+    def changes(self, constraint_id: UUID | None = None, limit: int = 100) -> list[JsonDict]: ...
+    def update_constraint(self, rec: ConstraintRecord) -> bool: ...
 
 
 class FlightPlanRepository(Protocol):
@@ -193,6 +222,7 @@ class UnitOfWork(Protocol):
     planning_requests: PlanningRequestRepository
     user_notifications: UserNotificationRepository
     uss_reports: UssReportRepository
+    airspace_changes: AirspaceChangeRepository
 
     def __enter__(self) -> UnitOfWork: ...
     def __exit__(

@@ -2,7 +2,8 @@
 
 * ``operations.route_version``: bumped on every (re-)plan of the route; the contract job carries the
   version it simulates and the commit compares it with the stored one. ``contract_route_version`` is
-  the version the committed contract was made for.
+  the version the committed contract was made for. ``route_stale``: the stored route meets a change
+  (a new constraint or NFZ) and must be re-planned before its contract is simulated.
 * A pending re-plan of an Accepted operation (its old contract stays valid and reserved until the new
   one commits): ``replan_cause`` ('constraint', 'airspace' or 'modification'), ``replan_constraint_id``
   (the constraint that caused it), ``replan_reason`` (in words), ``replan_at``, and ``replan_previous``,
@@ -31,6 +32,7 @@ UPGRADE = """
 ALTER TABLE operations
     ADD COLUMN route_version integer NOT NULL DEFAULT 1,
     ADD COLUMN contract_route_version integer,
+    ADD COLUMN route_stale boolean NOT NULL DEFAULT false,
     ADD COLUMN replan_cause text
         CONSTRAINT operations_replan_cause CHECK (replan_cause IN ('constraint', 'airspace', 'modification')),
     ADD COLUMN replan_constraint_id uuid,
@@ -67,6 +69,7 @@ DROP INDEX IF EXISTS operations_live_idx;
 ALTER TABLE operations
     DROP COLUMN IF EXISTS route_version,
     DROP COLUMN IF EXISTS contract_route_version,
+    DROP COLUMN IF EXISTS route_stale,
     DROP COLUMN IF EXISTS replan_cause,
     DROP COLUMN IF EXISTS replan_constraint_id,
     DROP COLUMN IF EXISTS replan_reason,

@@ -188,8 +188,9 @@ def test_every_violation_is_listed_and_summarised(planned):
     found = check_contract(bad, facts(corridor, band=(88.0, 92.0), simulated=1, stored=2))
     assert found[0].kind is ViolationKind.ROUTE_VERSION
     assert len(found) == 2 + len(contract.ovs)
-    line = summary(found, limit=2)
-    assert line.endswith(f"(and {len(found) - 2} more)")
+    line = summary(found)
+    assert line.count(";") == 2  # one part per kind: version, corridor, altitude
+    assert f"(and {len(contract.ovs) - 1} more like it)" in line
     assert summary([]) == "no violations"
     assert corridor_span(corridor)[0] == corridor[0].time_start
 
@@ -216,3 +217,17 @@ def test_clip_altitude_keeps_samples_and_drops_only_margin():
     assert clipped.ovs[1] == strayed  # left for the commit check to report
     wide = clip_altitude(Contract((ov,)), (60.0, 120.0), margin_m=5.0)
     assert wide.ovs[0] == ov
+
+
+def test_the_footprint_margin_may_lie_outside_the_corridor_the_fleet_may_not(planned):
+    _, _, corridor = planned
+    contract = honest(corridor)
+    k = 15
+    out_by_7 = with_ov(contract, k, footprint=affinity.translate(contract.ovs[k].footprint, 0.0, 12.0))
+    tight = check_contract(out_by_7, facts(corridor))  # 12 m moved, 5 m of slack: 7 m out
+    assert kinds(tight) == {ViolationKind.CORRIDOR_SPACE}
+    loose = check_contract(out_by_7, replace(facts(corridor), footprint_margin_m=8.0))
+    assert loose == []
+    still = check_contract(out_by_7, replace(facts(corridor), footprint_margin_m=3.0))
+    assert kinds(still) == {ViolationKind.CORRIDOR_SPACE}
+    assert "3-m footprint margin allowed" in still[0].message

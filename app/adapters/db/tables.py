@@ -10,6 +10,7 @@ from __future__ import annotations
 from geoalchemy2 import Geometry
 from sqlalchemy import (
     BigInteger,
+    Boolean,
     CheckConstraint,
     Column,
     DateTime,
@@ -135,6 +136,18 @@ operations = Table(
     Column("last_report_at", DateTime(timezone=True)),
     Column("nonconforming_since", DateTime(timezone=True)),
     Column("conformance_reason", Text),
+    # airspace changes and modifications (migration 0103): route versions, a pending re-plan, a flag
+    Column("route_version", Integer, nullable=False, server_default=text("1")),
+    Column("contract_route_version", Integer),
+    Column("route_stale", Boolean, nullable=False, server_default=text("false")),
+    Column("replan_cause", Text),
+    Column("replan_constraint_id", UUID(as_uuid=True)),
+    Column("replan_reason", Text),
+    Column("replan_at", DateTime(timezone=True)),
+    Column("replan_previous", JSONB),
+    Column("flagged_reason", Text),
+    Column("flagged_at", DateTime(timezone=True)),
+    Column("flagged_constraint_id", UUID(as_uuid=True)),
     Index("operations_seq_idx", "seq"),
     Index("operations_state_idx", "state"),
     Index("operations_job_idx", "job_id"),

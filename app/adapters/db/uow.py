@@ -6,6 +6,7 @@ from types import TracebackType
 
 from sqlalchemy import Connection, Engine, text
 
+from app.adapters.db.airspace_change_repository import AirspaceChangeRepository
 from app.adapters.db.flight_planning_repositories import (
     FlightPlanRepository,
     PlanningRequestRepository,
@@ -71,6 +72,7 @@ class UnitOfWork:
         self.planning_requests = PlanningRequestRepository(c)
         self.user_notifications = UserNotificationRepository(c)
         self.uss_reports = UssReportRepository(c)
+        self.airspace_changes = AirspaceChangeRepository(c)  # airspace-change propagation (issue 14)
         return self
 
     def __exit__(

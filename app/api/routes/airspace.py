@@ -16,9 +16,10 @@ from app.api.limits import LimitError, check_vertex_count
 from app.api.render import constraint_feature, feature_collection, volume_feature
 from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
 from app.services import constraints as uc
+from app.services.airspace_changes import affected_out
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
-from app.services.import_airspace import current_airspace, import_airspace
+from app.services.import_airspace import current_airspace, import_and_propagate
 from app.services.model import VolumeKind
 from app.services.query_volumes import VolumeQuery, get_job, query_volumes
 
@@ -36,7 +37,7 @@ def put_airspace(
     doc: dict[str, Any] = Body(..., description="scenario GeoJSON FeatureCollection"),
     ctx: ServiceContext = Depends(service_context),
 ) -> Any:
-    airspace_id, airspace = import_airspace(ctx, doc)
+    airspace_id, airspace, affected = import_and_propagate(ctx, doc)
     _, _, imported = current_airspace(ctx)
     return AirspaceOut(
         id=airspace_id,
@@ -44,6 +45,7 @@ def put_airspace(
         vertiports=sorted(airspace.vertiports),
         nfzs=len(airspace.nfzs),
         imported_at=t(imported),
+        affected_operations=affected_out(affected),
     )
 
 
@@ -137,21 +139,14 @@ def get_volumes(
     tags=["constraints"],
     response_class=JSONResponse,
     responses={201: {"content": {GEOJSON: {}}}},
-    summary="Add a temporary NFZ with a time window; planning respects it from now on",
+    summary="Add a temporary NFZ with a time window; lists the operations it meets (re-planned or flagged, "
+    "not waited for)",
 )
 def post_constraint(
     body: ConstraintIn, response: Response, ctx: ServiceContext = Depends(service_context)
 ) -> Any:
-    try:
-        poly = shape(body.geometry.model_dump())
-    except Exception as exc:  # shapely raises several types for malformed rings
-        raise InvalidInput("invalid constraint", [f"geometry: {exc}"]) from None
-    try:
-        vertices = sum(len(r.coords) - 1 for r in (poly.exterior, *poly.interiors))
-        check_vertex_count(vertices, ctx.settings.limits.max_vertices, "geometry")
-    except LimitError as exc:
-        raise InvalidInput("invalid constraint", [str(exc)]) from None
-    rec = uc.add_constraint(
+    poly = _constraint_polygon(body, ctx)
+    rec, affected = uc.add_constraint_and_propagate(
         ctx,
         body.name,
         poly,
@@ -161,12 +156,52 @@ def post_constraint(
         body.altitude_upper_m,
         body.owner,
     )
+    feature = constraint_feature(rec)
+    feature["properties"]["affected_operations"] = affected_out(affected)
     return JSONResponse(
-        constraint_feature(rec),
+        feature,
         status_code=201,
         media_type=GEOJSON,
         headers={"Location": f"/constraints/{rec.id}"},
     )
+
+
+def _constraint_polygon(body: ConstraintIn, ctx: ServiceContext) -> Polygon:
+    try:
+        poly = shape(body.geometry.model_dump())
+    except Exception as exc:  # shapely raises several types for malformed rings
+        raise InvalidInput("invalid constraint", [f"geometry: {exc}"]) from None
+    try:
+        vertices = sum(len(r.coords) - 1 for r in (poly.exterior, *poly.interiors))
+        check_vertex_count(vertices, ctx.settings.limits.max_vertices, "geometry")
+    except LimitError as exc:
+        raise InvalidInput("invalid constraint", [str(exc)]) from None
+    return poly
+
+
+@router.put(
+    "/constraints/{constraint_id}",
+    tags=["constraints"],
+    response_class=JSONResponse,
+    responses={200: {"content": {GEOJSON: {}}}},
+    summary="Change a constraint in place; the operations its new extent meets are re-planned or flagged",
+)
+def put_constraint(
+    constraint_id: UUID, body: ConstraintIn, ctx: ServiceContext = Depends(service_context)
+) -> Any:
+    rec, affected = uc.change_constraint(
+        ctx,
+        constraint_id,
+        body.name,
+        _constraint_polygon(body, ctx),
+        body.time_start.timestamp(),
+        body.time_end.timestamp(),
+        body.altitude_lower_m,
+        body.altitude_upper_m,
+    )
+    feature = constraint_feature(rec)
+    feature["properties"]["affected_operations"] = affected_out(affected)
+    return JSONResponse(feature, media_type=GEOJSON)
 
 
 @router.get(

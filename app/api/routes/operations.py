@@ -1,4 +1,4 @@
-"""/operations: submit, list, read, cancel, contract."""
+"""/operations: submit, list, read, change, cancel, contract."""
 
 from __future__ import annotations
 
@@ -12,11 +12,12 @@ from app.api.auth import Principal, authenticate, ensure_owner
 from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import feature_collection, operation_out, volume_feature
-from app.api.schemas import IntentIn, LonLat, OperationList, OperationOut, t
+from app.api.schemas import IntentIn, LonLat, OperationChangeIn, OperationList, OperationOut, t
 from app.services.cancel_operation import cancel_operation
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.model import Endpoint, Intent, OperationState
+from app.services.modify_operation import IntentChange, modify_operation
 from app.services.query_volumes import get_contract, get_operation, list_operations, wait_decided
 from app.services.submit_operation import submit_operation
 
@@ -96,6 +97,31 @@ def delete_one(
 ) -> Any:
     ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
     return operation_out(cancel_operation(ctx, operation_id, owner=principal.subject, ovn=ovn))
+
+
+@router.put(
+    "/operations/{operation_id}",
+    status_code=202,
+    response_model=OperationOut,
+    summary="Change your operation's intent: re-planned now; the old contract holds until the new commits",
+    responses={409: {"description": "stale OVN, wrong state, or no route for the change (nothing changes)"}},
+)
+def put_one(
+    operation_id: UUID,
+    body: OperationChangeIn,
+    ctx: ServiceContext = Depends(service_context),
+    principal: Principal = Depends(authenticate),
+) -> Any:
+    ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
+    change = IntentChange(
+        earliest_departure=None if body.earliest_departure is None else body.earliest_departure.timestamp(),
+        latest_departure=None if body.latest_departure is None else body.latest_departure.timestamp(),
+        cruise_speed_mps=body.cruise_speed_mps,
+        altitude_lower_m=body.altitude_lower_m,
+        altitude_upper_m=body.altitude_upper_m,
+        priority=body.priority,
+    )
+    return operation_out(modify_operation(ctx, operation_id, principal.subject, body.ovn, change))
 
 
 @router.get(

@@ -1,0 +1,126 @@
+"""Airspace-change propagation in PostGIS: which live operations a change meets, the change log, and
+changing a constraint in place.
+
+"Meets" is the 4D test on the stored volumes: footprint intersects the change's polygon (WGS84), time
+ranges overlap (``&&`` on ``tstzrange``) and altitude bands overlap (open intervals). One statement per
+change answers for every Planned, Accepted or Activated operation at once: the volumes' 4D GiST
+(footprint, during, kind) narrows the candidates, the join keeps the live states. For an airspace import
+the change is every NFZ of the new version (the NFZs' polygon GiST, 0103).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+from uuid import UUID
+
+from sqlalchemy import Connection, Float, and_, func, insert, literal, or_, select, update
+
+from app.adapters.db import tables as t
+from app.adapters.db.airspace_change_tables import airspace_changes
+from app.adapters.db.convert import trange
+from app.adapters.db.rows import record, row_values
+from app.services.model import ConstraintRecord, VolumeRecord
+
+UNBOUNDED_LOWER_M, UNBOUNDED_UPPER_M = -1.0e6, 1.0e6
+
+
+def _volume(row: Any) -> VolumeRecord:
+    return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
+
+
+class AirspaceChangeRepository:
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def volumes_meeting_area(
+        self,
+        area_wkt: str,
+        time_start: float,
+        time_end: float,
+        altitude_lower_m: float | None,
+        altitude_upper_m: float | None,
+        states: Sequence[str],
+        kinds: Sequence[str],
+    ) -> list[tuple[UUID, str, VolumeRecord]]:
+        """(operation id, state, volume) for every volume of a live operation meeting the 4D area."""
+        v, o = t.volumes, t.operations
+        area = func.ST_GeomFromText(literal(area_wkt), 4326)
+        lo = UNBOUNDED_LOWER_M if altitude_lower_m is None else float(altitude_lower_m)
+        hi = UNBOUNDED_UPPER_M if altitude_upper_m is None else float(altitude_upper_m)
+        stmt = (
+            select(v, o.c.state.label("op_state"))
+            .join(o, o.c.id == v.c.operation_id)
+            .where(
+                func.ST_Intersects(v.c.footprint, area),
+                v.c.during.op("&&")(trange(time_start, time_end)),
+                v.c.altitude_lower_m < literal(hi, Float),
+                v.c.altitude_upper_m > literal(lo, Float),
+                v.c.kind.in_(list(kinds)),
+                o.c.state.in_(list(states)),
+            )
+            .order_by(v.c.operation_id, v.c.kind, v.c.ordinal)
+        )
+        return [(r.operation_id, r.op_state, _volume(r)) for r in self.conn.execute(stmt)]
+
+    def volumes_meeting_nfzs(
+        self, airspace_id: int, states: Sequence[str], kinds: Sequence[str]
+    ) -> list[tuple[UUID, str, str, VolumeRecord]]:
+        """(operation id, state, NFZ id, volume) for every volume of a live operation meeting an NFZ of
+        the stored airspace ``airspace_id`` in 4D (NFZs without a time window or band are unbounded)."""
+        v, o, n = t.volumes, t.operations, t.nfzs
+        stmt = (
+            select(v, o.c.state.label("op_state"), n.c.nfz_id.label("nfz_id"))
+            .join(o, o.c.id == v.c.operation_id)
+            .join(n, and_(n.c.airspace_id == airspace_id, func.ST_Intersects(v.c.footprint, n.c.polygon)))
+            .where(
+                or_(n.c.during.is_(None), v.c.during.op("&&")(n.c.during)),
+                or_(n.c.altitude_upper_m.is_(None), v.c.altitude_lower_m < n.c.altitude_upper_m),
+                or_(n.c.altitude_lower_m.is_(None), v.c.altitude_upper_m > n.c.altitude_lower_m),
+                v.c.kind.in_(list(kinds)),
+                o.c.state.in_(list(states)),
+            )
+            .order_by(v.c.operation_id, v.c.kind, v.c.ordinal)
+        )
+        return [(r.operation_id, r.op_state, r.nfz_id, _volume(r)) for r in self.conn.execute(stmt)]
+
+    def log(
+        self,
+        kind: str,
+        affected: list[dict[str, Any]],
+        constraint_id: UUID | None = None,
+        airspace_version: int | None = None,
+    ) -> int:
+        """Record one change and what was done to each operation it met; returns the log id."""
+        return int(
+            self.conn.execute(
+                insert(airspace_changes)
+                .values(
+                    kind=kind,
+                    constraint_id=constraint_id,
+                    airspace_version=airspace_version,
+                    affected=affected,
+                )
+                .returning(airspace_changes.c.id)
+            ).scalar_one()
+        )
+
+    def changes(self, constraint_id: UUID | None = None, limit: int = 100) -> list[dict[str, Any]]:
+        """The newest logged changes (of one constraint, when given), newest first."""
+        c = airspace_changes.c
+        stmt = select(airspace_changes).order_by(c.id.desc()).limit(limit)
+        if constraint_id is not None:
+            stmt = stmt.where(c.constraint_id == constraint_id)
+        return [dict(r._mapping) for r in self.conn.execute(stmt)]
+
+    def update_constraint(self, rec: ConstraintRecord) -> bool:
+        """Change an active constraint in place (polygon, window, band, name) with ``rec.seq``."""
+        values = row_values(rec, t.constraints)
+        for fixed in ("id", "owner", "created_at", "deleted_at"):
+            values.pop(fixed, None)
+        result = self.conn.execute(
+            update(t.constraints)
+            .where(t.constraints.c.id == rec.id, t.constraints.c.deleted_at.is_(None))
+            .values(**values)
+        )
+        return result.rowcount == 1
