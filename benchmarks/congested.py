@@ -335,7 +335,12 @@ def print_table(out: dict[str, Any]) -> None:
         return "-" if x is None else fmt.format(x)
 
     rows = [
-        ("contracts placed (5-min window)", f(s["placed_in_window"], "{}"), ">= 100", "31"),
+        (
+            f"contracts placed ({out['config']['window_s']:g}-s window)",
+            f(s["placed_in_window"], "{}"),
+            ">= 100" if out["config"]["window_s"] >= 300 else "(5-min target)",
+            "31 in 300 s",
+        ),
         ("intents tried / dropped", f"{s['attempts']} / {s['dropped']}", "", ""),
         ("stopped by", s["stop"], "", "31 reached"),
         (

@@ -314,7 +314,7 @@ def seeds_section(runs: dict[str, dict[str, Any]]) -> str:
 def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
     s, v, c = cong["summary"], cong["verification"], cong["config"]
     rows = [
-        ["contracts placed in the 5-min window", s["placed_in_window"], ">= 100", 31],
+        [f"contracts placed in the {c['window_s']:g}-s window", s["placed_in_window"], ">= 100", 31],
         ["intents tried / dropped / errors", f"{s['attempts']} / {s['dropped']} / {s['errors']}", "", ""],
         ["stopped by", s["stop"], "saturation", "31 reached"],
         [
@@ -406,7 +406,8 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
         ]
         for r in cong["records"]
     ]
-    text = f"""## Congested airspace (the paper's section VI-C at 3x its density)
+    density = c["rate_per_s"] / c["paper_rate_per_s"]
+    text = f"""## Congested airspace (the paper's section VI-C at {density:.1f}x its density)
 
 Run against the service over HTTP (`benchmarks/congested.py`): window start {c["window_start"]},
 {c["window_s"]:.0f}-s window, Poisson requests at {c["rate_per_s"]:.3f}/s
