@@ -12,7 +12,8 @@ metres) confirms each candidate. Then, in the same transaction:
   contract; until then the old contract stays published and reserved. The OVN changes at the commit and
   the operator gets events (``replan`` now, ``replanned`` or the rejection later). No route: Rejected
   with the reason and the constraint's id.
-* **Activated** (or Accepted but already departed): flagged, not moved; the operator gets an
+* **Activated** (or Accepted but already departed), and operations planned through the flight_planning
+  interface (their volumes are the driver's, not a route of ours): flagged, not moved; the operator gets an
   ``airspace_change`` event and subscribed USSs a notification of the intent.
 
 A deleted constraint frees airspace and invalidates nothing: the operations it still meets (a pending
@@ -142,6 +143,8 @@ def _handle(
     assert op is not None
     now = time.time()
     departed = op.departure is not None and op.departure <= now
+    if op.intent.get("source") == "flight_planning":  # the test driver's own volumes: never re-planned
+        return _flag(uow, ctx, op, constraint_id, reason, now)
     if op.state is OperationState.PLANNED or (op.state is OperationState.ACCEPTED and not departed):
         return _replan(uow, ctx, op, cause, constraint_id, reason, now)
     return _flag(uow, ctx, op, constraint_id, reason, now)

@@ -35,8 +35,9 @@ def _json(obj: Any) -> Any:
     return json.loads(json.dumps(obj))
 
 
-def _point(east_m: float, north_m: float) -> tuple[float, float]:
-    lon, lat, _ = GEOD.fwd(BASE_LON, BASE_LAT, 90.0, east_m) if east_m else (BASE_LON, BASE_LAT, 0)
+def _point(east_m: float, north_m: float, base: tuple[float, float] | None = None) -> tuple[float, float]:
+    lon0, lat0 = base or (BASE_LON, BASE_LAT)
+    lon, lat, _ = GEOD.fwd(lon0, lat0, 90.0, east_m) if east_m else (lon0, lat0, 0)
     lon, lat, _ = GEOD.fwd(lon, lat, 0.0, north_m) if north_m else (lon, lat, 0)
     return float(lon), float(lat)
 
@@ -45,9 +46,17 @@ def _rfc3339(t: float) -> StringBasedDateTime:
     return StringBasedDateTime(datetime.fromtimestamp(t, UTC))
 
 
-def fp_volume(x0: float, x1: float, t0: float, t1: float, lo: float = 50.0, hi: float = 120.0) -> fp.Volume4D:
-    """An interface Volume4D: a box from ``x0`` to ``x1`` metres east of the base, 200 m north-south."""
-    corners = [_point(x0, 0.0), _point(x1, 0.0), _point(x1, 200.0), _point(x0, 200.0)]
+def fp_volume(
+    x0: float,
+    x1: float,
+    t0: float,
+    t1: float,
+    lo: float = 50.0,
+    hi: float = 120.0,
+    base: tuple[float, float] | None = None,
+) -> fp.Volume4D:
+    """An interface Volume4D: a box from ``x0`` to ``x1`` metres east of ``base``, 200 m north-south."""
+    corners = [_point(x, y, base) for x, y in ((x0, 0.0), (x1, 0.0), (x1, 200.0), (x0, 200.0))]
     return fp.Volume4D(
         volume=fp.Volume3D(
             outline_polygon=fp.Polygon(vertices=[fp.LatLngPoint(lng=a, lat=b) for a, b in corners]),
@@ -64,9 +73,15 @@ def fp_volume(x0: float, x1: float, t0: float, t1: float, lo: float = 50.0, hi: 
 
 
 def f3548_volume(
-    x0: float, x1: float, t0: float, t1: float, lo: float = 50.0, hi: float = 120.0
+    x0: float,
+    x1: float,
+    t0: float,
+    t1: float,
+    lo: float = 50.0,
+    hi: float = 120.0,
+    base: tuple[float, float] | None = None,
 ) -> f3548.Volume4D:
-    corners = [_point(x0, 0.0), _point(x1, 0.0), _point(x1, 200.0), _point(x0, 200.0)]
+    corners = [_point(x, y, base) for x, y in ((x0, 0.0), (x1, 0.0), (x1, 200.0), (x0, 200.0))]
     w84 = f3548.AltitudeReference.W84
     return f3548.Volume4D(
         volume=f3548.Volume3D(

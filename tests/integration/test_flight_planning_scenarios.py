@@ -427,3 +427,50 @@ def test_without_an_airspace_planning_fails_and_says_why(uss, processes):
     assert r.planning_result == "Failed" and r.flight_plan_status == "NotPlanned"
     assert "airspace" in r.notes
     assert driver.clear_area(fp_volume(-100, 500, t0, t0 + HOUR, 0, 500)).outcome.success
+
+
+def test_a_new_constraint_flags_a_flight_plan_instead_of_replanning_it(uss, processes, tmp_path):
+    """The driver's volumes are not a route of ours: an airspace change flags the operation."""
+    import httpx
+
+    from app.api.auth import SCOPE_AIRSPACE_WRITE, SCOPE_OPERATIONS_READ
+
+    driver, _ = uss
+    vertiport3 = (-77.00631616385789, 38.89772092897395)  # inside the DC scenario
+    t0 = now() + 600
+    t1 = t0 + HOUR
+    plan_id = str(uuid.uuid4())
+    r = driver.upsert(plan_id, flight_plan([fp_volume(-50, 50, t0, t1, base=vertiport3)]))
+    assert r.planning_result == "Completed", r.notes
+    [oi] = driver.shared(f3548_volume(-100, 500, t0, t1, 0, 500, base=vertiport3))
+    keys = tmp_path / "keys"
+    token = mint_dev_token(
+        AuthSettings(mode="dev", dev_key_dir=keys), "city", (SCOPE_AIRSPACE_WRITE, SCOPE_OPERATIONS_READ)
+    )
+    lon, lat = vertiport3
+    d = 0.002
+    ring = [
+        [lon - d, lat - d],
+        [lon + d, lat - d],
+        [lon + d, lat + d],
+        [lon - d, lat + d],
+        [lon - d, lat - d],
+    ]
+    from tests.timeutil import iso
+
+    body = {
+        "name": "fire",
+        "geometry": {"type": "Polygon", "coordinates": [ring]},
+        "time_start": iso(t0 - 60),
+        "time_end": iso(t1 + 60),
+    }
+    base = str(driver.http.base_url).rstrip("/")
+    resp = httpx.post(
+        f"{base}/constraints", json=body, headers={"Authorization": f"Bearer {token}"}, timeout=60
+    )
+    assert resp.status_code == 201, resp.text
+    affected = resp.json()["properties"]["affected_operations"]
+    mine = [a for a in affected if a["operation_id"] == oi.reference.id]
+    assert [a["action"] for a in mine] == ["flagged"], affected
+    [still] = driver.shared(f3548_volume(-100, 500, t0, t1, 0, 500, base=vertiport3))
+    assert still.reference.state == "Accepted"  # kept, not queued for a re-plan
