@@ -276,7 +276,7 @@ def test_hypothetical_repeated_request_and_off_nominal(uss):
 
     from uas_standards.interuss.automated_testing.flight_planning.v1 import api as fp
 
-    from tests.spec_validation import flight_planning_errors
+    from tests.spec_validation import f3548_errors, flight_planning_errors
 
     with_telemetry = flight_plan([fp_volume(0, 100, t0, t1)])
     with_telemetry.telemetry = fp.FlightTelemetry(
@@ -301,6 +301,11 @@ def test_hypothetical_repeated_request_and_off_nominal(uss):
     [nc] = driver.shared(everything(t0, t1))
     assert nc.reference.id == oi.reference.id and nc.reference.state == "Nonconforming"
     assert len(nc.details.off_nominal_volumes) == 1
+    # "Operational intent telemetry retrievable" (USS0105,2): served, or explicitly none (412)
+    tel = driver.http.get(f"/uss/v1/operational_intents/{nc.reference.id}/telemetry")
+    assert tel.status_code in (200, 412), tel.text
+    if tel.status_code == 200:
+        assert f3548_errors("GetOperationalIntentTelemetryResponse", tel.json()) == []
 
     r = driver.upsert(plan_id, flight_plan([fp_volume(0, 120, t0, t1)], "Closed"))
     assert r.planning_result == "Completed" and r.flight_plan_status == "Closed"
