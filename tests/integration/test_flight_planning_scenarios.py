@@ -48,6 +48,7 @@ def uss(processes, tmp_path):
     control = ControlUss(base, mint_dev_token(settings, "control_uss", (SCOPE_STRATEGIC_COORDINATION,)))
     assert driver.status().status == "Ready"  # PrepareFlightPlanners: readiness
     yield driver, control
+    print(f"\n{driver.calls} responses checked against the shared YAMLs (a schema error fails the call)")
     driver.close()
     control.close()
 
