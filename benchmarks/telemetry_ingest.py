@@ -6,7 +6,9 @@ Activated operations: each planned by the service's own ``submit_operation`` and
 contract made of its reservation corridors (no Monte-Carlo, as in ``benchmarks/service_load.py``),
 then activated through the lifecycle use case. Their nominal positions (along the route at cruise
 speed, 1 Hz) are posted in batches of ``--batch`` reports by ``--clients`` concurrent HTTP clients:
-every batch is checked by the conformance monitor and stored in one transaction.
+every batch is checked by the conformance monitor and stored in one transaction. First paced at
+``--rate`` batches/s (open loop: 50 batches of 100 = 5,000 reports/s, 1 Hz from 5,000 aircraft), then
+as fast as the clients go.
 
 Targets (issue 12): >= 5,000 reports/s on one API process in batches of 100, p95 <= 50 ms a batch.
 Also printed: batches whose answer was not Activated (the nominal positions conform), a retried batch
@@ -16,7 +18,7 @@ or not at all (counted per batch in the database).
 The reports run ahead of the wall clock (whole flights are posted in seconds), so the server runs with
 ``CONFORMANCE_MAX_FUTURE_S`` of a day and the gap monitor off (no worker runs).
 
-    python benchmarks/telemetry_ingest.py [--operations 40] [--batch 100] [--clients 8]
+    python benchmarks/telemetry_ingest.py [--operations 100] [--batch 100] [--clients 4] [--rate 50]
 """
 
 from __future__ import annotations
@@ -160,23 +162,35 @@ def start_server(url: str, port: int) -> subprocess.Popen:
     raise SystemExit("the API server did not start")
 
 
-def post_all(base: str, batches: list[tuple[str, dict]], clients: int, stop: threading.Event | None = None):
-    """POST every batch with ``clients`` threads; returns (latencies s, states, errors, wall s)."""
+def post_all(
+    base: str,
+    batches: list[tuple[str, dict]],
+    clients: int,
+    stop: threading.Event | None = None,
+    rate: float | None = None,
+):
+    """POST every batch with ``clients`` threads, as fast as they go or paced at ``rate`` batches/s
+    (open loop: batch k is due at start + k / rate); returns (latencies s, states, errors, wall s)."""
     work: queue.Queue = queue.Queue()
-    for b in batches:
-        work.put(b)
+    for k, b in enumerate(batches):
+        work.put((k, b))
     lat: list[float] = []
     states: dict[str, int] = {}
     errors: list[str] = []
     mutex = threading.Lock()
+    t_start = time.perf_counter() + 0.2
 
     def run() -> None:
         with httpx.Client(base_url=base, timeout=30) as client:
             while not (stop is not None and stop.is_set()):
                 try:
-                    op_id, body = work.get_nowait()
+                    k, (op_id, body) = work.get_nowait()
                 except queue.Empty:
                     return
+                if rate:
+                    due = t_start + k / rate
+                    if (wait := due - time.perf_counter()) > 0:
+                        time.sleep(wait)
                 t = time.perf_counter()
                 try:
                     r = client.post(f"/operations/{op_id}/telemetry", json=body)
@@ -204,9 +218,10 @@ def post_all(base: str, batches: list[tuple[str, dict]], clients: int, stop: thr
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--operations", type=int, default=40)
+    ap.add_argument("--operations", type=int, default=100)
     ap.add_argument("--batch", type=int, default=100)
-    ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--clients", type=int, default=4)
+    ap.add_argument("--rate", type=float, default=50.0, help="paced phase: batches per second")
     ap.add_argument("--port", type=int, default=0)
     args = ap.parse_args()
 
@@ -232,12 +247,20 @@ def main() -> int:
     base = f"http://127.0.0.1:{args.port}"
     server = start_server(url, args.port)
     try:
-        warm, rest = batches[: args.clients], batches[args.clients :]
-        post_all(base, warm, args.clients)  # warm-up: connections, promise cache of a few operations
-        half = len(rest) // 2
-        measured, killed = rest[:half], rest[half:]
-        lat, states, errors, wall = post_all(base, measured, args.clients)
-        n_reports = sum(len(b[1]["reports"]) for b in measured)
+        # warm-up: one batch of every operation (the server reads each contract once, then caches it)
+        firsts: dict[str, int] = {}
+        for k, (op_id, _) in enumerate(batches):
+            firsts.setdefault(op_id, k)
+        warm = [batches[k] for k in firsts.values()]
+        rest = [b for k, b in enumerate(batches) if k not in set(firsts.values())]
+        post_all(base, warm, args.clients)
+        third = len(rest) // 3
+        paced, flat, killed = rest[:third], rest[third : 2 * third], rest[2 * third :]
+        # open loop at the target rate (1 Hz from rate x batch aircraft), then as fast as it goes
+        p_lat, p_states, p_errors, p_wall = post_all(base, paced, max(args.clients, 8), rate=args.rate)
+        lat, states, errors, wall = post_all(base, flat, args.clients)
+        n_paced = sum(len(b[1]["reports"]) for b in paced)
+        n_reports = sum(len(b[1]["reports"]) for b in flat)
         # a retried batch is stored once
         with httpx.Client(base_url=base, timeout=30) as c:
             again = [
@@ -279,14 +302,20 @@ def main() -> int:
     print()
     print("| measure | value | target |")
     print("|---|---|---|")
-    print(f"| batches posted | {len(lat)} ({n_reports} reports) | |")
-    print(f"| ingest throughput | {n_reports / wall:,.0f} reports/s | >= 5,000 |")
+    print(f"| paced at {args.rate:g} batches/s: batches | {len(p_lat)} ({n_paced} reports) | |")
+    print(f"| paced: achieved throughput | {n_paced / p_wall:,.0f} reports/s | >= 5,000 |")
     print(
-        f"| batch latency p50 / p95 / max | {1000 * pct(lat, 50):.1f} / {1000 * pct(lat, 95):.1f} / "
-        f"{1000 * max(lat):.1f} ms | p95 <= 50 ms |"
+        f"| paced: batch latency p50 / p95 / max | {1000 * pct(p_lat, 50):.1f} / "
+        f"{1000 * pct(p_lat, 95):.1f} / {1000 * max(p_lat):.1f} ms | p95 <= 50 ms |"
     )
-    print(f"| answers by state | {states} | all Activated |")
-    print(f"| errors | {len(errors)} {errors[:3]} | 0 |")
+    print(f"| as fast as {args.clients} clients go: batches | {len(lat)} ({n_reports} reports) | |")
+    print(f"| unpaced: throughput | {n_reports / wall:,.0f} reports/s | |")
+    print(
+        f"| unpaced: batch latency p50 / p95 | {1000 * pct(lat, 50):.1f} / {1000 * pct(lat, 95):.1f} ms | |"
+    )
+    all_states = {k: p_states.get(k, 0) + states.get(k, 0) for k in {*p_states, *states}}
+    print(f"| answers by state | {all_states} | all Activated |")
+    print(f"| errors | {len(errors) + len(p_errors)} {(p_errors + errors)[:3]} | 0 |")
     print(f"| retried batches stored again | {sum(again)} of {len(again)} batches | 0 |")
     print(
         f"| kill -9 mid-load: batches whole / absent / partial | {whole} / {absent} / {partial} | partial 0 |"

@@ -7,6 +7,7 @@ version, so a batch of telemetry reads the contract from the database only after
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -70,9 +71,14 @@ PROMISES = PromiseCache()
 def operation_frame(op: OperationRecord) -> LocalFrame:
     """The operation's own local metric frame: centred on its route's origin (its airspace's centre
     when it has no route)."""
-    if op.route is not None:
-        return LocalFrame(*op.route.waypoints_wgs84[0])
-    return LocalFrame(*op.origin_lonlat)
+    lon, lat = op.route.waypoints_wgs84[0] if op.route is not None else op.origin_lonlat
+    return _frame(float(lon), float(lat))
+
+
+@functools.lru_cache(maxsize=4096)
+def _frame(lon: float, lat: float) -> LocalFrame:
+    """Frames are costly to build (pyproj, ~20 ms) and never change: one per origin."""
+    return LocalFrame(lon, lat)
 
 
 def load_promise(uow: Any, op: OperationRecord, ctx: Any) -> Promise:
@@ -109,10 +115,9 @@ def load_promise(uow: Any, op: OperationRecord, ctx: Any) -> Promise:
 def flight_model_of(uow: Any, op: OperationRecord, ctx: Any) -> Any:
     """The contract's stated flight model, or (contracts from before it was stored) the service's
     planning promise: schedule keeping within PLANNING_ALONG_TRACK_TOLERANCE_M from the MC take-off disc."""
-    status = uow.flight.get(op.id)
-    if status is not None and status.flight_model:
+    if op.flight_model:
         try:
-            return FlightModel.from_json(status.flight_model)
+            return FlightModel.from_json(op.flight_model)
         except FlightModelError:
             pass
     radius = op.monte_carlo.get("initial_radius_m", ctx.settings.monte_carlo.initial_radius_m)

@@ -193,9 +193,10 @@ def _ingest(
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
     with ctx.locked() if locked else ctx.uow() as uow:
-        op = uow.operations.get(operation_id, for_update=True)
-        if op is None:
+        locked_op = uow.telemetry.lock_operation(operation_id)
+        if locked_op is None:
             raise NotFound(f"operation {operation_id} not found")
+        op, status = locked_op
         if owner is not None and op.owner != owner:
             raise NotManager(f"operation {operation_id} belongs to another operator")
         if op.state not in IN_FLIGHT:
@@ -203,10 +204,9 @@ def _ingest(
                 f"operation {operation_id} is {op.state.value}: telemetry needs an activated operation"
             )
         promise = PROMISES.get(uow, op, ctx)
-        status = uow.flight.get(op.id)
-        _check_life(op, reports, life_of(op, promise, settings, status.activated_at if status else None))
+        _check_life(op, reports, life_of(op, promise, settings, status.activated_at))
         local = _reports_local(promise.frame, reports)
-        last = status.last_report_at if status else None
+        last = status.last_report_at
         previous = last if last is not None and last < local.t[0] else None
         check = check_reports(
             local,
@@ -217,7 +217,7 @@ def _ingest(
             previous_time=previous if op.state is OperationState.ACTIVATED else None,
         )
         state = FlightState(op.state.value)
-        since = status.nonconforming_since if status else None
+        since = status.nonconforming_since
         # only reports newer than the newest stored one drive the state (a late retry does not)
         fresh = np.ones(len(local), dtype=bool) if last is None else local.t > last
         idx = np.flatnonzero(fresh)
@@ -236,7 +236,6 @@ def _ingest(
         if (final is not None or refresh) and not locked:
             return None  # roll back (nothing written), re-run under the airspace lock
         stored = uow.telemetry.add_batch(op.id, _batch(reports, check))
-        newest = float(local.t[-1])
         violations = [v for i in idx for v in check.violations[i]]
         if final is not None or refresh:
             op = off_nominal.flight_state_change(
@@ -250,7 +249,6 @@ def _ingest(
                 uss=ctx.settings.uss,
                 nonconforming_since=final.nonconforming_since if final else since,
             )
-        uow.flight.touch_report(op.id, max(newest, last or newest))
         return IngestResult(op, len(reports), stored, violations[:MAX_VIOLATIONS_OUT])
 
 

@@ -9,7 +9,9 @@
   operations): in the same 4D GiST as everything the planner avoids.
 * ``telemetry``: append-only position reports. The primary key (operation_id, time) is the btree for
   "reports of one operation after t" and makes a retried batch idempotent (ON CONFLICT DO NOTHING);
-  a GiST on the position serves spatial queries.
+  a GiST on the position serves spatial queries. No foreign key to ``operations``: its per-row trigger
+  was 40 % of a 100-report insert, and the ingest holds the operation's row lock when it inserts
+  (operations are never deleted; TRUNCATE ... CASCADE lists the table).
 * ``operator_events``: the operator's event stream; ``id`` (bigserial) is the SSE ``Last-Event-ID``;
   (owner, id) serves "my events after id", (operation_id, id) an operation's history.
 
@@ -41,15 +43,15 @@ ALTER TABLE operations
     ADD COLUMN last_report_at timestamptz,
     ADD COLUMN nonconforming_since timestamptz,
     ADD COLUMN conformance_reason text;
--- the janitor's gap check: Activated operations by their last report
-CREATE INDEX operations_in_flight_idx ON operations (last_report_at)
-    WHERE state IN ('Activated', 'Nonconforming', 'Contingent');
+-- No index on last_report_at: every telemetry batch moves it, and an indexed column would stop those
+-- updates from being HOT (each would write every index of operations). The janitor's gap check
+-- reads the few operations in flight through operations_state_idx.
 
 ALTER TABLE volumes DROP CONSTRAINT volumes_kind;
 ALTER TABLE volumes ADD CONSTRAINT volumes_kind CHECK (kind IN ('contract', 'reservation', 'off_nominal'));
 
 CREATE TABLE telemetry (
-    operation_id uuid NOT NULL REFERENCES operations (id) ON DELETE CASCADE,
+    operation_id uuid NOT NULL,  -- no FK: ingest locks the operation row first; operations are never deleted
     time timestamptz NOT NULL,
     position geometry(Point, 4326) NOT NULL,
     altitude_m double precision NOT NULL,
@@ -81,7 +83,6 @@ DROP TABLE IF EXISTS telemetry;
 DELETE FROM volumes WHERE kind = 'off_nominal';
 ALTER TABLE volumes DROP CONSTRAINT volumes_kind;
 ALTER TABLE volumes ADD CONSTRAINT volumes_kind CHECK (kind IN ('contract', 'reservation'));
-DROP INDEX IF EXISTS operations_in_flight_idx;
 CREATE TABLE uss_intent_states (
     operation_id uuid PRIMARY KEY REFERENCES operations (id) ON DELETE CASCADE,
     state text NOT NULL CONSTRAINT uss_intent_states_state

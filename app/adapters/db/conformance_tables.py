@@ -15,9 +15,7 @@ from app.adapters.db.tables import metadata
 telemetry = Table(
     "telemetry",
     metadata,
-    Column(
-        "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), primary_key=True
-    ),
+    Column("operation_id", UUID(as_uuid=True), primary_key=True),  # no FK (migration 0102)
     Column("time", DateTime(timezone=True), primary_key=True),
     Column("position", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
     Column("altitude_m", Float, nullable=False),

@@ -1,8 +1,9 @@
 """Repositories of flight conformance: telemetry, operator events, the operation's conformance columns.
 
-Telemetry ingest is one statement per batch: ``INSERT ... SELECT FROM unnest(arrays) ON CONFLICT DO
-NOTHING``: one round trip whatever the batch size, idempotent on (operation_id, time), and inside the
-caller's transaction (a batch is stored whole or not at all).
+Telemetry ingest is one statement per batch (``INSERT ... SELECT FROM jsonb_to_recordset(...) ON
+CONFLICT DO NOTHING``, with the operation's ``last_report_at`` moved on in the same statement): one
+round trip whatever the batch size, idempotent on (operation_id, time), and inside the caller's
+transaction (a batch is stored whole or not at all).
 """
 
 from __future__ import annotations
@@ -11,22 +12,35 @@ import json
 from typing import Any
 from uuid import UUID
 
-from sqlalchemy import Connection, Row, text
+from sqlalchemy import Connection, Row, select, text
 
+from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, to_dt
+from app.adapters.db.repositories import _operation
 from app.services.flight_records import FlightStatus, OperatorEvent, TelemetryBatch, TelemetryRecord
+from app.services.model import OperationRecord
 
+# One statement per batch: the reports arrive as one JSON array (cheap to send), are inserted with
+# ON CONFLICT DO NOTHING (a retried batch is stored once) and the operation's last_report_at moves on.
 _INSERT = text(
     """
-    INSERT INTO telemetry (operation_id, time, position, altitude_m, ground_speed_mps, track_deg,
-                           accuracy_h_m, accuracy_v_m, conforming)
-    SELECT :op, to_timestamp(u.t), ST_SetSRID(ST_MakePoint(u.lon, u.lat), 4326), u.alt, u.gs, u.trk,
-           u.ah, u.av, u.ok
-      FROM unnest(CAST(:t AS float8[]), CAST(:lon AS float8[]), CAST(:lat AS float8[]),
-                  CAST(:alt AS float8[]), CAST(:gs AS float8[]), CAST(:trk AS float8[]),
-                  CAST(:ah AS float8[]), CAST(:av AS float8[]), CAST(:ok AS boolean[]))
-           AS u(t, lon, lat, alt, gs, trk, ah, av, ok)
-    ON CONFLICT (operation_id, time) DO NOTHING
+    WITH r AS (
+        SELECT * FROM jsonb_to_recordset(CAST(:rows AS jsonb))
+            AS r(t float8, lon float8, lat float8, alt float8, gs float8, trk float8, ah float8, av float8,
+                 ok boolean)
+    ), ins AS (
+        INSERT INTO telemetry (operation_id, time, position, altitude_m, ground_speed_mps, track_deg,
+                               accuracy_h_m, accuracy_v_m, conforming)
+        SELECT :op, to_timestamp(r.t), ST_SetSRID(ST_MakePoint(r.lon, r.lat), 4326), r.alt, r.gs, r.trk,
+               r.ah, r.av, r.ok
+          FROM r
+        ON CONFLICT (operation_id, time) DO NOTHING
+        RETURNING 1
+    ), touched AS (
+        UPDATE operations SET last_report_at = greatest(last_report_at, (SELECT to_timestamp(max(t)) FROM r))
+         WHERE id = :op
+    )
+    SELECT count(*) FROM ins
     """
 )
 
@@ -42,25 +56,34 @@ class TelemetryRepository:
         self.conn = conn
 
     def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int:
-        """Store the batch (reports already stored at the same time are skipped); returns rows added."""
+        """Store the batch (reports already stored at the same time are skipped) and move the
+        operation's ``last_report_at`` to the batch's newest time; returns the rows added."""
         if not len(batch):
             return 0
-        result = self.conn.execute(
-            _INSERT,
-            {
-                "op": operation_id,
-                "t": batch.time,
-                "lon": batch.lon,
-                "lat": batch.lat,
-                "alt": batch.altitude_m,
-                "gs": batch.ground_speed_mps,
-                "trk": batch.track_deg,
-                "ah": batch.accuracy_h_m,
-                "av": batch.accuracy_v_m,
-                "ok": batch.conforming,
-            },
+        cols = zip(
+            batch.time,
+            batch.lon,
+            batch.lat,
+            batch.altitude_m,
+            batch.ground_speed_mps,
+            batch.track_deg,
+            batch.accuracy_h_m,
+            batch.accuracy_v_m,
+            batch.conforming,
+            strict=True,
         )
-        return int(result.rowcount)
+        rows = [
+            {"t": ts, "lon": x, "lat": y, "alt": z, "gs": gs, "trk": trk, "ah": ah, "av": av, "ok": ok}
+            for ts, x, y, z, gs, trk, ah, av, ok in cols
+        ]
+        return int(self.conn.execute(_INSERT, {"op": operation_id, "rows": json.dumps(rows)}).scalar_one())
+
+    def lock_operation(self, operation_id: UUID) -> tuple[OperationRecord, FlightStatus] | None:
+        """The operation, row-locked (FOR UPDATE), with its conformance columns: one round trip."""
+        row = self.conn.execute(
+            select(t.operations).where(t.operations.c.id == operation_id).with_for_update()
+        ).one_or_none()
+        return None if row is None else (_operation(row), _status(row))
 
     def after(
         self, operation_id: UUID, after: float | None = None, limit: int = 1000
@@ -168,6 +191,17 @@ def _event(row: Row) -> OperatorEvent:
     )
 
 
+def _status(row: Row) -> FlightStatus:
+    return FlightStatus(
+        flight_model=row.flight_model,
+        activated_at=from_dt(row.activated_at),
+        ended_at=from_dt(row.ended_at),
+        last_report_at=from_dt(row.last_report_at),
+        nonconforming_since=from_dt(row.nonconforming_since),
+        conformance_reason=row.conformance_reason,
+    )
+
+
 class FlightStatusRepository:
     """The conformance columns of ``operations`` (migration 0102)."""
 
@@ -182,16 +216,7 @@ class FlightStatusRepository:
             ),
             {"id": operation_id},
         ).one_or_none()
-        if row is None:
-            return None
-        return FlightStatus(
-            flight_model=row.flight_model,
-            activated_at=from_dt(row.activated_at),
-            ended_at=from_dt(row.ended_at),
-            last_report_at=from_dt(row.last_report_at),
-            nonconforming_since=from_dt(row.nonconforming_since),
-            conformance_reason=row.conformance_reason,
-        )
+        return None if row is None else _status(row)
 
     def save(self, operation_id: UUID, status: FlightStatus) -> None:
         self.conn.execute(
