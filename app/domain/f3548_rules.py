@@ -27,7 +27,8 @@ activation (SCD0025, SCD0045).
 intent before any conflict is looked at: a start beyond the plan horizon (OPIN0030, for a new or
 modified Accepted intent), an end already in the past (the "recently ended" flight: USS0105,1 with
 GEN0100/GEN0105's synchronised clock), too many vertices (OPIN0020), off-nominal volumes in a nominal
-state (OPIN0015). :func:`discoverable` says which states are shared (OPIN0025: Accepted onwards;
+state (OPIN0015), a transition the F3548 lifecycle does not have (e.g. Activated back to Accepted).
+:func:`discoverable` says which states are shared (OPIN0025: Accepted onwards;
 OPIN0040: an ended, closed or cancelled intent is gone). :func:`may_change` is OPIN0035: only the
 managing USS changes its intents.
 
@@ -319,7 +320,9 @@ def intent_problems(
     if target in OFF_NOMINAL_STATES and not off_nominal:
         out.append(IntentProblem("OPIN0015", f"an intent in state {target} needs off-nominal volumes"))
     if not transition_allowed(current, target):
-        out.append(IntentProblem("SCD0005", f"an intent cannot go from {current or 'nothing'} to {target}"))
+        out.append(
+            IntentProblem("F3548 lifecycle", f"an intent cannot go from {current or 'nothing'} to {target}")
+        )
     return out
 
 

@@ -220,8 +220,8 @@ def _plan(
             owner,
             UserNotificationRecord(
                 observed_at=time.time(),
-                message=f"flight plan {flight_plan_id} is {target} in conflict with {n} intent(s) "
-                "of lower or permitted priority",
+                message=f"flight plan {flight_plan_id} is {target} in conflict with {n} other intent(s) "
+                "(allowed by the F3548 priority rules)",
                 conflicts="Single" if n == 1 else "Multiple",
                 flight_plan_id=flight_plan_id,
             ),

@@ -171,7 +171,7 @@ def test_opin0015_off_nominal_volumes_only_off_nominal():
 def test_invalid_transition_is_a_problem():
     now = time.time()
     v = square(t0=now - 60)
-    assert "SCD0005" in reqs(r.intent_problems("Accepted", "Activated", [v], [], now))
+    assert "F3548 lifecycle" in reqs(r.intent_problems("Accepted", "Activated", [v], [], now))
 
 
 def test_opin0025_opin0040_discoverability_and_opin0035_manager():
