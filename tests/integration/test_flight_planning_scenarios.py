@@ -92,6 +92,18 @@ def test_flight_intent_validation(uss):
     shared = driver.shared(everything(t0, t1))
     assert len(shared) == 1 and shared[0].reference.state == "Accepted"
     assert shared[0].details.off_nominal_volumes == []  # OPIN0015
+    # the intent covers the flight's whole area (a superset of basic_information.area) and time
+    from shapely.geometry import Polygon
+
+    [asked] = valid.basic_information.area
+    [got] = shared[0].details.volumes
+    asked_poly = Polygon([(p.lng, p.lat) for p in asked.volume.outline_polygon.vertices])
+    got_poly = Polygon([(p.lng, p.lat) for p in got.volume.outline_polygon.vertices])
+    assert got_poly.buffer(1e-9).covers(asked_poly)
+    assert got.time_start.value.datetime <= asked.time_start.value.datetime
+    assert got.time_end.value.datetime >= asked.time_end.value.datetime
+    assert got.volume.altitude_lower.value <= asked.volume.altitude_lower.value
+    assert got.volume.altitude_upper.value >= asked.volume.altitude_upper.value
     d = driver.delete(valid_id)
     assert d.planning_result == "Completed" and d.flight_plan_status == "Closed"
     assert ids_shared(driver, t0, t1) == []  # OPIN0040: non-discoverable once ended
