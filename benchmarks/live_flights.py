@@ -102,6 +102,15 @@ def main() -> int:
     ap.add_argument("--lead-s", type=float, default=1500.0, help="first departure this long after now")
     ap.add_argument("--spread-s", type=float, default=300.0, help="departures spread over this long")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--aircraft", type=int, default=None, help="Monte-Carlo fleet per contract (service default)"
+    )
+    ap.add_argument(
+        "--initial-radius-m",
+        type=float,
+        default=None,
+        help="the contracts' take-off disc (service default: 30)",
+    )
     args = ap.parse_args()
 
     from app.domain.volume4d import Volume4D, f3548_time
@@ -163,6 +172,9 @@ def main() -> int:
                 "latest_departure": f3548_time(dep + 300)["value"],
                 "cruise_speed_mps": 15,
             }
+            mc = {"aircraft": args.aircraft, "initial_radius_m": args.initial_radius_m}
+            if any(v is not None for v in mc.values()):
+                body["monte_carlo"] = {k: v for k, v in mc.items() if v is not None}
             r = client.post("/operations", json=body)
             if r.status_code == 202:
                 submitted.append(r.json()["id"])

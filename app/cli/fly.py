@@ -141,13 +141,17 @@ class Summary:
             "ingest_reports_per_s": round(self.reports_posted / self.wall_s, 1) if self.wall_s else None,
             "post_p50_ms": ms(_pct(self.post_latency_s, 50)),
             "post_p95_ms": ms(_pct(self.post_latency_s, 95)),
-            "detection_delay_p50_s": _pct(self.detection_delay_s, 50),
-            "detection_delay_p95_s": _pct(self.detection_delay_s, 95),
-            "detection_delay_max_s": max(self.detection_delay_s) if self.detection_delay_s else None,
+            "detection_delay_p50_s": _round(_pct(self.detection_delay_s, 50)),
+            "detection_delay_p95_s": _round(_pct(self.detection_delay_s, 95)),
+            "detection_delay_max_s": _round(max(self.detection_delay_s) if self.detection_delay_s else None),
             "state_change_p95_ms": ms(_pct(self.change_latency_s, 95)),
             "state_change_max_ms": ms(max(self.change_latency_s) if self.change_latency_s else None),
             "errors": self.errors[:10],
         }
+
+
+def _round(x: float | None) -> float | None:
+    return None if x is None else round(x, 1)
 
 
 class Client:
