@@ -52,5 +52,6 @@ def test_schemathesis_over_the_flight_planning_endpoints(processes, tmp_path):
     ]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     print(run.stdout[-20000:], run.stderr[-4000:])  # shown by pytest when the test fails
-    assert "flight_planning" in run.stdout  # the filter selected the new operations
+    # the filter selected the 6 new operations: 5 of flight_planning v1 and POST /uss/v1/reports
+    assert "Selected: 6/" in run.stdout
     assert run.returncode == 0, "schemathesis found failures (see the captured output)"
