@@ -4,12 +4,14 @@ are the published volumes clean afterwards?
 Runs its own service (fresh database, ``python -m app serve`` and ONE ``python -m app worker``, DC
 airspace, authentication off, loopback only). Steps:
 
-1. ``--operations`` (20) intents on DC route 0 -> 2 and back, departing from now + ``--lead-min``
-   minutes, one a minute, are submitted and accepted (setup, not measured).
-2. A ``--box-m`` (350 m) square constraint over the middle of route 0 -> 2's first contract, active
-   through every flight, is posted (``POST /constraints``, timed: the answer lists the operations met
-   and does not wait for their re-plans). Then ``--probes`` (20) more constraints, small boxes that meet
-   no operation, are posted and timed too: p95 of all the posts.
+1. Intents on DC route 0 -> 2 and back, departing from now + ``--lead-min`` minutes, one a minute, are
+   submitted until ``--operations`` (20) are accepted (setup, not measured; the ones the commit check
+   refuses are listed with their reasons).
+2. A ``--box-m`` (350 m) square constraint, centred on the OV of the first contract where it meets the
+   most contracts, active through every flight, is posted (``POST /constraints``, timed: the answer
+   lists the operations met and does not wait for their re-plans). While the re-plans run, ``--probes`` (20) more constraints,
+   small boxes that meet no operation, are posted one every ``--probe-every-s`` and timed too: p95 of
+   all the posts (they wait for the airspace lock the re-planning worker holds at times).
 3. Until every operation met is handled (Accepted on a new route version whose contract has committed,
    or Rejected with a reason): the time from the post to the last one handled, with one worker.
 4. An independent check of every published contract (``GET /operations/{id}/contract``):
@@ -158,6 +160,28 @@ def box_around(lon: float, lat: float, half_m: float) -> dict:
     return {"type": "Polygon", "coordinates": [ring]}
 
 
+def best_box_centre(contracts: dict[str, list[dict]], half_m: float) -> tuple[float, float]:
+    """The centre (lon, lat), among the OV centres of the first contract, of the box that meets the most
+    contracts (ties: the one nearest the contract's middle)."""
+    first = next(iter(contracts.values()))
+    plane = Plane(*np.mean(first[0]["geometry"]["coordinates"][0][:-1], axis=0))
+    polys = {
+        i: shapely.union_all([plane.polygon(f["geometry"]["coordinates"][0]) for f in fs])
+        for i, fs in contracts.items()
+    }
+    best, best_n = (0.0, 0.0), -1
+    mid = len(first) // 2
+    for k in sorted(range(len(first)), key=lambda j: abs(j - mid)):
+        ring = np.asarray(first[k]["geometry"]["coordinates"][0][:-1], dtype=float)
+        lon, lat = ring.mean(axis=0)
+        x, y = plane.tr.transform(lon, lat)
+        b = shapely.box(x - half_m, y - half_m, x + half_m, y + half_m)
+        n = sum(1 for p in polys.values() if p.intersects(b))
+        if n > best_n:
+            best, best_n = (float(lon), float(lat)), n
+    return best
+
+
 def handled(op: dict, before: dict) -> bool:
     if op["state"] == "Rejected":
         return bool(op.get("rejection_reason"))
@@ -173,8 +197,10 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
     http = httpx.Client(base_url=base, timeout=300)
     http.put("/airspace", json=scenario).raise_for_status()
     t0 = time.time() + args.lead_min * 60.0
-    ids = []
-    for k in range(args.operations):
+    ids: list[str] = []
+    setup_rejected: list[str] = []
+    k = 0
+    while len(ids) < args.operations and k < 3 * args.operations:
         o, d = ("0", "2") if k % 2 == 0 else ("2", "0")
         body = {
             "origin": o,
@@ -184,18 +210,19 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
             "cruise_speed_mps": 15,
             "monte_carlo": {"aircraft": args.aircraft, "seed": k + 1},
         }
+        k += 1
         r = http.post("/operations", params={"wait": "true", "timeout": 240}, json=body)
         r.raise_for_status()
         op = r.json()
-        if op["state"] != "Accepted":
-            raise RuntimeError(f"setup: operation {k} is {op['state']}: {op.get('rejection_reason')}")
-        ids.append(op["id"])
+        if op["state"] == "Accepted":
+            ids.append(op["id"])
+        else:  # the commit check refused it (reported): submit the next one
+            setup_rejected.append(f"{op['state']}: {op.get('rejection_reason')}")
     print(f"{len(ids)} operations accepted", file=sys.stderr)
+    submitted = k
     before = {i: http.get(f"/operations/{i}").json() for i in ids}
-    first = http.get(f"/operations/{ids[0]}/contract").json()["features"]
-    mid = first[len(first) // 2]["geometry"]["coordinates"][0]
-    lon = float(np.mean([c[0] for c in mid[:-1]]))
-    lat = float(np.mean([c[1] for c in mid[:-1]]))
+    contracts0 = {i: http.get(f"/operations/{i}/contract").json()["features"] for i in ids}
+    lon, lat = best_box_centre(contracts0, args.box_m / 2.0)
     start = min(parse_time(b["departure"]) for b in before.values()) - 60.0
     end = max(parse_time(b["arrival"]) for b in before.values()) + 3600.0
     main = {
@@ -211,23 +238,33 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
     answer = r.json()
     affected = answer["properties"].get("affected_operations", [])
     met = [a["operation_id"] for a in affected]
-    # probes: small boxes in the far north-east corner of the bounds, meeting no operation
-    bounds = next(f for f in scenario["features"] if f["properties"]["kind"] == "operational_bounds")
-    bx = np.asarray(bounds["geometry"]["coordinates"][0], dtype=float)
-    px, py = bx[:, 0].max() - 0.002, bx[:, 1].max() - 0.002
-    for k in range(args.probes):
-        probe = {
-            "name": f"probe {k}",
-            "geometry": box_around(px - 0.0004 * k, py, 20.0),
-            "time_start": iso(start),
-            "time_end": iso(start + 600.0),
-        }
-        t = time.monotonic()
-        http.post("/constraints", json=probe).raise_for_status()
-        post_ms.append(1000.0 * (time.monotonic() - t))
+    # probes while the re-plans run, one every --probe-every-s: small boxes beside the vertiports no
+    # operation here uses (5-9), meeting none of them
+    pads = [f for f in scenario["features"] if f["properties"].get("kind") == "vertiport"]
+    spare = [
+        f["geometry"]["coordinates"] for f in pads if str(f["properties"]["id"]) in {"5", "6", "7", "8", "9"}
+    ]
+    probe_met = 0
+    probes = 0
+    next_probe = time.monotonic()
     deadline = time.monotonic() + args.timeout_s
     done_at: dict[str, float] = {}
-    while len(done_at) < len(met) and time.monotonic() < deadline:
+    while (len(done_at) < len(met) or probes < args.probes) and time.monotonic() < deadline:
+        if probes < args.probes and time.monotonic() >= next_probe:
+            vx, vy = spare[probes % len(spare)]
+            probe = {
+                "name": f"probe {probes}",
+                "geometry": box_around(vx + 0.0008 * (1 + probes // len(spare)), vy, 20.0),
+                "time_start": iso(start),
+                "time_end": iso(start + 600.0),
+            }
+            t = time.monotonic()
+            r = http.post("/constraints", json=probe)
+            post_ms.append(1000.0 * (time.monotonic() - t))
+            r.raise_for_status()
+            probe_met += len(r.json()["properties"].get("affected_operations", []))
+            probes += 1
+            next_probe = t + args.probe_every_s
         for i in met:
             if i in done_at:
                 continue
@@ -246,6 +283,8 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
     pairs = find_conflicts({i: [volume4d(f) for f in feats] for i, feats in contracts.items()})
     states = [final[i]["state"] for i in met]
     return {
+        "setup_submitted": submitted,
+        "setup_rejected": setup_rejected,
         "operations": len(ids),
         "met": len(met),
         "handled": len(done_at),
@@ -260,6 +299,7 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
         "post_p50_ms": statistics.median(post_ms),
         "post_p95_ms": p95(post_ms),
         "posts": len(post_ms),
+        "probe_met": probe_met,
         "volumes_checked": sum(len(v) for v in contracts.values()),
         "volumes_meeting_zones": len(zone_hits),
         "zone_hit_examples": zone_hits[:5],
@@ -272,6 +312,7 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
 
 def print_table(s: dict[str, Any], args: argparse.Namespace) -> None:
     rows = [
+        ("setup: submitted / accepted", f"{s['setup_submitted']} / {s['operations']}", ""),
         ("accepted operations under the constraint", f"{s['met']} of {s['operations']}", ""),
         (
             "handled (re-planned / rejected with a reason)",
@@ -281,7 +322,7 @@ def print_table(s: dict[str, Any], args: argparse.Namespace) -> None:
         ("time from POST to the last one handled", f"{s['all_handled_s']:.1f} s", "<= 60 s"),
         ("POST /constraints over the operations", f"{s['post_main_ms']:.0f} ms", ""),
         (
-            f"POST /constraints p50 / p95 ({s['posts']} posts)",
+            f"POST /constraints p50 / p95 ({s['posts']} posts; probes met {s['probe_met']})",
             f"{s['post_p50_ms']:.0f} / {s['post_p95_ms']:.0f} ms",
             "p95 <= 500 ms",
         ),
@@ -299,6 +340,8 @@ def print_table(s: dict[str, Any], args: argparse.Namespace) -> None:
         print(f"{name:{w}}  {val:>22}  {target}")
     if s["unhandled"]:
         print(f"unhandled: {s['unhandled']}")
+    if s["setup_rejected"]:
+        print("setup rejections:", *s["setup_rejected"], sep="\n  ")
     if s["reasons"]:
         print("rejection reasons:", *s["reasons"], sep="\n  ")
     if s["zone_hit_examples"]:
@@ -311,6 +354,7 @@ def main() -> int:
     ap.add_argument("--aircraft", type=int, default=20, help="Monte-Carlo aircraft per contract")
     ap.add_argument("--box-m", type=float, default=350.0)
     ap.add_argument("--probes", type=int, default=20)
+    ap.add_argument("--probe-every-s", type=float, default=1.5, help="seconds between probe posts")
     ap.add_argument("--lead-min", type=float, default=20.0, help="first departure this many minutes ahead")
     ap.add_argument("--timeout-s", type=float, default=300.0)
     args = ap.parse_args()

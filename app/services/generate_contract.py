@@ -19,6 +19,8 @@ import dataclasses
 import logging
 from uuid import UUID
 
+import shapely
+
 from app.domain.contract_check import summary
 from app.domain.contracting import ContractResult
 from app.domain.contracting import generate_contract as fit_contract
@@ -46,30 +48,34 @@ def monte_carlo_settings(op: OperationRecord) -> MonteCarloSettings:
 
 
 def find_conflicts(uow: UnitOfWork, ctx: ServiceContext, op_id: UUID, contract: Contract) -> list[str]:
-    """Ids of other operations whose committed contract volumes intersect ours in 4D."""
+    """Ids of other operations whose committed contract (or off-nominal) volumes intersect ours in 4D:
+    one PostGIS statement for every OV's candidates (GiST, WGS84 prefilter), then the domain's exact 4D
+    test in the local frame; and other USSs' intents under the F3548 priority rule."""
     frame = ctx.view.base_airspace.frame
-    found: set[str] = set()
-    for ov in contract.ovs:
-        area = frame.geometry_to_wgs84(ov.footprint).buffer(PREFILTER_MARGIN_DEG)
-        candidates = uow.volumes.query_4d(
-            area,
+    areas = [
+        (
+            frame.geometry_to_wgs84(ov.footprint).buffer(PREFILTER_MARGIN_DEG).wkt,
             ov.time_start,
             ov.time_end,
             ov.altitude_lower_m,
             ov.altitude_upper_m,
-            kinds=[VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL],
-            exclude_operation=op_id,
-            limit=10_000,
         )
-        for rec in candidates:
-            if str(rec.operation_id) not in found and ov.intersects(
-                operational_volume(rec, frame, with_ellipses=False)
-            ):
-                found.add(str(rec.operation_id))
-    op = uow.operations.get(op_id)  # other USSs' intents, under the F3548 priority rule (issue 5)
-    priority = op.priority if op is not None else 0
-    allow_same = ctx.settings.uss.allow_same_priority_conflicts
-    found.update(foreign_conflicts(uow, frame, contract, priority, allow_same))
+        for ov in contract.ovs
+    ]
+    kinds = [VolumeKind.CONTRACT.value, VolumeKind.OFF_NOMINAL.value]
+    found: set[str] = set()
+    for k, rec in uow.airspace_changes.volumes_meeting_each(areas, kinds, exclude_operation=op_id):
+        if str(rec.operation_id) not in found and contract.ovs[k].intersects(
+            operational_volume(rec, frame, with_ellipses=False)
+        ):
+            found.add(str(rec.operation_id))
+    extent = shapely.box(*shapely.total_bounds([ov.footprint for ov in contract.ovs]))
+    area = frame.geometry_to_wgs84(extent).buffer(PREFILTER_MARGIN_DEG)
+    if uow.foreign_intents.overlapping(area, contract.time_start, contract.time_end):  # one query first
+        op = uow.operations.get(op_id)  # other USSs' intents, under the F3548 priority rule (issue 5)
+        priority = op.priority if op is not None else 0
+        allow_same = ctx.settings.uss.allow_same_priority_conflicts
+        found.update(foreign_conflicts(uow, frame, contract, priority, allow_same))
     return sorted(found)
 
 

@@ -168,6 +168,12 @@ class AirspaceChangeRepository(Protocol):
     def volumes_meeting_nfzs(
         self, airspace_id: int, states: Sequence[str], kinds: Sequence[str]
     ) -> list[tuple[UUID, str, str, VolumeRecord]]: ...
+    def volumes_meeting_each(
+        self,
+        areas: Sequence[tuple[str, float, float, float, float]],
+        kinds: Sequence[str],
+        exclude_operation: UUID | None = None,
+    ) -> list[tuple[int, VolumeRecord]]: ...
     def log(
         self,
         kind: str,

@@ -14,13 +14,25 @@ from collections.abc import Sequence
 from typing import Any
 from uuid import UUID
 
-from sqlalchemy import Connection, Float, and_, func, insert, literal, or_, select, update
+import shapely
+from sqlalchemy import (
+    Connection,
+    Float,
+    and_,
+    func,
+    insert,
+    literal,
+    or_,
+    select,
+    text,
+    update,
+)
 
 from app.adapters.db import tables as t
 from app.adapters.db.airspace_change_tables import airspace_changes
 from app.adapters.db.convert import trange
 from app.adapters.db.rows import record, row_values
-from app.services.model import ConstraintRecord, VolumeRecord
+from app.services.model import ConstraintRecord, VolumeKind, VolumeRecord
 
 UNBOUNDED_LOWER_M, UNBOUNDED_UPPER_M = -1.0e6, 1.0e6
 
@@ -83,6 +95,54 @@ class AirspaceChangeRepository:
             .order_by(v.c.operation_id, v.c.kind, v.c.ordinal)
         )
         return [(r.operation_id, r.op_state, r.nfz_id, _volume(r)) for r in self.conn.execute(stmt)]
+
+    def volumes_meeting_each(
+        self,
+        areas: Sequence[tuple[str, float, float, float, float]],
+        kinds: Sequence[str],
+        exclude_operation: UUID | None = None,
+    ) -> list[tuple[int, VolumeRecord]]:
+        """(area index, volume without ellipses) for every stored volume of ``kinds`` meeting one of
+        ``areas`` = (WGS84 WKT, time start, time end, altitude lower, upper; POSIX s, metres) in 4D:
+        one statement for them all (the commit's candidates for a whole contract), each area joined
+        through the volumes' 4D GiST."""
+        if not areas:
+            return []
+        params: dict[str, Any] = {"kinds": list(kinds), "exclude": exclude_operation}
+        rows = []
+        for i, (wkt, t0, t1, lo, hi) in enumerate(areas):
+            rows.append(
+                f"(CAST(:k{i} AS integer), ST_GeomFromText(:w{i}, 4326), "
+                f"tstzrange(to_timestamp(:a{i}), to_timestamp(:b{i})), "
+                f"CAST(:l{i} AS double precision), CAST(:h{i} AS double precision))"
+            )
+            params.update({f"k{i}": i, f"w{i}": wkt, f"a{i}": t0, f"b{i}": t1, f"l{i}": lo, f"h{i}": hi})
+        stmt = text(
+            "SELECT a.k, v.id, v.operation_id, v.kind, v.ordinal, ST_AsBinary(v.footprint) AS wkb, "
+            "extract(epoch FROM lower(v.during)) AS t0, extract(epoch FROM upper(v.during)) AS t1, "
+            "v.altitude_lower_m, v.altitude_upper_m "
+            "FROM (VALUES " + ", ".join(rows) + ") AS a(k, geom, during, lo, hi) "
+            "JOIN volumes v ON ST_Intersects(v.footprint, a.geom) AND v.during && a.during "
+            "AND v.altitude_lower_m < a.hi AND v.altitude_upper_m > a.lo "
+            "WHERE v.kind = ANY(:kinds) "
+            "AND (CAST(:exclude AS uuid) IS NULL OR v.operation_id <> CAST(:exclude AS uuid)) "
+            "ORDER BY a.k, v.id"
+        )
+        out = []
+        for r in self.conn.execute(stmt, params):
+            rec = VolumeRecord(
+                operation_id=r.operation_id,
+                kind=VolumeKind(r.kind),
+                ordinal=r.ordinal,
+                footprint=shapely.from_wkb(bytes(r.wkb)),
+                time_start=float(r.t0),
+                time_end=float(r.t1),
+                altitude_lower_m=r.altitude_lower_m,
+                altitude_upper_m=r.altitude_upper_m,
+                id=r.id,
+            )
+            out.append((int(r.k), rec))
+        return out
 
     def log(
         self,
