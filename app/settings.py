@@ -192,6 +192,9 @@ class ConformanceSettings(BaseSettings):
     max_batch: int = Field(1000, ge=1, le=100_000, description="most reports in one telemetry batch")
     max_future_s: float = Field(5.0, ge=0, description="a report more than this ahead of now is refused")
     end_grace_s: float = Field(600.0, ge=0, description="reports accepted this long after the contract ends")
+    events_recheck_s: float = Field(
+        5.0, gt=0, description="GET /events also re-reads the table this often (NOTIFY wakes it at once)"
+    )
 
 
 @dataclass(frozen=True)

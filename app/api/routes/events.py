@@ -4,7 +4,7 @@ Each event carries ``id`` (resume with the ``Last-Event-ID`` header, or ``?after
 kind: ``state``, ``conformance``, ``off_nominal``, …) and ``data`` (JSON: id, operation_id, kind, time,
 payload). Only the caller's operations' events are sent. Across API replicas: the writing transaction
 NOTIFYs at commit, every process LISTENs (one connection each) and wakes its streams, which then read
-the table after the last id they sent; they also re-check every ``RECHECK_S`` seconds.
+the table after the last id they sent; they also re-check every ``CONFORMANCE_EVENTS_RECHECK_S``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from app.services.events import event_out, events_after
 
 router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
 
-RECHECK_S = 5.0
 PING_S = 15
 
 
@@ -59,6 +58,7 @@ async def stream_events(
             loop.call_soon_threadsafe(wake.set)
 
     listener = _listener(request)
+    recheck_s = ctx.settings.conformance.events_recheck_s
 
     async def gen() -> AsyncIterator[dict[str, Any]]:
         last = start
@@ -76,7 +76,7 @@ async def stream_events(
                 if len(batch) >= 1000:
                     continue
                 with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(wake.wait(), timeout=RECHECK_S)
+                    await asyncio.wait_for(wake.wait(), timeout=recheck_s)
                 if await request.is_disconnected():
                     return
         finally:
