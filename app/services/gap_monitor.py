@@ -2,7 +2,8 @@
 
 An Activated flight with no report for ``CONFORMANCE_MAX_GAP_S`` (counted from its activation when it
 never reported) becomes Nonconforming; a Nonconforming one still silent becomes Contingent after
-``CONFORMANCE_CONTINGENT_AFTER_S``. The off-nominal volume starts now at the last reported position
+``CONFORMANCE_CONTINGENT_AFTER_S``; while it stays silent, its off-nominal volume is renewed before
+it runs out. The off-nominal volume starts now at the last reported position
 (or the nominal one when there is none), grown by the distance flown at speed during the silence.
 """
 
@@ -15,26 +16,27 @@ import numpy as np
 
 from app.domain.conformance import FlightState, Schedule, gap_violation, next_state
 from app.services import off_nominal
-from app.services.model import OperationRecord, OperationState
+from app.services.model import OperationRecord, OperationState, VolumeKind
 from app.services.promise import operation_frame
 from app.services.telemetry import monitor_settings
+
+SILENT_STATES = (OperationState.ACTIVATED, OperationState.NONCONFORMING, OperationState.CONTINGENT)
 
 
 def check_silent(ctx: Any, now: float | None = None) -> int:
     """Flights silent for longer than CONFORMANCE_MAX_GAP_S: Activated -> Nonconforming, and
-    Nonconforming -> Contingent after CONFORMANCE_CONTINGENT_AFTER_S. Returns the state changes made."""
+    Nonconforming -> Contingent after CONFORMANCE_CONTINGENT_AFTER_S; a silent off-nominal flight's
+    off-nominal volume is renewed (grown by the silence) before it runs out. Returns the changes made."""
     now = time.time() if now is None else now
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
     with ctx.uow() as uow:
-        ids = uow.flight.silent(
-            [OperationState.ACTIVATED.value, OperationState.NONCONFORMING.value], now - settings.max_gap_s
-        )
+        ids = uow.flight.silent([s.value for s in SILENT_STATES], now - settings.max_gap_s)
     changed = 0
     for op_id in ids:
         with ctx.locked() as uow:
             op = uow.operations.get(op_id, for_update=True)
-            if op is None or op.state not in (OperationState.ACTIVATED, OperationState.NONCONFORMING):
+            if op is None or op.state not in SILENT_STATES:
                 continue
             status = uow.flight.get(op_id)
             assert status is not None
@@ -44,7 +46,7 @@ def check_silent(ctx: Any, now: float | None = None) -> int:
             tr = next_state(
                 FlightState(op.state.value), status.nonconforming_since, False, now, mon.contingent_after_s
             )
-            if not tr.changed:
+            if not tr.changed and not _running_out(uow, op, now, mon.off_nominal_horizon_s):
                 continue
             last = (
                 _nominal_last(uow, op, now) if status.last_report_at is None else _stored_last(uow, op, now)
@@ -62,6 +64,14 @@ def check_silent(ctx: Any, now: float | None = None) -> int:
             )
             changed += 1
     return changed
+
+
+def _running_out(uow: Any, op: OperationRecord, now: float, horizon_s: float) -> bool:
+    """An off-nominal flight whose off-nominal volume covers less than half a horizon from now."""
+    if op.state is OperationState.ACTIVATED:
+        return False
+    current = uow.volumes.of(op.id, VolumeKind.OFF_NOMINAL)
+    return not current or max(v.time_end for v in current) < now + horizon_s / 2.0
 
 
 def _stored_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:

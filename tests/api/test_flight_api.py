@@ -256,6 +256,7 @@ def test_end_frees_the_volumes_and_stops_telemetry(env):
 def test_a_silent_flight_becomes_nonconforming_then_contingent(env):
     client, auth, c = env
     from app.services.gap_monitor import check_silent
+    from app.services.model import VolumeKind
 
     op = activate(client, auth, accepted(client, auth, c))
     dep = parse(op["departure"])
@@ -269,6 +270,13 @@ def test_a_silent_flight_becomes_nonconforming_then_contingent(env):
     assert gaps and gaps[0]["kind"] == "gap"
     assert check_silent(c.ctx, now=dep + 45.0) == 1  # 25 s Nonconforming > CONFORMANCE_CONTINGENT_AFTER_S
     assert client.get(f"/operations/{op['id']}", headers=hdr(auth, "alice")).json()["state"] == "Contingent"
+    assert check_silent(c.ctx, now=dep + 50.0) == 0  # its off-nominal volume still covers the horizon
+    with c.ctx.uow() as uow:
+        before = uow.volumes.of(uuid.UUID(op["id"]), VolumeKind.OFF_NOMINAL)
+    assert check_silent(c.ctx, now=dep + 90.0) == 1  # renewed before it runs out, grown by the silence
+    with c.ctx.uow() as uow:
+        after = uow.volumes.of(uuid.UUID(op["id"]), VolumeKind.OFF_NOMINAL)
+    assert after[0].time_end > before[0].time_end and after[0].footprint.area > before[0].footprint.area
 
 
 def test_events_stream_is_the_callers_and_resumes_after_last_event_id(env):
