@@ -55,7 +55,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(processes, t
         "--exclude-path",
         "/readyz",  # its documented 503 answer means "not ready" (no worker runs here), not an error
         "--exclude-path",
-        "/events",  # an endless server-sent event stream (tests/api/test_flight_api.py reads it with once=true)
+        "/events",  # an endless server-sent stream (tests/api/test_flight_api.py reads it with once=true)
         "--no-color",
         "--output-truncate",
         "true",
