@@ -179,9 +179,10 @@ def main() -> int:
             f"{statistics.mean(five_paper) / mean5:.1f}x"
         )
     print(
-        f"Five routes: our mean warm time {mean5 * 1000:.1f} ms; speed-up vs the paper's A* on this machine "
-        f"(mean {PAPER_ASTAR_HERE_MEAN_S:g} s): {PAPER_ASTAR_HERE_MEAN_S / mean5:.0f}x; vs the paper's own "
-        f"Table I mean ({paper_mean:.2f} s): {paper_mean / mean5:.0f}x"
+        f"Five routes: our mean warm time {mean5 * 1000:.1f} ms; vs the paper's code on this machine "
+        f"(the issue's constant, mean {PAPER_ASTAR_HERE_MEAN_S:g} s, not re-run here): "
+        f"{PAPER_ASTAR_HERE_MEAN_S / mean5:.0f}x; vs the paper's Table I mean ({paper_mean:.2f} s, its "
+        f"own machine): {paper_mean / mean5:.0f}x"
     )
 
     print()
