@@ -14,6 +14,11 @@ instead of ~0.12 ms per aircraft per chunk; ``bs.sim.reset()`` skips the navigat
 (0.4 s) because our runs leave it untouched; the performance model's 1-s periodic update is slowed to
 60 s (identical traces, ~20 % less CPU) and the unused trail and conditional-command updates are
 switched off (identical traces).
+
+Jobs with ``reinjection="none"`` fly continuously (no teleport after take-off); with
+``schedule_keeping_tau_s`` their speed commands are set every sample from their measured progress
+(:func:`~app.domain.simulation.schedule_speeds`). Implements ``simulate`` and the streaming
+``simulate_iter`` of the port.
 """
 
 from __future__ import annotations

@@ -54,10 +54,16 @@ collinear points, within 0.5 m): the operator flies the published route, corner 
 included, and merging those legs into their midpoints moved the long legs' end points by up to 12 m
 sideways, which left aircraft flying the published route at the edge of the volumes.
 
-The accuracy fleet (:meth:`MonteCarloSettings.for_accuracy`) is flown by the same rules with an
-independent seed and *added* uncertainty: Gaussian position noise on every spawn (sigma 1 m by
-default) and Gaussian speed noise on top of every speed draw (sigma 0.2 m/s, so its speeds can leave
-the 13-17 m/s range). A run ends at the sample where its last aircraft passes the last waypoint.
+Other re-injection rules (``reinjection``): ``"resample"`` (:func:`resample`) keeps the fleet's own
+distribution: every aircraft keeps its state and its speed, jittered in the re-injection disc, so the
+fleet spreads along track as a freely flying one does (the sound contract mode); ``"none"`` is
+continuous flight: no re-injection and no teleport. A continuous fleet may keep its schedule
+(``schedule_keeping_tau_s``, :func:`schedule_speeds`): every sample its speed command is its own speed
+plus the along-track error against cruise x t over tau. The contract's accuracy fleet is such a
+continuous fleet of the contract's flight model (``app.domain.contracting.continuous_settings``).
+:meth:`MonteCarloSettings.for_accuracy` (same rules, another seed, added noise) is the earlier,
+weaker test and is no longer what contracts report. A run ends at the sample where its last aircraft
+passes the last waypoint.
 """
 
 from __future__ import annotations
