@@ -98,6 +98,7 @@ def _simulated(
         ),
         altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
         until=corridor_end,
+        along_track_tolerance_m=planning.along_track_tolerance_m,  # the promise the contract states
     )
 
 
