@@ -28,6 +28,7 @@ bands as the ellipse OVs.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,37 +123,44 @@ def reachtube_contract(
     """Reachtube OVs with the ellipse OVs' windows; returns the contract and the fitted discrepancy."""
     disc = fit_discrepancy(traces)
     boxes = reachtube_boxes(traces, disc)
-    t = traces.t
-    end = float(t[-1])
     ovs = []
-    k = 0
-    while True:
-        lo, hi = k * window_s, min((k + 1) * window_s, end)
-        sel = np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
-        k += 1
+    for lo, hi, sel in _windows(traces.t, window_s):
         if len(sel):
             b = boxes[sel]
             if len(sel) > 1:
-                b = np.column_stack(
-                    [
-                        np.minimum(b[:-1, 0], b[1:, 0]),
-                        np.minimum(b[:-1, 1], b[1:, 1]),
-                        np.maximum(b[:-1, 2], b[1:, 2]),
-                        np.maximum(b[:-1, 3], b[1:, 3]),
-                    ]
-                )
-            geom = shapely.union_all(shapely.box(b[:, 0], b[:, 1], b[:, 2], b[:, 3]))
-            if geom.geom_type != "Polygon":
-                geom = shapely.convex_hull(geom)
-            lo_alt, hi_alt = altitude_band(traces.alt[sel], altitude_margin_m)
-            ovs.append(
-                OperationalVolume(
-                    departure + lo, departure + hi, shapely.Polygon(geom.exterior), lo_alt, hi_alt
-                )
-            )
-        if hi >= end:
-            break
+                b = _consecutive_hulls(b)
+            ovs.append(_box_volume(b, traces.alt[sel], departure, lo, hi, altitude_margin_m))
     return Contract(tuple(ovs)), disc
+
+
+def _windows(t: np.ndarray, window_s: float) -> Iterator[tuple[float, float, np.ndarray]]:
+    """The OV windows ``[k window_s, (k+1) window_s]`` (seconds after departure, the last cut at the
+    final sample ``t[-1]``), each with the indices of the samples ``t`` inside it (both ends included)."""
+    end = float(t[-1])
+    k = 0
+    while True:
+        lo, hi = k * window_s, min((k + 1) * window_s, end)
+        yield lo, hi, np.flatnonzero((t >= lo - 1e-9) & (t <= hi + 1e-9))
+        k += 1
+        if hi >= end:
+            return
+
+
+def _consecutive_hulls(b: np.ndarray) -> np.ndarray:
+    """(n-1, 4) boxes, each bounding boxes ``i`` and ``i+1`` of the (n, 4) ``b`` (xmin, ymin, xmax, ymax)."""
+    return np.column_stack([np.minimum(b[:-1, :2], b[1:, :2]), np.maximum(b[:-1, 2:], b[1:, 2:])])
+
+
+def _box_volume(
+    boxes: np.ndarray, alt: np.ndarray, departure: float, lo: float, hi: float, altitude_margin_m: float
+) -> OperationalVolume:
+    """The OV of the window [lo, hi] s after ``departure``: the union of the (n, 4) local-metre ``boxes``
+    (its convex hull if they fall apart), over the altitude band of the samples ``alt`` (metres)."""
+    geom = shapely.union_all(shapely.box(boxes[:, 0], boxes[:, 1], boxes[:, 2], boxes[:, 3]))
+    if geom.geom_type != "Polygon":
+        geom = shapely.convex_hull(geom)
+    lo_alt, hi_alt = altitude_band(alt, altitude_margin_m)
+    return OperationalVolume(departure + lo, departure + hi, shapely.Polygon(geom.exterior), lo_alt, hi_alt)
 
 
 # --- DryVR as published (Fan et al., CAV 2017): a global discrepancy learnt from the traces ----------
@@ -254,42 +262,15 @@ def dryvr_contract(
     """DryVR reachtube OVs with the ellipse OVs' windows: per interval between consecutive samples the
     box ``[min, max]`` of ``centre +- beta`` at both ends (x, y), per window the union of its boxes."""
     segs = dryvr_segments(traces)
-    t = traces.t
     boxes: dict[int, list[np.ndarray]] = {}
     for s in segs:
-        lo = s.center[:, :2] - s.df[:, :2]
-        hi = s.center[:, :2] + s.df[:, :2]
-        b = np.column_stack(
-            [
-                np.minimum(lo[:-1, 0], lo[1:, 0]),
-                np.minimum(lo[:-1, 1], lo[1:, 1]),
-                np.maximum(hi[:-1, 0], hi[1:, 0]),
-                np.maximum(hi[:-1, 1], hi[1:, 1]),
-            ]
-        )
-        first = np.array([lo[0, 0], lo[0, 1], hi[0, 0], hi[0, 1]])
-        boxes.setdefault(int(s.rows[0]), []).append(first)
-        for r, box in zip(s.rows[1:], b, strict=True):
+        ends = np.column_stack([s.center[:, :2] - s.df[:, :2], s.center[:, :2] + s.df[:, :2]])
+        boxes.setdefault(int(s.rows[0]), []).append(ends[0])
+        for r, box in zip(s.rows[1:], _consecutive_hulls(ends), strict=True):
             boxes.setdefault(int(r), []).append(box)
-    end = float(t[-1])
     ovs = []
-    k = 0
-    while True:
-        lo_t, hi_t = k * window_s, min((k + 1) * window_s, end)
-        sel = np.flatnonzero((t >= lo_t - 1e-9) & (t <= hi_t + 1e-9))
-        k += 1
+    for lo, hi, sel in _windows(traces.t, window_s):
         mine = [b for r in sel for b in boxes.get(int(r), [])]
         if len(sel) and mine:
-            a = np.array(mine)
-            geom = shapely.union_all(shapely.box(a[:, 0], a[:, 1], a[:, 2], a[:, 3]))
-            if geom.geom_type != "Polygon":
-                geom = shapely.convex_hull(geom)
-            alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
-            ovs.append(
-                OperationalVolume(
-                    departure + lo_t, departure + hi_t, shapely.Polygon(geom.exterior), alt_lo, alt_hi
-                )
-            )
-        if hi_t >= end:
-            break
+            ovs.append(_box_volume(np.array(mine), traces.alt[sel], departure, lo, hi, altitude_margin_m))
     return Contract(tuple(ovs)), segs
