@@ -49,7 +49,6 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +57,12 @@ import shapely
 from pyproj import Transformer
 from scipy.spatial import cKDTree
 
-from app.verification.pairwise import conflicting_contracts, find_conflicts
+from app.verification.pairwise import (
+    VolumeFormatError,
+    conflicting_contracts,
+    find_conflicts,
+    rfc3339_seconds,
+)
 
 
 class VerificationError(RuntimeError):
@@ -189,12 +193,10 @@ class VerificationReport:
 
 def parse_time(value: str) -> float:
     """RFC 3339 (with a zone) -> POSIX seconds."""
-    if value.endswith(("Z", "z")):
-        value = value[:-1] + "+00:00"
-    dt = datetime.fromisoformat(value)
-    if dt.tzinfo is None:
-        raise VerificationError(f"time {value!r} has no zone")
-    return dt.timestamp()
+    try:
+        return rfc3339_seconds(value)
+    except VolumeFormatError as exc:
+        raise VerificationError(str(exc)) from None
 
 
 def contract_volumes(feature_collection: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -666,22 +668,12 @@ def nfz_incursions(
             sel &= samples.t >= parse_time(p["time_start"])
         if p.get("time_end"):
             sel &= samples.t <= parse_time(p["time_end"])
-        if p.get("altitude_lower_m") is not None:
-            sel &= samples.alt >= float(p["altitude_lower_m"])
-        if p.get("altitude_upper_m") is not None:
-            sel &= samples.alt <= float(p["altitude_upper_m"])
-        idx = np.flatnonzero(sel)
-        hit[idx] |= shapely.contains_xy(poly, x[idx], y[idx])
+        _mark_inside(hit, poly, x, y, samples.alt, sel, p)
     for f in snapshot.constraints:
         p = f["properties"]
         poly = plane.polygon(f["geometry"]["coordinates"])
         sel = (samples.t >= parse_time(p["time_start"])) & (samples.t <= parse_time(p["time_end"]))
-        if p.get("altitude_lower_m") is not None:
-            sel &= samples.alt >= float(p["altitude_lower_m"])
-        if p.get("altitude_upper_m") is not None:
-            sel &= samples.alt <= float(p["altitude_upper_m"])
-        idx = np.flatnonzero(sel)
-        hit[idx] |= shapely.contains_xy(poly, x[idx], y[idx])
+        _mark_inside(hit, poly, x, y, samples.alt, sel, p)
     crossing = 0
     if static:
         nfz = shapely.union_all(static)
@@ -689,6 +681,25 @@ def nfz_incursions(
             line = shapely.LineString(np.column_stack(plane.xy(f.waypoints[:, 0], f.waypoints[:, 1])))
             crossing += bool(line.intersects(nfz) and not line.touches(nfz))
     return int(hit.sum()), crossing
+
+
+def _mark_inside(
+    hit: np.ndarray,
+    poly: shapely.Polygon,
+    x: np.ndarray,
+    y: np.ndarray,
+    alt: np.ndarray,
+    sel: np.ndarray,
+    props: Mapping[str, Any],
+) -> None:
+    """Set ``hit`` for the samples of ``sel`` inside ``poly`` (plane metres) and inside the altitude band
+    ``altitude_lower_m`` / ``altitude_upper_m`` of ``props`` where given (metres; ``sel`` is narrowed)."""
+    if props.get("altitude_lower_m") is not None:
+        sel &= alt >= float(props["altitude_lower_m"])
+    if props.get("altitude_upper_m") is not None:
+        sel &= alt <= float(props["altitude_upper_m"])
+    idx = np.flatnonzero(sel)
+    hit[idx] |= shapely.contains_xy(poly, x[idx], y[idx])
 
 
 def min_horizontal_separation(

@@ -199,12 +199,16 @@ def _parse(ids: list[str], volume_lists: list[Sequence[Mapping[str, Any]]]) -> _
 
 
 def _time(t: Mapping[str, Any]) -> float:
-    value = str(t["value"])
+    return rfc3339_seconds(str(t["value"]))
+
+
+def rfc3339_seconds(value: str) -> float:
+    """RFC 3339 (with a zone) -> POSIX seconds; :class:`VolumeFormatError` without a zone."""
     if value.endswith(("Z", "z")):
         value = value[:-1] + "+00:00"
     dt = datetime.fromisoformat(value)
     if dt.tzinfo is None:
-        raise VolumeFormatError(f"time {t['value']!r} has no zone")
+        raise VolumeFormatError(f"time {value!r} has no zone")
     return dt.timestamp()
 
 
