@@ -1,20 +1,28 @@
-"""``make report``: benchmarks/results/REPORT.md with the paper's tables beside ours, the congested run,
+"""``make report``: benchmarks/results/REPORT.md with the paper's tables beside ours, the congested runs,
 the scaling curve and PNG figures (matplotlib, Agg).
 
-Inputs, each taken from ``benchmarks/results/`` when present, else produced now:
+Every input is a file in ``benchmarks/results/`` that is committed, or is produced now by the script that
+prints it (one benchmark at a time, in this order):
 
-* Table I: the stdout of ``benchmarks/route_table.py`` (cached in ``route_table.txt``);
-* Table II: the stdout of ``benchmarks/ov_table.py`` (cached in ``ov_table.txt``);
-* the congested run: ``congested.json`` + ``congested_snapshot.json`` from ``benchmarks/congested.py``
-  (when missing, run now against a throwaway local service, ``--start-service``);
-* the scaling run: ``scaling.json`` + ``scaling.png`` from ``benchmarks/scaling.py`` (not run here: long).
+* Table I: the stdout of ``benchmarks/route_table.py`` (``route_table.txt``);
+* Table II: the stdout of ``benchmarks/ov_table.py`` (``ov_table.txt``), and its cross-check by the
+  verification module, the stdout of ``benchmarks/ov_crosscheck.py`` (``ov_crosscheck.txt``);
+* the congested runs: ``benchmarks/congested.py --start-service --window-s W --seed N`` for each seed of
+  ``--congested-seeds`` (default 1, 2, 3; the service's settings were chosen on seed 2024, which is not
+  reported), each giving ``congested_seed{N}.json`` (committed) and its stdout ``congested_seed{N}.txt``;
+  the figures of the first seed's run are drawn from ``congested_seed{N}_figures.json.gz`` (committed: the
+  airspace, the operations' routes and the published volume outlines, cut from the run's snapshot);
+* the scaling run: ``scaling.json`` + ``scaling.png`` from ``benchmarks/scaling.py`` (run only with
+  ``--rerun-scaling``: long).
 
-    python benchmarks/report.py [--rerun-tables] [--rerun-congested] [--no-run]
+    python benchmarks/report.py [--rerun-tables] [--rerun-congested] [--rerun-scaling] [--no-run]
+                                [--congested-seeds 1,2,3] [--congested-window-s 120]
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import math
 import subprocess
@@ -249,20 +257,30 @@ def fleet_sentence(v: dict[str, Any] | None) -> str:
     return FlightModel(**{k: x for k, x in (v.get("model") or {}).items() if k in names}).describe() + "."
 
 
-def free_sentence(vf: dict[str, Any] | None) -> str:
+def free_sentence(vf: dict[str, Any] | None, v: dict[str, Any] | None = None) -> str:
     if not vf:
         return ""
+    mk, mf = (v or {}).get("model") or {}, vf.get("model") or {}
+    diff = [f"{k} {mk.get(k)} -> {mf.get(k)}" for k in sorted(set(mk) | set(mf)) if mk.get(k) != mf.get(k)]
     return (
         f" The same contracts flown again by {fleet_sentence(vf)} Inside their own valid OV: "
         f"{100 * vf['inside_share']:.3f} % ({vf['samples_outside_own_ov']} of {vf['samples']} samples "
-        "outside); the service's model promises schedule keeping, so this run measures what the "
-        "promise rests on."
+        "outside)." + (f" The two fleets' parameters differ in: {'; '.join(diff)}." if mk and mf else "")
     )
 
 
 def speeds(c: dict[str, Any]) -> str:
     lo, hi = c.get("speeds_mps") or ("?", "?")
     return f"{lo:g}-{hi:g}" if isinstance(lo, float | int) else f"{lo}-{hi}"
+
+
+PAPER_WINDOW_S = 300.0  # the paper's departure window (section VI-C)
+PAPER_CONTRACTS = 31  # contracts in the paper's congested run
+TUNING_SEED = 2024  # the seed the service's settings were chosen on (issue 13); not among the reported
+
+
+def _pct(share: float | None, digits: int = 3) -> str:
+    return "-" if share is None else f"{100 * share:.{digits}f} %"
 
 
 def seeds_section(runs: dict[str, dict[str, Any]]) -> str:
@@ -278,11 +296,21 @@ def seeds_section(runs: dict[str, dict[str, Any]]) -> str:
                 c["config"]["seed"],
                 f"{c['config']['window_s']:.0f}",
                 s["placed_in_window"],
+                f"{s['attempts']} / {s['dropped']}" if "attempts" in s else "-",
+                fmt(s.get("mean_plan_s_placed")),
+                fmt(s.get("mean_ov_s_placed")),
                 fmt(s["mean_wall_s_per_placed"]),
-                f"{100 * v['inside_share']:.3f} %" if v else "-",
-                f"{100 * vf['inside_share']:.3f} %" if vf else "-",
+                fmt(s.get("p95_wall_s_per_placed")),
+                f"{_pct(v.get('inside_share'))} ({v['samples_outside_own_ov']} of {v['samples']} outside)"
+                if "samples" in v
+                else _pct(v.get("inside_share")),
+                _pct(vf.get("inside_share")),
                 v.get("intersecting_contract_pairs", "-"),
                 v.get("nfz_incursion_samples", "-"),
+                fmt(v.get("min_horizontal_separation_m"), ".1f"),
+                f"{_pct(v['one_shot_rate'], 1)} ({v['accepted_first_contract']}/{v['accepted']})"
+                if v.get("one_shot_rate") is not None
+                else "-",
             ]
         )
     header = [
@@ -290,16 +318,22 @@ def seeds_section(runs: dict[str, dict[str, Any]]) -> str:
         "seed",
         "window s",
         "placed",
+        "tried / dropped",
+        "plan s",
+        "OV s",
         "wall s",
+        "p95 wall s",
         "inside own OV (schedule keeping)",
         "inside own OV (free flight)",
         "intersecting pairs",
         "NFZ samples",
+        "min sep m",
+        "one-shot (of accepted)",
     ]
     first = next(iter(runs.values()))
     text = (
-        "## Congested runs on other seeds\n\nThe service's settings were chosen on seed 2024 (the main run); "
-        "these runs use other seeds. Verification fleets: "
+        f"## Congested runs on {len(runs)} seeds\n\nThe service's settings were chosen on seed "
+        f"{TUNING_SEED}; these runs use other seeds. Verification fleets: "
         + fleet_sentence(first.get("verification"))
         + (
             " Free-flight variant: " + fleet_sentence(first.get("verification_free"))
@@ -311,12 +345,31 @@ def seeds_section(runs: dict[str, dict[str, Any]]) -> str:
     return text + md_table(header, rows) + "\n"
 
 
-def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
-    s, v, c = cong["summary"], cong["verification"], cong["config"]
+def window_sentence(c: dict[str, Any]) -> str:
+    """The run's window against the paper's, from the run's own parameters."""
+    w = float(c["window_s"])
+    if abs(w - PAPER_WINDOW_S) < 1e-6:
+        return f"the paper's {PAPER_WINDOW_S:.0f}-s window"
+    return (
+        f"a {w:.0f}-s window, {'shorter' if w < PAPER_WINDOW_S else 'longer'} than the paper's "
+        f"{PAPER_WINDOW_S:.0f} s (chosen for run time on this shared 2-core machine; "
+        f"`python benchmarks/report.py --rerun-congested --congested-window-s {PAPER_WINDOW_S:.0f}` "
+        "runs the paper's window)"
+    )
+
+
+def congested_section(cong: dict[str, Any], figs: dict[str, str] | None, title: str) -> str:
+    s, v, c = cong["summary"], cong.get("verification") or {}, cong["config"]
+    full = abs(float(c["window_s"]) - PAPER_WINDOW_S) < 1e-6
     rows = [
-        [f"contracts placed in the {c['window_s']:g}-s window", s["placed_in_window"], ">= 100", 31],
+        [
+            f"contracts placed in the {c['window_s']:g}-s window",
+            s["placed_in_window"],
+            ">= 100" if full else "(>= 100 is for 300 s)",
+            f"{PAPER_CONTRACTS} in {PAPER_WINDOW_S:.0f} s",
+        ],
         ["intents tried / dropped / errors", f"{s['attempts']} / {s['dropped']} / {s['errors']}", "", ""],
-        ["stopped by", s["stop"], "saturation", "31 reached"],
+        ["stopped by", s["stop"], "saturation", f"{PAPER_CONTRACTS} reached"],
         [
             "intents tried to reach 31 / 100 placed",
             f"{_milestone(s, '31')} / {_milestone(s, '100')}",
@@ -329,7 +382,7 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
             "**mean wall s per placed contract (planning + OV)**",
             fmt(s["mean_wall_s_per_placed"]),
             "<= 3",
-            "~180",
+            '~180 ("around 3 minutes")',
         ],
         ["p95 wall s per placed contract", fmt(s["p95_wall_s_per_placed"]), "", ""],
         ["run wall time / placed contracts (s)", fmt(s["elapsed_s_per_placed"]), "", ""],
@@ -340,7 +393,7 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
         rows += [
             ["verification: aircraft / position samples", f"{v['aircraft']} / {v['samples']}", "", ""],
             [
-                "**samples inside their own valid OV**",
+                "**samples inside their own valid OV** (schedule keeping)",
                 f"{100 * v['inside_share']:.3f} % ({v['samples_outside_own_ov']} outside)",
                 "100 %",
                 "100 %",
@@ -392,6 +445,16 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
                 "",
             ],
         ]
+    vf = cong.get("verification_free")
+    if vf:
+        rows.append(
+            [
+                "samples inside their own valid OV, free flight (no schedule keeping)",
+                f"{100 * vf['inside_share']:.3f} % ({vf['samples_outside_own_ov']} outside)",
+                "not promised",
+                "",
+            ]
+        )
     per = [
         [
             r["attempt"],
@@ -407,36 +470,91 @@ def congested_section(cong: dict[str, Any], figs: dict[str, str]) -> str:
         for r in cong["records"]
     ]
     density = c["rate_per_s"] / c["paper_rate_per_s"]
-    text = f"""## Congested airspace (the paper's section VI-C at {density:.1f}x its density)
+    text = f"""## {title} (the paper's section VI-C at {density:.1f}x its request rate)
 
-Run against the service over HTTP (`benchmarks/congested.py`): window start {c["window_start"]},
-{c["window_s"]:.0f}-s window, Poisson requests at {c["rate_per_s"]:.3f}/s
-(the paper: {c["paper_rate_per_s"]}/s),
+Run against the service over HTTP (`benchmarks/congested.py --start-service --window-s {c["window_s"]:g}
+--seed {c["seed"]}`, one API and one worker): window start {c["window_start"]}, {window_sentence(c)},
+Poisson requests at {c["rate_per_s"]:.3f}/s (the paper: {c["paper_rate_per_s"]}/s),
 vertiport pairs uniform, cruise speeds uniform {speeds(c)} m/s,
-Monte-Carlo settings {json.dumps(c["monte_carlo"])},
+Monte-Carlo settings {json.dumps(c["monte_carlo"])} (otherwise the service's defaults),
 the service's 30-s shift scheduler inside the window, rejected intents dropped and redrawn, seed {c["seed"]}.
 
 {md_table(["metric", "ours", "target", "paper"], rows)}
 
 The verification (`app/verification/flights.py`) flew every accepted contract at once in BlueSky:
-{fleet_sentence(v)}{free_sentence(cong.get("verification_free"))}
-
-![departures]({figs["departures"]})
-
-![airspace]({figs["airspace"]})
-
-![route and OVs]({figs["route"]})
-
-![timings]({figs["timings"]})
-
-<details><summary>Every intent of the run (attempt, pair, speed m/s, requested offset s, departure, state,
-re-plans, planning s, OV s)</summary>
+{fleet_sentence(v)}{free_sentence(vf, v)}
+"""
+    if figs:
+        text += "".join(f"\n![{k}]({f})\n" for k, f in figs.items())
+    text += f"""
+<details><summary>Every intent of the seed-{c["seed"]} run (attempt, pair, speed m/s, requested offset s,
+departure, state, re-plans, planning s, OV s)</summary>
 
 {md_table(["#", "pair", "v", "req", "departure", "state", "replans", "plan s", "OV s"], per)}
 
 </details>
 """
     return text
+
+
+def figure_data(snap: dict[str, Any]) -> dict[str, Any]:
+    """What the figures read from a run's snapshot: the airspace, each operation's state, pair, route and
+    length, and its published volumes' outlines (lon/lat rounded to 1e-6 deg, ~0.1 m) and times."""
+    keep = ("id", "state", "origin", "destination", "route", "length_m")
+
+    def vol(v: dict[str, Any]) -> dict[str, Any]:
+        pts = v["volume"]["outline_polygon"]["vertices"]
+        return {
+            "volume": {
+                "outline_polygon": {
+                    "vertices": [{"lng": round(q["lng"], 6), "lat": round(q["lat"], 6)} for q in pts]
+                }
+            },
+            "time_start": {"value": v["time_start"]["value"]},
+            "time_end": {"value": v["time_end"]["value"]},
+        }
+
+    return {
+        "airspace": snap["airspace"],
+        "operations": [{k: o.get(k) for k in keep} for o in snap["operations"]],
+        "volumes": {oid: [vol(v) for v in vs] for oid, vs in snap["volumes"].items()},
+    }
+
+
+def figure_input(run_json: Path) -> dict[str, Any] | None:
+    """The figure data of a congested run: cut now from its snapshot when that is on this machine
+    (and newer), else the committed ``*_figures.json.gz``."""
+    snap = run_json.with_name(run_json.stem + "_snapshot.json")
+    gz = run_json.with_name(run_json.stem + "_figures.json.gz")
+    if snap.exists() and (not gz.exists() or snap.stat().st_mtime > gz.stat().st_mtime):
+        data = figure_data(json.loads(snap.read_text()))
+        gz.write_bytes(gzip.compress(json.dumps(data, separators=(",", ":")).encode(), 9, mtime=0))
+        return data
+    return json.loads(gzip.decompress(gz.read_bytes())) if gz.exists() else None
+
+
+def run_congested(seed: int, window_s: float, out: Path, timeout_s: float) -> None:
+    """One congested run on a throwaway local service; its stdout kept beside its JSON."""
+    cmd = [
+        "benchmarks/congested.py",
+        "--start-service",
+        "--window-s",
+        f"{window_s:g}",
+        "--seed",
+        str(seed),
+        "--output",
+        str(out.relative_to(REPO)),
+    ]
+    print(f"report: running python {' '.join(cmd)}", file=sys.stderr)
+    try:
+        r = subprocess.run(
+            [sys.executable, *cmd], cwd=REPO, stdout=subprocess.PIPE, text=True, timeout=timeout_s
+        )
+    except subprocess.TimeoutExpired:
+        print(f"report: congested seed {seed} did not finish within {timeout_s:.0f} s", file=sys.stderr)
+        return
+    head = f"python {' '.join(cmd[:-2])} (exit {r.returncode})\n"
+    out.with_suffix(".txt").write_text(head + r.stdout)
 
 
 SCALING_HEADER = [
@@ -448,48 +566,6 @@ SCALING_HEADER = [
     "accepted",
     "rejected",
 ]
-
-
-def density_section(runs: dict[str, dict[str, Any]]) -> str:
-    """Key numbers of the runs side by side (e.g. the paper's density and 3x)."""
-    rows = []
-    for name, c in runs.items():
-        s, v = c["summary"], c.get("verification") or {}
-        rows.append(
-            [
-                name,
-                f"{c['config']['rate_per_s']:.3f}",
-                s["placed_in_window"],
-                f"{s['attempts']} / {s['dropped']}",
-                fmt(s["mean_plan_s_placed"]),
-                fmt(s["mean_ov_s_placed"]),
-                fmt(s["mean_wall_s_per_placed"]),
-                f"{100 * v['inside_share']:.2f} %" if v else "-",
-                v.get("intersecting_contract_pairs", "-"),
-                v.get("nfz_incursion_samples", "-"),
-                fmt(v.get("min_horizontal_separation_m"), ".1f"),
-                f"{100 * v['one_shot_rate']:.1f} %" if v.get("one_shot_rate") is not None else "-",
-                f"{100 * v['first_contract_rate']:.1f} %"
-                if v.get("first_contract_rate") is not None
-                else "-",
-            ]
-        )
-    header = [
-        "run",
-        "requests/s",
-        "placed",
-        "tried / dropped",
-        "plan s",
-        "OV s",
-        "wall s",
-        "inside own OV",
-        "intersecting pairs",
-        "NFZ samples",
-        "min sep m",
-        "one-shot (of accepted)",
-        "first contract (of contracted)",
-    ]
-    return "## Congested runs side by side\n\n" + md_table(header, rows) + "\n"
 
 
 def scaling_section(sc: dict[str, Any]) -> str:
@@ -518,14 +594,18 @@ def scaling_section(sc: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="write benchmarks/results/REPORT.md")
     p.add_argument("--rerun-tables", action="store_true", help="re-run route_table.py and ov_table.py")
-    p.add_argument("--rerun-congested", action="store_true", help="re-run the congested benchmark now")
+    p.add_argument("--rerun-congested", action="store_true", help="re-run the congested runs now")
+    p.add_argument("--rerun-scaling", action="store_true", help="re-run scaling.py now (long)")
     p.add_argument("--no-run", action="store_true", help="only use results that exist")
     p.add_argument("--timeout-s", type=float, default=1800)
     p.add_argument("--route-args", default="--rrt-runs 3", help="arguments of route_table.py")
     p.add_argument("--ov-args", default="", help="arguments of ov_table.py")
+    p.add_argument("--congested-seeds", default="1,2,3", help="seeds of the congested runs")
+    p.add_argument("--congested-window-s", type=float, default=120.0, help="their window (paper: 300)")
     args = p.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    steps = bar(7, "report")
+    seeds = [int(x) for x in args.congested_seeds.split(",") if x.strip()]
+    steps = bar(5 + len(seeds), "report")
 
     run_ok = not args.no_run
     t1 = table_output(
@@ -545,57 +625,61 @@ def main(argv: list[str] | None = None) -> int:
         args.timeout_s,
         args.ov_args.split(),
     )
+    cross = table_output(
+        "ov_crosscheck.py", RESULTS / "ov_crosscheck.txt", args.rerun_tables, run_ok, args.timeout_s, []
+    )
     steps.update(1)
-    cong_path = RESULTS / "congested.json"
-    if (args.rerun_congested or not cong_path.exists()) and not args.no_run:
-        subprocess.run(
-            [sys.executable, str(REPO / "benchmarks" / "congested.py"), "--start-service"],
-            cwd=REPO,
-            check=False,
-        )
-    steps.update(1)
-    cong = json.loads(cong_path.read_text()) if cong_path.exists() else None
-    snap_path = RESULTS / "congested_snapshot.json"
-    snap = json.loads(snap_path.read_text()) if snap_path.exists() else None
+    seed_runs: dict[str, dict[str, Any]] = {}
+    for seed in seeds:
+        path = RESULTS / f"congested_seed{seed}.json"
+        if (args.rerun_congested or not path.exists()) and run_ok:
+            run_congested(seed, args.congested_window_s, path, args.timeout_s)
+        if path.exists():
+            seed_runs[f"seed {seed}"] = json.loads(path.read_text())
+        steps.update(1)
+    missing = [s for s in seeds if f"seed {s}" not in seed_runs]
     figs = {
         "departures": "departures.png",
         "airspace": "airspace.png",
-        "route": "route_ovs.png",
+        "route and OVs": "route_ovs.png",
         "timings": "timings.png",
     }
-    if cong:
+    detail = ""
+    if seed_runs:
+        first_seed = next(s for s in seeds if f"seed {s}" in seed_runs)
+        cong = seed_runs[f"seed {first_seed}"]
+        drawn: dict[str, str] = {}
         figure_departures(cong, RESULTS / figs["departures"])
         figure_timings(cong, RESULTS / figs["timings"])
+        drawn["departures"], drawn["timings"] = figs["departures"], figs["timings"]
+        data = figure_input(RESULTS / f"congested_seed{first_seed}.json")
+        if data:
+            figure_airspace(data, RESULTS / figs["airspace"])
+            figure_route_ovs(data, RESULTS / figs["route and OVs"])
+            drawn["airspace"], drawn["route and OVs"] = figs["airspace"], figs["route and OVs"]
+        detail = congested_section(cong, drawn, f"The seed-{first_seed} run in detail, with the figures")
+        detail += "".join(
+            "\n" + congested_section(c, None, f"The {name} run")
+            for name, c in seed_runs.items()
+            if c is not cong
+        )
     steps.update(1)
-    if snap:
-        figure_airspace(snap, RESULTS / figs["airspace"])
-        steps.update(1)
-        figure_route_ovs(snap, RESULTS / figs["route"])
-        steps.update(1)
-    else:
-        steps.update(2)
-    runs = {}
-    for name, fname in (
-        ("paper density (0.1/s)", "congested_paper.json"),
-        ("3x (main run)", "congested.json"),
-    ):
-        if (RESULTS / fname).exists():
-            runs[name] = json.loads((RESULTS / fname).read_text())
-    seed_runs = {
-        f.stem.replace("congested_", ""): json.loads(f.read_text())
-        for f in sorted(RESULTS.glob("congested_seed*.json"))
-        if ".partial" not in f.name
-    }
-    cross = RESULTS / "ov_crosscheck.txt"
     sc_path = RESULTS / "scaling.json"
+    if args.rerun_scaling and run_ok:
+        subprocess.run(
+            [sys.executable, str(REPO / "benchmarks" / "scaling.py"), "--start-service"],
+            cwd=REPO,
+            check=False,
+        )
     sc = json.loads(sc_path.read_text()) if sc_path.exists() else None
+    steps.update(1)
 
     parts = [
         "# Results report",
         f"Generated by `make report` on {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')} on a 2-core "
-        "machine "
-        "(shared with other work while the runs were made). Numbers are those printed by the benchmarks; "
-        "the paper's are from Thompson, Xu and Wei.",
+        "machine (shared with other work while the runs were made, so wall times are upper bounds). "
+        "Numbers are those printed by the benchmarks, read from the files named in each section; the "
+        "paper's are from Thompson, Xu and Wei. Each speed-up names what it divides by.",
         "## Table I: route planning (paper) and ours",
         md_table(
             ["route", "direct km", "A* km", "RRT km", "A* s", "RRT s"],
@@ -604,7 +688,7 @@ def main(argv: list[str] | None = None) -> int:
                 for r in PAPER_TABLE_I
             ],
         ),
-        "Ours, as printed by `benchmarks/route_table.py`:",
+        "Ours, as printed by `benchmarks/route_table.py` (`route_table.txt`):",
         f"```\n{t1.strip()}\n```" if t1 else "_not run (benchmarks/route_table.py)_",
         "## Table II: OV generation (paper) and ours",
         md_table(
@@ -619,21 +703,27 @@ def main(argv: list[str] | None = None) -> int:
             ],
             [[r[0], r[1], r[2], r[3], r[4], r[5], r[6]] for r in PAPER_TABLE_II],
         ),
-        "Ours, as printed by `benchmarks/ov_table.py`:",
+        "Ours, as printed by `benchmarks/ov_table.py` (`ov_table.txt`):",
         f"```\n{t2.strip()}\n```" if t2 else "_not run (benchmarks/ov_table.py)_",
-        "Cross-check of Table II by the independent verification module (`benchmarks/ov_crosscheck.py`):",
-        f"```\n{cross.read_text().strip()}\n```"
-        if cross.exists()
-        else "_not run (benchmarks/ov_crosscheck.py)_",
-        density_section(runs) if runs else "",
+        "Cross-check of Table II by the independent verification module (`benchmarks/ov_crosscheck.py`, "
+        "`ov_crosscheck.txt`):",
+        f"```\n{cross.strip()}\n```" if cross else "_not run (benchmarks/ov_crosscheck.py)_",
         seeds_section(seed_runs),
-        congested_section(cong, figs)
-        if cong
-        else "## Congested airspace\n\n_not run (benchmarks/congested.py)_",
-        scaling_section(sc) if sc else "## Scaling\n\n_not run (benchmarks/scaling.py)_",
+        "_congested runs not on this machine and not run: seeds "
+        + ", ".join(str(s) for s in missing)
+        + " (benchmarks/congested.py)_"
+        if missing
+        else "",
+        detail,
+        scaling_section(sc)
+        if sc
+        else "## Scaling\n\n_not re-run for this report (`benchmarks/scaling.py` is long; "
+        "`python benchmarks/report.py --rerun-scaling` runs it). Its last run, with the code of commit "
+        "fd0dbb0 (before issue 13), is in `git show fd0dbb0:benchmarks/results/REPORT.md`; "
+        "`scaling.png` is that run's figure._",
         "See docs/experiments.md for how to read this report and the map, and for capacity planning.",
     ]
-    (RESULTS / "REPORT.md").write_text("\n\n".join(parts) + "\n")
+    (RESULTS / "REPORT.md").write_text("\n\n".join(x for x in parts if x) + "\n")
     steps.update(1)
     steps.close()
     print(f"wrote {RESULTS / 'REPORT.md'}")
