@@ -19,7 +19,7 @@ seconds, m/s; altitudes metres W84.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from app.domain.contracting import declared_model
 from app.domain.fitting import FitSettings
@@ -77,17 +77,12 @@ def sound_mode(
     inclusion: float = SOUND_INCLUSION,
     group_size: int = SOUND_GROUP_SIZE,
 ) -> ContractMode:
-    """The sound paper mode (module docstring): free flight 13-17 m/s, resampling re-injection."""
-    settings = MonteCarloSettings(
-        aircraft=aircraft,
-        seed=seed,
-        altitude_m=altitude_m,
-        speed_mode="paper",
-        initial_radius_m=30.0,
+    """The sound paper mode (module docstring): the paper's fleet (free flight 13-17 m/s), resampling
+    re-injection."""
+    settings = replace(
+        paper_mode(aircraft, seed, altitude_m).settings,
         reinjection_radius_m=reinjection_radius_m,
-        chunk_s=60.0,
         reinjection="resample",
-        schedule_anchor=False,
     )
     fit = FitSettings(inclusion=inclusion)
     return ContractMode("sound", settings, fit, 60.0, group_size=group_size)
