@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 from uuid import UUID
 
-from sqlalchemy import Connection, Row, delete, func, select
+from sqlalchemy import Connection, Row, delete, select
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 
 from app.adapters.db.convert import from_dt, to_dt
@@ -14,6 +14,7 @@ from app.adapters.db.flight_planning_tables import flight_planning_requests as r
 from app.adapters.db.flight_planning_tables import flight_plans as fpl
 from app.adapters.db.flight_planning_tables import user_notifications as un
 from app.adapters.db.flight_planning_tables import uss_reports as rep
+from app.adapters.db.keyed import get_row, upsert_row
 from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
 
 
@@ -22,10 +23,7 @@ class FlightPlanRepository:
         self.conn = conn
 
     def get(self, flight_plan_id: UUID, for_update: bool = False) -> FlightPlanRecord | None:
-        q = select(fpl).where(fpl.c.id == flight_plan_id)
-        if for_update:
-            q = q.with_for_update()
-        row = self.conn.execute(q).one_or_none()
+        row = get_row(self.conn, fpl, flight_plan_id, for_update)
         return None if row is None else _plan(row)
 
     def save(self, rec: FlightPlanRecord) -> None:
@@ -41,10 +39,7 @@ class FlightPlanRepository:
             "priority": rec.priority,
             "as_planned": rec.as_planned,
         }
-        stmt = pg_insert(fpl).values(**values)
-        update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
-        update_cols["updated_at"] = func.now()
-        self.conn.execute(stmt.on_conflict_do_update(index_elements=[fpl.c.id], set_=update_cols))
+        upsert_row(self.conn, fpl, values)
 
     def delete(self, flight_plan_id: UUID) -> bool:
         return self.conn.execute(delete(fpl).where(fpl.c.id == flight_plan_id)).rowcount == 1

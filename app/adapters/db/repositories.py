@@ -25,6 +25,7 @@ from sqlalchemy import (
 
 from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, shape, to_dt, trange
+from app.adapters.db.keyed import get_row
 from app.adapters.db.rows import record, row_values
 from app.services.model import (
     AirspaceState,
@@ -211,10 +212,7 @@ class OperationRepository:
         )
 
     def get(self, operation_id: UUID, for_update: bool = False) -> OperationRecord | None:
-        q = select(t.operations).where(t.operations.c.id == operation_id)
-        if for_update:
-            q = q.with_for_update()
-        row = self.conn.execute(q).one_or_none()
+        row = get_row(self.conn, t.operations, operation_id, for_update)
         return None if row is None else _operation(row)
 
     def list(

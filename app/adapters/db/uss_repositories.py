@@ -7,9 +7,9 @@ from uuid import UUID
 
 from shapely.geometry import Polygon
 from sqlalchemy import Connection, Engine, Row, and_, delete, func, insert, literal, select, text, update
-from sqlalchemy.dialects.postgresql import insert as pg_insert
 
 from app.adapters.db.convert import trange
+from app.adapters.db.keyed import get_row, upsert_row
 from app.adapters.db.rows import record, row_values
 from app.adapters.db.uss_tables import foreign_intents as fi
 from app.adapters.db.uss_tables import uss_outbox as ob
@@ -23,18 +23,11 @@ class ForeignIntentRepository:
         self.conn = conn
 
     def get(self, intent_id: UUID, for_update: bool = False) -> ForeignIntentRecord | None:
-        q = select(fi).where(fi.c.id == intent_id)
-        if for_update:
-            q = q.with_for_update()
-        row = self.conn.execute(q).one_or_none()
+        row = get_row(self.conn, fi, intent_id, for_update)
         return None if row is None else _foreign(row)
 
     def upsert(self, rec: ForeignIntentRecord, seq: int) -> None:
-        values = row_values(rec, fi, seq=seq, deleted_at=None)
-        stmt = pg_insert(fi).values(**values)
-        update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
-        update_cols["updated_at"] = func.now()
-        self.conn.execute(stmt.on_conflict_do_update(index_elements=[fi.c.id], set_=update_cols))
+        upsert_row(self.conn, fi, row_values(rec, fi, seq=seq, deleted_at=None))
 
     def mark_deleted(self, intent_id: UUID, seq: int) -> bool:
         result = self.conn.execute(
@@ -75,18 +68,11 @@ class SubscriptionRepository:
         self.conn = conn
 
     def get(self, subscription_id: UUID, for_update: bool = False) -> SubscriptionRecord | None:
-        q = select(sub).where(sub.c.id == subscription_id)
-        if for_update:
-            q = q.with_for_update()
-        row = self.conn.execute(q).one_or_none()
+        row = get_row(self.conn, sub, subscription_id, for_update)
         return None if row is None else _subscription(row)
 
     def save(self, rec: SubscriptionRecord) -> None:
-        values = row_values(rec, sub)
-        stmt = pg_insert(sub).values(**values)
-        update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
-        update_cols["updated_at"] = func.now()
-        self.conn.execute(stmt.on_conflict_do_update(index_elements=[sub.c.id], set_=update_cols))
+        upsert_row(self.conn, sub, row_values(rec, sub))
 
     def delete(self, subscription_id: UUID) -> None:
         self.conn.execute(delete(sub).where(sub.c.id == subscription_id))
