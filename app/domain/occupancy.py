@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import shapely
@@ -82,19 +82,8 @@ class ObstacleArrays:
     def take(self, idx: np.ndarray) -> ObstacleArrays:
         """The rows ``idx`` (integer array) as a new column set."""
         idx = np.asarray(idx, dtype=np.int64)
-        return ObstacleArrays(
-            obstacles=tuple(self.obstacles[i] for i in idx),
-            geoms=self.geoms[idx],
-            bounds=self.bounds[idx],
-            t0=self.t0[idx],
-            t1=self.t1[idx],
-            alt_lo=self.alt_lo[idx],
-            alt_hi=self.alt_hi[idx],
-            gauss=self.gauss[idx],
-            mean=self.mean[idx],
-            icov=self.icov[idx],
-            reach=self.reach[idx],
-        )
+        columns = {name: getattr(self, name)[idx] for name in _ARRAY_COLUMNS}
+        return ObstacleArrays(obstacles=tuple(self.obstacles[i] for i in idx), **columns)
 
     @staticmethod
     def concat(parts: Sequence[ObstacleArrays]) -> ObstacleArrays:
@@ -103,19 +92,8 @@ class ObstacleArrays:
             return parts[0]
         if not parts:
             return ObstacleArrays.build([])
-        return ObstacleArrays(
-            obstacles=tuple(o for p in parts for o in p.obstacles),
-            geoms=np.concatenate([p.geoms for p in parts]),
-            bounds=np.concatenate([p.bounds for p in parts]),
-            t0=np.concatenate([p.t0 for p in parts]),
-            t1=np.concatenate([p.t1 for p in parts]),
-            alt_lo=np.concatenate([p.alt_lo for p in parts]),
-            alt_hi=np.concatenate([p.alt_hi for p in parts]),
-            gauss=np.concatenate([p.gauss for p in parts]),
-            mean=np.concatenate([p.mean for p in parts]),
-            icov=np.concatenate([p.icov for p in parts]),
-            reach=np.concatenate([p.reach for p in parts]),
-        )
+        columns = {name: np.concatenate([getattr(p, name) for p in parts]) for name in _ARRAY_COLUMNS}
+        return ObstacleArrays(obstacles=tuple(o for p in parts for o in p.obstacles), **columns)
 
     @staticmethod
     def build(obstacles: Sequence[Obstacle4D]) -> ObstacleArrays:
@@ -151,6 +129,10 @@ class ObstacleArrays:
             icov=icov,
             reach=reach,
         )
+
+
+#: The per-row array columns of :class:`ObstacleArrays` (all its fields but ``obstacles``).
+_ARRAY_COLUMNS = tuple(f.name for f in fields(ObstacleArrays) if f.name != "obstacles")
 
 
 class OccupancyIndex:
