@@ -1,20 +1,25 @@
-"""Use case run by every worker's janitor: no operation stays Planned for ever."""
+"""Use case run by every worker's janitor: no operation stays Planned for ever, and no Accepted one
+keeps a pending re-plan for ever (its change is then decided without a new contract:
+:func:`app.services.contract_commit.fail`)."""
 
 from __future__ import annotations
 
 import time
 
 from app.services.context import ServiceContext
+from app.services.contract_commit import fail
 from app.services.lifecycle import end_operation
 from app.services.model import OperationState
 
 
 def reject_stuck(ctx: ServiceContext) -> int:
     """Reject Planned operations past their deadline, or whose job ended without deciding them."""
+    now = time.time()
     with ctx.uow() as uow:
-        overdue = uow.operations.overdue(time.time())
+        overdue = uow.operations.overdue(now)
         dead = uow.operations.with_dead_jobs()
-    if not overdue and not dead:
+        replans = uow.airspace_changes.stuck_replans(now - ctx.settings.worker.contract_timeout_s)
+    if not overdue and not dead and not replans:
         return 0
     reasons = {op_id: f"no contract within {ctx.settings.worker.contract_timeout_s:g} s" for op_id in overdue}
     reasons.update({op_id: f"contract job ended ({status}) without a decision" for op_id, status in dead})
@@ -24,5 +29,10 @@ def reject_stuck(ctx: ServiceContext) -> int:
             op = uow.operations.get(op_id, for_update=True)
             if op is not None and op.state is OperationState.PLANNED:
                 end_operation(uow, op, OperationState.REJECTED, reason)
+                n += 1
+        for op_id, reason in replans:
+            op = uow.operations.get(op_id, for_update=True)
+            if op is not None and op.state is OperationState.ACCEPTED and op.replan_cause is not None:
+                fail(uow, ctx, op, reason)  # a change's: Rejected; an operator's change: dropped
                 n += 1
     return n

@@ -220,6 +220,29 @@ def test_the_janitor_rejects_overdue_and_dead_job_operations(ctx, fresh_db):
     assert reject_stuck(ctx) == 0
 
 
+def test_the_janitor_decides_a_pending_replan_whose_job_died(ctx, fresh_db):
+    """A constraint's re-plan job fails: the operation, whose contract meets the constraint, is
+    Rejected with the reason and the constraint's id; an operator's change is dropped instead."""
+    from app.services.constraints import add_constraint_and_propagate
+    from app.services.modify_operation import IntentChange, modify_operation
+
+    hit = accepted(ctx)
+    changed = accepted(ctx, o="4", d="5")
+    rec, _ = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, hit), T0 - 600, T0 + 7200)
+    moved = modify_operation(ctx, changed.id, changed.owner, changed.ovn, IntentChange(cruise_speed_mps=14.0))
+    jobs = (get(ctx, hit.id).job_id, moved.job_id)
+    with psycopg.connect(fresh_db, autocommit=True) as conn:
+        conn.execute("UPDATE procrastinate_jobs SET status = 'failed' WHERE id = ANY(%s)", (list(jobs),))
+    assert reject_stuck(ctx) == 2
+    a, b = get(ctx, hit.id), get(ctx, changed.id)
+    assert a.state is OperationState.REJECTED and str(rec.id) in a.rejection_reason
+    assert "re-plan job ended (failed)" in a.rejection_reason
+    assert b.state is OperationState.ACCEPTED and b.replan_cause is None
+    assert b.cruise_speed_mps == changed.cruise_speed_mps  # the old intent and contract again
+    assert volumes(ctx, changed.id, VolumeKind.RESERVATION) == []
+    assert "modification_rejected" in events(fresh_db, changed.id)
+
+
 # --------------------------------------------------------------------------------- propagation
 def test_a_constraint_replans_an_accepted_operation_keeping_the_old_contract_until_the_new_commits(
     ctx, fresh_db

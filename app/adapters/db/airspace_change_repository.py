@@ -144,6 +144,30 @@ class AirspaceChangeRepository:
             out.append((int(r.k), rec))
         return out
 
+    def stuck_replans(self, before: float) -> list[tuple[UUID, str]]:
+        """(id, why) of Accepted operations whose pending re-plan cannot finish: its job ended without
+        deciding it (failed, cancelled, aborted, or succeeded leaving it pending), or it began before
+        ``before`` (POSIX s)."""
+        rows = self.conn.execute(
+            text(
+                "SELECT o.id, j.status::text AS status, o.replan_at < to_timestamp(:before) AS late "
+                "FROM operations o LEFT JOIN procrastinate_jobs j ON j.id = o.job_id "
+                "WHERE o.state = 'Accepted' AND o.replan_cause IS NOT NULL AND ("
+                "j.status IN ('failed', 'cancelled', 'aborted', 'succeeded') "
+                "OR o.replan_at < to_timestamp(:before))"
+            ),
+            {"before": before},
+        )
+        return [
+            (
+                r.id,
+                "re-plan not decided in time"
+                if r.late
+                else f"re-plan job ended ({r.status}) without a decision",
+            )
+            for r in rows
+        ]
+
     def log(
         self,
         kind: str,
