@@ -128,6 +128,7 @@ def main() -> int:
         "USS_NOTIFY_BASE_DELAY_S": "0.2",
         "CONFORMANCE_MAX_FUTURE_S": "86400",
         "CONFORMANCE_ACTIVATE_BEFORE_S": "86400",
+        "WORKER_CONTRACT_TIMEOUT_S": "7200",  # one worker fits all the contracts in turn
     }
     procs = [
         subprocess.Popen(

@@ -1,8 +1,9 @@
 """The contract's promise, ready for the conformance monitor: OVs, schedule and flight model of one
 operation in a local metric frame centred on its origin (metres; times POSIX s; altitudes metres W84).
 
-Promises are cached per process by (operation id, version): every change of the operation bumps its
-version, so a batch of telemetry reads the contract from the database only after a change.
+Promises are cached per process by (operation id, contract route version, departure): a new contract
+(re-plan, modification) changes the key, a state change does not, so telemetry reads the contract
+from the database once per contract.
 """
 
 from __future__ import annotations
@@ -47,11 +48,13 @@ class PromiseCache:
 
     def __init__(self, size: int = 20_000) -> None:
         self.size = size
-        self._items: OrderedDict[tuple[UUID, int], Promise] = OrderedDict()
+        self._items: OrderedDict[tuple[UUID, int | None, float | None], Promise] = OrderedDict()
         self._mutex = threading.Lock()
 
     def get(self, uow: Any, op: OperationRecord, ctx: Any) -> Promise:
-        key = (op.id, op.version)
+        # the contract changes only with a new route version (re-plan, modification) or a new
+        # departure; a state change (new OVN and version) keeps it
+        key = (op.id, op.contract_route_version, op.departure)
         with self._mutex:
             hit = self._items.get(key)
             if hit is not None:

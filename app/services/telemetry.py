@@ -192,7 +192,11 @@ def _ingest(
 ) -> IngestResult | None:
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
-    with ctx.locked() if locked else ctx.uow() as uow:
+    with ctx.uow() as uow:
+        if locked:
+            # the airspace lock first (then the row), like every writer; the planner's in-memory view
+            # is not touched here: it picks the change up by its sequence number at its next sync
+            uow.lock()
         locked_op = uow.telemetry.lock_operation(operation_id)
         if locked_op is None:
             raise NotFound(f"operation {operation_id} not found")
