@@ -18,7 +18,6 @@ from app.domain.airspace import Airspace
 from app.domain.volume4d import Volume4D
 from app.services import lifecycle, publishing
 from app.services.context import ServiceContext
-from app.services.conversions import PREFILTER_MARGIN_DEG
 from app.services.errors import NotManager, ServiceError
 from app.services.events import record_event
 from app.services.flight_planning_checks import airspace_hits, as_volume4d, volume_records
@@ -164,19 +163,8 @@ def close(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord) -> Operatio
 
 def clear(uow: UnitOfWork, ctx: ServiceContext, extent: Volume4D) -> list[str]:
     """End every live operation of ours meeting ``extent``; returns their ids."""
-    t0, t1, lo, hi = publishing.clamped(extent)
-    hits = uow.volumes.query_4d(
-        extent.polygon_wgs84().buffer(PREFILTER_MARGIN_DEG),
-        t0,
-        t1,
-        lo,
-        hi,
-        kinds=list(VolumeKind),
-        limit=100_000,
-    )
-    ids = sorted({v.operation_id for v in hits}, key=str)
     ended = []
-    for op_id in ids:
+    for op_id in publishing.operations_near(uow, extent, list(VolumeKind)):
         op = uow.operations.get(op_id, for_update=True)
         if op is None or op.state.value not in (*rules.SHARED_STATES, "Planned"):
             continue

@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from uuid import UUID
 
 from app.domain.volume4d import Volume4D, f3548_time, from_polygon_wgs84
@@ -38,6 +38,16 @@ def clamped(v: Volume4D) -> tuple[float, float, float, float]:
     lo = ALT_MIN if not math.isfinite(v.altitude_lower) else max(v.altitude_lower, ALT_MIN)
     hi = ALT_MAX if not math.isfinite(v.altitude_upper) else min(v.altitude_upper, ALT_MAX)
     return t0, t1, lo, hi
+
+
+def operations_near(uow: UnitOfWork, area: Volume4D, kinds: Sequence[VolumeKind]) -> list[UUID]:
+    """Ids (sorted) of the operations with a stored volume of ``kinds`` meeting the 4D ``area`` widened
+    by ``PREFILTER_MARGIN_DEG`` (a prefilter: the caller checks the exact intersection if it needs it)."""
+    t0, t1, lo, hi = clamped(area)
+    hits = uow.volumes.query_4d(
+        area.polygon_wgs84().buffer(PREFILTER_MARGIN_DEG), t0, t1, lo, hi, kinds=list(kinds), limit=100_000
+    )
+    return sorted({v.operation_id for v in hits}, key=str)
 
 
 def published_volumes(
@@ -125,19 +135,9 @@ def query_references(ctx: ServiceContext, area: Volume4D) -> JsonDict:
 
     As from a DSS, the references carry no OVN (a peer gets it with the details).
     """
-    t0, t1, lo, hi = clamped(area)
     settings = ctx.settings.uss
     with ctx.uow() as uow:
-        hits = uow.volumes.query_4d(
-            area.polygon_wgs84().buffer(PREFILTER_MARGIN_DEG),
-            t0,
-            t1,
-            lo,
-            hi,
-            kinds=[VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL],
-            limit=100_000,
-        )
-        ids = sorted({v.operation_id for v in hits}, key=str)
+        ids = operations_near(uow, area, [VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL])
         refs = []
         by_op = uow.volumes.for_operations(ids)
         for op_id in ids:
