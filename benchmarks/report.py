@@ -7,6 +7,8 @@ prints it (one benchmark at a time, in this order):
 * Table I: the stdout of ``benchmarks/route_table.py`` (``route_table.txt``);
 * Table II: the stdout of ``benchmarks/ov_table.py`` (``ov_table.txt``), and its cross-check by the
   verification module, the stdout of ``benchmarks/ov_crosscheck.py`` (``ov_crosscheck.txt``);
+* planning and the service under load: the stdout of ``benchmarks/planner_load.py`` and
+  ``benchmarks/service_load.py`` (``planner_load.txt``, ``service_load.txt``);
 * the congested runs: ``benchmarks/congested.py --start-service --window-s W --seed N`` for each seed of
   ``--congested-seeds`` (default 1, 2, 3; the service's settings were chosen on seed 2024, which is not
   reported), each giving ``congested_seed{N}.json`` (committed) and its stdout ``congested_seed{N}.txt``;
@@ -628,6 +630,12 @@ def main(argv: list[str] | None = None) -> int:
     cross = table_output(
         "ov_crosscheck.py", RESULTS / "ov_crosscheck.txt", args.rerun_tables, run_ok, args.timeout_s, []
     )
+    loads = {
+        script: table_output(
+            script, RESULTS / f"{script[:-3]}.txt", args.rerun_tables, run_ok, args.timeout_s, []
+        )
+        for script in ("planner_load.py", "service_load.py")
+    }
     steps.update(1)
     seed_runs: dict[str, dict[str, Any]] = {}
     for seed in seeds:
@@ -708,6 +716,13 @@ def main(argv: list[str] | None = None) -> int:
         "Cross-check of Table II by the independent verification module (`benchmarks/ov_crosscheck.py`, "
         "`ov_crosscheck.txt`):",
         f"```\n{cross.strip()}\n```" if cross else "_not run (benchmarks/ov_crosscheck.py)_",
+        "## Planning and the service under load",
+        *(
+            f"`benchmarks/{script}` (`{script[:-3]}.txt`):\n\n```\n{text.strip()}\n```"
+            if text
+            else f"_not run (benchmarks/{script})_"
+            for script, text in loads.items()
+        ),
         seeds_section(seed_runs),
         "_congested runs not on this machine and not run: seeds "
         + ", ".join(str(s) for s in missing)
