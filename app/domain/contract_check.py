@@ -213,16 +213,7 @@ def corridor_violations(
             )
         lo = min(p.altitude_lower_m for p in cover)
         hi = max(p.altitude_upper_m for p in cover)
-        if ov.altitude_lower_m < lo - tolerance_m or ov.altitude_upper_m > hi + tolerance_m:
-            out.append(
-                Violation(
-                    ViolationKind.CORRIDOR_ALTITUDE,
-                    k,
-                    f"OV {k}'s altitude band [{ov.altitude_lower_m:.1f}, {ov.altitude_upper_m:.1f}] m is "
-                    f"outside its corridor's [{lo:.1f}, {hi:.1f}] m",
-                    amount=max(lo - ov.altitude_lower_m, ov.altitude_upper_m - hi),
-                )
-            )
+        out += _band_violation(ViolationKind.CORRIDOR_ALTITUDE, k, ov, lo, hi, tolerance_m, "its corridor's")
     return out
 
 
@@ -233,17 +224,26 @@ def altitude_violations(
     lo, hi = float(intent_band[0]), float(intent_band[1])
     out = []
     for k, ov in enumerate(contract.ovs):
-        if ov.altitude_lower_m < lo - tolerance_m or ov.altitude_upper_m > hi + tolerance_m:
-            out.append(
-                Violation(
-                    ViolationKind.INTENT_ALTITUDE,
-                    k,
-                    f"OV {k}'s altitude band [{ov.altitude_lower_m:.1f}, {ov.altitude_upper_m:.1f}] m is "
-                    f"outside the intent's band [{lo:.1f}, {hi:.1f}] m",
-                    amount=max(lo - ov.altitude_lower_m, ov.altitude_upper_m - hi),
-                )
-            )
+        out += _band_violation(ViolationKind.INTENT_ALTITUDE, k, ov, lo, hi, tolerance_m, "the intent's band")
     return out
+
+
+def _band_violation(
+    kind: ViolationKind, k: int, ov: OperationalVolume, lo: float, hi: float, tolerance_m: float, whose: str
+) -> list[Violation]:
+    """A violation (a list of one, or none) when OV ``k``'s altitude band leaves [lo, hi] (metres W84)
+    by more than ``tolerance_m``; ``whose`` names the band in the message."""
+    if ov.altitude_lower_m < lo - tolerance_m or ov.altitude_upper_m > hi + tolerance_m:
+        return [
+            Violation(
+                kind,
+                k,
+                f"OV {k}'s altitude band [{ov.altitude_lower_m:.1f}, {ov.altitude_upper_m:.1f}] m is "
+                f"outside {whose} [{lo:.1f}, {hi:.1f}] m",
+                amount=max(lo - ov.altitude_lower_m, ov.altitude_upper_m - hi),
+            )
+        ]
+    return []
 
 
 def version_violations(simulated: int, stored: int) -> list[Violation]:
