@@ -167,6 +167,16 @@ PREVIOUS_FIELDS = (
     "arrival",
 )
 
+#: The operation's pending re-plan, cleared once the contract is decided (a new one or the old restored).
+NO_PENDING_REPLAN: dict[str, Any] = {
+    "route_stale": False,
+    "replan_cause": None,
+    "replan_constraint_id": None,
+    "replan_reason": None,
+    "replan_at": None,
+    "replan_previous": None,
+}
+
 
 def snapshot(op: OperationRecord) -> dict[str, Any]:
     """What a modification may change, to restore it if the change cannot be contracted."""
@@ -191,12 +201,7 @@ def restore(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, reason: s
         route=None if route is None else RouteRecord(**route),
         route_version=version,
         contract_route_version=version,
-        route_stale=False,
-        replan_cause=None,
-        replan_constraint_id=None,
-        replan_reason=None,
-        replan_at=None,
-        replan_previous=None,
+        **NO_PENDING_REPLAN,
         ovn=new_ovn(),
         version=op.version + 1,
         job_stage=JobStage.DONE,
@@ -216,16 +221,7 @@ def accept(
     """Accepted with ``contract`` (of route ``version``): it replaces every volume of the operation (the
     reservation and, after a re-plan, the old contract); a re-planned one tells its operator."""
     cause, cid = op.replan_cause, op.replan_constraint_id
-    cleared = replace(
-        op,
-        contract_route_version=version,
-        route_stale=False,
-        replan_cause=None,
-        replan_constraint_id=None,
-        replan_reason=None,
-        replan_at=None,
-        replan_previous=None,
-    )
+    cleared = replace(op, contract_route_version=version, **NO_PENDING_REPLAN)
     seq = uow.next_seq()
     records = contract_records(op.id, contract, ctx.view.base_airspace.frame)
     fm = None if contract.flight_model is None else contract.flight_model.to_json()  # its promise (issue 12)
