@@ -153,22 +153,19 @@ class OperatorEventRepository:
         return OperatorEvent(int(row.id), owner, operation_id, kind, dict(payload), float(row.ts))
 
     def after(self, owner: str, after_id: int = 0, limit: int = 1000) -> list[OperatorEvent]:
-        rows = self.conn.execute(
-            text(
-                "SELECT id, owner, operation_id, kind, payload, extract(epoch FROM time) AS ts "
-                "FROM operator_events WHERE owner = :owner AND id > :after ORDER BY id LIMIT :limit"
-            ),
-            {"owner": owner, "after": after_id, "limit": limit},
-        )
-        return [_event(r) for r in rows]
+        return self._page("owner", owner, after_id, limit)
 
     def of_operation(self, operation_id: UUID, after_id: int = 0, limit: int = 1000) -> list[OperatorEvent]:
+        return self._page("operation_id", operation_id, after_id, limit)
+
+    def _page(self, column: str, value: Any, after_id: int, limit: int) -> list[OperatorEvent]:
+        """Up to ``limit`` events with ``column`` (a name from this class) = ``value`` after ``after_id``."""
         rows = self.conn.execute(
             text(
                 "SELECT id, owner, operation_id, kind, payload, extract(epoch FROM time) AS ts "
-                "FROM operator_events WHERE operation_id = :op AND id > :after ORDER BY id LIMIT :limit"
+                f"FROM operator_events WHERE {column} = :value AND id > :after ORDER BY id LIMIT :limit"
             ),
-            {"op": operation_id, "after": after_id, "limit": limit},
+            {"value": value, "after": after_id, "limit": limit},
         )
         return [_event(r) for r in rows]
 
