@@ -585,7 +585,7 @@ def scaling_section(sc: dict[str, Any]) -> str:
     ]
     return f"""## Scaling: planning latency and OV throughput against stored contracts
 
-`benchmarks/scaling.py` ({sc.get("method", "")}).
+`benchmarks/scaling.py` ({sc.get("method", "")}; `scaling.json`, its stdout in `scaling.txt`).
 
 {md_table(SCALING_HEADER, rows)}
 
@@ -602,11 +602,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout-s", type=float, default=1800)
     p.add_argument("--route-args", default="--rrt-runs 3", help="arguments of route_table.py")
     p.add_argument("--ov-args", default="", help="arguments of ov_table.py")
-    p.add_argument("--congested-seeds", default="1,2,3", help="seeds of the congested runs")
+    p.add_argument(
+        "--scaling-args", default="--levels 0,300,1000,2000,5000 --probes 8", help="arguments of scaling.py"
+    )
+    p.add_argument(
+        "--congested-seeds",
+        default="1,2,3",
+        help="seeds of the congested runs, each N (window --congested-window-s) or N:window_s",
+    )
     p.add_argument("--congested-window-s", type=float, default=120.0, help="their window (paper: 300)")
     args = p.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    seeds = [int(x) for x in args.congested_seeds.split(",") if x.strip()]
+    spec = [x.strip().split(":") for x in args.congested_seeds.split(",") if x.strip()]
+    windows = {int(x[0]): float(x[1]) if len(x) > 1 else args.congested_window_s for x in spec}
+    seeds = list(windows)
     steps = bar(5 + len(seeds), "report")
 
     run_ok = not args.no_run
@@ -641,7 +650,7 @@ def main(argv: list[str] | None = None) -> int:
     for seed in seeds:
         path = RESULTS / f"congested_seed{seed}.json"
         if (args.rerun_congested or not path.exists()) and run_ok:
-            run_congested(seed, args.congested_window_s, path, args.timeout_s)
+            run_congested(seed, windows[seed], path, args.timeout_s)
         if path.exists():
             seed_runs[f"seed {seed}"] = json.loads(path.read_text())
         steps.update(1)
@@ -674,11 +683,9 @@ def main(argv: list[str] | None = None) -> int:
     steps.update(1)
     sc_path = RESULTS / "scaling.json"
     if args.rerun_scaling and run_ok:
-        subprocess.run(
-            [sys.executable, str(REPO / "benchmarks" / "scaling.py"), "--start-service"],
-            cwd=REPO,
-            check=False,
-        )
+        cmd = ["benchmarks/scaling.py", "--start-service", *args.scaling_args.split()]
+        r = subprocess.run([sys.executable, *cmd], cwd=REPO, stdout=subprocess.PIPE, text=True, check=False)
+        (RESULTS / "scaling.txt").write_text(f"python {' '.join(cmd)} (exit {r.returncode})\n{r.stdout}")
     sc = json.loads(sc_path.read_text()) if sc_path.exists() else None
     steps.update(1)
 
@@ -731,6 +738,11 @@ def main(argv: list[str] | None = None) -> int:
         else "",
         detail,
         scaling_section(sc)
+        + (
+            f"\nAs printed (`scaling.txt`):\n\n```\n{(RESULTS / 'scaling.txt').read_text().strip()}\n```\n"
+            if (RESULTS / "scaling.txt").exists()
+            else ""
+        )
         if sc
         else "## Scaling\n\n_not re-run for this report (`benchmarks/scaling.py` is long; "
         "`python benchmarks/report.py --rerun-scaling` runs it). Its last run, with the code of commit "
