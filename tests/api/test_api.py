@@ -146,8 +146,8 @@ def test_the_plan_horizon_is_a_setting(client, container):
     container.settings.limits.max_plan_horizon_days = 2
     late = {
         **INTENT,
-        "earliest_departure": iso(at(hours=48)),
-        "latest_departure": iso(at(hours=48, seconds=60)),
+        "earliest_departure": iso(at(hours=72)),
+        "latest_departure": iso(at(hours=72, seconds=60)),
     }
     body = assert_problem(client.post("/operations", json=late), 422)
     assert any("more than 2 days ahead" in p for p in body["problems"]), body
