@@ -10,15 +10,16 @@ prints it (one benchmark at a time, in this order):
 * planning and the service under load: the stdout of ``benchmarks/planner_load.py`` and
   ``benchmarks/service_load.py`` (``planner_load.txt``, ``service_load.txt``);
 * the congested runs: ``benchmarks/congested.py --start-service --window-s W --seed N`` for each seed of
-  ``--congested-seeds`` (default 1, 2, 3; the service's settings were chosen on seed 2024, which is not
-  reported), each giving ``congested_seed{N}.json`` (committed) and its stdout ``congested_seed{N}.txt``;
-  the figures of the first seed's run are drawn from ``congested_seed{N}_figures.json.gz`` (committed: the
-  airspace, the operations' routes and the published volume outlines, cut from the run's snapshot);
+  ``--congested-seeds`` (default seeds 1, 2, 3 with a 120-s window and seed 4 with the paper's 300 s; the
+  service's settings were chosen on seed 2024, which is not reported), each giving
+  ``congested_seed{N}.json`` (committed) and its stdout ``congested_seed{N}.txt``; the figures of the
+  ``--figure-seed`` run (4) are drawn from ``congested_seed{N}_figures.json.gz`` (committed: the airspace,
+  the operations' routes and the published volume outlines, cut from the run's snapshot);
 * the scaling run: ``scaling.json`` + ``scaling.png`` from ``benchmarks/scaling.py`` (run only with
   ``--rerun-scaling``: long).
 
     python benchmarks/report.py [--rerun-tables] [--rerun-congested] [--rerun-scaling] [--no-run]
-                                [--congested-seeds 1,2,3] [--congested-window-s 120]
+                                [--congested-seeds 1,2,3,4:300] [--congested-window-s 120]
 """
 
 from __future__ import annotations
@@ -607,9 +608,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--congested-seeds",
-        default="1,2,3",
+        default="1,2,3,4:300",
         help="seeds of the congested runs, each N (window --congested-window-s) or N:window_s",
     )
+    p.add_argument("--figure-seed", type=int, default=4, help="the run drawn in the figures")
     p.add_argument("--congested-window-s", type=float, default=120.0, help="their window (paper: 300)")
     args = p.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -663,7 +665,11 @@ def main(argv: list[str] | None = None) -> int:
     }
     detail = ""
     if seed_runs:
-        first_seed = next(s for s in seeds if f"seed {s}" in seed_runs)
+        first_seed = (
+            args.figure_seed
+            if f"seed {args.figure_seed}" in seed_runs
+            else next(s for s in seeds if f"seed {s}" in seed_runs)
+        )
         cong = seed_runs[f"seed {first_seed}"]
         drawn: dict[str, str] = {}
         figure_departures(cong, RESULTS / figs["departures"])
