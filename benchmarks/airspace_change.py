@@ -9,9 +9,10 @@ airspace, authentication off, loopback only). Steps:
    refuses are listed with their reasons).
 2. A ``--box-m`` (350 m) square constraint, centred on the OV of the first contract where it meets the
    most contracts, active through every flight, is posted (``POST /constraints``, timed: the answer
-   lists the operations met and does not wait for their re-plans). While the re-plans run, ``--probes`` (20) more constraints,
-   small boxes that meet no operation, are posted one every ``--probe-every-s`` and timed too: p95 of
-   all the posts (they wait for the airspace lock the re-planning worker holds at times).
+   lists the operations met and does not wait for their re-plans). While the re-plans run,
+   ``--probes`` (20) more constraints, small boxes that meet no operation, are posted one every
+   ``--probe-every-s`` and timed too: p95 of all the posts (they wait for the airspace lock the
+   re-planning worker holds at times).
 3. Until every operation met is handled (Accepted on a new route version whose contract has committed,
    or Rejected with a reason): the time from the post to the last one handled, with one worker.
 4. An independent check of every published contract (``GET /operations/{id}/contract``):
