@@ -43,7 +43,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(processes, t
         "--max-examples",
         "15",
         "--max-time",
-        "150",
+        "75",  # seconds: keeps the whole suite well under 15 minutes
         "--seed",
         "1",
         "--request-timeout",

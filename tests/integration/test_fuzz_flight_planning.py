@@ -37,7 +37,7 @@ def test_schemathesis_over_the_flight_planning_endpoints(processes, tmp_path):
         "--max-examples",
         "40",
         "--max-time",
-        "150",
+        "75",  # seconds: keeps the whole suite well under 15 minutes
         "--seed",
         "1",
         "--request-timeout",
