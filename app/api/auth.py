@@ -138,10 +138,7 @@ class KeyStore:
 
     @classmethod
     def from_pem_file(cls, path: Path) -> KeyStore:
-        try:
-            return cls.from_pem(Path(path).read_bytes())
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"cannot load AUTH_PUBLIC_KEY_FILE {path}: {exc}") from None
+        return _load_keys(path, "AUTH_PUBLIC_KEY_FILE", lambda p: cls.from_pem(p.read_bytes()))
 
     @classmethod
     def from_jwks(cls, text: str) -> KeyStore:
@@ -156,10 +153,7 @@ class KeyStore:
 
     @classmethod
     def from_jwks_file(cls, path: Path) -> KeyStore:
-        try:
-            return cls.from_jwks(Path(path).read_text())
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"cannot load AUTH_JWKS_FILE {path}: {exc}") from None
+        return _load_keys(path, "AUTH_JWKS_FILE", lambda p: cls.from_jwks(p.read_text()))
 
     def key_for(self, kid: str | None) -> Any:
         if None in self._keys and len(self._keys) == 1:
@@ -171,6 +165,14 @@ class KeyStore:
         if kid not in self._keys:
             raise unauthorized(f"unknown signing key id {kid!r}")
         return self._keys[kid]
+
+
+def _load_keys(path: Path, setting: str, parse: Callable[[Path], KeyStore]) -> KeyStore:
+    """``parse(path)``; a file that cannot be read or parsed is a ValueError naming ``setting``."""
+    try:
+        return parse(Path(path))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot load {setting} {path}: {exc}") from None
 
 
 class TokenVerifier:
