@@ -7,6 +7,7 @@ simple polygon, altitudes W84 metres in range with lower < upper, RFC 3339 times
 from __future__ import annotations
 
 import re
+import sys
 from datetime import datetime
 from enum import StrEnum
 from typing import Annotated, Literal
@@ -107,17 +108,18 @@ class Volume4D(_Model):
         return self
 
 
-class OperationalIntentState(StrEnum):
-    Accepted = "Accepted"
-    Activated = "Activated"
-    Nonconforming = "Nonconforming"
-    Contingent = "Contingent"
+def wire_enum(name: str, members: str, doc: str | None = None) -> type[StrEnum]:
+    """The string enum ``name`` of a wire type, each member's value its name, as in every enum of the
+    F3548 and flight_planning specs (``members`` space separated; ``doc``: the schema's description).
+    Like Enum's own functional API, it belongs to the calling module (for pickling)."""
+    module = sys._getframe(1).f_globals["__name__"]
+    enum = StrEnum(name, [(member, member) for member in members.split()], module=module)
+    enum.__doc__ = doc
+    return enum
 
 
-class UssAvailabilityState(StrEnum):
-    Unknown = "Unknown"
-    Normal = "Normal"
-    Down = "Down"
+OperationalIntentState = wire_enum("OperationalIntentState", "Accepted Activated Nonconforming Contingent")
+UssAvailabilityState = wire_enum("UssAvailabilityState", "Unknown Normal Down")
 
 
 EntityID = Annotated[str, Field(min_length=1, max_length=64, description="UUID v4")]

@@ -11,12 +11,11 @@ interface asks. The parts of a flight plan the service does not use (``uas``, ``
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.api.f3548_models import RFC3339
+from app.api.f3548_models import RFC3339, wire_enum
 from app.settings import F3548_MAX_VERTICES
 
 API_NAME = "Flight Planning Automated Testing Interface"
@@ -79,46 +78,16 @@ class Volume4D(_Model):
 # -------------------------------------------------------------------- flight_planning.yaml
 
 
-class UsageState(StrEnum):
-    Planned = "Planned"
-    InUse = "InUse"
-    Closed = "Closed"
-
-
-class UasState(StrEnum):
-    """telemetry.yaml ``FunctionalState``."""
-
-    Nominal = "Nominal"
-    OffNominal = "OffNominal"
-    Contingent = "Contingent"
-    NotSpecified = "NotSpecified"
-
-
-class ExecutionStyle(StrEnum):
-    Hypothetical = "Hypothetical"
-    IfAllowed = "IfAllowed"
-    InReality = "InReality"
-
-
-class PlanningActivityResult(StrEnum):
-    Completed = "Completed"
-    Rejected = "Rejected"
-    Failed = "Failed"
-    NotSupported = "NotSupported"
-
-
-class FlightPlanStatus(StrEnum):
-    NotPlanned = "NotPlanned"
-    Planned = "Planned"
-    OkToFly = "OkToFly"
-    OffNominal = "OffNominal"
-    Closed = "Closed"
-
-
-class AdvisoryInclusion(StrEnum):
-    Unknown = "Unknown"
-    AtLeastOneAdvisoryOrCondition = "AtLeastOneAdvisoryOrCondition"
-    NoAdvisoriesOrConditions = "NoAdvisoriesOrConditions"
+UsageState = wire_enum("UsageState", "Planned InUse Closed")
+UasState = wire_enum(
+    "UasState", "Nominal OffNominal Contingent NotSpecified", "telemetry.yaml ``FunctionalState``."
+)
+ExecutionStyle = wire_enum("ExecutionStyle", "Hypothetical IfAllowed InReality")
+PlanningActivityResult = wire_enum("PlanningActivityResult", "Completed Rejected Failed NotSupported")
+FlightPlanStatus = wire_enum("FlightPlanStatus", "NotPlanned Planned OkToFly OffNominal Closed")
+AdvisoryInclusion = wire_enum(
+    "AdvisoryInclusion", "Unknown AtLeastOneAdvisoryOrCondition NoAdvisoriesOrConditions"
+)
 
 
 class BasicFlightPlanInformation(_Model):
