@@ -7,19 +7,17 @@ the operations the change met and the action taken for each. The route-version a
 
 from __future__ import annotations
 
-from sqlalchemy import BigInteger, Column, DateTime, Index, Integer, Table, Text, text
+from sqlalchemy import Column, Index, Integer, Text, text
 from sqlalchemy.dialects.postgresql import JSONB, UUID
 
-from app.adapters.db.tables import metadata
+from app.adapters.db.tables import now_column, serial_table
 
-airspace_changes = Table(
+airspace_changes = serial_table(
     "airspace_changes",
-    metadata,
-    Column("id", BigInteger, primary_key=True, autoincrement=True),
     Column("kind", Text, nullable=False),
     Column("constraint_id", UUID(as_uuid=True)),
     Column("airspace_version", Integer),
     Column("affected", JSONB, nullable=False, server_default=text("'[]'::jsonb")),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("created_at"),
     Index("airspace_changes_constraint_idx", "constraint_id", "id"),
 )

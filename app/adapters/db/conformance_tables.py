@@ -6,37 +6,34 @@ the operators' event streams. Positions WGS84 lon/lat (SRID 4326), altitudes met
 
 from __future__ import annotations
 
-from geoalchemy2 import Geometry
-from sqlalchemy import BigInteger, Boolean, Column, DateTime, Float, ForeignKey, Index, Table, Text, text
+from sqlalchemy import Boolean, Column, DateTime, Float, ForeignKey, Index, Table, Text, text
 from sqlalchemy.dialects.postgresql import JSONB, UUID
 
-from app.adapters.db.tables import metadata
+from app.adapters.db.tables import metadata, now_column, serial_table, wgs84
 
 telemetry = Table(
     "telemetry",
     metadata,
     Column("operation_id", UUID(as_uuid=True), primary_key=True),  # no FK (migration 0102)
     Column("time", DateTime(timezone=True), primary_key=True),
-    Column("position", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+    Column("position", wgs84("POINT"), nullable=False),
     Column("altitude_m", Float, nullable=False),
     Column("ground_speed_mps", Float),
     Column("track_deg", Float),
     Column("accuracy_h_m", Float),
     Column("accuracy_v_m", Float),
     Column("conforming", Boolean, nullable=False),
-    Column("received_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("received_at"),
     Index("telemetry_position_gist", "position", postgresql_using="gist"),
 )
 
-operator_events = Table(
+operator_events = serial_table(
     "operator_events",
-    metadata,
-    Column("id", BigInteger, primary_key=True, autoincrement=True),
     Column("owner", Text, nullable=False),
     Column("operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE")),
     Column("kind", Text, nullable=False),
     Column("payload", JSONB, nullable=False, server_default=text("'{}'::jsonb")),
-    Column("time", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("time"),
     Index("operator_events_owner_idx", "owner", "id"),
     Index("operator_events_operation_idx", "operation_id", "id"),
 )

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-from sqlalchemy import BigInteger, Column, DateTime, ForeignKey, Index, Integer, Table, Text, text
+from sqlalchemy import Column, ForeignKey, Index, Integer, Table, Text, text
 from sqlalchemy.dialects.postgresql import JSONB, UUID
 
-from app.adapters.db.tables import metadata
+from app.adapters.db.tables import created_updated, metadata, now_column, serial_table, uuid_table
 
 #: The test driver's flight plans and the operation each one is (``operation_id`` survives modifications).
-flight_plans = Table(
+flight_plans = uuid_table(
     "flight_plans",
-    metadata,
-    Column("id", UUID(as_uuid=True), primary_key=True),
     Column("owner", Text, nullable=False),
     Column("operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="SET NULL"), unique=True),
     Column("usage_state", Text, nullable=False),
@@ -21,8 +19,7 @@ flight_plans = Table(
     Column("flight_plan_status", Text, nullable=False),
     Column("priority", Integer, nullable=False, server_default=text("0")),
     Column("as_planned", JSONB, nullable=False),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
-    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    *created_updated(),
 )
 
 #: The first answer to each request_id (a repeated request gets it again).
@@ -33,17 +30,15 @@ flight_planning_requests = Table(
     Column("kind", Text, nullable=False),
     Column("flight_plan_id", UUID(as_uuid=True)),
     Column("response", JSONB, nullable=False),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("created_at"),
 )
 
 #: What the virtual user was shown, by time (GET /flight_planning/v1/user_notifications).
-user_notifications = Table(
+user_notifications = serial_table(
     "user_notifications",
-    metadata,
-    Column("id", BigInteger, primary_key=True, autoincrement=True),
     Column("owner", Text, nullable=False),
     Column("flight_plan_id", UUID(as_uuid=True)),
-    Column("observed_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("observed_at"),
     Column("message", Text, nullable=False),
     Column("conflicts", Text, nullable=False, server_default=text("'Unknown'")),
     Index("user_notifications_time_idx", "observed_at"),
@@ -56,5 +51,5 @@ uss_reports = Table(
     Column("report_id", Text, primary_key=True),
     Column("reporter", Text, nullable=False),
     Column("report", JSONB, nullable=False),
-    Column("received_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("received_at"),
 )

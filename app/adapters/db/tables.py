@@ -25,8 +25,44 @@ from sqlalchemy import (
     text,
 )
 from sqlalchemy.dialects.postgresql import JSONB, TSTZRANGE, UUID
+from sqlalchemy.schema import SchemaItem
 
 metadata = MetaData()
+
+
+def wgs84(kind: str) -> Geometry:
+    """A WGS84 lon/lat geometry type (SRID 4326) of ``kind`` (POINT, POLYGON, ...); the GiST indexes
+    are declared on the tables, so none is implied."""
+    return Geometry(kind, srid=4326, spatial_index=False)
+
+
+def now_column(name: str) -> Column:
+    """A ``timestamptz NOT NULL DEFAULT now()`` column: set by the database's clock."""
+    return Column(name, DateTime(timezone=True), nullable=False, server_default=text("now()"))
+
+
+def created_updated() -> tuple[Column, Column]:
+    """``created_at`` and ``updated_at`` (``timestamptz NOT NULL DEFAULT now()``)."""
+    return now_column("created_at"), now_column("updated_at")
+
+
+def altitude_band(nullable: bool = False) -> tuple[Column, Column]:
+    """``altitude_lower_m`` and ``altitude_upper_m`` (metres W84), NULL allowed when ``nullable``."""
+    return (
+        Column("altitude_lower_m", Float, nullable=nullable),
+        Column("altitude_upper_m", Float, nullable=nullable),
+    )
+
+
+def uuid_table(name: str, *items: SchemaItem) -> Table:
+    """A table on the shared metadata keyed by a UUID ``id`` that the service assigns."""
+    return Table(name, metadata, Column("id", UUID(as_uuid=True), primary_key=True), *items)
+
+
+def serial_table(name: str, *items: SchemaItem) -> Table:
+    """A table on the shared metadata keyed by a ``bigserial`` ``id`` that the database assigns."""
+    return Table(name, metadata, Column("id", BigInteger, primary_key=True, autoincrement=True), *items)
+
 
 #: One row (id = 1): the airspace lock (``SELECT ... FOR UPDATE``) and the change sequence. Every
 #: change that planning must see (operations, volumes, constraints) is written under this row lock and
@@ -38,7 +74,7 @@ airspace_state = Table(
     Column("seq", BigInteger, nullable=False, server_default=text("0")),
     Column("airspace_version", Integer, nullable=False, server_default=text("0")),
     Column("airspace_id", Integer, ForeignKey("airspaces.id"), nullable=True),
-    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("updated_at"),
     CheckConstraint("id = 1", name="airspace_state_singleton"),
 )
 
@@ -50,8 +86,8 @@ airspaces = Table(
     Column("description", Text, nullable=False, server_default=text("''")),
     Column("scenario", JSONB, nullable=False),
     Column("clearance_m", Float, nullable=False),
-    Column("bounds", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
-    Column("imported_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    Column("bounds", wgs84("POLYGON"), nullable=False),
+    now_column("imported_at"),
 )
 
 nfzs = Table(
@@ -61,9 +97,8 @@ nfzs = Table(
     Column("airspace_id", Integer, ForeignKey("airspaces.id", ondelete="CASCADE"), nullable=False),
     Column("nfz_id", Text, nullable=False),
     Column("name", Text, nullable=False),
-    Column("polygon", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
-    Column("altitude_lower_m", Float),
-    Column("altitude_upper_m", Float),
+    Column("polygon", wgs84("POLYGON"), nullable=False),
+    *altitude_band(nullable=True),
     Column("during", TSTZRANGE),
 )
 
@@ -73,30 +108,25 @@ vertiports = Table(
     Column("airspace_id", Integer, ForeignKey("airspaces.id", ondelete="CASCADE"), primary_key=True),
     Column("vertiport_id", Text, primary_key=True),
     Column("name", Text, nullable=False),
-    Column("location", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+    Column("location", wgs84("POINT"), nullable=False),
 )
 
 #: Temporary NFZs with a time window. Deleting one keeps the row (``deleted_at``) and bumps ``seq``
 #: so that every process notices.
-constraints = Table(
+constraints = uuid_table(
     "constraints",
-    metadata,
-    Column("id", UUID(as_uuid=True), primary_key=True),
     Column("name", Text, nullable=False),
     Column("owner", Text, nullable=False),
-    Column("polygon", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
-    Column("altitude_lower_m", Float),
-    Column("altitude_upper_m", Float),
+    Column("polygon", wgs84("POLYGON"), nullable=False),
+    *altitude_band(nullable=True),
     Column("during", TSTZRANGE, nullable=False),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("created_at"),
     Column("deleted_at", DateTime(timezone=True)),
     Column("seq", BigInteger, nullable=False),
 )
 
-operations = Table(
+operations = uuid_table(
     "operations",
-    metadata,
-    Column("id", UUID(as_uuid=True), primary_key=True),
     Column("owner", Text, nullable=False),
     Column("state", Text, nullable=False),
     Column("ovn", Text, nullable=False),
@@ -105,16 +135,15 @@ operations = Table(
     Column("intent", JSONB, nullable=False),
     Column("origin_ref", Text),
     Column("destination_ref", Text),
-    Column("origin", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
-    Column("destination", Geometry("POINT", srid=4326, spatial_index=False), nullable=False),
+    Column("origin", wgs84("POINT"), nullable=False),
+    Column("destination", wgs84("POINT"), nullable=False),
     Column("earliest_departure", DateTime(timezone=True), nullable=False),
     Column("latest_departure", DateTime(timezone=True), nullable=False),
     Column("cruise_speed_mps", Float, nullable=False),
     Column("aircraft_type", Text, nullable=False),
-    Column("altitude_lower_m", Float, nullable=False),
-    Column("altitude_upper_m", Float, nullable=False),
+    *altitude_band(),
     Column("monte_carlo", JSONB, nullable=False),
-    Column("route", Geometry("LINESTRING", srid=4326, spatial_index=False)),
+    Column("route", wgs84("LINESTRING")),
     Column("route_times", JSONB),
     Column("departure", DateTime(timezone=True)),
     Column("arrival", DateTime(timezone=True)),
@@ -124,8 +153,7 @@ operations = Table(
     Column("job_progress", Integer, nullable=False, server_default=text("0")),
     Column("replans", Integer, nullable=False, server_default=text("0")),
     Column("rejection_reason", Text),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
-    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    *created_updated(),
     Column("decided_at", DateTime(timezone=True)),
     Column("deadline_at", DateTime(timezone=True), nullable=False),
     Column("seq", BigInteger, nullable=False),
@@ -154,19 +182,16 @@ operations = Table(
 )
 
 #: Published OVs (kind ``contract``) and provisional corridors (kind ``reservation``).
-volumes = Table(
+volumes = serial_table(
     "volumes",
-    metadata,
-    Column("id", BigInteger, primary_key=True, autoincrement=True),
     Column(
         "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), nullable=False
     ),
     Column("kind", Text, nullable=False),
     Column("ordinal", Integer, nullable=False),
-    Column("footprint", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("footprint", wgs84("POLYGON"), nullable=False),
     Column("during", TSTZRANGE, nullable=False),
-    Column("altitude_lower_m", Float, nullable=False),
-    Column("altitude_upper_m", Float, nullable=False),
+    *altitude_band(),
     Column("ellipses", JSONB, nullable=False, server_default=text("'[]'::jsonb")),
     Column("seq", BigInteger, nullable=False),
     CheckConstraint("kind IN ('contract', 'reservation')", name="volumes_kind"),

@@ -2,27 +2,22 @@
 
 from __future__ import annotations
 
-from geoalchemy2 import Geometry
 from sqlalchemy import (
     BigInteger,
     Boolean,
     Column,
     DateTime,
-    Float,
     Index,
     Integer,
-    Table,
     Text,
     text,
 )
 from sqlalchemy.dialects.postgresql import JSONB, TSTZRANGE, UUID
 
-from app.adapters.db.tables import metadata
+from app.adapters.db.tables import altitude_band, created_updated, now_column, serial_table, uuid_table, wgs84
 
-foreign_intents = Table(
+foreign_intents = uuid_table(
     "foreign_intents",
-    metadata,
-    Column("id", UUID(as_uuid=True), primary_key=True),
     Column("manager", Text, nullable=False),
     Column("uss_base_url", Text, nullable=False),
     Column("ovn", Text, nullable=False),
@@ -30,46 +25,40 @@ foreign_intents = Table(
     Column("state", Text, nullable=False),
     Column("priority", Integer, nullable=False, server_default=text("0")),
     Column("during", TSTZRANGE, nullable=False),
-    Column("extent", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("extent", wgs84("POLYGON"), nullable=False),
     Column("volumes", JSONB, nullable=False),
-    Column("received_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
-    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("received_at"),
+    now_column("updated_at"),
     Column("deleted_at", DateTime(timezone=True)),
     Column("seq", BigInteger, nullable=False),
     Index("foreign_intents_seq_idx", "seq"),
     Index("foreign_intents_4d_gist", "extent", "during", postgresql_using="gist"),
 )
 
-uss_subscriptions = Table(
+uss_subscriptions = uuid_table(
     "uss_subscriptions",
-    metadata,
-    Column("id", UUID(as_uuid=True), primary_key=True),
     Column("owner", Text, nullable=False),
     Column("uss_base_url", Text, nullable=False),
     Column("extents", JSONB, nullable=False),
-    Column("area", Geometry("POLYGON", srid=4326, spatial_index=False), nullable=False),
+    Column("area", wgs84("POLYGON"), nullable=False),
     Column("during", TSTZRANGE, nullable=False),
-    Column("altitude_lower_m", Float, nullable=False),
-    Column("altitude_upper_m", Float, nullable=False),
+    *altitude_band(),
     Column("notify_for_operational_intents", Boolean, nullable=False, server_default=text("true")),
     Column("notification_index", Integer, nullable=False, server_default=text("0")),
     Column("version", Integer, nullable=False, server_default=text("1")),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
-    Column("updated_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    *created_updated(),
     Index("uss_subscriptions_4d_gist", "area", "during", postgresql_using="gist"),
 )
 
-uss_outbox = Table(
+uss_outbox = serial_table(
     "uss_outbox",
-    metadata,
-    Column("id", BigInteger, primary_key=True, autoincrement=True),
     Column("subscription_id", UUID(as_uuid=True)),
     Column("peer_base_url", Text, nullable=False),
     Column("operational_intent_id", UUID(as_uuid=True), nullable=False),
     Column("payload", JSONB, nullable=False),
-    Column("created_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("created_at"),
     Column("attempts", Integer, nullable=False, server_default=text("0")),
-    Column("next_attempt_at", DateTime(timezone=True), nullable=False, server_default=text("now()")),
+    now_column("next_attempt_at"),
     Column("delivered_at", DateTime(timezone=True)),
     Column("failed_at", DateTime(timezone=True)),
     Column("last_status", Integer),
