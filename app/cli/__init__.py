@@ -24,6 +24,12 @@ class CliError(Exception):
     """Bad input on the command line: printed as one line, exit status 2."""
 
 
+def add_vertiport_arguments(p: argparse.ArgumentParser) -> None:
+    """``--from`` and ``--to``: the origin and destination vertiport ids (args.origin, args.destination)."""
+    p.add_argument("--from", dest="origin", required=True, help="origin vertiport id")
+    p.add_argument("--to", dest="destination", required=True, help="destination vertiport id")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m app", description="UAM strategic deconfliction service")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -1,7 +1,10 @@
-"""Argument helpers shared by the ``route`` and ``contract`` sub-commands (errors become CliError)."""
+"""Helpers shared by the ``route`` and ``contract`` sub-commands: argument checks (errors become CliError)
+and the no-route answer (exit status 3)."""
 
 from __future__ import annotations
 
+import argparse
+import json
 from pathlib import Path
 
 from app.cli import CliError
@@ -13,6 +16,9 @@ from app.domain.airspace import (
     load_scenario,
     parse_time,
 )
+from app.domain.planning import NoRoute
+
+EXIT_NO_ROUTE = 3
 
 
 def departure_arg(value: str) -> float:
@@ -41,3 +47,12 @@ def vertiport_pair(airspace: Airspace, origin_id: str, destination_id: str) -> t
     if origin.id == dest.id:
         raise CliError("--from and --to must be different vertiports")
     return origin, dest
+
+
+def no_route(args: argparse.Namespace, origin: Vertiport, dest: Vertiport, exc: NoRoute) -> int:
+    """Say why there is no route (one JSON object with ``--json``); the exit status, EXIT_NO_ROUTE."""
+    if args.json:
+        print(json.dumps({"error": "no_route", "reason": exc.reason}))
+    else:
+        print(f"no route from {origin.id} to {dest.id}: {exc.reason}")
+    return EXIT_NO_ROUTE

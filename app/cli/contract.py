@@ -20,7 +20,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-EXIT_NO_ROUTE = 3
+from app.cli import add_vertiport_arguments
+
 EXIT_SIMULATOR = 1
 
 
@@ -31,8 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Plan a route between two vertiports and generate its ellipse operational volumes.",
     )
     p.add_argument("--airspace", required=True, help="scenario GeoJSON")
-    p.add_argument("--from", dest="origin", required=True, help="origin vertiport id")
-    p.add_argument("--to", dest="destination", required=True, help="destination vertiport id")
+    add_vertiport_arguments(p)
     p.add_argument("--depart", required=True, help="departure time, RFC 3339 / ISO 8601 with zone")
     p.add_argument(
         "--mode",
@@ -67,7 +67,7 @@ def _validate(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.cli import CliError
-    from app.cli.common import airspace_arg, departure_arg, vertiport_pair
+    from app.cli.common import airspace_arg, departure_arg, no_route, vertiport_pair
     from app.domain.airspace import format_time
     from app.domain.planning import NoRoute, Planner
     from app.domain.simulation import SimulationError
@@ -84,11 +84,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         route = Planner(airspace).plan(origin.xy, dest.xy, departure, args.speed)
     except NoRoute as exc:
-        if args.json:
-            print(json.dumps({"error": "no_route", "reason": exc.reason}))
-        else:
-            print(f"no route from {origin.id} to {dest.id}: {exc.reason}")
-        return EXIT_NO_ROUTE
+        return no_route(args, origin, dest, exc)
 
     from app.adapters.bluesky import BlueSkySimulator, SimulatorError
     from app.domain.contracting import generate_contract

@@ -14,8 +14,9 @@ import math
 import time
 from pathlib import Path
 
+from app.cli import add_vertiport_arguments
+
 DEMO_CITY = Path(__file__).resolve().parents[2] / "scenarios" / "demo-city.geojson"
-EXIT_NO_ROUTE = 3
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,8 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Plan a conflict-free route between two vertiports of a scenario GeoJSON.",
     )
     p.add_argument("--airspace", default=None, help=f"scenario GeoJSON (default: {DEMO_CITY.name})")
-    p.add_argument("--from", dest="origin", required=True, help="origin vertiport id")
-    p.add_argument("--to", dest="destination", required=True, help="destination vertiport id")
+    add_vertiport_arguments(p)
     p.add_argument(
         "--depart", default=None, help="departure time, RFC 3339 / ISO 8601 with zone (default: now)"
     )
@@ -43,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from app.cli import CliError
-    from app.cli.common import airspace_arg, departure_arg, vertiport_pair
+    from app.cli.common import airspace_arg, departure_arg, no_route, vertiport_pair
     from app.domain.airspace import DEFAULT_CLEARANCE_M, format_time
     from app.domain.planning import NoRoute, Planner, PlannerParams
 
@@ -64,11 +64,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         route = planner.plan(origin.xy, dest.xy, departure, args.speed)
     except NoRoute as exc:
-        if args.json:
-            print(json.dumps({"error": "no_route", "reason": exc.reason}))
-        else:
-            print(f"no route from {origin.id} to {dest.id}: {exc.reason}")
-        return EXIT_NO_ROUTE
+        return no_route(args, origin, dest, exc)
     out = {
         "airspace": airspace.name,
         "from": origin.id,
