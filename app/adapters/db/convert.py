@@ -8,6 +8,7 @@ from typing import Any
 from geoalchemy2 import WKBElement, WKTElement
 from geoalchemy2.shape import to_shape
 from shapely.geometry.base import BaseGeometry
+from sqlalchemy import ColumnElement, func, literal
 from sqlalchemy.dialects.postgresql import Range
 
 
@@ -32,6 +33,15 @@ def shape(value: Any) -> BaseGeometry:
 def trange(t0: float, t1: float) -> Range:
     """A closed-open time range [t0, t1)."""
     return Range(to_dt(t0), to_dt(t1), bounds="[)")
+
+
+def meets(
+    geometry: ColumnElement[Any], during: ColumnElement[Any], area: BaseGeometry, t0: float, t1: float
+) -> tuple[ColumnElement[bool], ColumnElement[bool]]:
+    """The conditions "``geometry`` intersects ``area`` (WGS84)" and "``during`` overlaps [t0, t1)"
+    (POSIX s), in the form the GiST indexes on (geometry, during) serve."""
+    area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
+    return func.ST_Intersects(geometry, area_geom), during.op("&&")(trange(t0, t1))
 
 
 def range_bounds(r: Range | None) -> tuple[float | None, float | None]:

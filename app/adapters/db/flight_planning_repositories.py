@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 from uuid import UUID
 
-from sqlalchemy import Connection, Row, delete, select
+from sqlalchemy import Row, delete, select
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 
 from app.adapters.db.convert import from_dt, to_dt
@@ -14,31 +14,20 @@ from app.adapters.db.flight_planning_tables import flight_planning_requests as r
 from app.adapters.db.flight_planning_tables import flight_plans as fpl
 from app.adapters.db.flight_planning_tables import user_notifications as un
 from app.adapters.db.flight_planning_tables import uss_reports as rep
-from app.adapters.db.keyed import get_row, upsert_row
+from app.adapters.db.keyed import KeyedRepository, Repository, upsert_row
+from app.adapters.db.rows import record, row_values
 from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
 
 
-class FlightPlanRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
+class FlightPlanRepository(KeyedRepository[FlightPlanRecord]):
+    table = fpl
 
-    def get(self, flight_plan_id: UUID, for_update: bool = False) -> FlightPlanRecord | None:
-        row = get_row(self.conn, fpl, flight_plan_id, for_update)
-        return None if row is None else _plan(row)
+    def to_record(self, row: Row[Any]) -> FlightPlanRecord:
+        return record(FlightPlanRecord, row)
 
     def save(self, rec: FlightPlanRecord) -> None:
-        values = {
-            "id": rec.id,
-            "owner": rec.owner,
-            "operation_id": rec.operation_id,
-            "usage_state": rec.usage_state,
-            "uas_state": rec.uas_state,
-            "execution_style": rec.execution_style,
-            "planning_result": rec.planning_result,
-            "flight_plan_status": rec.flight_plan_status,
-            "priority": rec.priority,
-            "as_planned": rec.as_planned,
-        }
+        values = row_values(rec, fpl)
+        del values["created_at"], values["updated_at"]  # the database's clock
         upsert_row(self.conn, fpl, values)
 
     def delete(self, flight_plan_id: UUID) -> bool:
@@ -48,32 +37,11 @@ class FlightPlanRepository:
         if not operation_ids:
             return []
         rows = self.conn.execute(select(fpl).where(fpl.c.operation_id.in_(operation_ids)))
-        return [_plan(r) for r in rows]
+        return [self.to_record(r) for r in rows]
 
 
-def _plan(row: Row[Any]) -> FlightPlanRecord:
-    m = row._mapping
-    return FlightPlanRecord(
-        id=m["id"],
-        owner=m["owner"],
-        operation_id=m["operation_id"],
-        usage_state=m["usage_state"],
-        uas_state=m["uas_state"],
-        execution_style=m["execution_style"],
-        planning_result=m["planning_result"],
-        flight_plan_status=m["flight_plan_status"],
-        priority=int(m["priority"]),
-        as_planned=dict(m["as_planned"]),
-        created_at=from_dt(m["created_at"]) or 0.0,
-        updated_at=from_dt(m["updated_at"]) or 0.0,
-    )
-
-
-class PlanningRequestRepository:
+class PlanningRequestRepository(Repository):
     """The first answer to each ``request_id``."""
-
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
 
     def get(self, request_id: str) -> tuple[str, UUID | None, dict[str, Any]] | None:
         """(kind, flight_plan_id, response) of an earlier request with this id, or None."""
@@ -92,10 +60,7 @@ class PlanningRequestRepository:
         return self.conn.execute(stmt).rowcount == 1
 
 
-class UserNotificationRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
+class UserNotificationRepository(Repository):
     def add(self, owner: str, rec: UserNotificationRecord) -> None:
         self.conn.execute(
             pg_insert(un).values(
@@ -126,10 +91,7 @@ class UserNotificationRepository:
         ]
 
 
-class UssReportRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
+class UssReportRepository(Repository):
     def add(self, report_id: str, reporter: str, report: dict[str, Any]) -> None:
         self.conn.execute(pg_insert(rep).values(report_id=report_id, reporter=reporter, report=report))
 

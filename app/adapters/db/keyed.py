@@ -1,11 +1,14 @@
-"""Statements on a table keyed by its ``id`` column: read one row (optionally locked), upsert one row."""
+"""Statements on a table keyed by its ``id`` column: read one row (optionally locked), upsert one row;
+and the repository bases (:class:`Repository`, :class:`KeyedRepository`)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar, Generic, TypeVar
 
 from sqlalchemy import Connection, Row, Table, func, select
 from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+R = TypeVar("R")
 
 
 def get_row(conn: Connection, table: Table, key: Any, for_update: bool = False) -> Row[Any] | None:
@@ -22,3 +25,25 @@ def upsert_row(conn: Connection, table: Table, values: dict[str, Any]) -> None:
     update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
     update_cols["updated_at"] = func.now()
     conn.execute(stmt.on_conflict_do_update(index_elements=[table.c.id], set_=update_cols))
+
+
+class Repository:
+    """A repository: it works on the unit of work's connection (one transaction)."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+
+class KeyedRepository(Repository, Generic[R]):
+    """A repository of one ``table`` keyed by ``id``, whose rows it reads as records (:meth:`to_record`)."""
+
+    table: ClassVar[Table]
+
+    def to_record(self, row: Row[Any]) -> R:
+        """The record of one row of ``table``."""
+        raise NotImplementedError
+
+    def get(self, key: Any, for_update: bool = False) -> R | None:
+        """The record whose ``id`` is ``key`` (its row locked ``FOR UPDATE`` when asked), None if absent."""
+        row = get_row(self.conn, self.table, key, for_update)
+        return None if row is None else self.to_record(row)

@@ -9,7 +9,6 @@ from uuid import UUID
 
 from shapely.geometry import LineString, Point, Polygon
 from sqlalchemy import (
-    Connection,
     Float,
     Row,
     Select,
@@ -24,8 +23,8 @@ from sqlalchemy import (
 )
 
 from app.adapters.db import tables as t
-from app.adapters.db.convert import from_dt, geom, shape, to_dt, trange
-from app.adapters.db.keyed import get_row
+from app.adapters.db.convert import from_dt, geom, meets, shape, to_dt, trange
+from app.adapters.db.keyed import KeyedRepository, Repository
 from app.adapters.db.rows import record, row_values
 from app.services.model import (
     AirspaceState,
@@ -41,11 +40,8 @@ from app.services.model import (
 )
 
 
-class StateRepository:
+class StateRepository(Repository):
     """The airspace lock and the change sequence (table ``airspace_state``, one row)."""
-
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
 
     def lock(self) -> AirspaceState:
         """Take the airspace lock (row lock until commit) and read the sequence."""
@@ -75,10 +71,7 @@ class StateRepository:
         )
 
 
-class AirspaceRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
+class AirspaceRepository(Repository):
     def add(self, scenario: dict[str, Any], airspace: Any, clearance_m: float) -> int:
         """Store a parsed :class:`app.domain.airspace.Airspace` and its source document."""
         airspace_id = int(
@@ -139,9 +132,11 @@ class AirspaceRepository:
         )
 
 
-class ConstraintRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
+class ConstraintRepository(KeyedRepository[ConstraintRecord]):
+    table = t.constraints
+
+    def to_record(self, row: Row) -> ConstraintRecord:
+        return record(ConstraintRecord, row)
 
     def add(self, rec: ConstraintRecord) -> None:
         values = row_values(rec, t.constraints)
@@ -157,32 +152,24 @@ class ConstraintRepository:
         )
         return result.rowcount == 1
 
-    def get(self, constraint_id: UUID) -> ConstraintRecord | None:
-        row = self.conn.execute(
-            select(t.constraints).where(t.constraints.c.id == constraint_id)
-        ).one_or_none()
-        return None if row is None else _constraint(row)
-
     def active(self) -> list[ConstraintRecord]:
         rows = self.conn.execute(
             select(t.constraints)
             .where(t.constraints.c.deleted_at.is_(None))
             .order_by(t.constraints.c.created_at)
         )
-        return [_constraint(r) for r in rows]
+        return [self.to_record(r) for r in rows]
 
     def changed_since(self, seq: int) -> list[ConstraintRecord]:
         rows = self.conn.execute(select(t.constraints).where(t.constraints.c.seq > seq))
-        return [_constraint(r) for r in rows]
+        return [self.to_record(r) for r in rows]
 
 
-def _constraint(row: Row) -> ConstraintRecord:
-    return record(ConstraintRecord, row)
+class OperationRepository(KeyedRepository[OperationRecord]):
+    table = t.operations
 
-
-class OperationRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
+    def to_record(self, row: Row) -> OperationRecord:
+        return _operation(row)
 
     def add(self, rec: OperationRecord) -> None:
         values = _operation_values(rec)
@@ -210,10 +197,6 @@ class OperationRepository:
             .where(t.operations.c.id == operation_id)
             .values(job_stage=JobStage(stage).value, job_progress=progress)
         )
-
-    def get(self, operation_id: UUID, for_update: bool = False) -> OperationRecord | None:
-        row = get_row(self.conn, t.operations, operation_id, for_update)
-        return None if row is None else _operation(row)
 
     def list(
         self, state: OperationState | None = None, owner: str | None = None, limit: int = 100, offset: int = 0
@@ -301,10 +284,8 @@ def query_4d_statement(
     exclude_operation: UUID | None = None, limit: int = 1000,
 ) -> Select:  # fmt: skip
     """The 4D query: footprint intersects ``area`` (WGS84), time ranges and altitude bands overlap."""
-    area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
     conds = [
-        func.ST_Intersects(t.volumes.c.footprint, area_geom),
-        t.volumes.c.during.op("&&")(trange(t0, t1)),
+        *meets(t.volumes.c.footprint, t.volumes.c.during, area, t0, t1),
         t.volumes.c.altitude_lower_m < literal(float(upper_m), Float),
         t.volumes.c.altitude_upper_m > literal(float(lower_m), Float),
         t.volumes.c.kind.in_([k.value for k in kinds]),
@@ -314,10 +295,7 @@ def query_4d_statement(
     return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(limit)
 
 
-class VolumeRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
+class VolumeRepository(Repository):
     def replace(self, operation_id: UUID, volumes: Sequence[VolumeRecord], seq: int) -> None:
         """Delete the operation's volumes and store these instead."""
         self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
@@ -375,16 +353,13 @@ def _volume(row: Row) -> VolumeRecord:
     return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
 
 
-class JobRepository:
+class JobRepository(Repository):
     """The procrastinate queue, addressed through its SQL API on *our* connection.
 
     ``procrastinate_defer_jobs_v1`` is procrastinate's own (versioned) deferral function; calling it in
     the use case's transaction makes "operation stored" and "job enqueued" one atomic fact, and its
     insert trigger NOTIFYs the workers at commit.
     """
-
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
 
     def defer(
         self, task_name: str, queue: str, args: dict[str, Any], lock: str | None = None, priority: int = 0

@@ -6,10 +6,10 @@ from typing import Any
 from uuid import UUID
 
 from shapely.geometry import Polygon
-from sqlalchemy import Connection, Engine, Row, and_, delete, func, insert, literal, select, text, update
+from sqlalchemy import Engine, Row, and_, delete, func, insert, select, text, update
 
-from app.adapters.db.convert import trange
-from app.adapters.db.keyed import get_row, upsert_row
+from app.adapters.db.convert import meets
+from app.adapters.db.keyed import KeyedRepository, Repository, upsert_row
 from app.adapters.db.rows import record, row_values
 from app.adapters.db.uss_tables import foreign_intents as fi
 from app.adapters.db.uss_tables import uss_outbox as ob
@@ -18,13 +18,13 @@ from app.adapters.notifier import OutboxItem
 from app.services.model import ForeignIntentRecord, SubscriptionRecord
 
 
-class ForeignIntentRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
+class ForeignIntentRepository(KeyedRepository[ForeignIntentRecord]):
+    table = fi
 
-    def get(self, intent_id: UUID, for_update: bool = False) -> ForeignIntentRecord | None:
-        row = get_row(self.conn, fi, intent_id, for_update)
-        return None if row is None else _foreign(row)
+    def to_record(self, row: Row) -> ForeignIntentRecord:
+        return record(
+            ForeignIntentRecord, row, volumes=list(row.volumes or []), deleted=row.deleted_at is not None
+        )
 
     def upsert(self, rec: ForeignIntentRecord, seq: int) -> None:
         upsert_row(self.conn, fi, row_values(rec, fi, seq=seq, deleted_at=None))
@@ -39,37 +39,26 @@ class ForeignIntentRepository:
 
     def live(self) -> list[ForeignIntentRecord]:
         rows = self.conn.execute(select(fi).where(fi.c.deleted_at.is_(None)).order_by(fi.c.id))
-        return [_foreign(r) for r in rows]
+        return [self.to_record(r) for r in rows]
 
     def changed_since(self, seq: int) -> list[ForeignIntentRecord]:
-        return [_foreign(r) for r in self.conn.execute(select(fi).where(fi.c.seq > seq))]
+        return [self.to_record(r) for r in self.conn.execute(select(fi).where(fi.c.seq > seq))]
 
     def overlapping(self, area: Polygon, time_start: float, time_end: float) -> list[ForeignIntentRecord]:
         """Live foreign intents whose extent meets ``area`` (WGS84) during [time_start, time_end)."""
-        area_geom = func.ST_GeomFromText(literal(area.wkt), 4326)
         rows = self.conn.execute(
             select(fi).where(
-                fi.c.deleted_at.is_(None),
-                func.ST_Intersects(fi.c.extent, area_geom),
-                fi.c.during.op("&&")(trange(time_start, time_end)),
+                fi.c.deleted_at.is_(None), *meets(fi.c.extent, fi.c.during, area, time_start, time_end)
             )
         )
-        return [_foreign(r) for r in rows]
+        return [self.to_record(r) for r in rows]
 
 
-def _foreign(row: Row) -> ForeignIntentRecord:
-    return record(
-        ForeignIntentRecord, row, volumes=list(row.volumes or []), deleted=row.deleted_at is not None
-    )
+class SubscriptionRepository(KeyedRepository[SubscriptionRecord]):
+    table = sub
 
-
-class SubscriptionRepository:
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
-    def get(self, subscription_id: UUID, for_update: bool = False) -> SubscriptionRecord | None:
-        row = get_row(self.conn, sub, subscription_id, for_update)
-        return None if row is None else _subscription(row)
+    def to_record(self, row: Row) -> SubscriptionRecord:
+        return record(SubscriptionRecord, row, extents=dict(row.extents))
 
     def save(self, rec: SubscriptionRecord) -> None:
         upsert_row(self.conn, sub, row_values(rec, sub))
@@ -81,17 +70,15 @@ class SubscriptionRepository:
         self, footprint: Polygon, time_start: float, time_end: float, lower_m: float, upper_m: float
     ) -> list[SubscriptionRecord]:
         """Subscriptions (for operational intents) whose 4D area meets this volume (WGS84, s, m)."""
-        area_geom = func.ST_GeomFromText(literal(footprint.wkt), 4326)
         rows = self.conn.execute(
             select(sub).where(
                 sub.c.notify_for_operational_intents.is_(True),
-                func.ST_Intersects(sub.c.area, area_geom),
-                sub.c.during.op("&&")(trange(time_start, time_end)),
+                *meets(sub.c.area, sub.c.during, footprint, time_start, time_end),
                 sub.c.altitude_lower_m < upper_m,
                 sub.c.altitude_upper_m > lower_m,
             )
         )
-        return [_subscription(r) for r in rows]
+        return [self.to_record(r) for r in rows]
 
     def next_notification_index(self, subscription_id: UUID) -> int:
         return int(
@@ -104,15 +91,8 @@ class SubscriptionRepository:
         )
 
 
-def _subscription(row: Row) -> SubscriptionRecord:
-    return record(SubscriptionRecord, row, extents=dict(row.extents))
-
-
-class OutboxWriter:
+class OutboxWriter(Repository):
     """Adds notifications to the outbox inside the caller's transaction."""
-
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
 
     def add(
         self, subscription_id: UUID | None, peer_base_url: str, intent_id: UUID, payload: dict[str, Any]
