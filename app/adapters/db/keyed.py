@@ -4,6 +4,7 @@ and the repository bases (:class:`Repository`, :class:`KeyedRepository`)."""
 from __future__ import annotations
 
 from typing import Any, ClassVar, Generic, TypeVar
+from uuid import UUID
 
 from sqlalchemy import Connection, Row, Table, func, select
 from sqlalchemy.dialects.postgresql import insert as pg_insert
@@ -43,7 +44,7 @@ class KeyedRepository(Repository, Generic[R]):
         """The record of one row of ``table``."""
         raise NotImplementedError
 
-    def get(self, key: Any, for_update: bool = False) -> R | None:
+    def get(self, key: UUID, for_update: bool = False) -> R | None:
         """The record whose ``id`` is ``key`` (its row locked ``FOR UPDATE`` when asked), None if absent."""
         row = get_row(self.conn, self.table, key, for_update)
         return None if row is None else self.to_record(row)

@@ -24,7 +24,7 @@ from sqlalchemy import (
 
 from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, meets, shape, to_dt, trange
-from app.adapters.db.keyed import KeyedRepository, Repository
+from app.adapters.db.keyed import KeyedRepository, Repository, get_row
 from app.adapters.db.rows import record, row_values
 from app.services.model import (
     AirspaceState,
@@ -132,12 +132,7 @@ class AirspaceRepository(Repository):
         )
 
 
-class ConstraintRepository(KeyedRepository[ConstraintRecord]):
-    table = t.constraints
-
-    def to_record(self, row: Row) -> ConstraintRecord:
-        return record(ConstraintRecord, row)
-
+class ConstraintRepository(Repository):
     def add(self, rec: ConstraintRecord) -> None:
         values = row_values(rec, t.constraints)
         for server_side in ("created_at", "deleted_at"):  # the database's clock
@@ -152,17 +147,25 @@ class ConstraintRepository(KeyedRepository[ConstraintRecord]):
         )
         return result.rowcount == 1
 
+    def get(self, constraint_id: UUID) -> ConstraintRecord | None:
+        row = get_row(self.conn, t.constraints, constraint_id)
+        return None if row is None else _constraint(row)
+
     def active(self) -> list[ConstraintRecord]:
         rows = self.conn.execute(
             select(t.constraints)
             .where(t.constraints.c.deleted_at.is_(None))
             .order_by(t.constraints.c.created_at)
         )
-        return [self.to_record(r) for r in rows]
+        return [_constraint(r) for r in rows]
 
     def changed_since(self, seq: int) -> list[ConstraintRecord]:
         rows = self.conn.execute(select(t.constraints).where(t.constraints.c.seq > seq))
-        return [self.to_record(r) for r in rows]
+        return [_constraint(r) for r in rows]
+
+
+def _constraint(row: Row) -> ConstraintRecord:
+    return record(ConstraintRecord, row)
 
 
 class OperationRepository(KeyedRepository[OperationRecord]):
