@@ -35,13 +35,16 @@ from app.api.auth import (
 from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, LimitSettings, check_area, check_time_window, check_vertex_count
+from app.api.wire import WireRoute
 from app.domain.volume4d import Volume4D
 from app.services import foreign_intents, lifecycle, publishing, subscriptions, uss_reports
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.query_volumes import get_operation
 
-router = APIRouter(tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES})
+router = APIRouter(
+    tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES}, route_class=WireRoute
+)
 uss_principal = require_scopes(SCOPE_STRATEGIC_COORDINATION)
 
 
@@ -87,12 +90,10 @@ def _check_intent_volumes(lim: LimitSettings, body: m.PutOperationalIntentDetail
 @router.get(
     "/uss/v1/operational_intents/{entityid}",
     response_model=m.GetOperationalIntentDetailsResponse,
-    response_model_exclude_none=True,
     summary="Details of one of our operational intents (F3548 getOperationalIntentDetails)",
+    dependencies=[Depends(uss_principal)],
 )
-def get_operational_intent_details(
-    entityid: UUID, _p: Principal = Depends(uss_principal), ctx: ServiceContext = Depends(service_context)
-) -> Any:
+def get_operational_intent_details(entityid: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
     return publishing.get_operational_intent(ctx, entityid)
 
 
@@ -115,12 +116,11 @@ def notify_operational_intent_details_changed(
 @router.post(
     "/dss/v1/operational_intent_references/query",
     response_model=m.QueryOperationalIntentReferenceResponse,
-    response_model_exclude_none=True,
     summary="References of our operational intents meeting a 4D area (in the shape of the DSS query)",
+    dependencies=[Depends(uss_principal)],
 )
 def query_operational_intent_references(
     body: m.QueryOperationalIntentReferenceParameters,
-    _p: Principal = Depends(uss_principal),
     ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     if body.area_of_interest is None:
@@ -133,7 +133,6 @@ def query_operational_intent_references(
 @router.put(
     "/subscriptions/{subscription_id}",
     response_model=m.PutSubscriptionResponse,
-    response_model_exclude_none=True,
     summary="Create or replace a peer's subscription (area of interest and base URL to notify)",
 )
 def put_subscription(
@@ -160,7 +159,6 @@ def put_subscription(
 @router.delete(
     "/subscriptions/{subscription_id}",
     response_model=m.DeleteSubscriptionResponse,
-    response_model_exclude_none=True,
     summary="Delete a peer's subscription",
 )
 def delete_subscription(
@@ -212,7 +210,6 @@ class ErrorReport(BaseModel):
     "/uss/v1/reports",
     status_code=201,
     response_model=ErrorReport,
-    response_model_exclude_none=True,
     summary="A peer reports a communication problem to us (F3548 makeUssReport); archived, 201",
 )
 def make_uss_report(

@@ -105,3 +105,27 @@ def test_f3548_validation():
 def test_unknown_schema_is_an_error_not_a_pass():
     with pytest.raises(KeyError):
         flight_planning_errors("NoSuchSchema", {})
+
+
+def test_flight_planning_routes_carry_the_interface_operation_ids():
+    # the router derives them from the handler names (app.api.wire.camel_case_operation_id)
+    import yaml
+
+    from app.api.openapi import openapi_document
+    from tests.spec_validation import FLIGHT_PLANNING
+
+    spec = yaml.safe_load(FLIGHT_PLANNING.read_text())["paths"]
+    want = {
+        (path, verb): op["operationId"]
+        for path, item in spec.items()
+        for verb, op in item.items()
+        if verb in {"get", "put", "post", "delete"}
+    }
+    ours = openapi_document()["paths"]
+    got = {
+        (path.removeprefix("/flight_planning/v1"), verb): op["operationId"]
+        for path, item in ours.items()
+        if path.startswith("/flight_planning/v1/")
+        for verb, op in item.items()
+    }
+    assert got == want

@@ -30,6 +30,7 @@ from app.api.auth import (
 )
 from app.api.deps import ctx
 from app.api.errors import PROBLEM_RESPONSES
+from app.api.wire import WireRoute, camel_case_operation_id
 from app.domain.volume4d import Volume4DError, parse_rfc3339
 from app.services import flight_planning as fp
 from app.services.context import ServiceContext
@@ -39,6 +40,8 @@ router = APIRouter(
     prefix="/flight_planning/v1",
     tags=["flight_planning (InterUSS automated testing v1)"],
     responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES},
+    route_class=WireRoute,
+    generate_unique_id_function=camel_case_operation_id,  # GetStatus, UpsertFlightPlan, ... as the YAML's
 )
 plan_principal = require_scopes(SCOPE_FLIGHT_PLANNING_PLAN)
 test_director = require_scopes(SCOPE_FLIGHT_PLANNING_TEST)
@@ -61,33 +64,27 @@ def _plan_id(value: str) -> UUID:
 @router.get(
     "/status",
     response_model=m.StatusResponse,
-    response_model_exclude_none=True,
     summary="Status of this automated testing interface",
-    operation_id="GetStatus",
+    dependencies=[Depends(test_director)],
 )
-def get_status(_p: Principal = Depends(test_director), c: ServiceContext = Depends(ctx)) -> Any:
+def get_status(c: ServiceContext = Depends(ctx)) -> Any:
     return fp.status(c)
 
 
 @router.post(
     "/clear_area_requests",
     response_model=m.ClearAreaResponse,
-    response_model_exclude_none=True,
     summary="Clear area: end every flight of ours meeting the extent",
-    operation_id="ClearArea",
+    dependencies=[Depends(test_director)],
 )
-def clear_area(
-    body: m.ClearAreaRequest, _p: Principal = Depends(test_director), c: ServiceContext = Depends(ctx)
-) -> Any:
+def clear_area(body: m.ClearAreaRequest, c: ServiceContext = Depends(ctx)) -> Any:
     return fp.clear_area(c, body.model_dump(exclude_none=True))
 
 
 @router.put(
     "/flight_plans/{flight_plan_id}",
     response_model=m.UpsertFlightPlanResponse,
-    response_model_exclude_none=True,
     summary="Upsert flight plan (a refused plan is planning_result Rejected, HTTP 200)",
-    operation_id="UpsertFlightPlan",
 )
 def upsert_flight_plan(
     body: m.UpsertFlightPlanRequest,
@@ -101,24 +98,17 @@ def upsert_flight_plan(
 @router.delete(
     "/flight_plans/{flight_plan_id}",
     response_model=m.DeleteFlightPlanResponse,
-    response_model_exclude_none=True,
     summary="Close flight plan",
-    operation_id="DeleteFlightPlan",
+    dependencies=[Depends(test_director)],
 )
-def delete_flight_plan(
-    flight_plan_id: str = FlightPlanIdPath,
-    _p: Principal = Depends(test_director),
-    c: ServiceContext = Depends(ctx),
-) -> Any:
+def delete_flight_plan(flight_plan_id: str = FlightPlanIdPath, c: ServiceContext = Depends(ctx)) -> Any:
     return fp.delete_flight_plan(c, _plan_id(flight_plan_id))
 
 
 @router.get(
     "/user_notifications",
     response_model=m.QueryUserNotificationsResponse,
-    response_model_exclude_none=True,
     summary="User notifications observed by the virtual user between after and before",
-    operation_id="QueryUserNotifications",
     responses={400: PROBLEM_RESPONSES[422] | {"description": "after is missing or a time is invalid"}},
 )
 def query_user_notifications(

@@ -12,7 +12,7 @@ from uuid import UUID
 
 from fastapi import APIRouter, Depends, Request
 
-from app.api.auth import AUTH_RESPONSES, SCOPE_STRATEGIC_COORDINATION, Principal, require_scopes
+from app.api.auth import AUTH_RESPONSES, SCOPE_STRATEGIC_COORDINATION, require_scopes
 from app.api.deps import service_context
 from app.api.errors import PROBLEM_RESPONSES, problem
 from app.services.context import ServiceContext
@@ -21,20 +21,17 @@ from app.services.uss_telemetry import NoTelemetry, get_telemetry
 SCOPE_CONFORMANCE_MONITORING = "utm.conformance_monitoring_sa"
 
 router = APIRouter(tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES})
+telemetry_reader = require_scopes(SCOPE_CONFORMANCE_MONITORING, SCOPE_STRATEGIC_COORDINATION, any_of=True)
 
 
 @router.get(
     "/uss/v1/operational_intents/{entityid}/telemetry",
     summary="Telemetry of one of our off-nominal operational intents (GetOperationalIntentTelemetryResponse)",
     responses={412: {"description": "No telemetry data is available"}},
+    dependencies=[Depends(telemetry_reader)],
 )
 def operational_intent_telemetry(
-    entityid: UUID,
-    request: Request,
-    ctx: ServiceContext = Depends(service_context),
-    _p: Principal = Depends(
-        require_scopes(SCOPE_CONFORMANCE_MONITORING, SCOPE_STRATEGIC_COORDINATION, any_of=True)
-    ),
+    entityid: UUID, request: Request, ctx: ServiceContext = Depends(service_context)
 ) -> Any:
     try:
         return get_telemetry(ctx, entityid)
