@@ -120,16 +120,12 @@ def write(
             route=None,
             departure=t0,
             arrival=t1,
-            job_id=None,
-            job_stage=None,
-            job_progress=100,
-            replans=0,
-            rejection_reason=None,
             created_at=now,
             updated_at=now,
-            decided_at=now,
             deadline_at=now,
             seq=seq,
+            job_progress=100,
+            decided_at=now,
         )
         uow.operations.add(rec)
     else:

@@ -137,16 +137,17 @@ class OperationRecord:
     route: RouteRecord | None
     departure: float | None
     arrival: float | None
-    job_id: int | None
-    job_stage: JobStage | None
-    job_progress: int
-    replans: int
-    rejection_reason: str | None
     created_at: float
     updated_at: float
-    decided_at: float | None
     deadline_at: float
     seq: int
+    # the contract job and the decision; the defaults are the columns' (no job yet, undecided)
+    job_id: int | None = None
+    job_stage: JobStage | None = None
+    job_progress: int = 0
+    replans: int = 0
+    rejection_reason: str | None = None
+    decided_at: float | None = None
     flight_model: dict[str, Any] | None = None  # the contract's promise (app.domain.flight_model JSON)
     # airspace changes and modifications (issue 14): every stored route has the next ``route_version``;
     # ``contract_route_version`` is the committed contract's. ``route_stale``: a change met the stored

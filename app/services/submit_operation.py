@@ -131,16 +131,12 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
             route=None if route is None else route_record(route, airspace.frame),
             departure=None if route is None else float(route.departure),
             arrival=None if route is None else float(route.arrival),
-            job_id=None,
-            job_stage=None,
-            job_progress=0,
-            replans=0,
-            rejection_reason=reason,
             created_at=now,
             updated_at=now,
-            decided_at=None if route is not None else now,
             deadline_at=now + ctx.settings.worker.contract_timeout_s,
             seq=seq,
+            rejection_reason=reason,
+            decided_at=None if route is not None else now,
         )
         uow.operations.add(rec)
         if route is None:
