@@ -8,7 +8,9 @@ then activated through the lifecycle use case. Their nominal positions (along th
 speed, 1 Hz) are posted in batches of ``--batch`` reports by ``--clients`` concurrent HTTP clients:
 every batch is checked by the conformance monitor and stored in one transaction. First paced at
 ``--rate`` batches/s (open loop: 50 batches of 100 = 5,000 reports/s, 1 Hz from 5,000 aircraft), then
-as fast as the clients go.
+as fast as the clients go. The paced throughput is counted from the first batch's due time to the last
+answer, so it cannot exceed the offered rate: it shows whether the server keeps up; the unpaced phase
+shows its capacity. The API process's CPU a batch (from /proc) is printed as the contention-free cost.
 
 Targets (issue 12): >= 5,000 reports/s on one API process in batches of 100, p95 <= 50 ms a batch.
 Also printed: batches whose answer was not Activated (the nominal positions conform), a retried batch
@@ -18,7 +20,8 @@ or not at all (counted per batch in the database).
 The reports run ahead of the wall clock (whole flights are posted in seconds), so the server runs with
 ``CONFORMANCE_MAX_FUTURE_S`` of a day and the gap monitor off (no worker runs).
 
-    python benchmarks/telemetry_ingest.py [--operations 100] [--batch 100] [--clients 4] [--rate 50]
+    python benchmarks/telemetry_ingest.py [--operations 150] [--cruise 7.5] [--batch 100] [--clients 4]
+        [--rate 50]
 """
 
 from __future__ import annotations
@@ -69,8 +72,8 @@ def setup_db(admin_url: str) -> str:
     return url
 
 
-def prepare(ctx, n: int, ids: list[str]) -> list:
-    """``n`` Activated operations with corridor contracts, departing in 30 s."""
+def prepare(ctx, n: int, ids: list[str], cruise_mps: float) -> list:
+    """``n`` Activated operations with corridor contracts, departing in 30 s, at ``cruise_mps``."""
     import random
 
     from app.domain.volumes import OperationalVolume
@@ -81,9 +84,9 @@ def prepare(ctx, n: int, ids: list[str]) -> list:
 
     rng = random.Random(3)
     out = []
-    t0 = time.time() + 30.0
     while len(out) < n:
         o, d = rng.sample(ids, 2)
+        t0 = time.time() + 30.0
         op = submit_operation(
             ctx,
             Intent(
@@ -91,7 +94,7 @@ def prepare(ctx, n: int, ids: list[str]) -> list:
                 destination=Endpoint(vertiport=d),
                 earliest_departure=t0,
                 latest_departure=t0 + 300.0,
-                cruise_speed_mps=15.0,
+                cruise_speed_mps=cruise_mps,
             ),
         )
         if op.state is not OperationState.PLANNED:
@@ -120,20 +123,27 @@ def prepare(ctx, n: int, ids: list[str]) -> list:
 
 
 def nominal_batches(op, batch: int) -> list[tuple[str, dict]]:
-    """The operation's nominal 1-Hz positions (route at cruise, mid-band), cut into batches."""
+    """The operation's nominal 1-Hz positions (route at its scheduled speed, mid-band), cut into batches."""
     r = op.route
     wp = np.asarray(r.waypoints_wgs84, dtype=float)
     eta = np.asarray(r.eta, dtype=float)
     ts = np.arange(np.ceil(eta[0]), np.floor(eta[-1]) + 1.0)
     lon, lat = np.interp(ts, eta, wp[:, 0]), np.interp(ts, eta, wp[:, 1])
     alt = (op.altitude_lower_m + op.altitude_upper_m) / 2.0
+    gs = op.cruise_speed_mps
     reports = [
-        {"time": iso(t), "lon": float(x), "lat": float(y), "altitude_m": alt, "ground_speed_mps": 15.0}
+        {"time": iso(t), "lon": float(x), "lat": float(y), "altitude_m": alt, "ground_speed_mps": gs}
         for t, x, y in zip(ts, lon, lat, strict=True)
     ]
     return [
         (str(op.id), {"reports": reports[k : k + batch]}) for k in range(0, len(reports) - batch + 1, batch)
     ]
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds a process has used so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def start_server(url: str, port: int) -> subprocess.Popen:
@@ -170,10 +180,15 @@ def post_all(
     rate: float | None = None,
 ):
     """POST every batch with ``clients`` threads, as fast as they go or paced at ``rate`` batches/s
-    (open loop: batch k is due at start + k / rate); returns (latencies s, states, errors, wall s)."""
+    (open loop: batch k is due at start + k / rate); returns (latencies s, states, errors, wall s).
+
+    Bodies are JSON-encoded before the clock starts, so the client's own CPU (which shares the
+    machine with the server) is the HTTP round trip only. The wall runs from the first batch's due
+    time (or the start) to the last answer."""
     work: queue.Queue = queue.Queue()
-    for k, b in enumerate(batches):
-        work.put((k, b))
+    for k, (op_id, body) in enumerate(batches):
+        work.put((k, (op_id, json.dumps(body).encode())))
+    headers = {"content-type": "application/json"}
     lat: list[float] = []
     states: dict[str, int] = {}
     errors: list[str] = []
@@ -193,7 +208,7 @@ def post_all(
                         time.sleep(wait)
                 t = time.perf_counter()
                 try:
-                    r = client.post(f"/operations/{op_id}/telemetry", json=body)
+                    r = client.post(f"/operations/{op_id}/telemetry", content=body, headers=headers)
                 except httpx.HTTPError as exc:
                     with mutex:
                         errors.append(type(exc).__name__)
@@ -208,17 +223,19 @@ def post_all(
                         errors.append(f"{r.status_code} {r.text[:120]}")
 
     threads = [threading.Thread(target=run) for _ in range(clients)]
-    t0 = time.perf_counter()
     for th in threads:
         th.start()
     for th in threads:
         th.join()
-    return lat, states, errors, time.perf_counter() - t0
+    return lat, states, errors, time.perf_counter() - t_start
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--operations", type=int, default=100)
+    ap.add_argument("--operations", type=int, default=150)
+    ap.add_argument(
+        "--cruise", type=float, default=7.5, help="m/s: slower flights give more 1-Hz batches an operation"
+    )
     ap.add_argument("--batch", type=int, default=100)
     ap.add_argument("--clients", type=int, default=4)
     ap.add_argument("--rate", type=float, default=50.0, help="paced phase: batches per second")
@@ -235,7 +252,7 @@ def main() -> int:
     )
     _, airspace = import_airspace(container.ctx, json.loads(DC.read_text()))
     t = time.perf_counter()
-    ops = prepare(container.ctx, args.operations, sorted(airspace.vertiports))
+    ops = prepare(container.ctx, args.operations, sorted(airspace.vertiports), args.cruise)
     prep_s = time.perf_counter() - t
     batches = [b for op in ops for b in nominal_batches(op, args.batch)]
     # interleave operations, as 1-Hz traffic from many aircraft would arrive
@@ -254,10 +271,13 @@ def main() -> int:
         warm = [batches[k] for k in firsts.values()]
         rest = [b for k, b in enumerate(batches) if k not in set(firsts.values())]
         post_all(base, warm, args.clients)
-        third = len(rest) // 3
-        paced, flat, killed = rest[:third], rest[third : 2 * third], rest[2 * third :]
+        # 60 % paced, 25 % as fast as the clients go, the last 15 % for the kill -9
+        a, b = int(0.60 * len(rest)), int(0.85 * len(rest))
+        paced, flat, killed = rest[:a], rest[a:b], rest[b:]
         # open loop at the target rate (1 Hz from rate x batch aircraft), then as fast as it goes
+        cpu0 = cpu_seconds(server.pid)
         p_lat, p_states, p_errors, p_wall = post_all(base, paced, max(args.clients, 8), rate=args.rate)
+        p_cpu = cpu_seconds(server.pid) - cpu0
         lat, states, errors, wall = post_all(base, flat, args.clients)
         n_paced = sum(len(b[1]["reports"]) for b in paced)
         n_reports = sum(len(b[1]["reports"]) for b in flat)
@@ -296,14 +316,19 @@ def main() -> int:
     container.close()
 
     print(
-        f"operations: {len(ops)} Activated (prepared in {prep_s:.1f} s); batch {args.batch} reports; "
-        f"{args.clients} HTTP clients; one API process"
+        f"operations: {len(ops)} Activated at {args.cruise:g} m/s (prepared in {prep_s:.1f} s); batch "
+        f"{args.batch} reports; paced phase {max(args.clients, 8)} HTTP client threads, unpaced "
+        f"{args.clients}; one API process (uvicorn, uvloop + httptools)"
     )
     print()
     print("| measure | value | target |")
     print("|---|---|---|")
     print(f"| paced at {args.rate:g} batches/s: batches | {len(p_lat)} ({n_paced} reports) | |")
-    print(f"| paced: achieved throughput | {n_paced / p_wall:,.0f} reports/s | >= 5,000 |")
+    print(
+        f"| paced: offered / achieved throughput | {args.rate * args.batch:,.0f} / {n_paced / p_wall:,.0f} "
+        "reports/s | >= 5,000 |"
+    )
+    print(f"| paced: API process CPU a batch | {1000 * p_cpu / max(1, len(paced)):.1f} ms | |")
     print(
         f"| paced: batch latency p50 / p95 / max | {1000 * pct(p_lat, 50):.1f} / "
         f"{1000 * pct(p_lat, 95):.1f} / {1000 * max(p_lat):.1f} ms | p95 <= 50 ms |"

@@ -41,7 +41,10 @@ def _serve(args: argparse.Namespace) -> int:
             build_verifier(settings.auth)
         except ValueError as exc:
             raise CliError(str(exc)) from None
-    uvicorn.run(create_app(settings), host=host, port=port, log_level=args.log_level)
+    # uvloop + httptools (uvicorn[standard]): about twice the request rate of the pure-Python h11 stack
+    uvicorn.run(
+        create_app(settings), host=host, port=port, log_level=args.log_level, loop="uvloop", http="httptools"
+    )
     return 0
 
 
