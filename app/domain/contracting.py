@@ -34,8 +34,9 @@ is *made*; they are not what the accuracy fleet flies.)
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Concatenate, ParamSpec
 
 import numpy as np
 import shapely
@@ -631,40 +632,25 @@ def generate_contracts(
     return results
 
 
-def generate_contract(
-    route: RouteLike,
-    frame: LocalFrame,
-    simulator: Simulator,
-    settings: MonteCarloSettings,
-    window_s: float = 60.0,
-    inclusion: float = 0.995,
-    check_accuracy: bool = False,
-    fit_settings: FitSettings | None = None,
-    keep_traces: bool = False,
-    flight_model: FlightModel | None = None,
-    along_track_tolerance_m: float | None = None,
-    group_size: int | None = None,
-    altitude_band: tuple[float, float] | None = None,
-    until: float | None = None,
-) -> ContractResult:
-    """The contract of one route (see :func:`generate_contracts`).
+P = ParamSpec("P")  # generate_contracts' arguments after the routes
 
-    With ``check_accuracy`` the accuracy fleet flies in the same simulator run and its time is
-    included in ``seconds["simulate"]``.
-    """
-    return generate_contracts(
-        [route],
-        frame,
-        simulator,
-        settings,
-        window_s,
-        inclusion,
-        check_accuracy,
-        fit_settings,
-        keep_traces,
-        flight_model,
-        along_track_tolerance_m,
-        group_size,
-        altitude_band,
-        until,
-    )[0]
+
+def _one_route(
+    batch: Callable[Concatenate[Sequence[RouteLike], P], list[ContractResult]],
+) -> Callable[Concatenate[RouteLike, P], ContractResult]:
+    """The single-route form of ``batch``: the same arguments after the route, one result."""
+
+    def one(route: RouteLike, /, *args: P.args, **kwargs: P.kwargs) -> ContractResult:
+        return batch([route], *args, **kwargs)[0]
+
+    return one
+
+
+generate_contract = _one_route(generate_contracts)
+generate_contract.__name__ = generate_contract.__qualname__ = "generate_contract"
+generate_contract.__doc__ = """The contract of one route: :func:`generate_contracts` of ``[route]``.
+
+The arguments after ``route`` are :func:`generate_contracts`' (typed through the ParamSpec). With
+``check_accuracy`` the accuracy fleet flies in the same simulator run and its time is included in
+``seconds["simulate"]``.
+"""
