@@ -14,7 +14,7 @@ listing every problem.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -184,23 +184,27 @@ def _polygon(feature_name: str, geom: Any, problems: list[str]) -> Polygon | Non
     return poly
 
 
-def _optional_float(props: Mapping[str, Any], key: str, where: str, problems: list[str]) -> float | None:
+_NOT_A_NUMBER = "{where}: {key} must be a number, got {value!r}"
+_NOT_A_TIME = "{where}: {key}: {exc}"
+
+
+def _optional(
+    props: Mapping[str, Any],
+    key: str,
+    where: str,
+    problems: list[str],
+    parse: Callable[[Any], float],
+    problem: str,
+) -> float | None:
+    """``parse(props[key])``, None when the property is absent. When ``parse`` fails (TypeError or
+    ValueError), ``problem`` formatted with ``where``, ``key``, ``value`` and ``exc`` is added to
+    ``problems`` and the result is None."""
     if props.get(key) is None:
         return None
     try:
-        return float(props[key])
-    except (TypeError, ValueError):
-        problems.append(f"{where}: {key} must be a number, got {props[key]!r}")
-        return None
-
-
-def _optional_time(props: Mapping[str, Any], key: str, where: str, problems: list[str]) -> float | None:
-    if props.get(key) is None:
-        return None
-    try:
-        return parse_time(props[key])
-    except ValueError as exc:
-        problems.append(f"{where}: {key}: {exc}")
+        return parse(props[key])
+    except (TypeError, ValueError) as exc:
+        problems.append(problem.format(where=where, key=key, value=props[key], exc=exc))
         return None
 
 
@@ -282,10 +286,10 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
     nfzs: list[NoFlyZone] = []
     for fid, name, poly, props in raw_nfz:
         where = f"nfz {fid!r}"
-        lo = _optional_float(props, "altitude_lower_m", where, problems)
-        hi = _optional_float(props, "altitude_upper_m", where, problems)
-        t0 = _optional_time(props, "time_start", where, problems)
-        t1 = _optional_time(props, "time_end", where, problems)
+        lo = _optional(props, "altitude_lower_m", where, problems, float, _NOT_A_NUMBER)
+        hi = _optional(props, "altitude_upper_m", where, problems, float, _NOT_A_NUMBER)
+        t0 = _optional(props, "time_start", where, problems, parse_time, _NOT_A_TIME)
+        t1 = _optional(props, "time_end", where, problems, parse_time, _NOT_A_TIME)
         if lo is not None and hi is not None and lo >= hi:
             problems.append(f"{where}: altitude_lower_m ({lo}) must be below altitude_upper_m ({hi})")
         if t0 is not None and t1 is not None and t1 <= t0:

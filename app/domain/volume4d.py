@@ -20,7 +20,7 @@ Intersection is layered: time first, then altitude, then the footprints in a loc
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -264,29 +264,39 @@ def _number(value: Any, where: str) -> float:
     return out
 
 
-def _parse_altitude(alt: Any, where: str, default: float) -> float:
-    if alt is None:
+_ALTITUDE_FIXED = {"reference": ALTITUDE_REFERENCE, "units": ALTITUDE_UNITS}
+_TIME_FIXED = {"format": TIME_FORMAT}
+
+
+def _value_object(
+    obj: Any,
+    where: str,
+    default: float,
+    fixed: Mapping[str, str],
+    parse: Callable[[Any, str], float],
+    fields: str = "",
+) -> float:
+    """The parsed ``value`` of an F3548 ``{value, ...}`` object, ``default`` when ``obj`` is None. Each
+    ``fixed`` field (e.g. ``units``) may be left out, else it must be the one value we support."""
+    if obj is None:
         return default
-    if not isinstance(alt, Mapping):
-        raise Volume4DError(f"{where}: expected an object")
-    ref = alt.get("reference", ALTITUDE_REFERENCE)
-    units = alt.get("units", ALTITUDE_UNITS)
-    if ref != ALTITUDE_REFERENCE:
-        raise Volume4DError(f"{where}.reference: only 'W84' is supported, got {ref!r}")
-    if units != ALTITUDE_UNITS:
-        raise Volume4DError(f"{where}.units: only 'M' is supported, got {units!r}")
-    return _number(alt.get("value"), f"{where}.value")
+    if not isinstance(obj, Mapping):
+        raise Volume4DError(f"{where}: expected an object{fields}")
+    for key, supported in fixed.items():
+        got = obj.get(key, supported)
+        if got != supported:
+            raise Volume4DError(f"{where}.{key}: only {supported!r} is supported, got {got!r}")
+    return parse(obj.get("value"), f"{where}.value")
+
+
+def _parse_altitude(alt: Any, where: str, default: float) -> float:
+    """An F3548 ``Altitude`` (metres W84)."""
+    return _value_object(alt, where, default, _ALTITUDE_FIXED, _number)
 
 
 def _parse_time_field(t: Any, where: str, default: float) -> float:
-    if t is None:
-        return default
-    if not isinstance(t, Mapping):
-        raise Volume4DError(f"{where}: expected an object {{value, format}}")
-    fmt = t.get("format", TIME_FORMAT)
-    if fmt != TIME_FORMAT:
-        raise Volume4DError(f"{where}.format: only 'RFC3339' is supported, got {fmt!r}")
-    return parse_rfc3339(t.get("value"), f"{where}.value")
+    """An F3548 ``Time`` (RFC 3339) -> POSIX seconds."""
+    return _value_object(t, where, default, _TIME_FIXED, parse_rfc3339, " {value, format}")
 
 
 def _parse_polygon(polygon: Any) -> tuple[tuple[float, float], ...]:
