@@ -465,57 +465,31 @@ class _Engine:
         traf.lat[idx] = lat
         traf.lon[idx] = lon
         traf.coslat[idx] = np.cos(np.radians(lat))
-        traf.alt[idx] = alt
-        traf.selalt[idx] = alt
-        traf.vs[idx] = 0.0
+        _fill(idx, alt, traf.alt, traf.selalt)
         cas = aero.vtas2cas(tas, alt)
-        traf.tas[idx] = tas
-        traf.cas[idx] = cas
-        traf.gs[idx] = tas
-        traf.selspd[idx] = cas
-        traf.aptas[idx] = tas
-        ap.tas[idx] = tas
+        _fill(idx, tas, traf.tas, traf.gs, traf.aptas, ap.tas, actwp.turnspd)
+        _fill(idx, cas, traf.cas, traf.selspd)
         wlat, wlon = legs["lat"][k], legs["lon"][k]
         qdr, dist_nm = geo.qdrdist(lat, lon, wlat, wlon)
         qdr = np.asarray(qdr, dtype=float) % 360.0
         # Re-injected aircraft were flying along their leg: start them on the leg's track (a bearing
         # to the waypoint would make those spawned beside and close to it swerve by tens of metres).
-        hdg = np.where(fly, legs["leg_qdr"][k], qdr)
-        traf.hdg[idx] = hdg
-        traf.trk[idx] = hdg
-        ap.trk[idx] = hdg
-        ap.qdr2wp[idx] = qdr
+        _fill(idx, np.where(fly, legs["leg_qdr"][k], qdr), traf.hdg, traf.trk, ap.trk)
+        _fill(idx, qdr, ap.qdr2wp, actwp.curlegdir)
         ap.dist2wp[idx] = np.asarray(dist_nm) * aero.nm
-        ap.dist2vs[idx] = -999.0
+        actwp.curleglen[idx] = ap.dist2wp[idx]
         for i, kk in zip(idx.tolist(), k.tolist(), strict=True):
             ap.route[i].iactwp = kk
         actwp.lat[idx] = wlat
         actwp.lon[idx] = wlon
         actwp.flyby[idx] = 1.0
-        actwp.flyturn[idx] = False
-        actwp.turnbank[idx] = -999.0
-        actwp.turnhdgr[idx] = -999.0
-        actwp.nextturnlat[idx] = 0.0
-        actwp.nextturnlon[idx] = 0.0
-        actwp.nextturnspd[idx] = -999.0
-        actwp.nextturnrad[idx] = -999.0
-        actwp.nextturnhdgr[idx] = -999.0
-        actwp.nextturnidx[idx] = -999.0
         actwp.xtoalt[idx] = legs["xtoalt"][k]
         actwp.nextaltco[idx] = legs["toalt"][k]
         actwp.torta[idx] = legs["torta"][k]
         actwp.xtorta[idx] = legs["xtorta"][k]
-        actwp.nextspd[idx] = -999.0
-        actwp.spd[idx] = -999.0
-        actwp.spdcon[idx] = -999.0
-        actwp.oldturnspd[idx] = -999.0
-        actwp.turnfromlastwp[idx] = False
-        actwp.turntonextwp[idx] = False
         nq = legs["next_qdr"][k]
         actwp.next_qdr[idx] = nq
         actwp.swlastwp[idx] = k == len(legs["lat"]) - 1
-        actwp.curlegdir[idx] = qdr
-        actwp.curleglen[idx] = ap.dist2wp[idx]
         # Fly-by turn distance with the default bank angle (Route.direct -> ActiveWaypoint.calcturn).
         bank = ap.bankdef[idx]
         turnrad = tas**2 / (aero.g0 * np.tan(bank))
@@ -523,11 +497,33 @@ class _Engine:
         dq = (local_next % 360.0 - qdr % 360.0 + 180.0) % 360.0 - 180.0
         actwp.turndist[idx] = np.abs(turnrad * np.tan(np.radians(0.5 * np.abs(dq))))
         actwp.turnrad[idx] = turnrad
-        actwp.turnspd[idx] = tas
         ap.turnphi[idx] = bank
         traf.swlnav[idx] = fly
-        traf.swvnav[idx] = False
-        traf.swvnavspd[idx] = False
+        _fill(idx, 0.0, traf.vs, actwp.nextturnlat, actwp.nextturnlon)
+        _fill(
+            idx, False, actwp.flyturn, actwp.turnfromlastwp, actwp.turntonextwp, traf.swvnav, traf.swvnavspd
+        )
+        _fill(  # BlueSky's "none"
+            idx,
+            -999.0,
+            ap.dist2vs,
+            actwp.turnbank,
+            actwp.turnhdgr,
+            actwp.nextturnspd,
+            actwp.nextturnrad,
+            actwp.nextturnhdgr,
+            actwp.nextturnidx,
+            actwp.nextspd,
+            actwp.spd,
+            actwp.spdcon,
+            actwp.oldturnspd,
+        )
+
+
+def _fill(idx: np.ndarray, value: Any, *arrays: np.ndarray) -> None:
+    """``array[idx] = value`` for each of ``arrays`` (BlueSky's per-aircraft state arrays)."""
+    for array in arrays:
+        array[idx] = value
 
 
 def _worker_main(conn: Any, workdir: str) -> None:
