@@ -337,6 +337,8 @@ def _loop(
         bar = tqdm(total=int(est_end - first_dep), unit="sim s", desc="flying", leave=False)
     target = sim0
     done = False
+    interval = args.batch_s / args.speedup  # wall seconds between two posts of one flight
+    pending: list[Any] = []
     while not done:
         target += args.batch_s
         wall_due = wall0 + (target - sim0) / args.speedup
@@ -347,23 +349,50 @@ def _loop(
                 _activate(client, f, summary)
             elif f.state in IN_FLIGHT:
                 f.activated = True
-        adv = live.advance(target)
+        adv = live.advance(target)  # BlueSky flies this interval while the last one's posts go out
+        for fut in pending:  # the last interval's posts (and ends) are answered: states are current
+            fut.result()
         by_key: dict[str, list[Any]] = defaultdict(list)
         for s in adv.samples:
             by_key[s.key].append(s)
-        futures = [pool.submit(_post, client, flights[k], batch, summary) for k, batch in by_key.items()]
-        for fut in futures:
-            fut.result()
-        for key in adv.arrived:
-            if not args.no_end:
-                _end(client, flights[key], summary)
+        arrived = set(adv.arrived) if not args.no_end else set()
+        # each flight posts at its own phase of the interval (aircraft report on their own clocks,
+        # not all at one instant); a phase already past posts at once
+        keys = sorted(set(by_key) | arrived)
+        start = wall_due
+        pending = [
+            pool.submit(
+                _post_then_end,
+                client,
+                flights[k],
+                by_key.get(k, []),
+                summary,
+                start + interval * i / len(keys),
+                k in arrived,
+            )
+            for i, k in enumerate(keys)
+        ]
         if bar is not None:
             bar.n = int(min(max(adv.sim_time - first_dep, 0), bar.total))
             bar.refresh()
         done = adv.done
+    for fut in pending:
+        fut.result()
     if bar is not None:
         bar.close()
     summary.wall_s = time.time() - wall0
+
+
+def _post_then_end(
+    client: Client, f: Flight, batch: list[Any], summary: Summary, due: float, end: bool
+) -> None:
+    """At wall time ``due``: post the flight's batch (if any), then end it when it has arrived."""
+    if (delay := due - time.time()) > 0:
+        time.sleep(delay)
+    if batch:
+        _post(client, f, batch, summary)
+    if end:
+        _end(client, f, summary)
 
 
 def _activate(client: Client, f: Flight, summary: Summary) -> None:

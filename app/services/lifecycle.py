@@ -249,7 +249,7 @@ def publish_flight_state(
     nominal = [v for v in stored if v.kind is not VolumeKind.OFF_NOMINAL]
     off = [] if not off_nominal else list(off_nominal)
     if off or any(v.kind is VolumeKind.OFF_NOMINAL for v in stored):
-        uow.volumes.replace(op.id, nominal + off, seq)
+        uow.volumes.replace_kind(op.id, VolumeKind.OFF_NOMINAL, off, seq)
     changed = replace(op, state=state, ovn=new_ovn(), version=op.version + 1, updated_at=time.time(), seq=seq)
     uow.operations.save(changed)
     publishing.on_operation_published(uow, changed, nominal + off, uss)

@@ -193,14 +193,11 @@ def notification_payload(
 
 
 def _subscribers(uow: UnitOfWork, volumes: list[VolumeRecord]) -> dict[str, list[SubscriptionRecord]]:
-    repo = uow.subscriptions
-    by_peer: dict[str, dict[UUID, SubscriptionRecord]] = {}
-    for v in volumes:
-        if v.kind is VolumeKind.RESERVATION:
-            continue
-        for s in repo.matching(v.footprint, v.time_start, v.time_end, v.altitude_lower_m, v.altitude_upper_m):
-            by_peer.setdefault(s.uss_base_url, {})[s.id] = s
-    return {peer: list(subs.values()) for peer, subs in by_peer.items()}
+    published = [v for v in volumes if v.kind is not VolumeKind.RESERVATION]
+    by_peer: dict[str, list[SubscriptionRecord]] = {}
+    for s in uow.subscriptions.matching(published):
+        by_peer.setdefault(s.uss_base_url, []).append(s)
+    return by_peer
 
 
 def _enqueue(

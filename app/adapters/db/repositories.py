@@ -305,6 +305,17 @@ class VolumeRepository(Repository):
         if volumes:
             self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
 
+    def replace_kind(
+        self, operation_id: UUID, kind: VolumeKind, volumes: Sequence[VolumeRecord], seq: int
+    ) -> None:
+        """Delete the operation's volumes of one kind and store these (all of that kind) instead."""
+        assert all(v.kind is kind for v in volumes)
+        self.conn.execute(
+            delete(t.volumes).where(t.volumes.c.operation_id == operation_id, t.volumes.c.kind == kind.value)
+        )
+        if volumes:
+            self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
+
     def delete_for(self, operation_id: UUID) -> None:
         self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
 

@@ -2,20 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 from uuid import UUID
 
 from shapely.geometry import Polygon
 from sqlalchemy import Engine, Row, and_, delete, func, insert, select, text, update
 
-from app.adapters.db.convert import meets
+from app.adapters.db.convert import meets, to_dt
 from app.adapters.db.keyed import KeyedRepository, Repository, upsert_row
 from app.adapters.db.rows import record, row_values
 from app.adapters.db.uss_tables import foreign_intents as fi
 from app.adapters.db.uss_tables import uss_outbox as ob
 from app.adapters.db.uss_tables import uss_subscriptions as sub
 from app.adapters.notifier import OutboxItem
-from app.services.model import ForeignIntentRecord, SubscriptionRecord
+from app.services.model import ForeignIntentRecord, SubscriptionRecord, VolumeRecord
 
 
 class ForeignIntentRepository(KeyedRepository[ForeignIntentRecord]):
@@ -66,18 +67,27 @@ class SubscriptionRepository(KeyedRepository[SubscriptionRecord]):
     def delete(self, subscription_id: UUID) -> None:
         self.conn.execute(delete(sub).where(sub.c.id == subscription_id))
 
-    def matching(
-        self, footprint: Polygon, time_start: float, time_end: float, lower_m: float, upper_m: float
-    ) -> list[SubscriptionRecord]:
-        """Subscriptions (for operational intents) whose 4D area meets this volume (WGS84, s, m)."""
-        rows = self.conn.execute(
-            select(sub).where(
-                sub.c.notify_for_operational_intents.is_(True),
-                *meets(sub.c.area, sub.c.during, footprint, time_start, time_end),
-                sub.c.altitude_lower_m < upper_m,
-                sub.c.altitude_upper_m > lower_m,
-            )
+    def matching(self, volumes: Sequence[VolumeRecord]) -> list[SubscriptionRecord]:
+        """Subscriptions (for operational intents) whose 4D area meets any of these volumes (WGS84, s,
+        m), in one query (one row of ``unnest`` a volume, each served by the (area, during) GiST index)."""
+        if not volumes:
+            return []
+        hits = text(
+            "SELECT DISTINCT s.id FROM uss_subscriptions s JOIN unnest(CAST(:wkt AS text[]), "
+            "CAST(:t0 AS timestamptz[]), CAST(:t1 AS timestamptz[]), CAST(:lo AS float8[]), "
+            "CAST(:hi AS float8[])) AS v(wkt, t0, t1, lo, hi) "
+            "ON s.notify_for_operational_intents "
+            "AND ST_Intersects(s.area, ST_GeomFromText(v.wkt, 4326)) "
+            "AND s.during && tstzrange(v.t0, v.t1, '[)') "
+            "AND s.altitude_lower_m < v.hi AND s.altitude_upper_m > v.lo"
+        ).bindparams(
+            wkt=[v.footprint.wkt for v in volumes],
+            t0=[to_dt(v.time_start) for v in volumes],
+            t1=[to_dt(v.time_end) for v in volumes],
+            lo=[float(v.altitude_lower_m) for v in volumes],
+            hi=[float(v.altitude_upper_m) for v in volumes],
         )
+        rows = self.conn.execute(select(sub).where(sub.c.id.in_(hits)).order_by(sub.c.id))
         return [self.to_record(r) for r in rows]
 
     def next_notification_index(self, subscription_id: UUID) -> int:
