@@ -74,6 +74,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from app.domain.bounds import above, at_least
 from app.domain.geo import LocalFrame
 
 SPEED_MODES = ("paper", "cruise")
@@ -136,9 +137,7 @@ class MonteCarloSettings:
         return self.speed_mode == "cruise" if self.schedule_anchor is None else bool(self.schedule_anchor)
 
     def __post_init__(self) -> None:
-        problems = []
-        if self.aircraft < 2:
-            problems.append("aircraft must be >= 2")
+        problems = at_least(self, 2, "aircraft")
         if self.speed_mode not in SPEED_MODES:
             problems.append(f"speed_mode must be one of {SPEED_MODES}")
         if self.reinjection not in REINJECTION_MODES:
@@ -149,20 +148,17 @@ class MonteCarloSettings:
                 problems.append("speed_range_mps must be (lo, hi) with 0.5 <= lo <= hi")
         if self.schedule_keeping_tau_s is not None and not self.schedule_keeping_tau_s > 0:
             problems.append("schedule_keeping_tau_s must be > 0")
-        if not self.schedule_max_mps >= 0:
-            problems.append("schedule_max_mps must be >= 0")
-        for name in (
+        problems += at_least(
+            self,
+            0,
+            "schedule_max_mps",
             "initial_radius_m",
             "reinjection_radius_m",
             "speed_spread_mps",
             "position_noise_m",
             "speed_noise_mps",
-        ):
-            if not getattr(self, name) >= 0.0:
-                problems.append(f"{name} must be >= 0")
-        for name in ("chunk_s", "sample_s", "simdt_s"):
-            if not getattr(self, name) > 0.0:
-                problems.append(f"{name} must be > 0")
+        )
+        problems += above(self, 0, "chunk_s", "sample_s", "simdt_s")
         if (
             self.sample_s < self.simdt_s
             or abs(self.sample_s / self.simdt_s - round(self.sample_s / self.simdt_s)) > 1e-9

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from app.domain.bounds import above, at_least
+
 HEURISTICS = ("visibility", "extreme_vertex")
 VARIANTS = ("improved", "paper")
 
@@ -73,41 +75,18 @@ class PlannerParams:
     variant: str = "improved"
 
     def __post_init__(self) -> None:
-        problems = []
-        if not self.clearance_m >= 0:
-            problems.append("clearance_m must be >= 0")
-        if not self.step_m > 0:
-            problems.append("step_m must be > 0")
+        problems = [
+            *at_least(self, 0, "clearance_m", "separation_m", "along_track_tolerance_m"),  # metres
+            *at_least(self, 0, "beta", "speed_uncertainty_mps"),
+            *above(self, 0, "step_m", "merge_radius_m", "quick_merge_radius_m", "time_budget_s"),
+            *at_least(self, 1, "branches", "quick_expansions", "quad_segs"),  # counts
+            *at_least(self, 1, "omega", "weight", "max_detour_ratio"),  # factors
+            *at_least(self, 3, "start_headings"),
+        ]
         if not 0 < self.arc_angle_deg <= 360:
             problems.append("arc_angle_deg must be in (0, 360]")
-        if self.branches < 1:
-            problems.append("branches must be >= 1")
-        if not self.merge_radius_m > 0:
-            problems.append("merge_radius_m must be > 0")
         if self.heuristic not in HEURISTICS:
             problems.append(f"heuristic must be one of {HEURISTICS}")
-        if not self.omega >= 1.0:
-            problems.append("omega must be >= 1")
-        if not self.weight >= 1.0:
-            problems.append("weight must be >= 1")
-        if not self.beta >= 0:
-            problems.append("beta must be >= 0")
-        if not self.separation_m >= 0:
-            problems.append("separation_m must be >= 0")
-        if not self.along_track_tolerance_m >= 0:
-            problems.append("along_track_tolerance_m must be >= 0")
-        if not self.speed_uncertainty_mps >= 0:
-            problems.append("speed_uncertainty_mps must be >= 0")
-        if self.quick_expansions < 1:
-            problems.append("quick_expansions must be >= 1")
-        if not self.quick_merge_radius_m > 0:
-            problems.append("quick_merge_radius_m must be > 0")
-        if not self.time_budget_s > 0:
-            problems.append("time_budget_s must be > 0")
-        if self.quad_segs < 1:
-            problems.append("quad_segs must be >= 1")
-        if not self.max_detour_ratio >= 1.0:
-            problems.append("max_detour_ratio must be >= 1")
         if not 1.0 <= self.quick_detour_ratio <= self.max_detour_ratio:
             problems.append("quick_detour_ratio must be in [1, max_detour_ratio]")
         if self.window_s is not None and not self.window_s > 0:
@@ -116,8 +95,6 @@ class PlannerParams:
             problems.append("window_margin_s and arrival_tail_s must be >= 0")
         if self.variant not in VARIANTS:
             problems.append(f"variant must be one of {VARIANTS}")
-        if self.start_headings < 3:
-            problems.append("start_headings must be >= 3")
         if problems:
             raise ValueError("invalid planner parameters: " + "; ".join(problems))
 
