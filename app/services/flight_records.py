@@ -12,10 +12,9 @@ from uuid import UUID
 
 
 @dataclass(frozen=True)
-class TelemetryRecord:
-    """One stored position report of an operation."""
+class PositionReport:
+    """One position report as the aircraft sent it (the optional fields None when not given)."""
 
-    operation_id: UUID
     time: float
     lon: float
     lat: float
@@ -24,26 +23,15 @@ class TelemetryRecord:
     track_deg: float | None = None
     accuracy_h_m: float | None = None
     accuracy_v_m: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class TelemetryRecord(PositionReport):
+    """One stored position report of an operation: the report, the monitor's verdict, when it came."""
+
+    operation_id: UUID
     conforming: bool = True
     received_at: float | None = None
-
-
-@dataclass(frozen=True)
-class TelemetryBatch:
-    """A batch of reports as columns (same length each; None entries where a field was not given)."""
-
-    time: list[float]
-    lon: list[float]
-    lat: list[float]
-    altitude_m: list[float]
-    ground_speed_mps: list[float | None]
-    track_deg: list[float | None]
-    accuracy_h_m: list[float | None]
-    accuracy_v_m: list[float | None]
-    conforming: list[bool]
-
-    def __len__(self) -> int:
-        return len(self.time)
 
 
 @dataclass(frozen=True)

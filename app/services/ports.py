@@ -20,7 +20,7 @@ from app.services.flight_planning_model import FlightPlanRecord, UserNotificatio
 from app.services.flight_records import (
     FlightStatus,
     OperatorEvent,
-    TelemetryBatch,
+    PositionReport,
     TelemetryRecord,
 )
 from app.services.model import (
@@ -128,7 +128,9 @@ class OutboxWriter(Protocol):
 
 
 class TelemetryRepository(Protocol):
-    def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int: ...
+    def add_batch(
+        self, operation_id: UUID, reports: Sequence[PositionReport], conforming: Sequence[bool]
+    ) -> int: ...
     def lock_operation(self, operation_id: UUID) -> tuple[OperationRecord, FlightStatus] | None: ...
     def after(
         self, operation_id: UUID, after: float | None = None, limit: int = 1000

@@ -33,27 +33,13 @@ from app.domain.conformance import ConformanceSettings as MonitorSettings
 from app.domain.geo import LocalFrame
 from app.services import off_nominal
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
-from app.services.flight_records import FlightStatus, TelemetryBatch, TelemetryRecord
+from app.services.flight_records import FlightStatus, PositionReport, TelemetryRecord
 from app.services.model import OperationRecord, OperationState
 from app.services.promise import PROMISES, Promise
 from app.settings import ConformanceSettings
 
 IN_FLIGHT = (OperationState.ACTIVATED, OperationState.NONCONFORMING, OperationState.CONTINGENT)
 MAX_VIOLATIONS_OUT = 20
-
-
-@dataclass(frozen=True)
-class ReportIn:
-    """One position report as received (POSIX s, degrees, metres W84, m/s, degrees from north)."""
-
-    time: float
-    lon: float
-    lat: float
-    altitude_m: float
-    ground_speed_mps: float | None = None
-    track_deg: float | None = None
-    accuracy_h_m: float | None = None
-    accuracy_v_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -79,7 +65,7 @@ def monitor_settings(s: ConformanceSettings) -> MonitorSettings:
 # -------------------------------------------------------------------- validation
 
 
-def validate(reports: list[ReportIn], settings: ConformanceSettings, now: float) -> None:
+def validate(reports: list[PositionReport], settings: ConformanceSettings, now: float) -> None:
     """The batch's own sanity (422 naming every bad report): size, finite values, ranges, no far future."""
     if not reports:
         raise InvalidInput("invalid telemetry", ["reports: at least one report is needed"])
@@ -118,7 +104,7 @@ def validate(reports: list[ReportIn], settings: ConformanceSettings, now: float)
         raise InvalidInput("invalid telemetry", problems[:50])
 
 
-def _check_life(op: OperationRecord, reports: list[ReportIn], life: tuple[float, float]) -> None:
+def _check_life(op: OperationRecord, reports: list[PositionReport], life: tuple[float, float]) -> None:
     t0, t1 = life
     problems = [
         f"reports[{k}]: time outside the operation's life ({t0:.0f} .. {t1:.0f} POSIX s)"
@@ -132,7 +118,7 @@ def _check_life(op: OperationRecord, reports: list[ReportIn], life: tuple[float,
 # -------------------------------------------------------------------- ingest
 
 
-def _reports_local(frame: LocalFrame, reports: list[ReportIn]) -> Reports:
+def _reports_local(frame: LocalFrame, reports: list[PositionReport]) -> Reports:
     lon = np.array([r.lon for r in reports])
     lat = np.array([r.lat for r in reports])
     x, y = frame.to_local(lon, lat)
@@ -151,21 +137,6 @@ def _reports_local(frame: LocalFrame, reports: list[ReportIn]) -> Reports:
     )
 
 
-def _batch(reports: list[ReportIn], check: Check) -> TelemetryBatch:
-    rs = sorted(reports, key=lambda r: r.time)
-    return TelemetryBatch(
-        time=[r.time for r in rs],
-        lon=[r.lon for r in rs],
-        lat=[r.lat for r in rs],
-        altitude_m=[r.altitude_m for r in rs],
-        ground_speed_mps=[r.ground_speed_mps for r in rs],
-        track_deg=[r.track_deg for r in rs],
-        accuracy_h_m=[r.accuracy_h_m for r in rs],
-        accuracy_v_m=[r.accuracy_v_m for r in rs],
-        conforming=check.conforming,
-    )
-
-
 def life_of(
     op: OperationRecord, promise: Promise, settings: ConformanceSettings, activated_at: float | None
 ) -> tuple[float, float]:
@@ -176,7 +147,7 @@ def life_of(
     return start, promise.time_end + settings.end_grace_s
 
 
-def ingest(ctx: Any, operation_id: UUID, owner: str | None, reports: list[ReportIn]) -> IngestResult:
+def ingest(ctx: Any, operation_id: UUID, owner: str | None, reports: list[PositionReport]) -> IngestResult:
     """Store and check one batch (module docstring). ``owner`` None: no ownership check (auth off)."""
     settings = ctx.settings.conformance
     validate(reports, settings, time.time())
@@ -188,7 +159,7 @@ def ingest(ctx: Any, operation_id: UUID, owner: str | None, reports: list[Report
 
 
 def _ingest(
-    ctx: Any, operation_id: UUID, owner: str | None, reports: list[ReportIn], locked: bool
+    ctx: Any, operation_id: UUID, owner: str | None, reports: list[PositionReport], locked: bool
 ) -> IngestResult | None:
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
@@ -239,7 +210,8 @@ def _ingest(
         )
         if (final is not None or refresh) and not locked:
             return None  # roll back (nothing written), re-run under the airspace lock
-        stored = uow.telemetry.add_batch(op.id, _batch(reports, check))
+        by_time = sorted(reports, key=lambda r: r.time)  # the order of ``local`` and ``check``
+        stored = uow.telemetry.add_batch(op.id, by_time, check.conforming)
         violations = [v for i in idx for v in check.violations[i]]
         if final is not None or refresh:
             op = off_nominal.flight_state_change(

@@ -7,7 +7,8 @@ import math
 import pytest
 
 from app.services.errors import InvalidInput
-from app.services.telemetry import ReportIn, validate
+from app.services.flight_records import PositionReport
+from app.services.telemetry import validate
 from app.services.uss_telemetry import accuracy_h, accuracy_v
 from app.settings import ConformanceSettings
 
@@ -15,12 +16,12 @@ NOW = 1_000_000.0
 S = ConformanceSettings(max_batch=5, max_future_s=5.0)
 
 
-def rep(**kw: float) -> ReportIn:
+def rep(**kw: float) -> PositionReport:
     base = {"time": NOW - 1.0, "lon": -77.0, "lat": 38.9, "altitude_m": 90.0}
-    return ReportIn(**{**base, **kw})
+    return PositionReport(**{**base, **kw})
 
 
-def problems(reports: list[ReportIn]) -> list[str]:
+def problems(reports: list[PositionReport]) -> list[str]:
     with pytest.raises(InvalidInput) as err:
         validate(reports, S, NOW)
     return err.value.problems

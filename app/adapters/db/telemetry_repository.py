@@ -9,6 +9,7 @@ transaction (a batch is stored whole or not at all).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from typing import Any
 from uuid import UUID
 
@@ -17,7 +18,7 @@ from sqlalchemy import Connection, Row, select, text
 from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, to_dt
 from app.adapters.db.repositories import _operation
-from app.services.flight_records import FlightStatus, OperatorEvent, TelemetryBatch, TelemetryRecord
+from app.services.flight_records import FlightStatus, OperatorEvent, PositionReport, TelemetryRecord
 from app.services.model import OperationRecord
 
 # One statement per batch: the reports arrive as one JSON array (cheap to send), are inserted with
@@ -26,28 +27,30 @@ _INSERT = text(
     """
     WITH r AS (
         SELECT * FROM jsonb_to_recordset(CAST(:rows AS jsonb))
-            AS r(t float8, lon float8, lat float8, alt float8, gs float8, trk float8, ah float8, av float8,
-                 ok boolean)
+            AS r(time float8, lon float8, lat float8, altitude_m float8, ground_speed_mps float8,
+                 track_deg float8, accuracy_h_m float8, accuracy_v_m float8, conforming boolean)
     ), ins AS (
         INSERT INTO telemetry (operation_id, time, position, altitude_m, ground_speed_mps, track_deg,
                                accuracy_h_m, accuracy_v_m, conforming)
-        SELECT :op, to_timestamp(r.t), ST_SetSRID(ST_MakePoint(r.lon, r.lat), 4326), r.alt, r.gs, r.trk,
-               r.ah, r.av, r.ok
+        SELECT :op, to_timestamp(r.time), ST_SetSRID(ST_MakePoint(r.lon, r.lat), 4326), r.altitude_m,
+               r.ground_speed_mps, r.track_deg, r.accuracy_h_m, r.accuracy_v_m, r.conforming
           FROM r
         ON CONFLICT (operation_id, time) DO NOTHING
         RETURNING 1
     ), touched AS (
-        UPDATE operations SET last_report_at = greatest(last_report_at, (SELECT to_timestamp(max(t)) FROM r))
+        UPDATE operations
+           SET last_report_at = greatest(last_report_at, (SELECT to_timestamp(max(r.time)) FROM r))
          WHERE id = :op
     )
     SELECT count(*) FROM ins
     """
 )
 
+# named as TelemetryRecord's fields
 _COLUMNS = (
-    "operation_id, extract(epoch FROM time) AS ts, ST_X(position) AS lon, ST_Y(position) AS lat, altitude_m, "
-    "ground_speed_mps, track_deg, accuracy_h_m, accuracy_v_m, conforming, "
-    "extract(epoch FROM received_at) AS received"
+    "operation_id, CAST(extract(epoch FROM time) AS float8) AS time, ST_X(position) AS lon, "
+    "ST_Y(position) AS lat, altitude_m, ground_speed_mps, track_deg, accuracy_h_m, accuracy_v_m, conforming, "
+    "CAST(extract(epoch FROM received_at) AS float8) AS received_at"
 )
 
 
@@ -55,27 +58,14 @@ class TelemetryRepository:
     def __init__(self, conn: Connection) -> None:
         self.conn = conn
 
-    def add_batch(self, operation_id: UUID, batch: TelemetryBatch) -> int:
-        """Store the batch (reports already stored at the same time are skipped) and move the
-        operation's ``last_report_at`` to the batch's newest time; returns the rows added."""
-        if not len(batch):
+    def add_batch(
+        self, operation_id: UUID, reports: Sequence[PositionReport], conforming: Sequence[bool]
+    ) -> int:
+        """Store the reports with the monitor's verdict on each (reports already stored at the same time
+        are skipped) and move the operation's ``last_report_at`` to the newest; returns the rows added."""
+        if not reports:
             return 0
-        cols = zip(
-            batch.time,
-            batch.lon,
-            batch.lat,
-            batch.altitude_m,
-            batch.ground_speed_mps,
-            batch.track_deg,
-            batch.accuracy_h_m,
-            batch.accuracy_v_m,
-            batch.conforming,
-            strict=True,
-        )
-        rows = [
-            {"t": ts, "lon": x, "lat": y, "alt": z, "gs": gs, "trk": trk, "ah": ah, "av": av, "ok": ok}
-            for ts, x, y, z, gs, trk, ah, av, ok in cols
-        ]
+        rows = [{**vars(r), "conforming": bool(ok)} for r, ok in zip(reports, conforming, strict=True)]
         return int(self.conn.execute(_INSERT, {"op": operation_id, "rows": json.dumps(rows)}).scalar_one())
 
     def lock_operation(self, operation_id: UUID) -> tuple[OperationRecord, FlightStatus] | None:
@@ -120,19 +110,7 @@ class TelemetryRepository:
 
 
 def _report(row: Row) -> TelemetryRecord:
-    return TelemetryRecord(
-        operation_id=row.operation_id,
-        time=float(row.ts),
-        lon=float(row.lon),
-        lat=float(row.lat),
-        altitude_m=float(row.altitude_m),
-        ground_speed_mps=row.ground_speed_mps,
-        track_deg=row.track_deg,
-        accuracy_h_m=row.accuracy_h_m,
-        accuracy_v_m=row.accuracy_v_m,
-        conforming=bool(row.conforming),
-        received_at=float(row.received),
-    )
+    return TelemetryRecord(**row._mapping)
 
 
 class OperatorEventRepository:

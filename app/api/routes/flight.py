@@ -30,6 +30,7 @@ from app.api.schemas import OperationOut
 from app.services import lifecycle, telemetry
 from app.services.context import ServiceContext
 from app.services.events import event_out, operation_events
+from app.services.flight_records import PositionReport
 
 router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
 
@@ -47,10 +48,9 @@ def _owner(principal: Principal) -> str | None:
     return None if principal.subject == ANONYMOUS else principal.subject
 
 
-class ReportIn(BaseModel):
-    """One position report: WGS84 lon/lat degrees, altitude metres W84."""
+class _Position(BaseModel):
+    """A report's position and motion: WGS84 lon/lat degrees, altitude metres W84."""
 
-    time: AwareDatetime = Field(description="RFC 3339 time of the measurement")
     lon: float
     lat: float
     altitude_m: float = Field(description="metres above the WGS84 ellipsoid")
@@ -58,6 +58,12 @@ class ReportIn(BaseModel):
     track_deg: float | None = Field(None, description="degrees clockwise from true north")
     accuracy_h_m: float | None = Field(None, description="horizontal accuracy, metres (95 %)")
     accuracy_v_m: float | None = Field(None, description="vertical accuracy, metres (95 %)")
+
+
+class ReportIn(_Position):
+    """One position report as the aircraft sends it."""
+
+    time: AwareDatetime = Field(description="RFC 3339 time of the measurement")
 
 
 class TelemetryIn(BaseModel):
@@ -84,15 +90,10 @@ class TelemetryAnswer(BaseModel):
     violations: list[ViolationOut]
 
 
-class ReportOut(BaseModel):
+class ReportOut(_Position):
+    """One stored report and the monitor's verdict on it."""
+
     time: str
-    lon: float
-    lat: float
-    altitude_m: float
-    ground_speed_mps: float | None
-    track_deg: float | None
-    accuracy_h_m: float | None
-    accuracy_v_m: float | None
     conforming: bool
 
 
@@ -169,17 +170,7 @@ def post_telemetry(
     principal: Principal = Depends(authenticate),
 ) -> Any:
     reports = [
-        telemetry.ReportIn(
-            time=r.time.timestamp(),
-            lon=r.lon,
-            lat=r.lat,
-            altitude_m=r.altitude_m,
-            ground_speed_mps=r.ground_speed_mps,
-            track_deg=r.track_deg,
-            accuracy_h_m=r.accuracy_h_m,
-            accuracy_v_m=r.accuracy_v_m,
-        )
-        for r in body.reports
+        PositionReport(time=r.time.timestamp(), **r.model_dump(exclude={"time"})) for r in body.reports
     ]
     res = telemetry.ingest(ctx, operation_id, _owner(principal), reports)
     op = res.operation
@@ -217,20 +208,7 @@ def get_telemetry(
     return TelemetryList(
         operation_id=str(op.id),
         state=op.state.value,
-        reports=[
-            ReportOut(
-                time=_t(r.time),
-                lon=r.lon,
-                lat=r.lat,
-                altitude_m=r.altitude_m,
-                ground_speed_mps=r.ground_speed_mps,
-                track_deg=r.track_deg,
-                accuracy_h_m=r.accuracy_h_m,
-                accuracy_v_m=r.accuracy_v_m,
-                conforming=r.conforming,
-            )
-            for r in recs
-        ],
+        reports=[ReportOut(**{**vars(r), "time": _t(r.time)}) for r in recs],
     )
 
 
