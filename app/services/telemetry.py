@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 from uuid import UUID
 
@@ -51,15 +51,8 @@ class IngestResult:
 
 
 def monitor_settings(s: ConformanceSettings) -> MonitorSettings:
-    return MonitorSettings(
-        lateral_slack_m=s.lateral_slack_m,
-        vertical_slack_m=s.vertical_slack_m,
-        max_gap_s=s.max_gap_s,
-        contingent_after_s=s.contingent_after_s,
-        off_nominal_horizon_s=s.off_nominal_horizon_s,
-        off_nominal_margin_m=s.off_nominal_margin_m,
-        off_nominal_vertical_margin_m=s.off_nominal_vertical_margin_m,
-    )
+    """The monitor's tunables: the ``CONFORMANCE_*`` settings of the same names."""
+    return MonitorSettings(**{f.name: getattr(s, f.name) for f in fields(MonitorSettings)})
 
 
 # -------------------------------------------------------------------- validation

@@ -15,6 +15,7 @@ state or time gives 409.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 from uuid import UUID
@@ -31,6 +32,7 @@ from app.services import lifecycle, telemetry
 from app.services.context import ServiceContext
 from app.services.events import event_out, operation_events
 from app.services.flight_records import PositionReport
+from app.services.model import OperationRecord
 
 router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
 
@@ -130,32 +132,34 @@ class EventList(BaseModel):
     events: list[EventOut]
 
 
-@router.post(
-    "/operations/{operation_id}/activate",
-    response_model=OperationOut,
-    summary="Activate: Accepted -> Activated, inside the activation window around the departure",
-)
-def activate(
-    operation_id: UUID,
-    ovn: str = OVN_QUERY,
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
-) -> Any:
-    return operation_out(lifecycle.activate(ctx, operation_id, _owner(principal), ovn))
+def _transition(path: str, summary: str, change: Callable[..., OperationRecord]) -> None:
+    """``POST /operations/{id}/<path>?ovn=…``: one lifecycle transition of the caller's operation,
+    ``change(ctx, operation_id, owner, ovn)``; the answer is the operation."""
+
+    def transition(
+        operation_id: UUID,
+        ovn: str = OVN_QUERY,
+        ctx: ServiceContext = Depends(service_context),
+        principal: Principal = Depends(authenticate),
+    ) -> Any:
+        return operation_out(change(ctx, operation_id, _owner(principal), ovn))
+
+    router.add_api_route(
+        f"/operations/{{operation_id}}/{path}",
+        transition,
+        methods=["POST"],
+        name=path,
+        response_model=OperationOut,
+        summary=summary,
+    )
 
 
-@router.post(
-    "/operations/{operation_id}/end",
-    response_model=OperationOut,
-    summary="End the flight: -> Ended; its volumes are freed for planning",
+_transition(
+    "activate",
+    "Activate: Accepted -> Activated, inside the activation window around the departure",
+    lifecycle.activate,
 )
-def end(
-    operation_id: UUID,
-    ovn: str = OVN_QUERY,
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
-) -> Any:
-    return operation_out(lifecycle.end_flight(ctx, operation_id, _owner(principal), ovn))
+_transition("end", "End the flight: -> Ended; its volumes are freed for planning", lifecycle.end_flight)
 
 
 @router.post(
