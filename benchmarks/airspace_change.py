@@ -14,7 +14,8 @@ airspace, authentication off, loopback only). Steps:
    ``--probe-every-s`` and timed too: p95 of all the posts (they wait for the airspace lock the
    re-planning worker holds at times).
 3. Until every operation met is handled (Accepted on a new route version whose contract has committed,
-   or Rejected with a reason): the time from the post to the last one handled, with one worker.
+   or Rejected with a reason): the time from the post to the last one handled, with one worker (polled
+   every 0.25 s with one ``GET /operations``, so a time is at most one round late, never early).
 4. An independent check of every published contract (``GET /operations/{id}/contract``):
    :mod:`app.verification.pairwise` for conflicting pairs, and a check written here (its own equal-area
    projection, its own parsing of the scenario and of ``GET /constraints``; no code of the service's
@@ -193,6 +194,22 @@ def handled(op: dict, before: dict) -> bool:
     )
 
 
+def listed_operations(http: httpx.Client, ids: set[str]) -> dict[str, dict]:
+    """The operations ``ids`` as ``GET /operations`` lists them (pages of 1,000): one request a polling
+    round rather than one per operation, so that the client's own polling (20 GETs every 0.25 s before)
+    does not load the 2-core machine whose worker and API it measures."""
+    out: dict[str, dict] = {}
+    offset = 0
+    while True:
+        r = http.get("/operations", params={"limit": 1000, "offset": offset})
+        r.raise_for_status()
+        page = r.json()["operations"]
+        out.update({o["id"]: o for o in page if o["id"] in ids})
+        if len(page) < 1000:
+            return out
+        offset += len(page)
+
+
 def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
     scenario = json.loads(DC.read_text())
     http = httpx.Client(base_url=base, timeout=300)
@@ -266,12 +283,12 @@ def run(args: argparse.Namespace, base: str) -> dict[str, Any]:
             probe_met += len(r.json()["properties"].get("affected_operations", []))
             probes += 1
             next_probe = t + args.probe_every_s
-        for i in met:
-            if i in done_at:
-                continue
-            op = http.get(f"/operations/{i}").json()
-            if handled(op, before[i]):
-                done_at[i] = time.monotonic() - t_post
+        waiting = {i for i in met if i not in done_at}
+        if waiting:
+            listed = listed_operations(http, waiting)
+            for i in waiting:
+                if handled(listed[i], before[i]):
+                    done_at[i] = time.monotonic() - t_post
         time.sleep(0.25)
     final = {i: http.get(f"/operations/{i}").json() for i in ids}
     accepted = [i for i, o in final.items() if o["state"] == "Accepted"]

@@ -134,6 +134,11 @@ class AirspaceView:
     def seq(self) -> int:
         return self._seq
 
+    @property
+    def airspace_version(self) -> int | None:
+        """The airspace version loaded (None: nothing loaded yet, or invalidated)."""
+        return None if self._loaded is None else self._loaded.version
+
     def planner(self) -> Planner:
         """The planner for the current airspace and constraints (rebuilt only when they change)."""
         assert self._loaded is not None

@@ -2,6 +2,9 @@
 
 Creating, changing or deleting one propagates to the operations it meets, in the same transaction
 (:mod:`app.services.airspace_changes`); the answer lists them and does not wait for their re-plans.
+These hold the airspace lock but read only the base airspace from the view (``ctx.locked(index=False)``):
+the propagation is one PostGIS query on the stored volumes, and the planner's in-memory index follows
+by sequence number at its next sync.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def add_constraint_and_propagate(
     problems = _problems(polygon, time_start, time_end, altitude_lower_m, altitude_upper_m)
     if problems:
         raise InvalidInput("invalid constraint", problems)
-    with ctx.locked() as uow:
+    with ctx.locked(index=False) as uow:
         if not ctx.view.base_airspace.bounds_wgs84.intersects(polygon):
             raise InvalidInput("invalid constraint", ["polygon lies entirely outside the operational bounds"])
         rec = ConstraintRecord(
@@ -94,7 +97,7 @@ def change_constraint(
     problems = _problems(polygon, time_start, time_end, altitude_lower_m, altitude_upper_m)
     if problems:
         raise InvalidInput("invalid constraint", problems)
-    with ctx.locked() as uow:
+    with ctx.locked(index=False) as uow:
         old = uow.constraints.get(constraint_id)
         if old is None or old.deleted_at is not None:
             raise NotFound(f"constraint {constraint_id} not found")
@@ -133,7 +136,7 @@ def get_constraint(ctx: ServiceContext, constraint_id: UUID) -> ConstraintRecord
 
 def delete_constraint(ctx: ServiceContext, constraint_id: UUID) -> list[Affected]:
     """Delete a constraint; lists the operations it still met (nothing is invalidated by a deletion)."""
-    with ctx.locked() as uow:
+    with ctx.locked(index=False) as uow:
         rec = uow.constraints.get(constraint_id)
         if rec is None or not uow.constraints.delete(constraint_id, uow.next_seq()):
             raise NotFound(f"constraint {constraint_id} not found")

@@ -26,8 +26,15 @@ class ServiceContext:
     wait_decided: DecisionWaiter
 
     @contextlib.contextmanager
-    def locked(self) -> Iterator[UnitOfWork]:
+    def locked(self, index: bool = True) -> Iterator[UnitOfWork]:
         """A unit of work holding the airspace lock, with the view synced to it.
+
+        The view is first brought up to the last committed sequence number without the lock (a
+        snapshot: every change stamped up to it has committed), so that under the lock only what
+        committed since is applied and the lock is held no longer than the use case needs.
+        ``index=False`` is for use cases that read only the base airspace (frame, bounds) from the view,
+        never the occupancy or the constraints (``POST /constraints``): the view is synced only when its
+        airspace version is not the locked one, and later syncs apply what they skipped.
 
         The view's mutex is held for the whole transaction. When the transaction fails for any reason
         but a use-case error (bad input, not found: raised before the view is touched), the view is
@@ -35,12 +42,23 @@ class ServiceContext:
         """
         with self.view.mutex:
             try:
+                if index:
+                    self.presync()
                 with self.uow() as uow:
                     state = uow.lock()
-                    self.view.sync(uow, state)
+                    version = self.view.airspace_version
+                    if index or state.airspace_id is None or version != state.airspace_version:
+                        self.view.sync(uow, state)
                     yield uow
             except ServiceError:
                 raise
             except BaseException:
                 self.view.invalidate()
                 raise
+
+    def presync(self) -> None:
+        """Sync the view to the last committed state without the lock (nothing when no airspace yet)."""
+        with self.view.mutex, self.uow() as uow:
+            state = uow.state.peek()
+            if state.airspace_id is not None:
+                self.view.sync(uow, state)

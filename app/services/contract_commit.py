@@ -18,7 +18,7 @@ from typing import Any
 
 from app.domain.contract_check import CommitFacts, Violation, check_contract
 from app.domain.occupancy import Obstacle4D
-from app.domain.planning.route import Route
+from app.domain.planning.route import NoRoute, Route
 from app.domain.volumes import Contract
 from app.services.context import ServiceContext
 from app.services.conversions import contract_records, obstacles, route_record
@@ -30,6 +30,7 @@ from app.services.model import (
     OperationState,
     RouteRecord,
     VolumeKind,
+    VolumeRecord,
 )
 from app.services.planning import PlanRequest, plan, reserve
 from app.services.ports import UnitOfWork
@@ -113,15 +114,19 @@ def replan_request(op: OperationRecord, ctx: ServiceContext, now: float | None =
     )
 
 
-def replan(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, counted: bool) -> OperationRecord:
-    """A new route in the departure window against the current occupancy (raises NoRoute); ``counted``
-    re-plans (after a failed commit) count towards ``PLANNING_MAX_REPLANS``."""
+def replan_route(ctx: ServiceContext, op: OperationRecord) -> tuple[PlanRequest, Route]:
+    """A new route for ``op`` in its departure window against the view as it is (raises NoRoute)."""
     req = replan_request(op, ctx)
     if req.earliest_departure > req.latest_departure:
-        from app.domain.planning.route import NoRoute
-
         raise NoRoute("its departure window has passed")
-    route = plan(ctx, req)
+    return req, plan(ctx, req)
+
+
+def store_replan(
+    uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, route: Route, counted: bool
+) -> OperationRecord:
+    """Store a re-planned route (under the lock); ``counted`` re-plans (after a failed commit) count
+    towards ``PLANNING_MAX_REPLANS``."""
     return store_route(
         uow,
         ctx,
@@ -132,6 +137,12 @@ def replan(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, counted: b
         version=op.version + 1,
         job_stage=JobStage.REPLANNED,
     )
+
+
+def replan(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, counted: bool) -> OperationRecord:
+    """A new route in the departure window against the current occupancy, stored (under the lock;
+    raises NoRoute)."""
+    return store_replan(uow, ctx, op, replan_route(ctx, op)[1], counted)
 
 
 def because(op: OperationRecord) -> str:
@@ -216,14 +227,21 @@ def restore(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, reason: s
 
 
 def accept(
-    uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, contract: Contract, version: int
+    uow: UnitOfWork,
+    ctx: ServiceContext,
+    op: OperationRecord,
+    contract: Contract,
+    version: int,
+    records: list[VolumeRecord] | None = None,
 ) -> OperationRecord:
-    """Accepted with ``contract`` (of route ``version``): it replaces every volume of the operation (the
-    reservation and, after a re-plan, the old contract); a re-planned one tells its operator."""
+    """Accepted with ``contract`` (of route ``version``; ``records``: its volume records, converted before
+    the lock when given): they replace every volume of the operation (the reservation and, after a
+    re-plan, the old contract); a re-planned one tells its operator."""
     cause, cid = op.replan_cause, op.replan_constraint_id
     cleared = replace(op, contract_route_version=version, **NO_PENDING_REPLAN)
     seq = uow.next_seq()
-    records = contract_records(op.id, contract, ctx.view.base_airspace.frame)
+    if records is None:
+        records = contract_records(op.id, contract, ctx.view.base_airspace.frame)
     fm = None if contract.flight_model is None else contract.flight_model.to_json()  # its promise (issue 12)
     accepted = accept_operation(uow, cleared, records, seq, ctx.settings.uss, flight_model=fm)
     if cause is not None:

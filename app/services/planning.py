@@ -2,7 +2,9 @@
 
 ``submit_operation`` plans a new intent and ``generate_contract`` re-plans after a commit-time conflict;
 both describe the flight as a :class:`PlanRequest` and call :func:`plan` and :func:`reserve` here.
-Call them holding the airspace lock (``ctx.locked()``), so the view is synced to the database.
+Call :func:`reserve` holding the airspace lock (``ctx.locked()``), so the view is synced to the database.
+:func:`plan` may also run against a snapshot without the lock (the contract job's re-plans do): such a
+route is stored only if :func:`still_clear` passes under the lock, against the view synced to it.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from uuid import UUID
 from app.domain.planning.route import Route
 from app.domain.planning.schedule import schedule
 from app.services.context import ServiceContext
-from app.services.conversions import reservation_records
+from app.services.conversions import obstacles, reservation_records
 from app.services.model import OperationRecord, VolumeRecord
+from app.services.ports import UnitOfWork
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,26 @@ def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
         altitude_band=req.altitude_band,
         step_s=ctx.settings.planning.step_s,
     )
+
+
+def still_clear(ctx: ServiceContext, req: PlanRequest, route: Route) -> bool:
+    """True when ``route``, planned for ``req`` against an older view, passes the planner's own final
+    check against the current one (everything committed since: constraints, NFZs, others' volumes)."""
+    index = ctx.view.index
+    if req.exclude is not None:
+        index.remove(req.exclude)
+    return ctx.view.planner().still_clear(route, index, req.altitude_band)
+
+
+def restore_own(ctx: ServiceContext, uow: UnitOfWork, operation_id: UUID) -> None:
+    """Put an operation's stored volumes back into the view's index (under the lock), after a
+    :func:`plan` that excluded it was dropped without storing anything."""
+    owner = str(operation_id)
+    op = uow.operations.get(operation_id)
+    if op is None or not op.state.live:
+        ctx.view.index.remove(owner)
+        return
+    ctx.view.index.add(owner, obstacles(owner, uow.volumes.of(operation_id), ctx.view.base_airspace.frame))
 
 
 def reserve(

@@ -478,3 +478,183 @@ def test_wait_true_times_out_with_202(container):
         r = client.post("/operations", params={"wait": "true", "timeout": 1}, json=body)
     assert r.status_code == 202, r.text
     assert r.json()["state"] == "Planned"
+
+
+# ------------------------------------------------------------- re-plans searched without the lock
+def _point_far_from(ctx, route, vols):
+    """A point of ``route`` (local metres) as far as can be from the volumes ``vols``, and that distance."""
+    import numpy as np
+    import shapely
+
+    frame = ctx.view.base_airspace.frame
+    held = shapely.union_all([frame.geometry_to_local(v.footprint) for v in vols])
+    line = shapely.LineString(route.waypoints)
+    points = [line.interpolate(f, normalized=True) for f in np.linspace(0.2, 0.8, 61)]
+    best = max(points, key=held.distance)
+    return (best.x, best.y), held.distance(best)
+
+
+def _search_with(monkeypatch, during):
+    """Wrap the contract job's route search: ``during(k, route)`` runs after search k returned a route,
+    before the job looks at it (the moment a concurrent request can change the world under it)."""
+    from app.services import contract_commit
+
+    real = contract_commit.plan
+    routes = []
+
+    def searched(c, req):
+        route = real(c, req)
+        routes.append(route)
+        during(len(routes), route)
+        return route
+
+    monkeypatch.setattr(contract_commit, "plan", searched)
+    return routes
+
+
+def _concurrently(fn) -> None:
+    """Run ``fn`` in another thread and wait for it: it must finish while the caller is mid-search, so
+    a request that needed the airspace lock proves the search does not hold it (it would wait here
+    until the time-out)."""
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            fn()
+        except BaseException as exc:  # reported to the test below
+            errors.append(exc)
+
+    th = threading.Thread(target=run)
+    th.start()
+    th.join(timeout=30)
+    assert not th.is_alive(), "the concurrent request waited for the searching job"
+    assert not errors, errors
+
+
+@pytest.mark.parametrize("meets", [True, False], ids=["meets-the-new-route", "elsewhere"])
+def test_a_constraint_posted_during_an_unlocked_replan_search(container, monkeypatch, meets):
+    """A constraint committed (by another process, in another thread) while the job's re-plan search
+    runs without the lock: the route found is stored only if it is still clear of it. A constraint on
+    that route makes the job search again (never storing or committing into it); one elsewhere lets the
+    first route stand."""
+    from app.bootstrap import build
+    from app.services import generate_contract as gc
+    from app.services.constraints import add_constraint_and_propagate
+
+    ctx = container.ctx
+    op = accepted(ctx)
+    first, _ = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    old_contract = volumes(ctx, op.id, VolumeKind.CONTRACT)
+    other = build(container.settings)  # a second process (an API replica) on the same database
+    frame = ctx.view.base_airspace.frame
+    posted = []
+    checks: list[bool] = []
+
+    def post_second(k, route):
+        if k != 1:
+            return
+        if meets:  # a small box on the new route, away from the old contract (so the old is not met)
+            (x, y), room = _point_far_from(ctx, route, old_contract)
+            assert room > 80.0
+            area = frame.geometry_to_wgs84(box(x - 30, y - 30, x + 30, y + 30))
+        else:  # over a vertiport this operation never uses
+            px, py = ctx.view.base_airspace.vertiport("7").xy
+            area = frame.geometry_to_wgs84(box(px - 30, py - 30, px + 30, py + 30))
+
+        def post():
+            rec, affected = add_constraint_and_propagate(other.ctx, "second", area, T0 - 600, T0 + 7200)
+            assert affected == []  # it meets no stored volume: only the unstored route, if anything
+            posted.append(rec)
+
+        _concurrently(post)
+
+    routes = _search_with(monkeypatch, post_second)
+    real_check = gc.still_clear
+    monkeypatch.setattr(gc, "still_clear", lambda *a: checks.append(real_check(*a)) or checks[-1])
+    try:
+        assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.ACCEPTED
+    finally:
+        other.close()
+    final = get(ctx, op.id)
+    assert checks == ([False, True] if meets else [True])
+    assert len(routes) == (2 if meets else 1)  # searched again only when the route was met
+    assert final.contract_route_version == final.route_version > op.route_version
+    stored = volumes(ctx, op.id)
+    for rec in (first, *posted):
+        zone = constraint_nfz(rec, frame)
+        assert not any(zone_meets(operational_volume(v, frame), zone) for v in stored)
+    with ctx.locked():  # the cached index holds exactly the operation's stored contract again
+        assert len(ctx.view.index.obstacles(str(op.id))) == len(stored)
+
+
+def test_an_operation_changed_during_the_unlocked_search_stores_nothing_from_it(container, monkeypatch):
+    """The operator changes the operation (another process) while its re-plan searches: the route
+    found is dropped (the operation has another route version), the process's index gets the
+    operation's volumes back, and the job decides the changed operation."""
+    from app.bootstrap import build
+    from app.services.constraints import add_constraint_and_propagate
+    from app.services.modify_operation import IntentChange, modify_operation
+
+    ctx = container.ctx
+    op = accepted(ctx)
+    add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    marked = get(ctx, op.id)
+    other = build(container.settings)
+
+    def change(k, route):
+        if k == 1:
+            _concurrently(
+                lambda: modify_operation(
+                    other.ctx, op.id, op.owner, marked.ovn, IntentChange(cruise_speed_mps=14.0)
+                )
+            )
+
+    routes = _search_with(monkeypatch, change)
+    try:
+        assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.ACCEPTED
+    finally:
+        other.close()
+    final = get(ctx, op.id)
+    assert len(routes) == 1  # the modification stored its own route: the job simulated that one
+    assert final.cruise_speed_mps == 14.0 and final.contract_route_version == final.route_version
+    with ctx.locked():
+        assert len(ctx.view.index.obstacles(str(op.id))) == len(volumes(ctx, op.id))
+
+
+def test_no_route_found_without_the_lock_rejects_even_after_other_commits(container, monkeypatch):
+    """The search finds no route while another process commits a constraint elsewhere: the job rejects
+    with the reason and the first constraint's id, without searching again under the lock."""
+    from app.bootstrap import build
+    from app.services import contract_commit
+    from app.services.constraints import add_constraint_and_propagate
+
+    ctx = container.ctx
+    op = accepted(ctx)
+    frame = ctx.view.base_airspace.frame
+    dx, dy = frame.point_to_local(*op.destination_lonlat)
+    closed = frame.geometry_to_wgs84(box(dx - 300, dy - 300, dx + 300, dy + 300))
+    rec, _ = add_constraint_and_propagate(ctx, "pad closed", closed, T0 - 600, T0 + 86400)
+    other = build(container.settings)
+    px, py = ctx.view.base_airspace.vertiport("7").xy
+    elsewhere = frame.geometry_to_wgs84(box(px - 30, py - 30, px + 30, py + 30))
+    real = contract_commit.plan
+    searches = []
+
+    def searched(c, req):
+        searches.append(req)
+        try:
+            return real(c, req)
+        finally:
+            _concurrently(
+                lambda: add_constraint_and_propagate(other.ctx, "elsewhere", elsewhere, T0, T0 + 600)
+            )
+
+    monkeypatch.setattr(contract_commit, "plan", searched)
+    try:
+        assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.REJECTED
+    finally:
+        other.close()
+    final = get(ctx, op.id)
+    assert len(searches) == 1
+    assert str(rec.id) in final.rejection_reason and "no route" in final.rejection_reason
+    assert volumes(ctx, op.id) == []

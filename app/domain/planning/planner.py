@@ -254,6 +254,38 @@ class Planner:
             owner, route, p.separation_m, altitude_band, p.window_s, p.window_margin_s, p.arrival_tail_s
         )
 
+    def still_clear(
+        self, route: Route, occupancy: OccupancyIndex | None, altitude_band: tuple[float, float] | None
+    ) -> bool:
+        """True when ``route`` (planned by a planner of this airspace, perhaps against an older
+        occupancy) passes the check :meth:`plan` ends with against this planner's airspace and
+        ``occupancy``: endpoints in free airspace, static geometry, turn limit, and every leg clear in
+        its ETA window of the occupancy and the time-windowed NFZs (local metres, POSIX s)."""
+        p = self.params
+        path = np.asarray(route.waypoints, dtype=float)
+        try:
+            self.check_endpoints(_xy(path[0], "origin"), _xy(path[-1], "destination"))
+        except NoRoute:
+            return False
+        checker = self._checker(occupancy, altitude_band)
+        band = route.band or EtaBand(
+            route.cruise_speed_mps, p.speed_uncertainty_mps, p.along_track_tolerance_m
+        )
+        timing = (
+            FlightTiming(
+                checker,
+                float(route.departure),
+                band,
+                p.window_s,
+                p.window_margin_s,
+                _xy(path[-1], "destination"),
+                p.arrival_tail_s,
+            )
+            if checker is not None
+            else None
+        )
+        return self._valid(path, timing)
+
     def _valid(self, path: np.ndarray, timing: FlightTiming | None) -> bool:
         if len(path) >= 2 and not self.geom.segments_clear(path[:-1], path[1:]).all():
             return False
