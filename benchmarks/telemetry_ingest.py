@@ -27,6 +27,7 @@ The reports run ahead of the wall clock (whole flights are posted in seconds), s
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import queue
@@ -262,6 +263,10 @@ def main() -> int:
             sock.bind(("127.0.0.1", 0))
             args.port = sock.getsockname()[1]
     base = f"http://127.0.0.1:{args.port}"
+    # the client's own heap (the container, every batch) out of its collector's reach: a full
+    # collection of it would stall the client threads and count as server latency
+    gc.collect()
+    gc.freeze()
     server = start_server(url, args.port)
     try:
         # warm-up: one batch of every operation (the server reads each contract once, then caches it)
