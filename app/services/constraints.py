@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 import uuid
+from dataclasses import replace
 from uuid import UUID
 
 from shapely.geometry import Polygon
@@ -67,22 +68,6 @@ def add_constraint_and_propagate(
     return rec, affected
 
 
-def add_constraint(
-    ctx: ServiceContext,
-    name: str,
-    polygon: Polygon,
-    time_start: float,
-    time_end: float,
-    altitude_lower_m: float | None = None,
-    altitude_upper_m: float | None = None,
-    owner: str = "anonymous",
-) -> ConstraintRecord:
-    """:func:`add_constraint_and_propagate` without the list."""
-    return add_constraint_and_propagate(
-        ctx, name, polygon, time_start, time_end, altitude_lower_m, altitude_upper_m, owner
-    )[0]
-
-
 def change_constraint(
     ctx: ServiceContext,
     constraint_id: UUID,
@@ -103,17 +88,14 @@ def change_constraint(
             raise NotFound(f"constraint {constraint_id} not found")
         if not ctx.view.base_airspace.bounds_wgs84.intersects(polygon):
             raise InvalidInput("invalid constraint", ["polygon lies entirely outside the operational bounds"])
-        rec = ConstraintRecord(
-            id=constraint_id,
+        rec = replace(
+            old,
             name=name,
-            owner=old.owner,
             polygon=polygon,
             time_start=time_start,
             time_end=time_end,
             altitude_lower_m=altitude_lower_m,
             altitude_upper_m=altitude_upper_m,
-            created_at=old.created_at,
-            deleted_at=None,
             seq=uow.next_seq(),
         )
         uow.airspace_changes.update_constraint(rec)

@@ -89,9 +89,9 @@ def mid_box(ctx, op, half_m=150.0):
 
 
 def add_constraint(ctx, polygon, t0, t1):
-    from app.services.constraints import add_constraint as uc
+    from app.services.constraints import add_constraint_and_propagate as uc
 
-    return uc(ctx, "test closure", polygon, t0, t1)
+    return uc(ctx, "test closure", polygon, t0, t1)[0]
 
 
 # ------------------------------------------------------------------------------------ commit check
