@@ -14,12 +14,16 @@ re-injection radius around the last waypoint). At **bends** (a sample whose flee
 bloated past ``SPLIT_Z_RATIO`` times the normal-theory radius: the fleet is curved around a turn or split
 at a waypoint, and one ellipse of that banana reaches far beyond it, up to 150 m off the route) the
 fleet's ellipse is replaced by the ellipses of its halves along the major axis, halved again while
-still bloated (at most ``MAX_SPLIT_DEPTH`` times, halves of at least ``min_fit_points``), when their areas
-add up to less (:func:`fit_pieces`); each is fitted like the fleet's. The sweep then takes the convex
-hull of *all* the polygons of two consecutive samples. Its altitude band is the sampled altitude range plus a
-margin, and its time range is widened by ``time_margin_s`` (2 s) on both sides, so that neighbouring
-OVs overlap: an aircraft a second or two off the fleet's schedule at a window boundary is still inside
-a valid OV.
+still bloated (at most ``MAX_SPLIT_DEPTH`` times), when their areas add up to less (:func:`fit_pieces`);
+each is fitted like the fleet's (a half of fewer than ``min_fit_points`` by the stated rule: to all its
+points, containing every one). Any group with a validation set (more than ``min_fit_points`` aircraft)
+can bloat, so any such group is split, and so is a bloated cohort ellipse (:func:`fit_cohorts`): a
+thin fleet (1-2 m wide after direct-to guidance) bent by a 30-degree turn bloated one ellipse to
+z = 8-14, 3-4 times its length, 40-90 m ahead of or behind every aircraft along the route. The sweep
+then takes the convex hull of *all* the polygons of two consecutive samples. Its altitude band is the
+sampled altitude range plus a margin, and its time range is widened by ``time_margin_s`` (2 s) on both
+sides, so that neighbouring OVs overlap: an aircraft a second or two off the fleet's schedule at a
+window boundary is still inside a valid OV.
 
 Every contract carries the flight model it was generated for (:class:`~app.domain.flight_model.FlightModel`,
 :func:`declared_model`). The accuracy test flies an independent fleet of **that model, continuously**
@@ -35,7 +39,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Concatenate, ParamSpec
 
 import numpy as np
@@ -124,12 +128,25 @@ def fit_samples(traces: Traces, departure: float, settings: FitSettings, seed: i
     return fits
 
 
+def _splittable(n: int, settings: FitSettings) -> bool:
+    """Whether a group of ``n`` aircraft can be halved at a bend: only a fit with a validation set (more
+    than ``min_fit_points`` points) is bloated; halves too small for one are fitted to all their points."""
+    return n > settings.min_fit_points
+
+
 def _split_fit(
-    t: float, pts: np.ndarray, rng: np.random.Generator, settings: FitSettings, depth: int
+    t: float,
+    pts: np.ndarray,
+    rng: np.random.Generator,
+    settings: FitSettings,
+    depth: int,
+    fit: EllipseFit | None = None,
 ) -> list[EllipseFit]:
-    fit = fit_ellipse(t, pts, rng, settings)
+    """The ellipses of ``pts`` (n, 2) metres at ``t``: ``fit`` (fitted here when None), or while it is
+    bloated the pieces of its halves along its major axis, down to ``max_split_depth``."""
+    fit = fit_ellipse(t, pts, rng, settings) if fit is None else fit
     limit = settings.split_z_ratio * base_z(settings.inclusion)
-    if depth >= settings.max_split_depth or fit.ellipse.z <= limit or len(pts) < 2 * settings.min_fit_points:
+    if depth >= settings.max_split_depth or fit.ellipse.z <= limit or not _splittable(len(pts), settings):
         return [fit]
     axis = np.array([np.cos(fit.rotation_rad), np.sin(fit.rotation_rad)])
     order = np.argsort(pts @ axis, kind="stable")
@@ -148,27 +165,37 @@ def fit_pieces(
     to less than its area.
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xB3D5]))
-    limit = settings.split_z_ratio * base_z(settings.inclusion)
     out: dict[int, tuple[EllipseFit, ...]] = {}
     for k, f in enumerate(fits):
-        if f.ellipse.z <= limit:
-            continue
         fly = traces.flying[k]
-        if fly.sum() < 2 * settings.min_fit_points:
-            continue
-        pts = np.column_stack([traces.x[k, fly], traces.y[k, fly]])
-        pieces = _split_fit(f.ellipse.t, pts, rng, settings, 0)
-        if len(pieces) > 1 and sum(p.ellipse.area() for p in pieces) < f.ellipse.area():
-            out[k] = tuple(pieces)
+        pieces = _unbend(f, np.column_stack([traces.x[k, fly], traces.y[k, fly]]), rng, settings)
+        if pieces is not None:
+            out[k] = pieces
     return out
+
+
+def _unbend(
+    fit: EllipseFit, pts: np.ndarray, rng: np.random.Generator, settings: FitSettings
+) -> tuple[EllipseFit, ...] | None:
+    """The pieces replacing ``fit``, the ellipse of the (n, 2) positions ``pts`` (metres), when it is
+    bloated past the split ratio and its pieces' areas add up to less; else None."""
+    limit = settings.split_z_ratio * base_z(settings.inclusion)
+    if fit.ellipse.z <= limit or not _splittable(len(pts), settings):
+        return None
+    pieces = _split_fit(fit.ellipse.t, pts, rng, settings, 0, fit)  # halves along its own axis
+    if len(pieces) > 1 and sum(p.ellipse.area() for p in pieces) < fit.ellipse.area():
+        return tuple(pieces)
+    return None
 
 
 @dataclass(frozen=True, eq=False)
 class CohortFits:
-    """Ellipses of one re-injection group (cohort) over the samples ``rows`` of one chunk."""
+    """Ellipses of one re-injection group (cohort) over the samples ``rows`` of one chunk; ``pieces``:
+    position in ``rows`` -> the ellipses replacing a bloated one there (module docstring: bends)."""
 
     rows: np.ndarray
     fits: tuple[EllipseFit, ...]
+    pieces: Mapping[int, tuple[EllipseFit, ...]] = field(default_factory=dict)
 
 
 def fit_cohorts(traces: Traces, departure: float, settings: FitSettings, seed: int) -> list[CohortFits]:
@@ -177,11 +204,13 @@ def fit_cohorts(traces: Traces, departure: float, settings: FitSettings, seed: i
     When a chunk boundary falls while the fleet straddles a waypoint, the groups are spawned around
     their own centroids and the fleet is bimodal along track; one ellipse then puts a small group at
     its narrow tip. Each group's own ellipse (fitted like the fleet's; the stated rules for fewer than
-    15 points) covers it. Arrived aircraft are left out.
+    15 points) covers it, a bloated one replaced by pieces as the fleet's (:func:`fit_pieces`). Arrived
+    aircraft are left out.
     """
     if traces.cohort is None:
         return []
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xC0407]))
+    split_rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xC0B3D5]))
     out = []
     times = departure + traces.t
     for c in np.unique(traces.chunk):
@@ -205,7 +234,12 @@ def fit_cohorts(traces: Traces, departure: float, settings: FitSettings, seed: i
                     fit_ellipse(float(times[rr]), pts[i][fly[i]], rng, settings)
                     for i, rr in zip(np.flatnonzero(keep), r, strict=True)
                 ]
-            out.append(CohortFits(r, tuple(fits)))
+            pieces = {}
+            for j, (i, f) in enumerate(zip(np.flatnonzero(keep), fits, strict=True)):
+                split = _unbend(f, pts[i][fly[i]], split_rng, settings)
+                if split is not None:
+                    pieces[j] = split
+            out.append(CohortFits(r, tuple(fits), pieces))
     return out
 
 
@@ -369,9 +403,10 @@ def build_contract(
         for block in cohorts:
             inwin = (t[block.rows] >= lo - 1e-9) & (t[block.rows] <= hi + 1e-9)
             if inwin.any():
-                part = [block.fits[i].ellipse for i in np.flatnonzero(inwin)]
-                extra += part
-                hulls.append(sweep_hulls(ellipse_vertices(part)))
+                mine = np.flatnonzero(inwin)
+                extra += _sample_ellipses([f.ellipse for f in block.fits], mine, block.pieces)
+                cverts = ellipse_vertices([f.ellipse for f in block.fits])
+                hulls.append(sweep_hulls(_sample_vertices(cverts, mine, block.pieces)))
         if arrival is not None and not traces.flying[sel].all():
             ax, ay, ar = arrival
             pad = Ellipse(t=float(t[sel[-1]]), mean=(ax, ay), cov=((ar * ar, 0.0), (0.0, ar * ar)), z=1.0)

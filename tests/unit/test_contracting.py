@@ -257,10 +257,11 @@ def test_cohort_ellipses_cover_a_small_group_at_the_fleet_tip() -> None:
     alone = build_contract(tr, 0.0, fits, 60.0, 5.0)
     both = build_contract(tr, 0.0, fits, 60.0, 5.0, cohorts=blocks)
     assert both.ovs[0].footprint.buffer(1e-6).contains(alone.ovs[0].footprint)
-    assert len(both.ovs[0].ellipses) == 3 * len(t)
-    for b in blocks:
-        for verts in ellipse_vertices([f.ellipse for f in b.fits]):
-            assert both.ovs[0].footprint.buffer(1e-6).contains(shapely.Polygon(verts))
+    # the fleet's ellipses and each cohort's (a bloated one replaced by its pieces), all in the footprint
+    per_block = [len(b.fits) - len(b.pieces) + sum(len(p) for p in b.pieces.values()) for b in blocks]
+    assert len(both.ovs[0].ellipses) == len(t) + sum(per_block)
+    for verts in ellipse_vertices(list(both.ovs[0].ellipses)):
+        assert both.ovs[0].footprint.buffer(1e-6).contains(shapely.Polygon(verts))
     # beside the small group at the fleet's tip, 18 m off its centre (its disc is 12 m): the fleet's
     # ellipse is narrow there, the group's own ellipse (z sigma ~ 2.8 x 8.5 m) holds it
     px, py = 160 + 15 * t, np.full(len(t), 18.0)
