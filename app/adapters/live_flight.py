@@ -5,12 +5,13 @@ and gets the 1-Hz position reports flown up to it, so it can post them in real t
 BlueSky runs headless in a spawned process (initialised once, stdout silenced), as in
 :mod:`app.verification.flights`, whose along-route projection and equal-area plane are reused here.
 
-The fleet model (:class:`FleetModel`), per aircraft:
+The fleet model (:func:`live_fleet`: the verification fleet's
+:class:`app.verification.flights.FlightModel` with its uniform spread), per aircraft:
 
 * take-off at the operation's departure, uniformly in a disc of ``initial_radius_m`` (30 m) around
   the origin;
 * its own speed error, uniform in ``+- speed_spread_mps`` (1 m/s) around the cruise speed;
-* schedule keeping every ``keep_every_s`` (1 s): the speed command is cruise + its error + the
+* schedule keeping every ``speed_redraw_s`` (1 s): the speed command is cruise + its error + the
   along-track error (true position projected on the route, against cruise x time since departure) over
   ``schedule_tau_s``, within ``+- schedule_max_mps``;
 * LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps.
@@ -37,26 +38,17 @@ from typing import Any
 
 import numpy as np
 
-from app.verification.flights import _Plane, _progress_m
+from app.verification.flights import FlightModel, _Plane, _progress_m
 
 
 class LiveFlightError(RuntimeError):
     """The BlueSky process failed or died."""
 
 
-@dataclass(frozen=True)
-class FleetModel:
-    """How the live fleet flies (metres, seconds, m/s)."""
-
-    initial_radius_m: float = 30.0
-    speed_spread_mps: float = 1.0
-    schedule_tau_s: float = 10.0
-    schedule_max_mps: float = 2.0
-    keep_every_s: float = 1.0
-    simdt_s: float = 0.25
-    aircraft_type: str = "AMZN"
-    seed: int = 0
-    max_flight_s: float = 3600.0
+def live_fleet(seed: int = 0) -> FlightModel:
+    """How the live fleet flies: the verification fleet's model (one description of an independent
+    fleet), with the Monte-Carlo's uniform spread and schedule keeping every second over 10 s."""
+    return FlightModel(spread="uniform", schedule_tau_s=10.0, speed_redraw_s=1.0, seed=seed)
 
 
 @dataclass(frozen=True)
@@ -117,13 +109,15 @@ class LiveFlight:
     def __init__(
         self,
         aircraft: Sequence[LiveAircraft],
-        model: FleetModel | None = None,
+        model: FlightModel | None = None,
         deviations: Mapping[str, Deviation] | None = None,
         workdir: Path | None = None,
     ) -> None:
         if not aircraft:
             raise ValueError("nothing to fly")
-        self.model = model or FleetModel()
+        self.model = model or live_fleet()
+        if self.model.spread != "uniform" or self.model.schedule_tau_s is None:
+            raise ValueError("the live fleet flies the uniform spread with schedule keeping")
         self.aircraft = list(aircraft)
         self.deviations = dict(deviations or {})
         self.t0 = float(math.floor(min(a.departure for a in self.aircraft)))
@@ -258,7 +252,7 @@ class _Sim:
                 }
             )
         self.step = 0
-        self.keep_steps = max(1, round(m["keep_every_s"] / self.simdt))
+        self.keep_steps = max(1, round(m["speed_redraw_s"] / self.simdt))
         self.sample_steps = round(1.0 / self.simdt)
 
     def advance(self, until_rel: float) -> dict[str, Any]:

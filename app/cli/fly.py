@@ -277,7 +277,7 @@ def _take_off_radius(op: dict[str, Any]) -> float | None:
 
 def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> Summary:
     """Fly the operations to the end and return what was measured (module docstring)."""
-    from app.adapters.live_flight import FleetModel, LiveAircraft, LiveFlight
+    from app.adapters.live_flight import LiveAircraft, LiveFlight, live_fleet
 
     deviations = _deviations(ops, args)
     aircraft = [
@@ -296,7 +296,7 @@ def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> 
         for o in ops
     }
     summary = Summary(flights=len(ops), deviated=len(deviations))
-    live = LiveFlight(aircraft, FleetModel(seed=args.seed), deviations)
+    live = LiveFlight(aircraft, live_fleet(seed=args.seed), deviations)
     live.start()
     pool = ThreadPoolExecutor(args.threads)
     try:
