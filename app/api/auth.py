@@ -39,7 +39,7 @@ import logging
 from collections.abc import Awaitable, Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import jwt
 from cryptography.hazmat.primitives import serialization
@@ -362,6 +362,10 @@ async def authenticate(
     return principal
 
 
+#: A route parameter ``principal: Caller`` is the request's verified principal.
+Caller = Annotated[Principal, Depends(authenticate)]
+
+
 def require_scopes(*scopes: str, any_of: bool = False) -> Callable[..., Awaitable[Principal]]:
     """Dependency factory: a principal holding every one of ``scopes`` (or at least one with ``any_of``).
 
@@ -369,7 +373,7 @@ def require_scopes(*scopes: str, any_of: bool = False) -> Callable[..., Awaitabl
     """
     needed = tuple(scopes)
 
-    async def dependency(principal: Principal = Depends(authenticate)) -> Principal:
+    async def dependency(principal: Caller) -> Principal:
         held = principal.scopes
         ok = any(s in held for s in needed) if any_of else all(s in held for s in needed)
         if needed and not ok:
@@ -385,7 +389,7 @@ def require_method_scopes(read: Iterable[str], write: Iterable[str]) -> Callable
     """Router-wide dependency: GET/HEAD/OPTIONS need any of ``read``, other methods any of ``write``."""
     read_s, write_s = tuple(read), tuple(write)
 
-    async def dependency(request: Request, principal: Principal = Depends(authenticate)) -> Principal:
+    async def dependency(request: Request, principal: Caller) -> Principal:
         needed = read_s if request.method in ("GET", "HEAD", "OPTIONS") else write_s
         if not any(s in principal.scopes for s in needed):
             raise forbidden(f"this request requires scope {' or '.join(needed)}", error="insufficient_scope")

@@ -1,8 +1,14 @@
-"""FastAPI dependencies: the use cases' context (the container is built in the app's lifespan)."""
+"""FastAPI dependencies: the use cases' context (the container is built in the app's lifespan).
+
+Routes declare what they need with the ``Annotated`` aliases here and in :mod:`app.api.auth`
+(``ctx: Ctx``, ``principal: Caller``), FastAPI's way of writing a dependency once.
+"""
 
 from __future__ import annotations
 
-from fastapi import Request
+from typing import Annotated
+
+from fastapi import Depends, Request
 
 from app.services.context import ServiceContext
 
@@ -12,4 +18,5 @@ def service_context(request: Request) -> ServiceContext:
     return request.app.state.container.ctx
 
 
-ctx = service_context  # the short name routes use: ``ctx: ServiceContext = Depends(deps.ctx)``
+#: A route parameter ``ctx: Ctx`` is the process's service context.
+Ctx = Annotated[ServiceContext, Depends(service_context)]

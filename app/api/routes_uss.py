@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 from uuid import UUID
 
 from fastapi import APIRouter, Depends, Query, Response
@@ -32,13 +32,12 @@ from app.api.auth import (
     ensure_owner,
     require_scopes,
 )
-from app.api.deps import service_context
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, LimitSettings, check_area, check_time_window, check_vertex_count
 from app.api.wire import WireRoute
 from app.domain.volume4d import Volume4D
 from app.services import foreign_intents, lifecycle, publishing, subscriptions, uss_reports
-from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.query_volumes import get_operation
 
@@ -46,6 +45,7 @@ router = APIRouter(
     tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES}, route_class=WireRoute
 )
 uss_principal = require_scopes(SCOPE_STRATEGIC_COORDINATION)
+Peer = Annotated[Principal, Depends(uss_principal)]  # a peer USS (strategic coordination)
 
 
 def _volume(v: m.Volume4D, where: str) -> Volume4D:
@@ -93,7 +93,7 @@ def _check_intent_volumes(lim: LimitSettings, body: m.PutOperationalIntentDetail
     summary="Details of one of our operational intents (F3548 getOperationalIntentDetails)",
     dependencies=[Depends(uss_principal)],
 )
-def get_operational_intent_details(entityid: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+def get_operational_intent_details(entityid: UUID, ctx: Ctx) -> Any:
     return publishing.get_operational_intent(ctx, entityid)
 
 
@@ -105,8 +105,8 @@ def get_operational_intent_details(entityid: UUID, ctx: ServiceContext = Depends
 )
 def notify_operational_intent_details_changed(
     body: m.PutOperationalIntentDetailsParameters,
-    p: Principal = Depends(uss_principal),
-    ctx: ServiceContext = Depends(service_context),
+    p: Peer,
+    ctx: Ctx,
 ) -> Response:
     _check_intent_volumes(ctx.settings.limits, body)
     foreign_intents.receive_notification(ctx, p.subject, body.model_dump(exclude_none=True))
@@ -119,10 +119,7 @@ def notify_operational_intent_details_changed(
     summary="References of our operational intents meeting a 4D area (in the shape of the DSS query)",
     dependencies=[Depends(uss_principal)],
 )
-def query_operational_intent_references(
-    body: m.QueryOperationalIntentReferenceParameters,
-    ctx: ServiceContext = Depends(service_context),
-) -> Any:
+def query_operational_intent_references(body: m.QueryOperationalIntentReferenceParameters, ctx: Ctx) -> Any:
     if body.area_of_interest is None:
         raise InvalidInput("area_of_interest is required")
     area = _volume(body.area_of_interest, "area_of_interest")
@@ -138,11 +135,11 @@ def query_operational_intent_references(
 def put_subscription(
     subscription_id: UUID,
     body: m.PutSubscriptionParameters,
+    p: Peer,
+    ctx: Ctx,
     version: int | None = Query(
         None, ge=1, le=2**31 - 1, description="the current version, to update safely"
     ),
-    p: Principal = Depends(uss_principal),
-    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     area = _volume(body.extents, "extents")
     _check_area(ctx.settings.limits, area, "extents")
@@ -161,11 +158,7 @@ def put_subscription(
     response_model=m.DeleteSubscriptionResponse,
     summary="Delete a peer's subscription",
 )
-def delete_subscription(
-    subscription_id: UUID,
-    p: Principal = Depends(uss_principal),
-    ctx: ServiceContext = Depends(service_context),
-) -> Any:
+def delete_subscription(subscription_id: UUID, p: Peer, ctx: Ctx) -> Any:
     return subscriptions.delete_subscription(ctx, p.subject, subscription_id)
 
 
@@ -214,8 +207,8 @@ class ErrorReport(BaseModel):
 )
 def make_uss_report(
     body: ErrorReport,
+    ctx: Ctx,
     p: Principal = Depends(require_scopes(*REPORT_SCOPES, any_of=True)),
-    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     report = body.model_dump(exclude_none=True)
     report.pop("report_id", None)
@@ -251,8 +244,8 @@ class F3548StateOut(BaseModel):
 def put_f3548_state(
     operation_id: UUID,
     body: F3548StateIn,
+    ctx: Ctx,
     p: Principal = Depends(require_scopes(SCOPE_OPERATIONS_WRITE)),
-    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     ensure_owner(p, get_operation(ctx, operation_id).owner)  # 403 for another operator
     op, state = lifecycle.change_state(ctx, operation_id, p.subject, body.state, body.ovn)

@@ -6,11 +6,11 @@ import math
 from typing import Any
 from uuid import UUID
 
-from fastapi import APIRouter, Body, Depends, Path, Query, Response
+from fastapi import APIRouter, Body, Path, Query, Response
 from fastapi.responses import JSONResponse
 from shapely.geometry import Polygon, box, shape
 
-from app.api.deps import service_context
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, check_vertex_count
 from app.api.render import constraint_feature, feature_collection, volume_feature
@@ -34,8 +34,8 @@ GEOJSON = "application/geo+json"
     summary="Import a scenario GeoJSON; every validation problem is reported",
 )
 def put_airspace(
+    ctx: Ctx,
     doc: dict[str, Any] = Body(..., description="scenario GeoJSON FeatureCollection"),
-    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     airspace_id, airspace, affected = import_and_propagate(ctx, doc)
     _, _, imported = current_airspace(ctx)
@@ -56,7 +56,7 @@ def put_airspace(
     response_class=JSONResponse,
     responses={200: {"content": {GEOJSON: {}}}},
 )
-def get_airspace(ctx: ServiceContext = Depends(service_context)) -> Any:
+def get_airspace(ctx: Ctx) -> Any:
     airspace_id, doc, imported = current_airspace(ctx)
     return JSONResponse({**doc, "airspace_id": airspace_id, "imported_at": t(imported)}, media_type=GEOJSON)
 
@@ -102,6 +102,7 @@ def _area(bbox: str | None, polygon: str | None, max_vertices: int) -> Polygon:
     summary="4D query: everyone's volumes intersecting an area, time range and altitude band",
 )
 def get_volumes(
+    ctx: Ctx,
     bbox: str | None = Query(None, description="min_lon,min_lat,max_lon,max_lat (WGS84)"),
     polygon: str | None = Query(None, description="lon,lat,lon,lat,... (WGS84, at least 3 vertices)"),
     time_start: Any = Query(None, description="RFC 3339; default: unbounded"),
@@ -111,7 +112,6 @@ def get_volumes(
     kind: VolumeKind | None = Query(None, description="contract or reservation; default both"),
     ellipses: bool = Query(False, description="include the ellipse data"),
     limit: int = Query(1000, ge=1, le=10_000),
-    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     from app.domain.airspace import parse_time
 
@@ -142,9 +142,7 @@ def get_volumes(
     summary="Add a temporary NFZ with a time window; lists the operations it meets (re-planned or flagged, "
     "not waited for)",
 )
-def post_constraint(
-    body: ConstraintIn, response: Response, ctx: ServiceContext = Depends(service_context)
-) -> Any:
+def post_constraint(body: ConstraintIn, response: Response, ctx: Ctx) -> Any:
     poly = _constraint_polygon(body, ctx)
     rec, affected = uc.add_constraint_and_propagate(
         ctx,
@@ -186,9 +184,7 @@ def _constraint_polygon(body: ConstraintIn, ctx: ServiceContext) -> Polygon:
     responses={200: {"content": {GEOJSON: {}}}},
     summary="Change a constraint in place; the operations its new extent meets are re-planned or flagged",
 )
-def put_constraint(
-    constraint_id: UUID, body: ConstraintIn, ctx: ServiceContext = Depends(service_context)
-) -> Any:
+def put_constraint(constraint_id: UUID, body: ConstraintIn, ctx: Ctx) -> Any:
     rec, affected = uc.change_constraint(
         ctx,
         constraint_id,
@@ -211,7 +207,7 @@ def put_constraint(
     responses={200: {"content": {GEOJSON: {}}}},
     summary="Active constraints",
 )
-def get_constraints(ctx: ServiceContext = Depends(service_context)) -> Any:
+def get_constraints(ctx: Ctx) -> Any:
     feats = [constraint_feature(r) for r in uc.list_constraints(ctx)]
     return JSONResponse(feature_collection(feats), media_type=GEOJSON)
 
@@ -222,12 +218,12 @@ def get_constraints(ctx: ServiceContext = Depends(service_context)) -> Any:
     response_class=JSONResponse,
     responses={200: {"content": {GEOJSON: {}}}},
 )
-def get_constraint(constraint_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+def get_constraint(constraint_id: UUID, ctx: Ctx) -> Any:
     return JSONResponse(constraint_feature(uc.get_constraint(ctx, constraint_id)), media_type=GEOJSON)
 
 
 @router.delete("/constraints/{constraint_id}", status_code=204, tags=["constraints"])
-def delete_constraint(constraint_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Response:
+def delete_constraint(constraint_id: UUID, ctx: Ctx) -> Response:
     uc.delete_constraint(ctx, constraint_id)
     return Response(status_code=204)
 
@@ -238,9 +234,7 @@ def delete_constraint(constraint_id: UUID, ctx: ServiceContext = Depends(service
     tags=["jobs"],
     summary="A contract job: state, stage and progress",
 )
-def get_job_route(
-    job_id: int = Path(ge=1, le=2**63 - 1), ctx: ServiceContext = Depends(service_context)
-) -> Any:
+def get_job_route(ctx: Ctx, job_id: int = Path(ge=1, le=2**63 - 1)) -> Any:
     job = get_job(ctx, job_id)
     return JobOut(
         id=job.id,

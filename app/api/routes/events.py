@@ -16,13 +16,12 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 import anyio
-from fastapi import APIRouter, Depends, Header, Query, Request
+from fastapi import APIRouter, Header, Query, Request
 from sse_starlette.sse import EventSourceResponse
 
-from app.api.auth import Principal, authenticate
-from app.api.deps import service_context
+from app.api.auth import Caller
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
-from app.services.context import ServiceContext
 from app.services.events import event_out, events_after
 
 router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
@@ -42,11 +41,11 @@ def _listener(request: Request) -> Any:
 )
 async def stream_events(
     request: Request,
+    ctx: Ctx,
+    principal: Caller,
     after: int | None = Query(None, ge=0, le=2**62, description="start after this event id"),
     last_event_id: str | None = Header(None, alias="Last-Event-ID", max_length=40),
     once: bool = Query(False, description="send what is stored after the id, then close"),
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
 ) -> EventSourceResponse:
     start = after if after is not None else _parse_id(last_event_id)
     owner = principal.subject

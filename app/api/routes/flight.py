@@ -20,16 +20,15 @@ from datetime import UTC, datetime
 from typing import Any
 from uuid import UUID
 
-from fastapi import APIRouter, Depends, Query
+from fastapi import APIRouter, Query
 from pydantic import AwareDatetime, BaseModel, Field
 
-from app.api.auth import Principal, authenticate
-from app.api.deps import service_context
+from app.api.auth import Caller, Principal
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import operation_out
 from app.api.schemas import OperationOut
 from app.services import lifecycle, telemetry
-from app.services.context import ServiceContext
 from app.services.events import event_out, operation_events
 from app.services.flight_records import PositionReport
 from app.services.model import OperationRecord
@@ -136,12 +135,7 @@ def _transition(path: str, summary: str, change: Callable[..., OperationRecord])
     """``POST /operations/{id}/<path>?ovn=…``: one lifecycle transition of the caller's operation,
     ``change(ctx, operation_id, owner, ovn)``; the answer is the operation."""
 
-    def transition(
-        operation_id: UUID,
-        ovn: str = OVN_QUERY,
-        ctx: ServiceContext = Depends(service_context),
-        principal: Principal = Depends(authenticate),
-    ) -> Any:
+    def transition(operation_id: UUID, ctx: Ctx, principal: Caller, ovn: str = OVN_QUERY) -> Any:
         return operation_out(change(ctx, operation_id, _owner(principal), ovn))
 
     router.add_api_route(
@@ -167,12 +161,7 @@ _transition("end", "End the flight: -> Ended; its volumes are freed for planning
     response_model=TelemetryAnswer,
     summary="Post a batch of position reports; the answer is the operation's state after it",
 )
-def post_telemetry(
-    operation_id: UUID,
-    body: TelemetryIn,
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
-) -> Any:
+def post_telemetry(operation_id: UUID, body: TelemetryIn, ctx: Ctx, principal: Caller) -> Any:
     reports = [
         PositionReport(time=r.time.timestamp(), **r.model_dump(exclude={"time"})) for r in body.reports
     ]
@@ -201,10 +190,10 @@ def post_telemetry(
 )
 def get_telemetry(
     operation_id: UUID,
+    ctx: Ctx,
+    principal: Caller,
     after: AwareDatetime | None = Query(None, description="only reports later than this"),
     limit: int = Query(1000, ge=1, le=10_000),
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
 ) -> Any:
     op, recs = telemetry.telemetry_after(
         ctx, operation_id, _owner(principal), None if after is None else after.timestamp(), limit
@@ -223,10 +212,10 @@ def get_telemetry(
 )
 def get_operation_events(
     operation_id: UUID,
+    ctx: Ctx,
+    principal: Caller,
     after: int = Query(0, ge=0, le=2**62, description="only events with a larger id"),
     limit: int = Query(1000, ge=1, le=1000),
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
 ) -> Any:
     events = operation_events(ctx, operation_id, _owner(principal), after, limit)
     return EventList(events=[EventOut(**event_out(e)) for e in events])
@@ -237,7 +226,7 @@ def get_operation_events(
     response_model=LiveFlights,
     summary="Operations in flight with their newest reported position and state (the map's live layer)",
 )
-def live_flights(ctx: ServiceContext = Depends(service_context)) -> Any:
+def live_flights(ctx: Ctx) -> Any:
     out = []
     for op, rec, why in telemetry.latest_positions(ctx):
         out.append(

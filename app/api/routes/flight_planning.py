@@ -15,7 +15,7 @@ Handlers stay thin: bodies are checked by :mod:`app.api.flight_planning_models`,
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 from uuid import UUID
 
 from fastapi import APIRouter, Depends, Path, Query
@@ -28,12 +28,11 @@ from app.api.auth import (
     Principal,
     require_scopes,
 )
-from app.api.deps import ctx
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.wire import WireRoute, camel_case_operation_id
 from app.domain.volume4d import Volume4DError, parse_rfc3339
 from app.services import flight_planning as fp
-from app.services.context import ServiceContext
 from app.services.errors import BadRequest, InvalidInput
 
 router = APIRouter(
@@ -44,6 +43,7 @@ router = APIRouter(
     generate_unique_id_function=camel_case_operation_id,  # GetStatus, UpsertFlightPlan, ... as the YAML's
 )
 plan_principal = require_scopes(SCOPE_FLIGHT_PLANNING_PLAN)
+PlanCaller = Annotated[Principal, Depends(plan_principal)]  # the test driver planning a flight
 test_director = require_scopes(SCOPE_FLIGHT_PLANNING_TEST)
 
 FlightPlanIdPath = Path(
@@ -67,7 +67,7 @@ def _plan_id(value: str) -> UUID:
     summary="Status of this automated testing interface",
     dependencies=[Depends(test_director)],
 )
-def get_status(c: ServiceContext = Depends(ctx)) -> Any:
+def get_status(c: Ctx) -> Any:
     return fp.status(c)
 
 
@@ -77,7 +77,7 @@ def get_status(c: ServiceContext = Depends(ctx)) -> Any:
     summary="Clear area: end every flight of ours meeting the extent",
     dependencies=[Depends(test_director)],
 )
-def clear_area(body: m.ClearAreaRequest, c: ServiceContext = Depends(ctx)) -> Any:
+def clear_area(body: m.ClearAreaRequest, c: Ctx) -> Any:
     return fp.clear_area(c, body.model_dump(exclude_none=True))
 
 
@@ -88,9 +88,9 @@ def clear_area(body: m.ClearAreaRequest, c: ServiceContext = Depends(ctx)) -> An
 )
 def upsert_flight_plan(
     body: m.UpsertFlightPlanRequest,
+    p: PlanCaller,
+    c: Ctx,
     flight_plan_id: str = FlightPlanIdPath,
-    p: Principal = Depends(plan_principal),
-    c: ServiceContext = Depends(ctx),
 ) -> Any:
     return fp.upsert_flight_plan(c, p.subject, _plan_id(flight_plan_id), body.model_dump(exclude_none=True))
 
@@ -101,7 +101,7 @@ def upsert_flight_plan(
     summary="Close flight plan",
     dependencies=[Depends(test_director)],
 )
-def delete_flight_plan(flight_plan_id: str = FlightPlanIdPath, c: ServiceContext = Depends(ctx)) -> Any:
+def delete_flight_plan(c: Ctx, flight_plan_id: str = FlightPlanIdPath) -> Any:
     return fp.delete_flight_plan(c, _plan_id(flight_plan_id))
 
 
@@ -112,6 +112,8 @@ def delete_flight_plan(flight_plan_id: str = FlightPlanIdPath, c: ServiceContext
     responses={400: PROBLEM_RESPONSES[422] | {"description": "after is missing or a time is invalid"}},
 )
 def query_user_notifications(
+    p: PlanCaller,
+    c: Ctx,
     after: str | None = Query(
         None,
         description="required: no notification observed before this time (RFC 3339)",
@@ -121,8 +123,6 @@ def query_user_notifications(
     before: str | None = Query(
         None, description="no notification observed after this time (default: now)", max_length=40
     ),
-    p: Principal = Depends(plan_principal),
-    c: ServiceContext = Depends(ctx),
 ) -> Any:
     if after is None:
         raise BadRequest("the 'after' query parameter is required")

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
-from app.api.deps import service_context
+from app.api.deps import Ctx
 from app.api.schemas import Health
-from app.services.context import ServiceContext
 from app.services.readiness import readiness
 
 router = APIRouter(tags=["health"])
@@ -21,7 +20,7 @@ def healthz() -> Any:
 
 
 @router.get("/readyz", response_model=Health, responses={503: {"model": Health}})
-def readyz(ctx: ServiceContext = Depends(service_context)) -> Any:
+def readyz(ctx: Ctx) -> Any:
     ready = readiness(ctx)
     body = Health(status="ok" if ready.ok else "unavailable", checks=dict(ready.checks))
     return JSONResponse(body.model_dump(), status_code=200 if ready.ok else 503)

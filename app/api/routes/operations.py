@@ -5,16 +5,15 @@ from __future__ import annotations
 from typing import Any
 from uuid import UUID
 
-from fastapi import APIRouter, Depends, Query, Response
+from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
-from app.api.auth import Principal, authenticate, ensure_owner
-from app.api.deps import service_context
+from app.api.auth import Caller, ensure_owner
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import feature_collection, operation_out, volume_feature
 from app.api.schemas import IntentIn, LonLat, OperationChangeIn, OperationList, OperationOut, t
 from app.services.cancel_operation import cancel_operation
-from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.model import Endpoint, Intent, OperationState
 from app.services.modify_operation import IntentChange, modify_operation
@@ -40,10 +39,10 @@ def _endpoint(value: str | int | LonLat) -> Endpoint:
 def post_operation(
     body: IntentIn,
     response: Response,
+    ctx: Ctx,
+    principal: Caller,
     wait: bool = Query(False, description="answer only once the contract is decided"),
     timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
 ) -> Any:
     api = ctx.settings.api
     if timeout is not None and timeout > api.max_wait_s:
@@ -72,11 +71,11 @@ def post_operation(
 
 @router.get("/operations", response_model=OperationList, summary="List operations, newest first")
 def get_operations(
+    ctx: Ctx,
     state: OperationState | None = None,
     owner: str | None = Query(None, max_length=200),
     limit: int = Query(100, ge=1, le=1000),
     offset: int = Query(0, ge=0, le=2**31 - 1),  # bounded: a huge offset overflowed bigint (fuzzing)
-    ctx: ServiceContext = Depends(service_context),
 ) -> Any:
     return OperationList(
         operations=[operation_out(o) for o in list_operations(ctx, state, owner, limit, offset)]
@@ -84,16 +83,16 @@ def get_operations(
 
 
 @router.get("/operations/{operation_id}", response_model=OperationOut, summary="One operation")
-def get_one(operation_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+def get_one(operation_id: UUID, ctx: Ctx) -> Any:
     return operation_out(get_operation(ctx, operation_id))
 
 
 @router.delete("/operations/{operation_id}", response_model=OperationOut, summary="Cancel; frees its volumes")
 def delete_one(
     operation_id: UUID,
+    ctx: Ctx,
+    principal: Caller,
     ovn: str | None = Query(None, max_length=200, description="the OVN you last saw: 409 when it is stale"),
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
 ) -> Any:
     ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
     return operation_out(cancel_operation(ctx, operation_id, owner=principal.subject, ovn=ovn))
@@ -106,12 +105,7 @@ def delete_one(
     summary="Change your operation's intent: re-planned now; the old contract holds until the new commits",
     responses={409: {"description": "stale OVN, wrong state, or no route for the change (nothing changes)"}},
 )
-def put_one(
-    operation_id: UUID,
-    body: OperationChangeIn,
-    ctx: ServiceContext = Depends(service_context),
-    principal: Principal = Depends(authenticate),
-) -> Any:
+def put_one(operation_id: UUID, body: OperationChangeIn, ctx: Ctx, principal: Caller) -> Any:
     ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
     change = IntentChange(
         earliest_departure=None if body.earliest_departure is None else body.earliest_departure.timestamp(),
@@ -130,7 +124,7 @@ def put_one(
     response_class=JSONResponse,
     responses={200: {"content": {"application/geo+json": {}}}},
 )
-def get_contract_route(operation_id: UUID, ctx: ServiceContext = Depends(service_context)) -> Any:
+def get_contract_route(operation_id: UUID, ctx: Ctx) -> Any:
     op, vols = get_contract(ctx, operation_id)
     body = feature_collection(
         [volume_feature(v, ellipses=True) for v in vols],

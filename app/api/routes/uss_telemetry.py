@@ -13,9 +13,8 @@ from uuid import UUID
 from fastapi import APIRouter, Depends, Request
 
 from app.api.auth import AUTH_RESPONSES, SCOPE_STRATEGIC_COORDINATION, require_scopes
-from app.api.deps import service_context
+from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES, problem
-from app.services.context import ServiceContext
 from app.services.uss_telemetry import NoTelemetry, get_telemetry
 
 SCOPE_CONFORMANCE_MONITORING = "utm.conformance_monitoring_sa"
@@ -30,9 +29,7 @@ telemetry_reader = require_scopes(SCOPE_CONFORMANCE_MONITORING, SCOPE_STRATEGIC_
     responses={412: {"description": "No telemetry data is available"}},
     dependencies=[Depends(telemetry_reader)],
 )
-def operational_intent_telemetry(
-    entityid: UUID, request: Request, ctx: ServiceContext = Depends(service_context)
-) -> Any:
+def operational_intent_telemetry(entityid: UUID, request: Request, ctx: Ctx) -> Any:
     try:
         return get_telemetry(ctx, entityid)
     except NoTelemetry as exc:
