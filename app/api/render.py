@@ -9,7 +9,8 @@ from typing import Any
 from shapely.geometry import mapping
 
 from app.api.schemas import FlaggedOut, JobLink, LineStringGeo, OperationOut, ReplanOut, WaypointEta, t
-from app.services.model import ConstraintRecord, OperationRecord, VolumeRecord
+from app.services.airspace_records import ConstraintRecord
+from app.services.model import OperationRecord, VolumeRecord
 
 
 def operation_out(op: OperationRecord) -> OperationOut:

@@ -32,17 +32,11 @@ from app.domain.airspace import Airspace, NoFlyZone
 from app.domain.contract_check import zone_meets
 from app.domain.geo import LocalFrame
 from app.services import publishing
+from app.services.airspace_records import ConstraintRecord
 from app.services.context import ServiceContext
 from app.services.conversions import constraint_nfz, operational_volume
 from app.services.events import record_event
-from app.services.model import (
-    CONTRACT_TASK,
-    ConstraintRecord,
-    OperationRecord,
-    OperationState,
-    VolumeKind,
-    VolumeRecord,
-)
+from app.services.model import CONTRACT_TASK, OperationRecord, OperationState, VolumeKind, VolumeRecord
 from app.services.ports import UnitOfWork
 
 LIVE = (OperationState.PLANNED, OperationState.ACCEPTED, OperationState.ACTIVATED)
@@ -85,13 +79,7 @@ def on_constraint(uow: UnitOfWork, ctx: ServiceContext, rec: ConstraintRecord, k
     """Propagate a created, changed (``rec`` is the new version) or deleted constraint."""
     frame = ctx.view.base_airspace.frame
     rows = uow.airspace_changes.volumes_meeting_area(
-        rec.polygon.wkt,
-        rec.time_start,
-        rec.time_end,
-        rec.altitude_lower_m,
-        rec.altitude_upper_m,
-        [s.value for s in LIVE],
-        [k.value for k in KINDS],
+        rec.extent, [s.value for s in LIVE], [k.value for k in KINDS]
     )
     zone = constraint_nfz(rec, frame)
     met = _met(((op_id, st, v, zone) for op_id, st, v in rows), frame)

@@ -17,9 +17,9 @@ from app.domain.airspace import Airspace, parse_scenario
 from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
 from app.domain.planning import Planner, PlannerParams
+from app.services.airspace_records import AirspaceState, ConstraintRecord
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
-from app.services.model import AirspaceState, ConstraintRecord
 from app.services.ports import UnitOfWork
 from app.settings import PlanningSettings
 

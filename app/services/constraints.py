@@ -14,51 +14,36 @@ import uuid
 from dataclasses import replace
 from uuid import UUID
 
-from shapely.geometry import Polygon
-
 from app.services.airspace_changes import Affected, on_constraint
+from app.services.airspace_records import ConstraintRecord, Extent4D
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput, NotFound
-from app.services.model import ConstraintRecord
 
 
-def _problems(polygon: Polygon, time_start: float, time_end: float, lo: float | None, hi: float | None):
-    problems = []
-    if not polygon.is_valid or polygon.area <= 0:
-        problems.append("polygon must be valid with non-zero area")
-    if not time_end > time_start:
-        problems.append("time_end must be after time_start")
-    if lo is not None and hi is not None and lo >= hi:
-        problems.append("altitude_lower_m must be below altitude_upper_m")
-    return problems
+def _check(ctx: ServiceContext, extent: Extent4D) -> None:
+    """422 unless ``extent`` is well formed and meets the operational bounds (call under the lock)."""
+    problems = extent.problems("polygon")
+    if not problems and not ctx.view.base_airspace.bounds_wgs84.intersects(extent.area):
+        problems = ["polygon lies entirely outside the operational bounds"]
+    if problems:
+        raise InvalidInput("invalid constraint", problems)
 
 
 def add_constraint_and_propagate(
-    ctx: ServiceContext,
-    name: str,
-    polygon: Polygon,
-    time_start: float,
-    time_end: float,
-    altitude_lower_m: float | None = None,
-    altitude_upper_m: float | None = None,
-    owner: str = "anonymous",
+    ctx: ServiceContext, name: str, extent: Extent4D, owner: str = "anonymous"
 ) -> tuple[ConstraintRecord, list[Affected]]:
-    """Store a constraint (WGS84 polygon, POSIX s, metres W84) and the operations it meets."""
-    problems = _problems(polygon, time_start, time_end, altitude_lower_m, altitude_upper_m)
-    if problems:
-        raise InvalidInput("invalid constraint", problems)
+    """Store a constraint holding over ``extent`` and propagate it to the operations it meets."""
     with ctx.locked(index=False) as uow:
-        if not ctx.view.base_airspace.bounds_wgs84.intersects(polygon):
-            raise InvalidInput("invalid constraint", ["polygon lies entirely outside the operational bounds"])
+        _check(ctx, extent)
         rec = ConstraintRecord(
             id=uuid.uuid4(),
             name=name,
             owner=owner,
-            polygon=polygon,
-            time_start=time_start,
-            time_end=time_end,
-            altitude_lower_m=altitude_lower_m,
-            altitude_upper_m=altitude_upper_m,
+            polygon=extent.area,
+            time_start=extent.time_start,
+            time_end=extent.time_end,
+            altitude_lower_m=extent.altitude_lower_m,
+            altitude_upper_m=extent.altitude_upper_m,
             created_at=time.time(),
             deleted_at=None,
             seq=uow.next_seq(),
@@ -69,35 +54,15 @@ def add_constraint_and_propagate(
 
 
 def change_constraint(
-    ctx: ServiceContext,
-    constraint_id: UUID,
-    name: str,
-    polygon: Polygon,
-    time_start: float,
-    time_end: float,
-    altitude_lower_m: float | None = None,
-    altitude_upper_m: float | None = None,
+    ctx: ServiceContext, constraint_id: UUID, name: str, extent: Extent4D
 ) -> tuple[ConstraintRecord, list[Affected]]:
-    """Change an active constraint in place (same id); propagates its new extent."""
-    problems = _problems(polygon, time_start, time_end, altitude_lower_m, altitude_upper_m)
-    if problems:
-        raise InvalidInput("invalid constraint", problems)
+    """Change an active constraint in place (same id) to hold over ``extent``; propagates the change."""
     with ctx.locked(index=False) as uow:
         old = uow.constraints.get(constraint_id)
         if old is None or old.deleted_at is not None:
             raise NotFound(f"constraint {constraint_id} not found")
-        if not ctx.view.base_airspace.bounds_wgs84.intersects(polygon):
-            raise InvalidInput("invalid constraint", ["polygon lies entirely outside the operational bounds"])
-        rec = replace(
-            old,
-            name=name,
-            polygon=polygon,
-            time_start=time_start,
-            time_end=time_end,
-            altitude_lower_m=altitude_lower_m,
-            altitude_upper_m=altitude_upper_m,
-            seq=uow.next_seq(),
-        )
+        _check(ctx, extent)
+        rec = replace(old.over(extent), name=name, seq=uow.next_seq())
         uow.airspace_changes.update_constraint(rec)
         affected = on_constraint(uow, ctx, rec, "constraint_changed")
     return rec, affected

@@ -22,13 +22,13 @@ from typing import Any
 from uuid import UUID
 
 import shapely
-from shapely.geometry import Polygon
 
 from app.domain import f3548_rules as rules
 from app.domain.airspace import Airspace
 from app.domain.volume4d import Volume4D, Volume4DError, from_polygon_wgs84
+from app.services.airspace_records import Extent4D
 from app.services.conversions import PREFILTER_MARGIN_DEG
-from app.services.model import OperationState, VolumeKind, VolumeRecord
+from app.services.model import OperationState, VolumeKind, VolumeQuery, VolumeRecord
 from app.services.ports import UnitOfWork
 
 #: Vertical slack of the database prefilter (metres): wider than GEN0500's 5-mm decision point.
@@ -112,14 +112,16 @@ def as_volume4d(rec: VolumeRecord) -> Volume4D:
     )
 
 
-def _envelope(volumes: Sequence[Volume4D]) -> tuple[Polygon, float, float, float, float]:
+def _envelope(volumes: Sequence[Volume4D]) -> Extent4D:
+    """A 4D extent holding ``volumes``, widened by the prefilter margins."""
     hull = shapely.union_all([v.polygon_wgs84() for v in volumes]).convex_hull
-    area = hull.buffer(PREFILTER_MARGIN_DEG)
-    t0 = min(v.time_start for v in volumes)
-    t1 = max(v.time_end for v in volumes)
-    lo = min(v.altitude_lower for v in volumes) - ALTITUDE_SLACK_M
-    hi = max(v.altitude_upper for v in volumes) + ALTITUDE_SLACK_M
-    return area, t0, t1, lo, hi
+    return Extent4D(
+        hull.buffer(PREFILTER_MARGIN_DEG),
+        min(v.time_start for v in volumes),
+        max(v.time_end for v in volumes),
+        min(v.altitude_lower for v in volumes) - ALTITUDE_SLACK_M,
+        max(v.altitude_upper for v in volumes) + ALTITUDE_SLACK_M,
+    )
 
 
 def conflicts(
@@ -131,12 +133,10 @@ def conflicts(
     """Every intent (ours or foreign) that ``new`` conflicts with, and whether ``old`` already did."""
     if not new:
         return []
-    area, t0, t1, lo, hi = _envelope(new)
+    envelope = _envelope(new)
     facts: list[rules.ConflictFact] = []
-    kinds = [k for k in VolumeKind]  # contracts, reservations and off-nominal volumes alike
-    hits = uow.volumes.query_4d(
-        area, t0, t1, lo, hi, kinds=kinds, exclude_operation=exclude_operation, limit=100_000
-    )
+    kinds = tuple(VolumeKind)  # contracts, reservations and off-nominal volumes alike
+    hits = uow.volumes.query_4d(VolumeQuery(envelope, kinds, limit=100_000), exclude_operation)
     by_op: dict[UUID, list[Volume4D]] = {}
     for rec in hits:
         by_op.setdefault(rec.operation_id, []).append(as_volume4d(rec))
@@ -147,7 +147,7 @@ def conflicts(
         theirs = by_op[op_id]
         if rules.any_conflict(new, theirs):
             facts.append(rules.ConflictFact(str(op_id), int(op.priority), rules.any_conflict(old, theirs)))
-    for rec in uow.foreign_intents.overlapping(area, t0, t1):
+    for rec in uow.foreign_intents.overlapping(envelope.area, envelope.time_start, envelope.time_end):
         theirs = [Volume4D.from_f3548(d) for d in rec.volumes]
         if rules.any_conflict(new, theirs):
             facts.append(

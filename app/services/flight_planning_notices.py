@@ -14,10 +14,11 @@ from uuid import UUID
 
 from app.domain import f3548_rules as rules
 from app.domain.volume4d import Volume4D
+from app.services.airspace_records import Extent4D
 from app.services.conversions import PREFILTER_MARGIN_DEG
 from app.services.flight_planning_checks import as_volume4d
 from app.services.flight_planning_model import UserNotificationRecord
-from app.services.model import ForeignIntentRecord, VolumeKind
+from app.services.model import ForeignIntentRecord, VolumeKind, VolumeQuery
 from app.services.ports import UnitOfWork
 
 
@@ -28,14 +29,8 @@ def on_foreign_intent(uow: UnitOfWork, rec: ForeignIntentRecord) -> int:
         return 0
     lo = min(v.altitude_lower for v in theirs) - 0.05
     hi = max(v.altitude_upper for v in theirs) + 0.05
-    hits = uow.volumes.query_4d(
-        rec.extent.buffer(PREFILTER_MARGIN_DEG),
-        rec.time_start,
-        rec.time_end,
-        lo,
-        hi,
-        kinds=[VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL],
-    )
+    near = Extent4D(rec.extent.buffer(PREFILTER_MARGIN_DEG), rec.time_start, rec.time_end, lo, hi)
+    hits = uow.volumes.query_4d(VolumeQuery(near, (VolumeKind.CONTRACT, VolumeKind.OFF_NOMINAL)))
     by_op: dict[UUID, list[Volume4D]] = {}
     for v in hits:
         by_op.setdefault(v.operation_id, []).append(as_volume4d(v))

@@ -14,6 +14,8 @@ from uuid import UUID
 
 from shapely.geometry import Polygon
 
+from app.services.airspace_records import Extent4D
+
 
 class OperationState(StrEnum):
     """The life of an operation. ``Planned``: route and reservation stored, contract pending.
@@ -169,6 +171,15 @@ class OperationRecord:
 
 
 @dataclass(frozen=True)
+class VolumeQuery:
+    """The 4D query: the stored volumes of ``kinds`` meeting ``extent``, in id order, at most ``limit``."""
+
+    extent: Extent4D
+    kinds: tuple[VolumeKind, ...] = (VolumeKind.CONTRACT, VolumeKind.RESERVATION)
+    limit: int = 1000
+
+
+@dataclass(frozen=True)
 class VolumeRecord:
     """One stored volume. ``ellipses``: [{t, mean: [lon, lat], cov: [[m^2]] (local east/north), z}]."""
 
@@ -182,41 +193,6 @@ class VolumeRecord:
     altitude_upper_m: float
     ellipses: list[dict[str, Any]] = field(default_factory=list)
     id: int | None = None
-
-
-@dataclass(frozen=True)
-class ConstraintRecord:
-    """A temporary NFZ (WGS84 polygon) with a time window and an optional altitude band."""
-
-    id: UUID
-    name: str
-    owner: str
-    polygon: Polygon
-    time_start: float
-    time_end: float
-    altitude_lower_m: float | None
-    altitude_upper_m: float | None
-    created_at: float
-    deleted_at: float | None
-    seq: int
-
-
-@dataclass(frozen=True)
-class AirspaceState:
-    """The locked singleton row: change sequence and the airspace in force."""
-
-    seq: int
-    airspace_version: int
-    airspace_id: int | None
-
-
-@dataclass(frozen=True)
-class StoredAirspace:
-    id: int
-    name: str
-    scenario: dict[str, Any]
-    clearance_m: float
-    imported_at: float
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from uuid import UUID
 from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace
+from app.services.airspace_records import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
 from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
 from app.services.flight_records import (
     FlightStatus,
@@ -24,16 +25,14 @@ from app.services.flight_records import (
     TelemetryRecord,
 )
 from app.services.model import (
-    AirspaceState,
-    ConstraintRecord,
     ForeignIntentRecord,
     JobStage,
     JobStatus,
     OperationRecord,
     OperationState,
-    StoredAirspace,
     SubscriptionRecord,
     VolumeKind,
+    VolumeQuery,
     VolumeRecord,
 )
 
@@ -82,17 +81,7 @@ class VolumeRepository(Protocol):
     def delete_for(self, operation_id: UUID) -> None: ...
     def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]: ...
     def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]: ...
-    def query_4d(
-        self,
-        area: Polygon,
-        time_start: float,
-        time_end: float,
-        altitude_lower_m: float,
-        altitude_upper_m: float,
-        kinds: Sequence[VolumeKind],
-        exclude_operation: UUID | None = None,
-        limit: int = 1000,
-    ) -> list[VolumeRecord]: ...
+    def query_4d(self, query: VolumeQuery, exclude_operation: UUID | None = None) -> list[VolumeRecord]: ...
 
 
 class JobRepository(Protocol):
@@ -159,14 +148,7 @@ class AirspaceChangeRepository(Protocol):
     change log, constraints changed in place."""
 
     def volumes_meeting_area(
-        self,
-        area_wkt: str,
-        time_start: float,
-        time_end: float,
-        altitude_lower_m: float | None,
-        altitude_upper_m: float | None,
-        states: Sequence[str],
-        kinds: Sequence[str],
+        self, extent: Extent4D, states: Sequence[str], kinds: Sequence[str]
     ) -> list[tuple[UUID, str, VolumeRecord]]: ...
     def volumes_meeting_nfzs(
         self, airspace_id: int, states: Sequence[str], kinds: Sequence[str]

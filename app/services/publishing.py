@@ -17,10 +17,11 @@ from collections.abc import Iterable, Sequence
 from uuid import UUID
 
 from app.domain.volume4d import Volume4D, f3548_time, from_polygon_wgs84
+from app.services.airspace_records import Extent4D
 from app.services.context import ServiceContext
 from app.services.conversions import PREFILTER_MARGIN_DEG
 from app.services.errors import NotFound
-from app.services.model import OperationRecord, SubscriptionRecord, VolumeKind, VolumeRecord
+from app.services.model import OperationRecord, SubscriptionRecord, VolumeKind, VolumeQuery, VolumeRecord
 from app.services.ports import JsonDict, UnitOfWork
 from app.settings import UssSettings
 
@@ -44,9 +45,8 @@ def operations_near(uow: UnitOfWork, area: Volume4D, kinds: Sequence[VolumeKind]
     """Ids (sorted) of the operations with a stored volume of ``kinds`` meeting the 4D ``area`` widened
     by ``PREFILTER_MARGIN_DEG`` (a prefilter: the caller checks the exact intersection if it needs it)."""
     t0, t1, lo, hi = clamped(area)
-    hits = uow.volumes.query_4d(
-        area.polygon_wgs84().buffer(PREFILTER_MARGIN_DEG), t0, t1, lo, hi, kinds=list(kinds), limit=100_000
-    )
+    widened = Extent4D(area.polygon_wgs84().buffer(PREFILTER_MARGIN_DEG), t0, t1, lo, hi)
+    hits = uow.volumes.query_4d(VolumeQuery(widened, tuple(kinds), limit=100_000))
     return sorted({v.operation_id for v in hits}, key=str)
 
 

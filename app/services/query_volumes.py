@@ -2,60 +2,33 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TypeVar
 from uuid import UUID
 
-from shapely.geometry import Polygon
-
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput, NotFound
-from app.services.model import JobStatus, OperationRecord, OperationState, VolumeKind, VolumeRecord
+from app.services.model import (
+    JobStatus,
+    OperationRecord,
+    OperationState,
+    VolumeKind,
+    VolumeQuery,
+    VolumeRecord,
+)
 
 MAX_VOLUMES = 10_000
 T = TypeVar("T")
 
 
-@dataclass(frozen=True)
-class VolumeQuery:
-    """A 4D area: WGS84 polygon, [time_start, time_end) POSIX s, altitude band metres W84."""
-
-    area: Polygon
-    time_start: float
-    time_end: float
-    altitude_lower_m: float = -1e6
-    altitude_upper_m: float = 1e6
-    kinds: tuple[VolumeKind, ...] = (VolumeKind.CONTRACT, VolumeKind.RESERVATION)
-    limit: int = 1000
-
-    def problems(self) -> list[str]:
-        out = []
-        if not self.area.is_valid or self.area.area <= 0:
-            out.append("area must be a valid polygon with non-zero area")
-        if not self.time_end > self.time_start:
-            out.append("time_end must be after time_start")
-        if not self.altitude_upper_m > self.altitude_lower_m:
-            out.append("altitude_upper_m must be above altitude_lower_m")
-        if not 1 <= self.limit <= MAX_VOLUMES:
-            out.append(f"limit must be between 1 and {MAX_VOLUMES}")
-        return out
-
-
 def query_volumes(ctx: ServiceContext, q: VolumeQuery) -> list[VolumeRecord]:
-    """Everyone's volumes intersecting the 4D area (GiST index on footprint and time range)."""
-    problems = q.problems()
+    """Everyone's volumes meeting the 4D extent (GiST index on footprint and time range)."""
+    problems = q.extent.problems()
+    if not 1 <= q.limit <= MAX_VOLUMES:
+        problems.append(f"limit must be between 1 and {MAX_VOLUMES}")
     if problems:
         raise InvalidInput("invalid volume query", problems)
     with ctx.uow() as uow:
-        return uow.volumes.query_4d(
-            q.area,
-            q.time_start,
-            q.time_end,
-            q.altitude_lower_m,
-            q.altitude_upper_m,
-            kinds=list(q.kinds),
-            limit=q.limit,
-        )
+        return uow.volumes.query_4d(q)
 
 
 def found(value: T | None, what: str) -> T:

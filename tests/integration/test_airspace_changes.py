@@ -12,6 +12,7 @@ import pytest
 from shapely.geometry import box, mapping
 
 from app.domain.contract_check import zone_meets
+from app.services.airspace_records import Extent4D
 from app.services.conversions import constraint_nfz, operational_volume
 from app.services.generate_contract import generate_contract
 from app.services.maintenance import reject_stuck
@@ -91,7 +92,7 @@ def mid_box(ctx, op, half_m=150.0):
 def add_constraint(ctx, polygon, t0, t1):
     from app.services.constraints import add_constraint_and_propagate as uc
 
-    return uc(ctx, "test closure", polygon, t0, t1)[0]
+    return uc(ctx, "test closure", Extent4D(polygon, t0, t1))[0]
 
 
 # ------------------------------------------------------------------------------------ commit check
@@ -228,7 +229,7 @@ def test_the_janitor_decides_a_pending_replan_whose_job_died(ctx, fresh_db):
 
     hit = accepted(ctx)
     changed = accepted(ctx, o="4", d="5")
-    rec, _ = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, hit), T0 - 600, T0 + 7200)
+    rec, _ = add_constraint_and_propagate(ctx, "closure", Extent4D(mid_box(ctx, hit), T0 - 600, T0 + 7200))
     moved = modify_operation(ctx, changed.id, changed.owner, changed.ovn, IntentChange(cruise_speed_mps=14.0))
     jobs = (get(ctx, hit.id).job_id, moved.job_id)
     with psycopg.connect(fresh_db, autocommit=True) as conn:
@@ -252,7 +253,9 @@ def test_a_constraint_replans_an_accepted_operation_keeping_the_old_contract_unt
     op = accepted(ctx)
     far = accepted(ctx, o="4", d="5")
     old_contract = volumes(ctx, op.id, VolumeKind.CONTRACT)
-    rec, affected = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    rec, affected = add_constraint_and_propagate(
+        ctx, "closure", Extent4D(mid_box(ctx, op), T0 - 600, T0 + 7200)
+    )
     assert [(a.operation_id, a.state, a.action) for a in affected] == [(op.id, "Accepted", "replan_queued")]
     pending = get(ctx, op.id)
     assert pending.state is OperationState.ACCEPTED and pending.replan_cause == "constraint"
@@ -289,7 +292,7 @@ def test_a_constraint_over_the_destination_rejects_with_its_id(ctx):
     frame = ctx.view.base_airspace.frame
     dx, dy = frame.point_to_local(*op.destination_lonlat)
     closed = frame.geometry_to_wgs84(box(dx - 300, dy - 300, dx + 300, dy + 300))
-    rec, affected = add_constraint_and_propagate(ctx, "pad closed", closed, T0 - 600, T0 + 86400)
+    rec, affected = add_constraint_and_propagate(ctx, "pad closed", Extent4D(closed, T0 - 600, T0 + 86400))
     assert [a.operation_id for a in affected] == [op.id]
     assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.REJECTED
     final = get(ctx, op.id)
@@ -301,7 +304,9 @@ def test_a_constraint_marks_a_planned_operation_whose_job_then_replans_it(ctx):
     from app.services.constraints import add_constraint_and_propagate
 
     op = submit(ctx)
-    rec, affected = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    rec, affected = add_constraint_and_propagate(
+        ctx, "closure", Extent4D(mid_box(ctx, op), T0 - 600, T0 + 7200)
+    )
     assert [(a.operation_id, a.action) for a in affected] == [(op.id, "replan")]
     assert get(ctx, op.id).route_stale
     assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.ACCEPTED
@@ -317,7 +322,9 @@ def test_an_activated_operation_is_flagged_not_moved(ctx, fresh_db):
     with psycopg.connect(fresh_db, autocommit=True) as conn:
         conn.execute("UPDATE operations SET state = 'Activated' WHERE id = %s", (op.id,))
     contract = volumes(ctx, op.id, VolumeKind.CONTRACT)
-    rec, affected = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    rec, affected = add_constraint_and_propagate(
+        ctx, "closure", Extent4D(mid_box(ctx, op), T0 - 600, T0 + 7200)
+    )
     assert [(a.operation_id, a.state, a.action) for a in affected] == [(op.id, "Activated", "flagged")]
     final = get(ctx, op.id)
     assert final.flagged_constraint_id == rec.id and str(rec.id) in final.flagged_reason
@@ -383,7 +390,7 @@ def test_a_stale_ovn_or_an_unplannable_change_leaves_the_old_contract(ctx):
     frame = ctx.view.base_airspace.frame
     dx, dy = frame.point_to_local(*op.destination_lonlat)
     closed = frame.geometry_to_wgs84(box(dx - 300, dy - 300, dx + 300, dy + 300))
-    add_constraint_and_propagate(ctx, "later closure", closed, T0 + 3000, T0 + 86400)
+    add_constraint_and_propagate(ctx, "later closure", Extent4D(closed, T0 + 3000, T0 + 86400))
     with pytest.raises(Conflict, match="cannot be planned"):
         modify_operation(
             ctx,
@@ -543,7 +550,7 @@ def test_a_constraint_posted_during_an_unlocked_replan_search(container, monkeyp
 
     ctx = container.ctx
     op = accepted(ctx)
-    first, _ = add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    first, _ = add_constraint_and_propagate(ctx, "closure", Extent4D(mid_box(ctx, op), T0 - 600, T0 + 7200))
     old_contract = volumes(ctx, op.id, VolumeKind.CONTRACT)
     other = build(container.settings)  # a second process (an API replica) on the same database
     frame = ctx.view.base_airspace.frame
@@ -562,7 +569,9 @@ def test_a_constraint_posted_during_an_unlocked_replan_search(container, monkeyp
             area = frame.geometry_to_wgs84(box(px - 30, py - 30, px + 30, py + 30))
 
         def post():
-            rec, affected = add_constraint_and_propagate(other.ctx, "second", area, T0 - 600, T0 + 7200)
+            rec, affected = add_constraint_and_propagate(
+                other.ctx, "second", Extent4D(area, T0 - 600, T0 + 7200)
+            )
             assert affected == []  # it meets no stored volume: only the unstored route, if anything
             posted.append(rec)
 
@@ -597,7 +606,7 @@ def test_an_operation_changed_during_the_unlocked_search_stores_nothing_from_it(
 
     ctx = container.ctx
     op = accepted(ctx)
-    add_constraint_and_propagate(ctx, "closure", mid_box(ctx, op), T0 - 600, T0 + 7200)
+    add_constraint_and_propagate(ctx, "closure", Extent4D(mid_box(ctx, op), T0 - 600, T0 + 7200))
     marked = get(ctx, op.id)
     other = build(container.settings)
 
@@ -633,7 +642,7 @@ def test_no_route_found_without_the_lock_rejects_even_after_other_commits(contai
     frame = ctx.view.base_airspace.frame
     dx, dy = frame.point_to_local(*op.destination_lonlat)
     closed = frame.geometry_to_wgs84(box(dx - 300, dy - 300, dx + 300, dy + 300))
-    rec, _ = add_constraint_and_propagate(ctx, "pad closed", closed, T0 - 600, T0 + 86400)
+    rec, _ = add_constraint_and_propagate(ctx, "pad closed", Extent4D(closed, T0 - 600, T0 + 86400))
     other = build(container.settings)
     px, py = ctx.view.base_airspace.vertiport("7").xy
     elsewhere = frame.geometry_to_wgs84(box(px - 30, py - 30, px + 30, py + 30))
@@ -646,7 +655,9 @@ def test_no_route_found_without_the_lock_rejects_even_after_other_commits(contai
             return real(c, req)
         finally:
             _concurrently(
-                lambda: add_constraint_and_propagate(other.ctx, "elsewhere", elsewhere, T0, T0 + 600)
+                lambda: add_constraint_and_propagate(
+                    other.ctx, "elsewhere", Extent4D(elsewhere, T0, T0 + 600)
+                )
             )
 
     monkeypatch.setattr(contract_commit, "plan", searched)

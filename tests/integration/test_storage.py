@@ -10,7 +10,8 @@ from sqlalchemy import event, text
 
 from app.adapters.db.migrate import current_revision, head_revision
 from app.adapters.db.uow import UnitOfWork
-from app.services.model import Endpoint, Intent, OperationState, VolumeKind, VolumeRecord
+from app.services.airspace_records import Extent4D
+from app.services.model import Endpoint, Intent, OperationState, VolumeKind, VolumeQuery, VolumeRecord
 from app.services.submit_operation import submit_operation
 from tests.conftest import make_settings
 from tests.timeutil import at
@@ -77,13 +78,11 @@ def test_volume_query_uses_the_spatiotemporal_gist_index(container):
         conn.commit()
         from app.adapters.db.repositories import VolumeRepository
 
-        q = VolumeRepository(conn).query_4d_statement(
-            box(-77.05, 38.88, -77.04, 38.89), T + 3600, T + 3900, 0, 200, kinds=list(VolumeKind)
+        query = VolumeQuery(
+            Extent4D(box(-77.05, 38.88, -77.04, 38.89), T + 3600, T + 3900, 0, 200), tuple(VolumeKind)
         )
-        plan = json.dumps(explain(conn, q))
-        found = VolumeRepository(conn).query_4d(
-            box(-77.05, 38.88, -77.04, 38.89), T + 3600, T + 3900, 0, 200, kinds=list(VolumeKind)
-        )
+        plan = json.dumps(explain(conn, VolumeRepository(conn).query_4d_statement(query)))
+        found = VolumeRepository(conn).query_4d(query)
     assert "volumes_4d_gist" in plan, plan
     expected = [
         v

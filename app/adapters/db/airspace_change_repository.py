@@ -17,11 +17,9 @@ from uuid import UUID
 import shapely
 from sqlalchemy import (
     Connection,
-    Float,
     and_,
     func,
     insert,
-    literal,
     or_,
     select,
     text,
@@ -30,15 +28,10 @@ from sqlalchemy import (
 
 from app.adapters.db import tables as t
 from app.adapters.db.airspace_change_tables import airspace_changes
-from app.adapters.db.convert import trange
-from app.adapters.db.rows import record, row_values
-from app.services.model import ConstraintRecord, VolumeKind, VolumeRecord
-
-UNBOUNDED_LOWER_M, UNBOUNDED_UPPER_M = -1.0e6, 1.0e6
-
-
-def _volume(row: Any) -> VolumeRecord:
-    return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
+from app.adapters.db.repositories import volume_conditions, volume_record
+from app.adapters.db.rows import row_values
+from app.services.airspace_records import ConstraintRecord, Extent4D
+from app.services.model import VolumeKind, VolumeRecord
 
 
 class AirspaceChangeRepository:
@@ -46,34 +39,17 @@ class AirspaceChangeRepository:
         self.conn = conn
 
     def volumes_meeting_area(
-        self,
-        area_wkt: str,
-        time_start: float,
-        time_end: float,
-        altitude_lower_m: float | None,
-        altitude_upper_m: float | None,
-        states: Sequence[str],
-        kinds: Sequence[str],
+        self, extent: Extent4D, states: Sequence[str], kinds: Sequence[str]
     ) -> list[tuple[UUID, str, VolumeRecord]]:
-        """(operation id, state, volume) for every volume of a live operation meeting the 4D area."""
+        """(operation id, state, volume) for every volume of a live operation meeting ``extent``."""
         v, o = t.volumes, t.operations
-        area = func.ST_GeomFromText(literal(area_wkt), 4326)
-        lo = UNBOUNDED_LOWER_M if altitude_lower_m is None else float(altitude_lower_m)
-        hi = UNBOUNDED_UPPER_M if altitude_upper_m is None else float(altitude_upper_m)
         stmt = (
             select(v, o.c.state.label("op_state"))
             .join(o, o.c.id == v.c.operation_id)
-            .where(
-                func.ST_Intersects(v.c.footprint, area),
-                v.c.during.op("&&")(trange(time_start, time_end)),
-                v.c.altitude_lower_m < literal(hi, Float),
-                v.c.altitude_upper_m > literal(lo, Float),
-                v.c.kind.in_(list(kinds)),
-                o.c.state.in_(list(states)),
-            )
+            .where(*volume_conditions(extent), v.c.kind.in_(list(kinds)), o.c.state.in_(list(states)))
             .order_by(v.c.operation_id, v.c.kind, v.c.ordinal)
         )
-        return [(r.operation_id, r.op_state, _volume(r)) for r in self.conn.execute(stmt)]
+        return [(r.operation_id, r.op_state, volume_record(r)) for r in self.conn.execute(stmt)]
 
     def volumes_meeting_nfzs(
         self, airspace_id: int, states: Sequence[str], kinds: Sequence[str]
@@ -94,7 +70,7 @@ class AirspaceChangeRepository:
             )
             .order_by(v.c.operation_id, v.c.kind, v.c.ordinal)
         )
-        return [(r.operation_id, r.op_state, r.nfz_id, _volume(r)) for r in self.conn.execute(stmt)]
+        return [(r.operation_id, r.op_state, r.nfz_id, volume_record(r)) for r in self.conn.execute(stmt)]
 
     def volumes_meeting_each(
         self,

@@ -7,8 +7,9 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 from uuid import UUID
 
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import LineString, Point
 from sqlalchemy import (
+    ColumnElement,
     Float,
     Row,
     Select,
@@ -26,16 +27,15 @@ from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, meets, shape, to_dt, trange
 from app.adapters.db.keyed import KeyedRepository, Repository, get_row
 from app.adapters.db.rows import record, row_values
+from app.services.airspace_records import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
 from app.services.model import (
-    AirspaceState,
-    ConstraintRecord,
     JobStage,
     JobStatus,
     OperationRecord,
     OperationState,
     RouteRecord,
-    StoredAirspace,
     VolumeKind,
+    VolumeQuery,
     VolumeRecord,
 )
 
@@ -282,20 +282,24 @@ def _operation(row: Row) -> OperationRecord:
     )
 
 
-def query_4d_statement(
-    area: Polygon, t0: float, t1: float, lower_m: float, upper_m: float, kinds: Sequence[VolumeKind],
-    exclude_operation: UUID | None = None, limit: int = 1000,
-) -> Select:  # fmt: skip
-    """The 4D query: footprint intersects ``area`` (WGS84), time ranges and altitude bands overlap."""
-    conds = [
-        *meets(t.volumes.c.footprint, t.volumes.c.during, area, t0, t1),
-        t.volumes.c.altitude_lower_m < literal(float(upper_m), Float),
-        t.volumes.c.altitude_upper_m > literal(float(lower_m), Float),
-        t.volumes.c.kind.in_([k.value for k in kinds]),
-    ]
+def volume_conditions(extent: Extent4D) -> list[ColumnElement[bool]]:
+    """A stored volume meets ``extent``: footprint intersects its area, time ranges and altitude bands
+    overlap (an open side of the band is unbounded), in the form the GiST index serves."""
+    v = t.volumes.c
+    conds = list(meets(v.footprint, v.during, extent.area, extent.time_start, extent.time_end))
+    if extent.altitude_upper_m is not None:
+        conds.append(v.altitude_lower_m < literal(float(extent.altitude_upper_m), Float))
+    if extent.altitude_lower_m is not None:
+        conds.append(v.altitude_upper_m > literal(float(extent.altitude_lower_m), Float))
+    return conds
+
+
+def query_4d_statement(query: VolumeQuery, exclude_operation: UUID | None = None) -> Select:
+    """The 4D query: volumes of the query's kinds meeting its extent (:func:`volume_conditions`)."""
+    conds = [*volume_conditions(query.extent), t.volumes.c.kind.in_([k.value for k in query.kinds])]
     if exclude_operation is not None:
         conds.append(t.volumes.c.operation_id != exclude_operation)
-    return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(limit)
+    return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(query.limit)
 
 
 class VolumeRepository(Repository):
@@ -328,31 +332,19 @@ class VolumeRepository(Repository):
             select(t.volumes).where(t.volumes.c.operation_id.in_(ids)).order_by(t.volumes.c.ordinal)
         )
         for r in rows:
-            out[r.operation_id].append(_volume(r))
+            out[r.operation_id].append(volume_record(r))
         return out
 
     def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]:
         q = select(t.volumes).where(t.volumes.c.operation_id == operation_id).order_by(t.volumes.c.ordinal)
         if kind is not None:
             q = q.where(t.volumes.c.kind == kind.value)
-        return [_volume(r) for r in self.conn.execute(q)]
+        return [volume_record(r) for r in self.conn.execute(q)]
 
-    def query_4d(
-        self,
-        area: Polygon,
-        time_start: float,
-        time_end: float,
-        altitude_lower_m: float,
-        altitude_upper_m: float,
-        kinds: Sequence[VolumeKind],
-        exclude_operation: UUID | None = None,
-        limit: int = 1000,
-    ) -> list[VolumeRecord]:
+    def query_4d(self, query: VolumeQuery, exclude_operation: UUID | None = None) -> list[VolumeRecord]:
         """The volumes the 4D query (:func:`query_4d_statement`) finds, in id order."""
-        q = query_4d_statement(
-            area, time_start, time_end, altitude_lower_m, altitude_upper_m, kinds, exclude_operation, limit
-        )
-        return [_volume(r) for r in self.conn.execute(q)]
+        q = query_4d_statement(query, exclude_operation)
+        return [volume_record(r) for r in self.conn.execute(q)]
 
     query_4d_statement = staticmethod(query_4d_statement)  # (the statement itself, for EXPLAIN)
 
@@ -363,7 +355,7 @@ def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
     return values
 
 
-def _volume(row: Row) -> VolumeRecord:
+def volume_record(row: Row) -> VolumeRecord:
     return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
 
 

@@ -31,7 +31,7 @@ from app.adapters.db.uss_repositories import (
     OutboxWriter,
     SubscriptionRepository,
 )
-from app.services.model import AirspaceState
+from app.services.airspace_records import AirspaceState
 
 NOTIFY_CHANNEL = "uam_operation_decided"
 EVENTS_CHANNEL = "uam_operator_events"  # payload "<owner> <event id>" (app.adapters.db.event_listener)

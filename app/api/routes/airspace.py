@@ -17,11 +17,12 @@ from app.api.render import constraint_feature, feature_collection, volume_featur
 from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
 from app.services import constraints as uc
 from app.services.airspace_changes import affected_out
+from app.services.airspace_records import Extent4D
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.import_airspace import current_airspace, import_and_propagate
-from app.services.model import VolumeKind
-from app.services.query_volumes import VolumeQuery, get_job, query_volumes
+from app.services.model import VolumeKind, VolumeQuery
+from app.services.query_volumes import get_job, query_volumes
 
 router = APIRouter(responses=PROBLEM_RESPONSES)
 GEOJSON = "application/geo+json"
@@ -120,15 +121,9 @@ def get_volumes(
         t1 = 253402300799.0 if time_end is None else parse_time(time_end)
     except ValueError as exc:
         raise InvalidInput("invalid volume query", [f"time: {exc}"]) from None
-    q = VolumeQuery(
-        area=_area(bbox, polygon, ctx.settings.limits.max_vertices),
-        time_start=t0,
-        time_end=t1,
-        altitude_lower_m=altitude_lower_m,
-        altitude_upper_m=altitude_upper_m,
-        kinds=(kind,) if kind else tuple(VolumeKind),
-        limit=limit,
-    )
+    area = _area(bbox, polygon, ctx.settings.limits.max_vertices)
+    extent = Extent4D(area, t0, t1, altitude_lower_m, altitude_upper_m)
+    q = VolumeQuery(extent, kinds=(kind,) if kind else tuple(VolumeKind), limit=limit)
     vols = query_volumes(ctx, q)
     return JSONResponse(feature_collection([volume_feature(v, ellipses) for v in vols]), media_type=GEOJSON)
 
@@ -143,17 +138,7 @@ def get_volumes(
     "not waited for)",
 )
 def post_constraint(body: ConstraintIn, response: Response, ctx: Ctx) -> Any:
-    poly = _constraint_polygon(body, ctx)
-    rec, affected = uc.add_constraint_and_propagate(
-        ctx,
-        body.name,
-        poly,
-        body.time_start.timestamp(),
-        body.time_end.timestamp(),
-        body.altitude_lower_m,
-        body.altitude_upper_m,
-        body.owner,
-    )
+    rec, affected = uc.add_constraint_and_propagate(ctx, body.name, _constraint_extent(body, ctx), body.owner)
     feature = constraint_feature(rec)
     feature["properties"]["affected_operations"] = affected_out(affected)
     return JSONResponse(
@@ -164,7 +149,8 @@ def post_constraint(body: ConstraintIn, response: Response, ctx: Ctx) -> Any:
     )
 
 
-def _constraint_polygon(body: ConstraintIn, ctx: ServiceContext) -> Polygon:
+def _constraint_extent(body: ConstraintIn, ctx: ServiceContext) -> Extent4D:
+    """Where and when ``body`` asks the constraint to hold (422 for a malformed or too large polygon)."""
     try:
         poly = shape(body.geometry.model_dump())
     except Exception as exc:  # shapely raises several types for malformed rings
@@ -174,7 +160,8 @@ def _constraint_polygon(body: ConstraintIn, ctx: ServiceContext) -> Polygon:
         check_vertex_count(vertices, ctx.settings.limits.max_vertices, "geometry")
     except LimitError as exc:
         raise InvalidInput("invalid constraint", [str(exc)]) from None
-    return poly
+    t0, t1 = body.time_start.timestamp(), body.time_end.timestamp()
+    return Extent4D(poly, t0, t1, body.altitude_lower_m, body.altitude_upper_m)
 
 
 @router.put(
@@ -185,16 +172,7 @@ def _constraint_polygon(body: ConstraintIn, ctx: ServiceContext) -> Polygon:
     summary="Change a constraint in place; the operations its new extent meets are re-planned or flagged",
 )
 def put_constraint(constraint_id: UUID, body: ConstraintIn, ctx: Ctx) -> Any:
-    rec, affected = uc.change_constraint(
-        ctx,
-        constraint_id,
-        body.name,
-        _constraint_polygon(body, ctx),
-        body.time_start.timestamp(),
-        body.time_end.timestamp(),
-        body.altitude_lower_m,
-        body.altitude_upper_m,
-    )
+    rec, affected = uc.change_constraint(ctx, constraint_id, body.name, _constraint_extent(body, ctx))
     feature = constraint_feature(rec)
     feature["properties"]["affected_operations"] = affected_out(affected)
     return JSONResponse(feature, media_type=GEOJSON)
