@@ -10,7 +10,7 @@ from shapely.geometry import mapping
 
 from app.api.schemas import FlaggedOut, JobLink, LineStringGeo, OperationOut, ReplanOut, WaypointEta, t
 from app.services.airspace_records import ConstraintRecord
-from app.services.model import OperationRecord, VolumeRecord
+from app.services.model import Flag, OperationRecord, PendingReplan, VolumeRecord
 
 
 def operation_out(op: OperationRecord) -> OperationOut:
@@ -50,22 +50,19 @@ def operation_out(op: OperationRecord) -> OperationOut:
         flight_model=op.flight_model,
         contract=contract,
         links=links,
-        replan=None
-        if op.replan_cause is None
-        else ReplanOut(
-            cause=op.replan_cause,
-            constraint_id=None if op.replan_constraint_id is None else str(op.replan_constraint_id),
-            reason=op.replan_reason,
-            since=None if op.replan_at is None else t(op.replan_at),
-        ),
-        flagged=None
-        if op.flagged_reason is None
-        else FlaggedOut(
-            reason=op.flagged_reason,
-            constraint_id=None if op.flagged_constraint_id is None else str(op.flagged_constraint_id),
-            since=None if op.flagged_at is None else t(op.flagged_at),
-        ),
+        replan=None if op.replan is None else _replan_out(op.replan),
+        flagged=None if op.flagged is None else _flag_out(op.flagged),
     )
+
+
+def _replan_out(pending: PendingReplan) -> ReplanOut:
+    cid = None if pending.constraint_id is None else str(pending.constraint_id)
+    return ReplanOut(cause=pending.cause, constraint_id=cid, reason=pending.reason, since=t(pending.at))
+
+
+def _flag_out(flag: Flag) -> FlaggedOut:
+    cid = None if flag.constraint_id is None else str(flag.constraint_id)
+    return FlaggedOut(reason=flag.reason, constraint_id=cid, since=t(flag.at))
 
 
 _DERIVED = frozenset(

@@ -36,7 +36,15 @@ from app.services.airspace_records import ConstraintRecord
 from app.services.context import ServiceContext
 from app.services.conversions import constraint_nfz, operational_volume
 from app.services.events import record_event
-from app.services.model import CONTRACT_TASK, OperationRecord, OperationState, VolumeKind, VolumeRecord
+from app.services.model import (
+    CONTRACT_TASK,
+    Flag,
+    OperationRecord,
+    OperationState,
+    PendingReplan,
+    VolumeKind,
+    VolumeRecord,
+)
 from app.services.ports import UnitOfWork
 
 LIVE = (OperationState.PLANNED, OperationState.ACCEPTED, OperationState.ACTIVATED)
@@ -138,6 +146,15 @@ def _handle(
     return _flag(uow, ctx, op, constraint_id, reason, now)
 
 
+def _pending(
+    prior: PendingReplan | None, cause: str, constraint_id: UUID | None, reason: str, now: float
+) -> PendingReplan:
+    """The re-plan a change asks for; a pending modification stays one (with what it would restore)."""
+    if prior is not None and prior.cause == "modification":
+        cause = prior.cause
+    return PendingReplan(cause, now, reason, constraint_id, None if prior is None else prior.previous)
+
+
 def _replan(
     uow: UnitOfWork,
     ctx: ServiceContext,
@@ -152,10 +169,7 @@ def _replan(
         op,
         route_stale=True,
         route_version=op.route_version + 1,  # a job simulating the old route cannot commit it
-        replan_cause=cause if op.replan_cause != "modification" else op.replan_cause,
-        replan_constraint_id=constraint_id,
-        replan_reason=reason,
-        replan_at=now,
+        replan=_pending(op.replan, cause, constraint_id, reason, now),
         replans=0 if op.state is OperationState.ACCEPTED else op.replans,
         updated_at=now,
         seq=seq,
@@ -187,7 +201,7 @@ def _flag(
     reason: str,
     now: float,
 ) -> Affected:
-    flagged = replace(op, flagged_reason=reason, flagged_at=now, flagged_constraint_id=constraint_id)
+    flagged = replace(op, flagged=Flag(reason, now, constraint_id))
     uow.operations.save(flagged)
     payload: dict[str, Any] = {"reason": reason, "flagged": True}
     if constraint_id is not None:

@@ -1,6 +1,6 @@
 """The contract job's steps under the airspace lock: prove a contract, store a new route, fail or accept.
 
-Who the job decides: a Planned operation, or an Accepted one with a pending re-plan (``replan_cause``
+Who the job decides: a Planned operation, or an Accepted one with a pending re-plan (``replan``
 set: a constraint or airspace change met its contract, or its operator changed the intent); the
 Accepted one keeps its old contract, published and reserved, until the new one commits.
 
@@ -41,11 +41,7 @@ DEPARTURE_LEAD_S = 30.0  # a re-planned route departs at least this long after t
 
 def pending(op: OperationRecord | None) -> bool:
     """True when the contract job has a decision to make for ``op``."""
-    if op is None:
-        return False
-    if op.state is OperationState.PLANNED:
-        return True
-    return op.state is OperationState.ACCEPTED and op.replan_cause is not None
+    return op is not None and op.contract_pending
 
 
 def corridor(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord) -> list[Obstacle4D]:
@@ -147,19 +143,26 @@ def replan(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, counted: b
 
 def because(op: OperationRecord) -> str:
     """Why the operation is being re-planned, with the constraint's id when there is one."""
-    if op.replan_cause is None:
+    pending = op.replan
+    if pending is None or pending.cause == "modification":
         return ""
-    cid = f" {op.replan_constraint_id}" if op.replan_constraint_id is not None else ""
-    what = {"constraint": f"constraint{cid}", "airspace": "a new airspace version", "modification": ""}
-    text = op.replan_reason or what.get(op.replan_cause, op.replan_cause)
-    return f" (re-planned because of {text})" if op.replan_cause != "modification" else ""
+    cid = f" {pending.constraint_id}" if pending.constraint_id is not None else ""
+    what = {"constraint": f"constraint{cid}", "airspace": "a new airspace version"}
+    text = pending.reason or what.get(pending.cause, pending.cause)
+    return f" (re-planned because of {text})"
 
 
 def fail(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, reason: str) -> OperationState:
     """The operation cannot get a contract: a Planned one, or an Accepted one whose contract a change
     invalidated, is Rejected with the reason (and the constraint's id); an Accepted one whose operator
     asked for a change keeps its old intent, route and contract (the change is dropped)."""
-    if op.state is OperationState.ACCEPTED and op.replan_cause == "modification" and op.replan_previous:
+    pending = op.replan
+    if (
+        op.state is OperationState.ACCEPTED
+        and pending
+        and pending.cause == "modification"
+        and pending.previous
+    ):
         restore(uow, ctx, op, reason)
         return OperationState.ACCEPTED
     end_operation(uow, op, OperationState.REJECTED, reason + because(op))
@@ -178,16 +181,6 @@ PREVIOUS_FIELDS = (
     "arrival",
 )
 
-#: The operation's pending re-plan, cleared once the contract is decided (a new one or the old restored).
-NO_PENDING_REPLAN: dict[str, Any] = {
-    "route_stale": False,
-    "replan_cause": None,
-    "replan_constraint_id": None,
-    "replan_reason": None,
-    "replan_at": None,
-    "replan_previous": None,
-}
-
 
 def snapshot(op: OperationRecord) -> dict[str, Any]:
     """What a modification may change, to restore it if the change cannot be contracted."""
@@ -200,7 +193,7 @@ def snapshot(op: OperationRecord) -> dict[str, Any]:
 def restore(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, reason: str) -> OperationRecord:
     """Drop a pending modification: the old intent and route again, the reservation freed, the old
     contract (never removed) in force; the operator gets an event."""
-    prev = dict(op.replan_previous or {})
+    prev = dict(op.replan.previous or {}) if op.replan is not None else {}
     seq = uow.next_seq()
     uow.volumes.replace(op.id, uow.volumes.of(op.id, VolumeKind.CONTRACT), seq)
     route = prev.pop("route", None)
@@ -212,7 +205,8 @@ def restore(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, reason: s
         route=None if route is None else RouteRecord(**route),
         route_version=version,
         contract_route_version=version,
-        **NO_PENDING_REPLAN,
+        route_stale=False,
+        replan=None,  # decided: the old contract restored
         ovn=new_ovn(),
         version=op.version + 1,
         job_stage=JobStage.DONE,
@@ -237,16 +231,16 @@ def accept(
     """Accepted with ``contract`` (of route ``version``; ``records``: its volume records, converted before
     the lock when given): they replace every volume of the operation (the reservation and, after a
     re-plan, the old contract); a re-planned one tells its operator."""
-    cause, cid = op.replan_cause, op.replan_constraint_id
-    cleared = replace(op, contract_route_version=version, **NO_PENDING_REPLAN)
+    pending = op.replan
+    cleared = replace(op, contract_route_version=version, route_stale=False, replan=None)  # decided
     seq = uow.next_seq()
     if records is None:
         records = contract_records(op.id, contract, ctx.view.base_airspace.frame)
     fm = None if contract.flight_model is None else contract.flight_model.to_json()  # its promise (issue 12)
     accepted = accept_operation(uow, cleared, records, seq, ctx.settings.uss, flight_model=fm)
-    if cause is not None:
-        payload = {"cause": cause, "route_version": version, "ovn": accepted.ovn}
-        if cid is not None:
-            payload["constraint_id"] = str(cid)
+    if pending is not None:
+        payload = {"cause": pending.cause, "route_version": version, "ovn": accepted.ovn}
+        if pending.constraint_id is not None:
+            payload["constraint_id"] = str(pending.constraint_id)
         record_event(uow, accepted, "replanned", payload)
     return accepted

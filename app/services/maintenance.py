@@ -32,7 +32,7 @@ def reject_stuck(ctx: ServiceContext) -> int:
                 n += 1
         for op_id, reason in replans:
             op = uow.operations.get(op_id, for_update=True)
-            if op is not None and op.state is OperationState.ACCEPTED and op.replan_cause is not None:
+            if op is not None and op.state is OperationState.ACCEPTED and op.replan is not None:
                 fail(uow, ctx, op, reason)  # a change's: Rejected; an operator's change: dropped
                 n += 1
     return n

@@ -117,6 +117,30 @@ class RouteRecord:
 
 
 @dataclass(frozen=True)
+class PendingReplan:
+    """A re-plan the contract job has still to decide (issue 14); an Accepted operation's old contract
+    stays in force until the new one commits. ``cause``: 'constraint', 'airspace' or 'modification';
+    ``at``: since when (POSIX s); ``previous`` (a modification): the intent and route to restore if the
+    change cannot be contracted. Stored in the operation's ``replan_*`` columns."""
+
+    cause: str
+    at: float
+    reason: str | None = None
+    constraint_id: UUID | None = None
+    previous: dict[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class Flag:
+    """An in-flight operation an airspace change met: flagged, not moved (``at`` POSIX s). Stored in the
+    operation's ``flagged_*`` columns."""
+
+    reason: str
+    at: float
+    constraint_id: UUID | None = None
+
+
+@dataclass(frozen=True)
 class OperationRecord:
     id: UUID
     owner: str
@@ -153,21 +177,19 @@ class OperationRecord:
     flight_model: dict[str, Any] | None = None  # the contract's promise (app.domain.flight_model JSON)
     # airspace changes and modifications (issue 14): every stored route has the next ``route_version``;
     # ``contract_route_version`` is the committed contract's. ``route_stale``: a change met the stored
-    # route, re-plan before simulating. A pending re-plan of an Accepted operation (its old contract in
-    # force until the new one commits): ``replan_cause`` ('constraint', 'airspace', 'modification'),
-    # the constraint, the reason, when, and (modification) the intent and route to restore on failure.
-    # ``flagged_*``: an in-flight operation a change met (flagged, not moved).
+    # route, re-plan before simulating.
     route_version: int = 1
     contract_route_version: int | None = None
     route_stale: bool = False
-    replan_cause: str | None = None
-    replan_constraint_id: UUID | None = None
-    replan_reason: str | None = None
-    replan_at: float | None = None
-    replan_previous: dict[str, Any] | None = None
-    flagged_reason: str | None = None
-    flagged_at: float | None = None
-    flagged_constraint_id: UUID | None = None
+    replan: PendingReplan | None = None
+    flagged: Flag | None = None
+
+    @property
+    def contract_pending(self) -> bool:
+        """The contract job has a decision to make: Planned, or Accepted with a re-plan pending."""
+        if self.state is OperationState.PLANNED:
+            return True
+        return self.state is OperationState.ACCEPTED and self.replan is not None
 
 
 @dataclass(frozen=True)

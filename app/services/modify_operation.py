@@ -24,7 +24,7 @@ from app.services.contract_commit import DEPARTURE_LEAD_S, snapshot, store_route
 from app.services.errors import Conflict, InvalidInput, NotFound
 from app.services.events import record_event
 from app.services.lifecycle import new_ovn
-from app.services.model import CONTRACT_TASK, JobStage, OperationRecord, OperationState
+from app.services.model import CONTRACT_TASK, JobStage, OperationRecord, OperationState, PendingReplan
 from app.services.planning import PlanRequest, plan
 
 
@@ -112,7 +112,7 @@ def modify_operation(
         priority = int(given.get("priority", op.priority))
         intent = {**op.intent, **{k: v for k, v in given.items()}}
         accepted = op.state is OperationState.ACCEPTED
-        previous = (op.replan_previous or snapshot(op)) if accepted else None
+        previous = ((op.replan and op.replan.previous) or snapshot(op)) if accepted else None
         stored = store_route(
             uow,
             ctx,
@@ -121,11 +121,7 @@ def modify_operation(
             **new,
             priority=priority,
             intent=intent,
-            replan_cause="modification",
-            replan_constraint_id=None,
-            replan_reason="the operator changed the intent",
-            replan_at=now,
-            replan_previous=previous,
+            replan=PendingReplan("modification", now, "the operator changed the intent", previous=previous),
             replans=0,
             ovn=new_ovn(),
             version=op.version + 1,

@@ -44,14 +44,15 @@ def get_operation(ctx: ServiceContext, operation_id: UUID) -> OperationRecord:
 
 
 def wait_decided(ctx: ServiceContext, op: OperationRecord, timeout_s: float) -> OperationRecord:
-    """The operation once decided (Accepted, Rejected, Cancelled), or as it stands after ``timeout_s``."""
-    if op.state.decided:
+    """The operation once its contract job has nothing left to decide (Accepted with no re-plan pending,
+    Rejected, Cancelled, ...), or as it stands after ``timeout_s``."""
+    if not op.contract_pending:
         return op
     latest = [op]
 
     def decided() -> bool:
         latest[0] = get_operation(ctx, op.id)
-        return latest[0].state.decided
+        return not latest[0].contract_pending
 
     ctx.wait_decided(str(op.id), decided, timeout_s)
     return latest[0]

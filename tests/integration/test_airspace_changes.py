@@ -5,6 +5,7 @@ under a running job must be forced. No BlueSky here: the contracts come from the
 from __future__ import annotations
 
 import threading
+import time
 import uuid
 
 import psycopg
@@ -238,7 +239,7 @@ def test_the_janitor_decides_a_pending_replan_whose_job_died(ctx, fresh_db):
     a, b = get(ctx, hit.id), get(ctx, changed.id)
     assert a.state is OperationState.REJECTED and str(rec.id) in a.rejection_reason
     assert "re-plan job ended (failed)" in a.rejection_reason
-    assert b.state is OperationState.ACCEPTED and b.replan_cause is None
+    assert b.state is OperationState.ACCEPTED and b.replan is None
     assert b.cruise_speed_mps == changed.cruise_speed_mps  # the old intent and contract again
     assert volumes(ctx, changed.id, VolumeKind.RESERVATION) == []
     assert "modification_rejected" in events(fresh_db, changed.id)
@@ -258,8 +259,8 @@ def test_a_constraint_replans_an_accepted_operation_keeping_the_old_contract_unt
     )
     assert [(a.operation_id, a.state, a.action) for a in affected] == [(op.id, "Accepted", "replan_queued")]
     pending = get(ctx, op.id)
-    assert pending.state is OperationState.ACCEPTED and pending.replan_cause == "constraint"
-    assert pending.replan_constraint_id == rec.id and pending.route_stale
+    assert pending.state is OperationState.ACCEPTED and pending.replan.cause == "constraint"
+    assert pending.replan.constraint_id == rec.id and pending.route_stale
     assert pending.ovn == op.ovn  # unchanged until the new contract commits
     assert same(volumes(ctx, op.id, VolumeKind.CONTRACT)) == same(
         old_contract
@@ -273,7 +274,7 @@ def test_a_constraint_replans_an_accepted_operation_keeping_the_old_contract_unt
     assert row == ("todo", str(op.id), str(op.id))
     assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.ACCEPTED
     done = get(ctx, op.id)
-    assert done.ovn != op.ovn and done.replan_cause is None and not done.route_stale
+    assert done.ovn != op.ovn and done.replan is None and not done.route_stale
     assert done.route_version > op.route_version and done.contract_route_version == done.route_version
     assert volumes(ctx, op.id, VolumeKind.RESERVATION) == []
     frame = ctx.view.base_airspace.frame
@@ -327,7 +328,7 @@ def test_an_activated_operation_is_flagged_not_moved(ctx, fresh_db):
     )
     assert [(a.operation_id, a.state, a.action) for a in affected] == [(op.id, "Activated", "flagged")]
     final = get(ctx, op.id)
-    assert final.flagged_constraint_id == rec.id and str(rec.id) in final.flagged_reason
+    assert final.flagged.constraint_id == rec.id and str(rec.id) in final.flagged.reason
     assert (
         same(volumes(ctx, op.id, VolumeKind.CONTRACT)) == same(contract)
         and final.route_version == op.route_version
@@ -361,7 +362,7 @@ def test_modify_an_accepted_operation_then_commit_the_new_contract(ctx, fresh_db
     changed = modify_operation(
         ctx, op.id, op.owner, op.ovn, IntentChange(earliest_departure=T0 + 600, latest_departure=T0 + 900)
     )
-    assert changed.state is OperationState.ACCEPTED and changed.replan_cause == "modification"
+    assert changed.state is OperationState.ACCEPTED and changed.replan.cause == "modification"
     assert changed.ovn != op.ovn and changed.earliest_departure == T0 + 600
     assert same(volumes(ctx, op.id, VolumeKind.CONTRACT)) == same(
         old_contract
@@ -369,7 +370,7 @@ def test_modify_an_accepted_operation_then_commit_the_new_contract(ctx, fresh_db
     assert T0 + 600 <= changed.departure <= T0 + 900
     assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.ACCEPTED
     done = get(ctx, op.id)
-    assert done.replan_cause is None and done.contract_route_version == done.route_version
+    assert done.replan is None and done.contract_route_version == done.route_version
     assert min(v.time_start for v in volumes(ctx, op.id)) >= T0 + 600 - 5
     assert "modified" in events(fresh_db, op.id)
 
@@ -400,7 +401,7 @@ def test_a_stale_ovn_or_an_unplannable_change_leaves_the_old_contract(ctx):
             IntentChange(earliest_departure=T0 + 3600, latest_departure=T0 + 3900),
         )
     kept = get(ctx, op.id)
-    assert kept.ovn == op.ovn and kept.replan_cause is None
+    assert kept.ovn == op.ovn and kept.replan is None
     assert same(volumes(ctx, op.id, VolumeKind.CONTRACT)) == same(contract)
     with ctx.locked():  # the cached index still holds the operation's contract: others plan around it
         assert len(ctx.view.index.obstacles(str(op.id))) == len(contract)
@@ -437,7 +438,7 @@ def test_concurrent_modifications_of_one_operation_serialise(container):
     assert sorted(r == "ok" for r in results) == [False, True], results
     assert any("stale" in r for r in results)
     final = get(ctx, op.id)
-    assert final.version == op.version + 1 and final.replan_cause == "modification"
+    assert final.version == op.version + 1 and final.replan.cause == "modification"
 
 
 def test_put_operations_over_http(container):
@@ -485,6 +486,48 @@ def test_wait_true_times_out_with_202(container):
         r = client.post("/operations", params={"wait": "true", "timeout": 1}, json=body)
     assert r.status_code == 202, r.text
     assert r.json()["state"] == "Planned"
+
+
+def test_put_wait_true_answers_once_the_change_is_decided(container):
+    """PUT ?wait=true: 202 with the re-plan pending while nothing decides it; 200 once the contract job
+    commits the new contract (run here in the test's own thread, as a worker would)."""
+    from fastapi.testclient import TestClient
+
+    from app.api.app import create_app
+
+    ctx = container.ctx
+    op = accepted(ctx)
+    with TestClient(create_app(container=container)) as client:
+        r = client.put(
+            f"/operations/{op.id}", params={"wait": "true", "timeout": 1}, json={"ovn": op.ovn, "priority": 3}
+        )
+        assert r.status_code == 202, r.text
+        pending = r.json()
+        assert pending["state"] == "Accepted" and pending["replan"]["cause"] == "modification"
+
+        answer: dict = {}
+        waiting = threading.Thread(
+            target=lambda: answer.update(
+                r=client.put(
+                    f"/operations/{op.id}",
+                    params={"wait": "true", "timeout": 60},
+                    json={"ovn": pending["ovn"], "cruise_speed_mps": 14.0},
+                )
+            )
+        )
+        waiting.start()
+        deadline = time.time() + 30
+        while get(ctx, op.id).ovn == pending["ovn"] and time.time() < deadline:  # the second change stored
+            time.sleep(0.05)
+        assert waiting.is_alive()  # still waiting: nothing has decided the change yet
+        assert generate_contract(ctx, ScriptedSimulator(), op.id) is OperationState.ACCEPTED
+        waiting.join(timeout=60)
+        assert not waiting.is_alive()
+    r = answer["r"]
+    assert r.status_code == 200, r.text
+    done = r.json()
+    assert done["state"] == "Accepted" and done["replan"] is None and done["cruise_speed_mps"] == 14.0
+    assert done["ovn"] == get(ctx, op.id).ovn
 
 
 # ------------------------------------------------------------- re-plans searched without the lock

@@ -2,8 +2,11 @@
 
 A field maps to the column of the same name, converted by the column's type: ``DateTime`` <-> POSIX
 seconds, ``Geometry`` <-> shapely (WGS84 lon/lat), ``StrEnum`` fields <-> their text value. Fields
-``time_start``/``time_end`` map to a ``during`` range column [start, end). Anything else (a record field
-stored in several columns, a derived flag) is passed by the caller as an override.
+``time_start``/``time_end`` map to a ``during`` range column [start, end). A field holding an optional
+record of its own (``replan: PendingReplan | None``) is embedded: its fields map to the columns
+``<field>_<name>`` (``replan_cause``, ...), and all of them NULL reads back as None. Anything else (a
+record field stored in several columns in another way, a derived flag) is passed by the caller as an
+override.
 """
 
 from __future__ import annotations
@@ -28,8 +31,18 @@ def row_values(rec: Any, table: Table, **overrides: Any) -> dict[str, Any]:
     """Column values of a record (a dataclass instance) for an INSERT/UPDATE of ``table``."""
     values: dict[str, Any] = {}
     for f in dataclasses.fields(rec):
-        if f.name in table.c and f.name not in overrides:
-            values[f.name] = _to_column(table.c[f.name].type, getattr(rec, f.name))
+        if f.name in overrides:
+            continue
+        value, inner = getattr(rec, f.name), _embedded(type(rec), f.name)
+        columns = (
+            [] if inner is None else [(f"{f.name}_{sub.name}", sub.name) for sub in dataclasses.fields(inner)]
+        )
+        if columns and all(c in table.c for c, _ in columns):
+            for column, sub_name in columns:
+                part = None if value is None else getattr(value, sub_name)
+                values[column] = _to_column(table.c[column].type, part)
+        elif f.name in table.c:
+            values[f.name] = _to_column(table.c[f.name].type, value)
     if "during" in table.c and all(hasattr(rec, n) for n in _SPAN):
         values["during"] = trange(rec.time_start, rec.time_end)
     values.update(overrides)
@@ -44,7 +57,10 @@ def record(cls: type[R], row: Row, **overrides: Any) -> R:
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         if f.name in overrides:
             continue
-        if span is not None and f.name in _SPAN:
+        inner = _embedded(cls, f.name)
+        if inner is not None and all(f"{f.name}_{sub.name}" in m for sub in dataclasses.fields(inner)):
+            kwargs[f.name] = _embedded_record(inner, f.name, m)
+        elif span is not None and f.name in _SPAN:
             kwargs[f.name] = float(span[_SPAN.index(f.name)] or 0.0)
         elif f.name in m:
             kwargs[f.name] = _from_column(m[f.name], _hints(cls)[f.name])
@@ -81,3 +97,24 @@ def _from_column(value: Any, hint: Any) -> Any:
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
+
+
+@functools.cache
+def _embedded(cls: type, name: str) -> type | None:
+    """The record type of field ``name`` of ``cls`` when it is ``SomeRecord | None`` (else None)."""
+    hint = _hints(cls)[name]
+    kinds = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+    inner = [k for k in kinds if k is not type(None)]
+    if len(inner) == 1 and dataclasses.is_dataclass(inner[0]) and isinstance(inner[0], type):
+        return inner[0]
+    return None
+
+
+def _embedded_record(inner: type, prefix: str, m: Any) -> Any:
+    """The embedded record stored in the columns ``<prefix>_<field>`` of row mapping ``m`` (None when
+    they are all NULL)."""
+    raw = {sub.name: m[f"{prefix}_{sub.name}"] for sub in dataclasses.fields(inner)}
+    if all(v is None for v in raw.values()):
+        return None
+    hints = _hints(inner)
+    return inner(**{k: _from_column(v, hints[k]) for k, v in raw.items()})

@@ -14,6 +14,7 @@ from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import feature_collection, operation_out, volume_feature
 from app.api.schemas import IntentIn, LonLat, OperationChangeIn, OperationList, OperationOut, t
 from app.services.cancel_operation import cancel_operation
+from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.model import Endpoint, Intent, OperationState
 from app.services.modify_operation import IntentChange, modify_operation
@@ -27,6 +28,13 @@ def _endpoint(value: str | int | LonLat) -> Endpoint:
     if isinstance(value, LonLat):
         return Endpoint(lon=value.lon, lat=value.lat)
     return Endpoint(vertiport=str(value))
+
+
+def _check_timeout(ctx: ServiceContext, timeout: float | None) -> None:
+    """422 when ``?timeout`` is above ``API_MAX_WAIT_S``."""
+    api = ctx.settings.api
+    if timeout is not None and timeout > api.max_wait_s:
+        raise InvalidInput("invalid query", [f"timeout must be at most {api.max_wait_s:g} s"])
 
 
 @router.post(
@@ -44,9 +52,7 @@ def post_operation(
     wait: bool = Query(False, description="answer only once the contract is decided"),
     timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
 ) -> Any:
-    api = ctx.settings.api
-    if timeout is not None and timeout > api.max_wait_s:
-        raise InvalidInput("invalid query", [f"timeout must be at most {api.max_wait_s:g} s"])
+    _check_timeout(ctx, timeout)
     intent = Intent(
         origin=_endpoint(body.origin),
         destination=_endpoint(body.destination),
@@ -62,9 +68,9 @@ def post_operation(
     )
     op = submit_operation(ctx, intent)
     if wait:
-        op = wait_decided(ctx, op, timeout or api.default_wait_s)
+        op = wait_decided(ctx, op, timeout or ctx.settings.api.default_wait_s)
     response.headers["Location"] = f"/operations/{op.id}"
-    if op.state.decided:
+    if not op.contract_pending:
         response.status_code = 201
     return operation_out(op)
 
@@ -103,9 +109,23 @@ def delete_one(
     status_code=202,
     response_model=OperationOut,
     summary="Change your operation's intent: re-planned now; the old contract holds until the new commits",
-    responses={409: {"description": "stale OVN, wrong state, or no route for the change (nothing changes)"}},
+    responses={
+        200: {
+            "model": OperationOut,
+            "description": "decided (with ?wait=true): the new contract, or the change dropped",
+        },
+        409: {"description": "stale OVN, wrong state, or no route for the change (nothing changes)"},
+    },
 )
-def put_one(operation_id: UUID, body: OperationChangeIn, ctx: Ctx, principal: Caller) -> Any:
+def put_one(
+    operation_id: UUID,
+    body: OperationChangeIn,
+    response: Response,
+    ctx: Ctx,
+    principal: Caller,
+    wait: bool = Query(False, description="answer only once the change is decided"),
+    timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
+) -> Any:
     ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
     change = IntentChange(
         earliest_departure=None if body.earliest_departure is None else body.earliest_departure.timestamp(),
@@ -115,7 +135,13 @@ def put_one(operation_id: UUID, body: OperationChangeIn, ctx: Ctx, principal: Ca
         altitude_upper_m=body.altitude_upper_m,
         priority=body.priority,
     )
-    return operation_out(modify_operation(ctx, operation_id, principal.subject, body.ovn, change))
+    _check_timeout(ctx, timeout)
+    op = modify_operation(ctx, operation_id, principal.subject, body.ovn, change)
+    if wait:
+        op = wait_decided(ctx, op, timeout or ctx.settings.api.default_wait_s)
+    if not op.contract_pending:
+        response.status_code = 200
+    return operation_out(op)
 
 
 @router.get(
