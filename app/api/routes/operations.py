@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 from uuid import UUID
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Depends, Query, Response
 from fastapi.responses import JSONResponse
 
 from app.api.auth import Caller, ensure_owner
@@ -14,7 +14,6 @@ from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import feature_collection, operation_out, volume_feature
 from app.api.schemas import IntentIn, LonLat, OperationChangeIn, OperationList, OperationOut, t
 from app.services.cancel_operation import cancel_operation
-from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
 from app.services.model import Endpoint, Intent, OperationState
 from app.services.modify_operation import IntentChange, modify_operation
@@ -30,11 +29,20 @@ def _endpoint(value: str | int | LonLat) -> Endpoint:
     return Endpoint(vertiport=str(value))
 
 
-def _check_timeout(ctx: ServiceContext, timeout: float | None) -> None:
-    """422 when ``?timeout`` is above ``API_MAX_WAIT_S``."""
+def wait_seconds(
+    ctx: Ctx,
+    wait: bool = Query(False, description="answer only once the contract job has decided"),
+    timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
+) -> float | None:
+    """How long ``?wait=true`` (``&timeout=``, at most ``API_MAX_WAIT_S``, 422 above) asks the answer to
+    wait for the contract job's decision, in seconds; None without ``wait``."""
     api = ctx.settings.api
     if timeout is not None and timeout > api.max_wait_s:
         raise InvalidInput("invalid query", [f"timeout must be at most {api.max_wait_s:g} s"])
+    return (timeout or api.default_wait_s) if wait else None
+
+
+WaitFor = Annotated[float | None, Depends(wait_seconds)]
 
 
 @router.post(
@@ -49,10 +57,8 @@ def post_operation(
     response: Response,
     ctx: Ctx,
     principal: Caller,
-    wait: bool = Query(False, description="answer only once the contract is decided"),
-    timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
+    wait_s: WaitFor,
 ) -> Any:
-    _check_timeout(ctx, timeout)
     intent = Intent(
         origin=_endpoint(body.origin),
         destination=_endpoint(body.destination),
@@ -67,8 +73,8 @@ def post_operation(
         monte_carlo={} if body.monte_carlo is None else body.monte_carlo.model_dump(exclude_none=True),
     )
     op = submit_operation(ctx, intent)
-    if wait:
-        op = wait_decided(ctx, op, timeout or ctx.settings.api.default_wait_s)
+    if wait_s is not None:
+        op = wait_decided(ctx, op, wait_s)
     response.headers["Location"] = f"/operations/{op.id}"
     if not op.contract_pending:
         response.status_code = 201
@@ -123,8 +129,7 @@ def put_one(
     response: Response,
     ctx: Ctx,
     principal: Caller,
-    wait: bool = Query(False, description="answer only once the change is decided"),
-    timeout: float | None = Query(None, gt=0, description="seconds to wait at most with wait=true"),
+    wait_s: WaitFor,
 ) -> Any:
     ensure_owner(principal, get_operation(ctx, operation_id).owner)  # 403 for another operator
     change = IntentChange(
@@ -135,10 +140,9 @@ def put_one(
         altitude_upper_m=body.altitude_upper_m,
         priority=body.priority,
     )
-    _check_timeout(ctx, timeout)
     op = modify_operation(ctx, operation_id, principal.subject, body.ovn, change)
-    if wait:
-        op = wait_decided(ctx, op, timeout or ctx.settings.api.default_wait_s)
+    if wait_s is not None:
+        op = wait_decided(ctx, op, wait_s)
     if not op.contract_pending:
         response.status_code = 200
     return operation_out(op)
