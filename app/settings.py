@@ -73,6 +73,12 @@ class PlanningSettings(BaseSettings):
         5.0, ge=0, description="the corridor runs on this long after the latest arrival"
     )
     step_s: float = Field(30.0, gt=0, description="departure shift step inside the window")
+    search_tries: int = Field(
+        3,
+        ge=0,
+        le=10,
+        description="searches without the airspace lock (each met by a commit) before one under it",
+    )
     reservation_width_m: float = Field(
         54.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
     )

@@ -12,6 +12,11 @@ Printed: accepted / rejected (with reasons) / lost / stuck / 5xx, decision laten
 and the pairwise check (volumes, conflicting pairs, seconds).
 
     python benchmarks/concurrency.py [--intents 200] [--clients 16] [--aircraft 20]
+        [--search-tries 0,3] [--no-wait]
+
+``--search-tries 0,3`` runs the same intents twice, on fresh databases: every route search under the
+airspace lock, then searches without it (checked under it); ``--no-wait`` times the POST's own answer
+(planning) apart from the decision.
 """
 
 from __future__ import annotations
@@ -76,13 +81,21 @@ class LoadResult:
     failed_submissions: list[str] = field(default_factory=list)
     refused: list[str] = field(default_factory=list)
     latencies_s: list[float] = field(default_factory=list)
+    post_latencies_s: list[float] = field(default_factory=list)  # until the POST's answer
     wall_s: float = 0.0
 
 
 def run_load(
-    bases: list[str], tokens: list[str], intents: list[dict], clients: int, wait_s: float = 600.0
+    bases: list[str],
+    tokens: list[str],
+    intents: list[dict],
+    clients: int,
+    wait_s: float = 600.0,
+    wait: bool = True,
 ) -> LoadResult:
-    """Submit every intent (client k uses tokens[k % len]) and follow it until decided or ``wait_s``."""
+    """Submit every intent (client k uses tokens[k % len]) and follow it until decided or ``wait_s``:
+    with ``wait`` the POST waits for the decision (``?wait=true``), else it answers once planned and the
+    client polls."""
     res = LoadResult()
     lock = threading.Lock()
     t_start = time.monotonic()
@@ -96,9 +109,10 @@ def run_load(
             op = None
             for _ in range(5):  # a connection error before the answer is retried as a new submission
                 try:
+                    sent = time.monotonic()
                     r = http.post(
                         f"{base}/operations",
-                        params={"wait": "true", "timeout": min(wait_s, 590.0)},
+                        params={"wait": "true", "timeout": min(wait_s, 590.0)} if wait else {},
                         json=intents[i],
                         headers=hdr,
                     )
@@ -113,6 +127,8 @@ def run_load(
                         res.server_errors.append(f"POST {r.status_code}: {r.text[:200]}")
                 if r.status_code in (201, 202):
                     op = r.json()
+                    with lock:
+                        res.post_latencies_s.append(time.monotonic() - sent)
                     break
                 if r.status_code < 500:  # refused as input: not retried
                     with lock:
@@ -175,6 +191,7 @@ def summarize(res: LoadResult, n: int, volumes: dict[str, list[dict]]) -> dict:
         _reason(o.get("rejection_reason")) for o in res.ops.values() if o["state"] == "Rejected"
     )
     lat = sorted(res.latencies_s)
+    post = sorted(res.post_latencies_s)
     return {
         "intents": n,
         "accepted": states.get("Accepted", 0),
@@ -189,6 +206,8 @@ def summarize(res: LoadResult, n: int, volumes: dict[str, list[dict]]) -> dict:
         "statuses": dict(res.statuses),
         "p50_s": statistics.median(lat) if lat else math.nan,
         "p95_s": lat[min(len(lat) - 1, int(round(0.95 * (len(lat) - 1))))] if lat else math.nan,
+        "post_p50_s": statistics.median(post) if post else math.nan,
+        "post_p95_s": post[min(len(post) - 1, int(round(0.95 * (len(post) - 1))))] if post else math.nan,
         "wall_s": res.wall_s,
         "volumes_checked": sum(len(v) for v in volumes.values()),
         "conflicting_pairs": len(conflicts),
@@ -208,6 +227,8 @@ def print_table(s: dict, clients: int, apis: int, workers: int) -> None:
         ("lost", s["lost"]),
         ("stuck (not decided)", s["stuck"]),
         ("HTTP 5xx answers", s["http_5xx"]),
+        ("POST answer p50 (s)", f"{s['post_p50_s']:.2f}"),
+        ("POST answer p95 (s)", f"{s['post_p95_s']:.2f}"),
         ("decision latency p50 (s)", f"{s['p50_s']:.1f}"),
         ("decision latency p95 (s)", f"{s['p95_s']:.1f}"),
         ("wall time (s)", f"{s['wall_s']:.1f}"),
@@ -243,7 +264,9 @@ def _wait_healthy(base: str, proc: subprocess.Popen, timeout: float = 60.0) -> N
     raise SystemExit(f"API {base} did not start")
 
 
-def main() -> int:
+def run_mode(args: argparse.Namespace, intents: list[dict], search_tries: int) -> dict:
+    """One run on a fresh throwaway database: two APIs and two workers with ``PLANNING_SEARCH_TRIES``
+    = ``search_tries``, the load, the independent pairwise check. Returns the summary."""
     import json
     import socket
 
@@ -255,15 +278,6 @@ def main() -> int:
     from app.bootstrap import build
     from app.services.import_airspace import import_airspace
     from app.settings import DatabaseSettings, Settings
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--intents", type=int, default=200)
-    ap.add_argument("--clients", type=int, default=16)
-    ap.add_argument("--aircraft", type=int, default=20, help="Monte-Carlo aircraft per contract")
-    args = ap.parse_args()
-    if args.intents < 1 or args.clients < 1 or not 2 <= args.aircraft <= 1000:
-        print("error: --intents and --clients must be >= 1, --aircraft in [2, 1000]", file=sys.stderr)
-        return 2
 
     admin = os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam")
     base_url = admin.rpartition("/")[0]
@@ -285,11 +299,12 @@ def main() -> int:
         auth = AuthSettings(mode="dev", dev_key_dir=keys)
         env = {**os.environ, "DATABASE_URL": url, "AUTH_MODE": "dev", "AUTH_DEV_KEY_DIR": str(keys)}
         env["PYTHONPATH"] = str(REPO)
+        env["PLANNING_SEARCH_TRIES"] = str(search_tries)
         bases = []
         for k in range(2):
-            with socket.socket() as s:
-                s.bind(("127.0.0.1", 0))
-                port = s.getsockname()[1]
+            with socket.socket() as sock:
+                sock.bind(("127.0.0.1", 0))
+                port = sock.getsockname()[1]
             base = f"http://127.0.0.1:{port}"
             p = _start(
                 ["serve", "--port", str(port), "--log-level", "warning"],
@@ -303,17 +318,9 @@ def main() -> int:
             procs.append(_start(["worker"], env, tmp / f"worker{k}.log"))
         tokens = [mint_dev_token(auth, f"operator-{k}") for k in range(args.clients)]
         uss = mint_dev_token(auth, "auditor-uss", [SCOPE_STRATEGIC_COORDINATION])
-        t0 = math.floor(time.time() / 3600.0) * 3600.0 + 2 * 86400.0
-        intents = make_intents(args.intents, t0, aircraft=args.aircraft)
-        res = run_load(bases, tokens, intents, args.clients)
+        res = run_load(bases, tokens, intents, args.clients, wait=not args.no_wait)
         accepted = [i for i, o in res.ops.items() if o["state"] == "Accepted"]
-        s = summarize(res, args.intents, published_volumes(bases[0], uss, accepted))
-        print_table(s, args.clients, 2, 2)
-        return (
-            0
-            if s["conflicting_pairs"] == 0 and s["lost"] == 0 and s["stuck"] == 0 and s["http_5xx"] == 0
-            else 1
-        )
+        return summarize(res, args.intents, published_volumes(bases[0], uss, accepted))
     finally:
         for p in procs:
             p.terminate()
@@ -324,6 +331,62 @@ def main() -> int:
                 p.kill()
         with psycopg.connect(f"{base_url}/postgres", autocommit=True) as conn:
             conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
+
+
+def print_comparison(runs: list[tuple[int, dict]]) -> None:
+    """The runs side by side, one column per ``PLANNING_SEARCH_TRIES``."""
+    print("\nSide by side (same intents, same machine, one run after the other)")
+    head = "".join(f"{'tries=' + str(k) + (' (under the lock)' if k == 0 else ''):>26}" for k, _ in runs)
+    print(f"{'metric':<30}{head}")
+    rows = [
+        ("accepted", "accepted", "{}"),
+        ("rejected", "rejected", "{}"),
+        ("POST answer p50 (s)", "post_p50_s", "{:.2f}"),
+        ("POST answer p95 (s)", "post_p95_s", "{:.2f}"),
+        ("decision latency p50 (s)", "p50_s", "{:.1f}"),
+        ("decision latency p95 (s)", "p95_s", "{:.1f}"),
+        ("wall time (s)", "wall_s", "{:.1f}"),
+        ("pairwise 4D conflicts", "conflicting_pairs", "{}"),
+    ]
+    for label, key, fmt in rows:
+        print(f"{label:<30}" + "".join(f"{fmt.format(s[key]):>26}" for _, s in runs))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--intents", type=int, default=200)
+    ap.add_argument("--clients", type=int, default=16)
+    ap.add_argument("--aircraft", type=int, default=20, help="Monte-Carlo aircraft per contract")
+    ap.add_argument(
+        "--search-tries",
+        default="3",
+        help="comma list of PLANNING_SEARCH_TRIES, one run each (0: every route search under the lock)",
+    )
+    ap.add_argument("--no-wait", action="store_true", help="POST without ?wait=true, then poll")
+    args = ap.parse_args()
+    try:
+        modes = [int(x) for x in args.search_tries.split(",")]
+    except ValueError:
+        print("error: --search-tries takes a comma list of whole numbers", file=sys.stderr)
+        return 2
+    if args.intents < 1 or args.clients < 1 or not 2 <= args.aircraft <= 1000 or any(m < 0 for m in modes):
+        print("error: --intents and --clients must be >= 1, --aircraft in [2, 1000]", file=sys.stderr)
+        return 2
+    t0 = math.floor(time.time() / 3600.0) * 3600.0 + 2 * 86400.0
+    intents = make_intents(args.intents, t0, aircraft=args.aircraft)
+    runs = []
+    for tries in modes:
+        s = run_mode(args, intents, tries)
+        print(f"\nPLANNING_SEARCH_TRIES={tries}", end="")
+        print_table(s, args.clients, 2, 2)
+        runs.append((tries, s))
+    if len(runs) > 1:
+        print_comparison(runs)
+    ok = all(
+        s["conflicting_pairs"] == 0 and s["lost"] == 0 and s["stuck"] == 0 and s["http_5xx"] == 0
+        for _, s in runs
+    )
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -127,9 +127,6 @@ def _simulated(
     )
 
 
-OPTIMISTIC_TRIES = 3  # re-plans without the lock (each met by a commit) before one under it
-
-
 def _replanned(ctx: ServiceContext, op: OperationRecord, why: str | None) -> OperationState | None:
     """Re-plan ``op`` (its route is stale, or its contract failed the commit check for ``why``: a counted
     re-plan). Returns the final state when this decided it (Rejected: no route), None when the job goes
@@ -143,15 +140,15 @@ def _replanned(ctx: ServiceContext, op: OperationRecord, why: str | None) -> Ope
     * no route: the operation is rejected. That is the serial outcome of rejecting it at S: a rejection
       only frees airspace, and everything committed since S was planned around its volumes.
 
-    After ``OPTIMISTIC_TRIES`` routes met by commits, or on a new airspace version each time, the search
-    runs under the lock as before (a busy airspace cannot starve the job)."""
+    After ``PLANNING_SEARCH_TRIES`` routes met by commits (0: at once), or on a new airspace version each
+    time, the search runs under the lock as before (a busy airspace cannot starve the job)."""
 
     def no_route(exc: NoRoute) -> str:
         return f"{why}; re-plan found no route: {exc.reason}" if why else f"no route: {exc.reason}"
 
     counted = why is not None
     with ctx.view.mutex:  # the search takes the operation out of this process's index: no one else plans
-        for _ in range(OPTIMISTIC_TRIES):
+        for _ in range(ctx.settings.planning.search_tries):
             airspace = ctx.view.airspace_version
             try:
                 req, route = commit.replan_route(ctx, op)

@@ -1,22 +1,24 @@
-"""Use case: plan an intent under the airspace lock, store it with its reservation, enqueue its contract."""
+"""Use case: plan an intent (searched without the airspace lock, checked and stored under it), store it with
+its reservation, enqueue its contract."""
 
 from __future__ import annotations
 
 import time
 import uuid
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from shapely.geometry import Point
 
 from app.domain.airspace import Airspace
-from app.domain.planning.route import NoRoute
+from app.domain.planning.route import NoRoute, Route
 from app.services.context import ServiceContext
 from app.services.conversions import route_record
 from app.services.errors import InvalidInput
 from app.services.lifecycle import new_ovn
 from app.services.model import CONTRACT_TASK, Endpoint, Intent, JobStage, OperationRecord, OperationState
-from app.services.planning import PlanRequest, plan, reserve
+from app.services.planning import PlanRequest, plan, reserve, still_clear
+from app.services.ports import UnitOfWork
 
 Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
 
@@ -69,88 +71,138 @@ def altitude_band(intent: Intent, ctx: ServiceContext) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+@dataclass(frozen=True)
+class _Flight:
+    """An intent resolved against one airspace: endpoints, Monte-Carlo settings, the request (with the
+    altitude band)."""
+
+    origin: Resolved
+    destination: Resolved
+    monte_carlo: dict[str, Any]
+    aircraft_type: str
+    request: PlanRequest
+
+
+def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
+    """The intent against the view's airspace; 422 with every problem found."""
+    airspace = ctx.view.airspace
+    problems = validate_intent(intent, ctx)
+    origin = dest = None
+    try:
+        origin = resolve_endpoint(airspace, intent.origin, "origin")
+    except InvalidInput as exc:
+        problems.append(exc.detail)
+    try:
+        dest = resolve_endpoint(airspace, intent.destination, "destination")
+    except InvalidInput as exc:
+        problems.append(exc.detail)
+    if origin is not None and dest is not None and _same_place(origin, dest):
+        problems.append("destination: the same place as the origin (a trip needs two distinct endpoints)")
+    if problems or origin is None or dest is None:
+        raise InvalidInput("invalid intent", problems)
+    band = altitude_band(intent, ctx)
+    mc = {**_mc_defaults(ctx), **intent.monte_carlo}
+    aircraft_type = intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
+    req = PlanRequest(
+        origin_xy=origin[1],
+        destination_xy=dest[1],
+        earliest_departure=intent.earliest_departure,
+        latest_departure=intent.latest_departure,
+        cruise_speed_mps=intent.cruise_speed_mps,
+        altitude_band=band,
+    )
+    return _Flight(origin, dest, mc, str(aircraft_type), req)
+
+
+def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
+    """The planned route, or the NoRoute saying why there is none."""
+    try:
+        return plan(ctx, req)
+    except NoRoute as exc:
+        return exc
+
+
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
-    """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route)."""
+    """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route).
+
+    The search runs without the airspace lock, against the view as last synced (sequence S); under the
+    lock a route is stored only if it passes the planner's own check against everything committed
+    since S (:func:`app.services.planning.still_clear`), else the search is tried again. No route at S
+    rejects: that is the serial outcome of the request at S. After ``PLANNING_SEARCH_TRIES`` routes met
+    by commits (0: at once), or a new airspace version each time, the search runs under the lock.
+    """
     now = time.time()
-    with ctx.locked() as uow:
-        airspace = ctx.view.airspace
-        problems = validate_intent(intent, ctx)
-        origin = dest = None
-        try:
-            origin = resolve_endpoint(airspace, intent.origin, "origin")
-        except InvalidInput as exc:
-            problems.append(exc.detail)
-        try:
-            dest = resolve_endpoint(airspace, intent.destination, "destination")
-        except InvalidInput as exc:
-            problems.append(exc.detail)
-        if origin is not None and dest is not None and _same_place(origin, dest):
-            problems.append("destination: the same place as the origin (a trip needs two distinct endpoints)")
-        if problems or origin is None or dest is None:
-            raise InvalidInput("invalid intent", problems)
-        band = altitude_band(intent, ctx)
-        mc = {**_mc_defaults(ctx), **intent.monte_carlo}
-        aircraft_type = (
-            intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
-        )
-        op_id = uuid.uuid4()
-        req = PlanRequest(
-            origin_xy=origin[1],
-            destination_xy=dest[1],
-            earliest_departure=intent.earliest_departure,
-            latest_departure=intent.latest_departure,
-            cruise_speed_mps=intent.cruise_speed_mps,
-            altitude_band=band,
-        )
-        route = None
-        reason = None
-        try:
-            route = plan(ctx, req)
-        except NoRoute as exc:
-            reason = f"no route: {exc.reason}"
-        seq = uow.next_seq()
-        rec = OperationRecord(
-            id=op_id,
-            owner=intent.owner,
-            state=OperationState.PLANNED if route is not None else OperationState.REJECTED,
-            ovn=new_ovn(),
-            version=1,
-            priority=intent.priority,
-            intent=_intent_json(intent),
-            origin_ref=origin[0],
-            destination_ref=dest[0],
-            origin_lonlat=origin[2],
-            destination_lonlat=dest[2],
-            earliest_departure=intent.earliest_departure,
-            latest_departure=intent.latest_departure,
-            cruise_speed_mps=intent.cruise_speed_mps,
-            aircraft_type=str(aircraft_type),
-            altitude_lower_m=band[0],
-            altitude_upper_m=band[1],
-            monte_carlo={**mc, "aircraft_type": str(aircraft_type)},
-            route=None if route is None else route_record(route, airspace.frame),
-            departure=None if route is None else float(route.departure),
-            arrival=None if route is None else float(route.arrival),
-            created_at=now,
-            updated_at=now,
-            deadline_at=now + ctx.settings.worker.contract_timeout_s,
-            seq=seq,
-            rejection_reason=reason,
-            decided_at=None if route is not None else now,
-        )
-        uow.operations.add(rec)
-        if route is None:
-            return rec
-        uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
-        job_id = uow.jobs.defer(
-            CONTRACT_TASK,
-            ctx.settings.worker.queue,
-            {"operation_id": str(op_id)},
-            lock=str(op_id),
-            priority=intent.priority,
-        )
-        uow.operations.set_job(op_id, job_id)
-        return replace(rec, job_id=job_id, job_stage=JobStage.QUEUED)
+    with ctx.view.mutex:  # this process's view: its searches take turns, other processes go on
+        for _ in range(ctx.settings.planning.search_tries):
+            ctx.presync()
+            version = ctx.view.airspace_version
+            if version is None:
+                break  # no airspace yet: the locked path says so
+            flight = _resolve(ctx, intent)
+            found = _search(ctx, flight.request)
+            ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
+            ctx.view.planner()
+            with ctx.locked() as uow:
+                if ctx.view.airspace_version == version and (
+                    isinstance(found, NoRoute) or still_clear(ctx, flight.request, found)
+                ):
+                    return _store(uow, ctx, intent, flight, found, now)
+        with ctx.locked() as uow:
+            flight = _resolve(ctx, intent)
+            return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+
+
+def _store(
+    uow: UnitOfWork, ctx: ServiceContext, intent: Intent, flight: _Flight, found: Route | NoRoute, now: float
+) -> OperationRecord:
+    """Store the operation (Planned with its corridor and queued contract job, or Rejected)."""
+    route = found if isinstance(found, Route) else None
+    airspace = ctx.view.base_airspace
+    band = flight.request.altitude_band
+    op_id = uuid.uuid4()
+    seq = uow.next_seq()
+    rec = OperationRecord(
+        id=op_id,
+        owner=intent.owner,
+        state=OperationState.PLANNED if route is not None else OperationState.REJECTED,
+        ovn=new_ovn(),
+        version=1,
+        priority=intent.priority,
+        intent=_intent_json(intent),
+        origin_ref=flight.origin[0],
+        destination_ref=flight.destination[0],
+        origin_lonlat=flight.origin[2],
+        destination_lonlat=flight.destination[2],
+        earliest_departure=intent.earliest_departure,
+        latest_departure=intent.latest_departure,
+        cruise_speed_mps=intent.cruise_speed_mps,
+        aircraft_type=flight.aircraft_type,
+        altitude_lower_m=band[0],
+        altitude_upper_m=band[1],
+        monte_carlo={**flight.monte_carlo, "aircraft_type": flight.aircraft_type},
+        route=None if route is None else route_record(route, airspace.frame),
+        departure=None if route is None else float(route.departure),
+        arrival=None if route is None else float(route.arrival),
+        created_at=now,
+        updated_at=now,
+        deadline_at=now + ctx.settings.worker.contract_timeout_s,
+        seq=seq,
+        rejection_reason=None if route is not None else f"no route: {found.reason}",
+        decided_at=None if route is not None else now,
+    )
+    uow.operations.add(rec)
+    if route is None:
+        return rec
+    uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
+    job_id = uow.jobs.defer(
+        CONTRACT_TASK,
+        ctx.settings.worker.queue,
+        {"operation_id": str(op_id)},
+        lock=str(op_id),
+        priority=intent.priority,
+    )
+    uow.operations.set_job(op_id, job_id)
+    return replace(rec, job_id=job_id, job_stage=JobStage.QUEUED)
 
 
 MIN_TRIP_M = 1.0  # endpoints closer than this (local metres) are one place
