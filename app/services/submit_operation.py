@@ -122,14 +122,23 @@ def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
         return exc
 
 
+def _still_holds(ctx: ServiceContext, flight: _Flight, found: Route | NoRoute, seen: int) -> bool:
+    """Under the lock: whether what a search at sequence ``seen`` found holds now. A route, when it is
+    still clear of what committed since; no route, only when nothing did (a commit may have freed
+    airspace: a contract narrower than the corridor it replaced, a rejection, a deleted constraint)."""
+    if isinstance(found, NoRoute):
+        return ctx.view.seq == seen
+    return still_clear(ctx, flight.request, found)
+
+
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
     """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route).
 
     The search runs without the airspace lock, against the view as last synced (sequence S); under the
     lock a route is stored only if it passes the planner's own check against everything committed
     since S (:func:`app.services.planning.still_clear`), else the search is tried again. No route at S
-    rejects: that is the serial outcome of the request at S. After ``PLANNING_SEARCH_TRIES`` routes met
-    by commits (0: at once), or a new airspace version each time, the search runs under the lock.
+    rejects only if nothing committed since S (a commit may have freed airspace); else the search is
+    tried again. After ``PLANNING_SEARCH_TRIES`` tries (0: at once), the search runs under the lock.
     """
     now = time.time()
     with ctx.view.mutex:  # this process's view: its searches take turns, other processes go on
@@ -138,14 +147,13 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
             version = ctx.view.airspace_version
             if version is None:
                 break  # no airspace yet: the locked path says so
+            seen = ctx.view.seq  # the snapshot the search sees
             flight = _resolve(ctx, intent)
             found = _search(ctx, flight.request)
             ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
             ctx.view.planner()
             with ctx.locked() as uow:
-                if ctx.view.airspace_version == version and (
-                    isinstance(found, NoRoute) or still_clear(ctx, flight.request, found)
-                ):
+                if ctx.view.airspace_version == version and _still_holds(ctx, flight, found, seen):
                     return _store(uow, ctx, intent, flight, found, now)
         with ctx.locked() as uow:
             flight = _resolve(ctx, intent)

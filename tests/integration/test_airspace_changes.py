@@ -687,6 +687,56 @@ def test_a_constraint_posted_during_an_unlocked_submission_search(container, mon
         assert len(ctx.view.index.obstacles(str(op.id))) == len(volumes(ctx, op.id))
 
 
+@pytest.mark.parametrize("commit_meanwhile", [True, False], ids=["a-commit-meanwhile", "nothing-meanwhile"])
+def test_no_route_found_without_the_lock_rejects_only_if_nothing_committed(
+    container, monkeypatch, commit_meanwhile
+):
+    """A new intent's unlocked search finds no route. If another process committed meanwhile (it may
+    have freed airspace), the intent is searched again, here finding its route; if nothing committed,
+    the no-route answer stands and the intent is rejected with its reason, after one search."""
+    from app.bootstrap import build
+    from app.domain.planning.route import NoRoute
+    from app.services import submit_operation as so
+    from app.services.constraints import add_constraint_and_propagate
+
+    ctx = container.ctx
+    ctx.presync()
+    other = build(container.settings)
+    frame = ctx.view.base_airspace.frame
+    real_plan = so.plan
+    searches = []
+
+    def searched(c, req):
+        searches.append(req)
+        if len(searches) > 1:
+            return real_plan(c, req)
+        if commit_meanwhile:  # a constraint over a vertiport this trip never uses
+            x, y = ctx.view.base_airspace.vertiport("7").xy
+            area = frame.geometry_to_wgs84(box(x - 30, y - 30, x + 30, y + 30))
+            _concurrently(
+                lambda: add_constraint_and_propagate(other.ctx, "elsewhere", Extent4D(area, T0, T0 + 600))
+            )
+        raise NoRoute("scripted: every departure in the window is blocked")
+
+    monkeypatch.setattr(so, "plan", searched)
+    intent = Intent(
+        origin=Endpoint(vertiport="0"),
+        destination=Endpoint(vertiport="2"),
+        earliest_departure=T0,
+        latest_departure=T0 + 300,
+        cruise_speed_mps=15.0,
+    )
+    try:
+        op = so.submit_operation(ctx, intent)
+    finally:
+        other.close()
+    if commit_meanwhile:
+        assert len(searches) == 2 and op.state is OperationState.PLANNED
+    else:
+        assert len(searches) == 1 and op.state is OperationState.REJECTED
+        assert op.rejection_reason == "no route: scripted: every departure in the window is blocked"
+
+
 def test_an_operation_changed_during_the_unlocked_search_stores_nothing_from_it(container, monkeypatch):
     """The operator changes the operation (another process) while its re-plan searches: the route
     found is dropped (the operation has another route version), the process's index gets the
