@@ -137,8 +137,9 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
     The search runs without the airspace lock, against the view as last synced (sequence S); under the
     lock a route is stored only if it passes the planner's own check against everything committed
     since S (:func:`app.services.planning.still_clear`), else the search is tried again. No route at S
-    rejects only if nothing committed since S (a commit may have freed airspace); else the search is
-    tried again. After ``PLANNING_SEARCH_TRIES`` tries (0: at once), the search runs under the lock.
+    rejects only if nothing committed since S (a commit may have freed airspace); else one search runs
+    under the lock (a no-route search is the costliest, it tries every departure). After
+    ``PLANNING_SEARCH_TRIES`` routes met by commits (0: at once), the search runs under the lock too.
     """
     now = time.time()
     with ctx.view.mutex:  # this process's view: its searches take turns, other processes go on
@@ -155,6 +156,8 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
             with ctx.locked() as uow:
                 if ctx.view.airspace_version == version and _still_holds(ctx, flight, found, seen):
                     return _store(uow, ctx, intent, flight, found, now)
+                if isinstance(found, NoRoute):
+                    break  # no route at S, but commits since: one exact search under the lock
         with ctx.locked() as uow:
             flight = _resolve(ctx, intent)
             return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)

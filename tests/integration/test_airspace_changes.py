@@ -692,8 +692,9 @@ def test_no_route_found_without_the_lock_rejects_only_if_nothing_committed(
     container, monkeypatch, commit_meanwhile
 ):
     """A new intent's unlocked search finds no route. If another process committed meanwhile (it may
-    have freed airspace), the intent is searched again, here finding its route; if nothing committed,
-    the no-route answer stands and the intent is rejected with its reason, after one search."""
+    have freed airspace), the intent is searched again under the lock, here finding its route; if
+    nothing committed, the no-route answer stands and the intent is rejected with its reason, after one
+    search."""
     from app.bootstrap import build
     from app.domain.planning.route import NoRoute
     from app.services import submit_operation as so
