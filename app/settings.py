@@ -77,7 +77,7 @@ class PlanningSettings(BaseSettings):
         3,
         ge=0,
         le=10,
-        description="searches without the airspace lock (each met by a commit) before one under it",
+        description="re-plan searches without the airspace lock (each met by a commit) before one under it",
     )
     reservation_width_m: float = Field(
         54.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"

@@ -1,5 +1,4 @@
-"""Use case: plan an intent (searched without the airspace lock, checked and stored under it), store it with
-its reservation, enqueue its contract."""
+"""Use case: plan an intent under the airspace lock, store it with its reservation, enqueue its contract."""
 
 from __future__ import annotations
 
@@ -17,7 +16,7 @@ from app.services.conversions import route_record
 from app.services.errors import InvalidInput
 from app.services.lifecycle import new_ovn
 from app.services.model import CONTRACT_TASK, Endpoint, Intent, JobStage, OperationRecord, OperationState
-from app.services.planning import PlanRequest, plan, reserve, still_clear
+from app.services.planning import PlanRequest, plan, reserve
 from app.services.ports import UnitOfWork
 
 Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
@@ -122,45 +121,19 @@ def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
         return exc
 
 
-def _still_holds(ctx: ServiceContext, flight: _Flight, found: Route | NoRoute, seen: int) -> bool:
-    """Under the lock: whether what a search at sequence ``seen`` found holds now. A route, when it is
-    still clear of what committed since; no route, only when nothing did (a commit may have freed
-    airspace: a contract narrower than the corridor it replaced, a rejection, a deleted constraint)."""
-    if isinstance(found, NoRoute):
-        return ctx.view.seq == seen
-    return still_clear(ctx, flight.request, found)
-
-
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
-    """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route).
+    """Plan and store one intent under the airspace lock. Returns the stored operation (Planned, or
+    Rejected when no route).
 
-    The search runs without the airspace lock, against the view as last synced (sequence S); under the
-    lock a route is stored only if it passes the planner's own check against everything committed
-    since S (:func:`app.services.planning.still_clear`), else the search is tried again. No route at S
-    rejects only if nothing committed since S (a commit may have freed airspace); else one search runs
-    under the lock (a no-route search is the costliest, it tries every departure). After
-    ``PLANNING_SEARCH_TRIES`` routes met by commits (0: at once), the search runs under the lock too.
+    The search runs under the lock, against the view synced to it. Searching without the lock and
+    checking under it (as the contract job's re-plans do) was measured in ``benchmarks/concurrency.py
+    --search-tries 0,3`` on the 2-core machine and lost: fewer acceptances when a stale "no route"
+    rejected, a slower POST when it searched again (README, "Who holds the airspace lock").
     """
     now = time.time()
-    with ctx.view.mutex:  # this process's view: its searches take turns, other processes go on
-        for _ in range(ctx.settings.planning.search_tries):
-            ctx.presync()
-            version = ctx.view.airspace_version
-            if version is None:
-                break  # no airspace yet: the locked path says so
-            seen = ctx.view.seq  # the snapshot the search sees
-            flight = _resolve(ctx, intent)
-            found = _search(ctx, flight.request)
-            ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
-            ctx.view.planner()
-            with ctx.locked() as uow:
-                if ctx.view.airspace_version == version and _still_holds(ctx, flight, found, seen):
-                    return _store(uow, ctx, intent, flight, found, now)
-                if isinstance(found, NoRoute):
-                    break  # no route at S, but commits since: one exact search under the lock
-        with ctx.locked() as uow:
-            flight = _resolve(ctx, intent)
-            return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+    with ctx.locked() as uow:
+        flight = _resolve(ctx, intent)
+        return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
 
 
 def _store(

@@ -10,7 +10,6 @@ import uuid
 
 import psycopg
 import pytest
-import shapely
 from shapely.geometry import box, mapping
 
 from app.domain.contract_check import zone_meets
@@ -638,104 +637,6 @@ def test_a_constraint_posted_during_an_unlocked_replan_search(container, monkeyp
         assert not any(zone_meets(operational_volume(v, frame), zone) for v in stored)
     with ctx.locked():  # the cached index holds exactly the operation's stored contract again
         assert len(ctx.view.index.obstacles(str(op.id))) == len(stored)
-
-
-@pytest.mark.parametrize("meets", [True, False], ids=["meets-the-route", "elsewhere"])
-def test_a_constraint_posted_during_an_unlocked_submission_search(container, monkeypatch, meets):
-    """A new intent's search runs without the airspace lock: a constraint another process commits
-    meanwhile (it must get the lock while the search is under way) is checked under the lock before the
-    route is stored. On the route found, the intent is searched again and planned around it; elsewhere,
-    the first route stands."""
-    from app.bootstrap import build
-    from app.services import submit_operation as so
-    from app.services.constraints import add_constraint_and_propagate
-
-    ctx = container.ctx
-    ctx.presync()
-    other = build(container.settings)  # a second process (an API replica) on the same database
-    frame = ctx.view.base_airspace.frame
-    routes, checks, posted = [], [], []
-    real_plan, real_check = so.plan, so.still_clear
-
-    def searched(c, req):
-        route = real_plan(c, req)
-        routes.append(route)
-        if len(routes) == 1:
-            if meets:  # a small box on the middle of the route found
-                x, y = shapely.LineString(route.waypoints).interpolate(0.5, normalized=True).coords[0]
-            else:  # over a vertiport this trip never uses
-                x, y = ctx.view.base_airspace.vertiport("7").xy
-            area = frame.geometry_to_wgs84(box(x - 30, y - 30, x + 30, y + 30))
-            _concurrently(
-                lambda: posted.append(
-                    add_constraint_and_propagate(other.ctx, "second", Extent4D(area, T0 - 600, T0 + 7200))[0]
-                )
-            )
-        return route
-
-    monkeypatch.setattr(so, "plan", searched)
-    monkeypatch.setattr(so, "still_clear", lambda *a: checks.append(real_check(*a)) or checks[-1])
-    try:
-        op = submit(ctx)
-    finally:
-        other.close()
-    assert checks == ([False, True] if meets else [True])
-    assert len(routes) == (2 if meets else 1)  # searched again only when the route was met
-    zone = constraint_nfz(posted[0], frame)
-    assert not any(zone_meets(operational_volume(v, frame), zone) for v in volumes(ctx, op.id))
-    with ctx.locked():  # the process's index holds the stored corridor
-        assert len(ctx.view.index.obstacles(str(op.id))) == len(volumes(ctx, op.id))
-
-
-@pytest.mark.parametrize("commit_meanwhile", [True, False], ids=["a-commit-meanwhile", "nothing-meanwhile"])
-def test_no_route_found_without_the_lock_rejects_only_if_nothing_committed(
-    container, monkeypatch, commit_meanwhile
-):
-    """A new intent's unlocked search finds no route. If another process committed meanwhile (it may
-    have freed airspace), the intent is searched again under the lock, here finding its route; if
-    nothing committed, the no-route answer stands and the intent is rejected with its reason, after one
-    search."""
-    from app.bootstrap import build
-    from app.domain.planning.route import NoRoute
-    from app.services import submit_operation as so
-    from app.services.constraints import add_constraint_and_propagate
-
-    ctx = container.ctx
-    ctx.presync()
-    other = build(container.settings)
-    frame = ctx.view.base_airspace.frame
-    real_plan = so.plan
-    searches = []
-
-    def searched(c, req):
-        searches.append(req)
-        if len(searches) > 1:
-            return real_plan(c, req)
-        if commit_meanwhile:  # a constraint over a vertiport this trip never uses
-            x, y = ctx.view.base_airspace.vertiport("7").xy
-            area = frame.geometry_to_wgs84(box(x - 30, y - 30, x + 30, y + 30))
-            _concurrently(
-                lambda: add_constraint_and_propagate(other.ctx, "elsewhere", Extent4D(area, T0, T0 + 600))
-            )
-        raise NoRoute("scripted: every departure in the window is blocked")
-
-    monkeypatch.setattr(so, "plan", searched)
-    intent = Intent(
-        origin=Endpoint(vertiport="0"),
-        destination=Endpoint(vertiport="2"),
-        earliest_departure=T0,
-        latest_departure=T0 + 300,
-        cruise_speed_mps=15.0,
-    )
-    try:
-        op = so.submit_operation(ctx, intent)
-    finally:
-        other.close()
-    if commit_meanwhile:
-        assert len(searches) == 2 and op.state is OperationState.PLANNED
-    else:
-        assert len(searches) == 1 and op.state is OperationState.REJECTED
-        assert op.rejection_reason == "no route: scripted: every departure in the window is blocked"
 
 
 def test_an_operation_changed_during_the_unlocked_search_stores_nothing_from_it(container, monkeypatch):
