@@ -107,46 +107,63 @@ class Flight:
 
 
 @dataclass
-class Summary:
-    flights: int = 0
-    deviated: int = 0
-    detected: int = 0
-    false_alarms: int = 0
+class Traffic:
+    """What the client's HTTP posts measured, collected by the posting threads under ``lock``."""
+
     reports_posted: int = 0
     batches: int = 0
     rejected_batches: int = 0
-    wall_s: float = 0.0
     post_latency_s: list[float] = field(default_factory=list)
-    detection_delay_s: list[float] = field(default_factory=list)
-    change_latency_s: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
-    ended: int = 0
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+
+@dataclass
+class Summary:
+    """One run of the client: every flight as the client saw it, the traffic, and the wall time (s).
+    The outcome figures (detections, false alarms, delays) are derived from the flights."""
+
+    flights: list[Flight]
+    traffic: Traffic
+    wall_s: float = 0.0
+
+    @property
+    def errors(self) -> list[str]:
+        return self.traffic.errors
 
     def to_dict(self) -> dict[str, Any]:
         def ms(x: float | None) -> float | None:
             return None if x is None else round(1000 * x, 1)
 
+        deviated = [f for f in self.flights if f.deviation is not None]
+        detected = [f for f in deviated if f.detected_at is not None]
+        delays = [
+            f.first_flagged - (f.departure + f.deviation.start_s)
+            for f in detected
+            if f.first_flagged is not None
+        ]
+        changes = [dt for f in self.flights for dt in f.change_latency_s]
+        t = self.traffic
         return {
-            "flights": self.flights,
-            "deviated": self.deviated,
-            "detected": self.detected,
-            "detected_share": (self.detected / self.deviated) if self.deviated else None,
-            "false_alarms": self.false_alarms,
-            "ended": self.ended,
-            "reports_posted": self.reports_posted,
-            "batches": self.batches,
-            "rejected_batches": self.rejected_batches,
+            "flights": len(self.flights),
+            "deviated": len(deviated),
+            "detected": len(detected),
+            "detected_share": (len(detected) / len(deviated)) if deviated else None,
+            "false_alarms": sum(f.false_alarm for f in self.flights),
+            "ended": sum(f.ended for f in self.flights),
+            "reports_posted": t.reports_posted,
+            "batches": t.batches,
+            "rejected_batches": t.rejected_batches,
             "wall_s": round(self.wall_s, 1),
-            "ingest_reports_per_s": round(self.reports_posted / self.wall_s, 1) if self.wall_s else None,
-            "post_p50_ms": ms(_pct(self.post_latency_s, 50)),
-            "post_p95_ms": ms(_pct(self.post_latency_s, 95)),
-            "detection_delay_p50_s": _round(_pct(self.detection_delay_s, 50)),
-            "detection_delay_p95_s": _round(_pct(self.detection_delay_s, 95)),
-            "detection_delay_max_s": _round(max(self.detection_delay_s) if self.detection_delay_s else None),
-            "state_change_p95_ms": ms(_pct(self.change_latency_s, 95)),
-            "state_change_max_ms": ms(max(self.change_latency_s) if self.change_latency_s else None),
-            "errors": self.errors[:10],
+            "ingest_reports_per_s": round(t.reports_posted / self.wall_s, 1) if self.wall_s else None,
+            "post_p50_ms": ms(_pct(t.post_latency_s, 50)),
+            "post_p95_ms": ms(_pct(t.post_latency_s, 95)),
+            "detection_delay_p50_s": _round(_pct(delays, 50)),
+            "detection_delay_p95_s": _round(_pct(delays, 95)),
+            "detection_delay_max_s": _round(max(delays) if delays else None),
+            "state_change_p95_ms": ms(_pct(changes, 95)),
+            "state_change_max_ms": ms(max(changes) if changes else None),
+            "errors": t.errors[:10],
         }
 
 
@@ -295,24 +312,16 @@ def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> 
         o["id"]: Flight(o["id"], o["ovn"], _parse(o["departure"]), o["state"], deviations.get(o["id"]))
         for o in ops
     }
-    summary = Summary(flights=len(ops), deviated=len(deviations))
+    traffic = Traffic()
     live = LiveFlight(aircraft, live_fleet(seed=args.seed), deviations)
     live.start()
     pool = ThreadPoolExecutor(args.threads)
     try:
-        _loop(client, live, flights, args, summary, pool)
+        wall_s = _loop(client, live, flights, args, traffic, pool)
     finally:
         pool.shutdown(wait=True)
         live.close()
-    for f in flights.values():
-        summary.false_alarms += f.false_alarm
-        summary.ended += f.ended
-        if f.deviation is not None and f.detected_at is not None:
-            summary.detected += 1
-            if f.first_flagged is not None:
-                summary.detection_delay_s.append(f.first_flagged - (f.departure + f.deviation.start_s))
-        summary.change_latency_s.extend(f.change_latency_s)
-    return summary
+    return Summary(list(flights.values()), traffic, wall_s)
 
 
 def _loop(
@@ -320,9 +329,10 @@ def _loop(
     live: Any,
     flights: dict[str, Flight],
     args: argparse.Namespace,
-    summary: Summary,
+    traffic: Traffic,
     pool: ThreadPoolExecutor,
-) -> None:
+) -> float:
+    """Fly until every flight is done; returns the wall seconds from the simulated clock's start."""
     wall0 = time.time()
     sim0 = max(wall0, live.t0 - args.activate_lead_s)  # the simulated clock starts here
     if sim0 > wall0 and args.speedup == 1.0:
@@ -346,7 +356,7 @@ def _loop(
             time.sleep(delay)
         for f in flights.values():
             if not f.activated and f.state == "Accepted" and target >= f.departure - args.activate_lead_s:
-                _activate(client, f, summary)
+                _activate(client, f, traffic)
             elif f.state in IN_FLIGHT:
                 f.activated = True
         adv = live.advance(target)  # BlueSky flies this interval while the last one's posts go out
@@ -366,7 +376,7 @@ def _loop(
                 client,
                 flights[k],
                 by_key.get(k, []),
-                summary,
+                traffic,
                 start + interval * i / len(keys),
                 k in arrived,
             )
@@ -380,31 +390,31 @@ def _loop(
         fut.result()
     if bar is not None:
         bar.close()
-    summary.wall_s = time.time() - wall0
+    return time.time() - wall0
 
 
 def _post_then_end(
-    client: Client, f: Flight, batch: list[Any], summary: Summary, due: float, end: bool
+    client: Client, f: Flight, batch: list[Any], traffic: Traffic, due: float, end: bool
 ) -> None:
     """At wall time ``due``: post the flight's batch (if any), then end it when it has arrived."""
     if (delay := due - time.time()) > 0:
         time.sleep(delay)
     if batch:
-        _post(client, f, batch, summary)
+        _post(client, f, batch, traffic)
     if end:
-        _end(client, f, summary)
+        _end(client, f, traffic)
 
 
-def _activate(client: Client, f: Flight, summary: Summary) -> None:
+def _activate(client: Client, f: Flight, traffic: Traffic) -> None:
     code, data, _ = client.post(f"/operations/{f.id}/activate", ovn=f.ovn)
     if code == 200:
         f.activated, f.state, f.ovn = True, data["state"], data["ovn"]
     else:
-        summary.errors.append(f"activate {f.id}: {code} {data.get('detail')}")
+        traffic.errors.append(f"activate {f.id}: {code} {data.get('detail')}")
         f.state = "activation failed"
 
 
-def _post(client: Client, f: Flight, batch: list[Any], summary: Summary) -> None:
+def _post(client: Client, f: Flight, batch: list[Any], traffic: Traffic) -> None:
     if f.state not in IN_FLIGHT:
         return
     body = {
@@ -421,14 +431,14 @@ def _post(client: Client, f: Flight, batch: list[Any], summary: Summary) -> None
         ]
     }
     code, data, dt = client.post(f"/operations/{f.id}/telemetry", body)
-    with summary.lock:
-        summary.batches += 1
-        summary.post_latency_s.append(dt)
+    with traffic.lock:
+        traffic.batches += 1
+        traffic.post_latency_s.append(dt)
         if code != 200:
-            summary.rejected_batches += 1
-            summary.errors.append(f"telemetry {f.id}: {code} {data.get('detail')}")
+            traffic.rejected_batches += 1
+            traffic.errors.append(f"telemetry {f.id}: {code} {data.get('detail')}")
             return
-        summary.reports_posted += len(batch)
+        traffic.reports_posted += len(batch)
     before, after = f.state, data["state"]
     f.state, f.ovn = after, data.get("ovn", f.ovn)
     t_end = batch[-1].time
@@ -445,11 +455,11 @@ def _post(client: Client, f: Flight, batch: list[Any], summary: Summary) -> None
             f.detected_at, f.first_flagged = t_end, first
 
 
-def _end(client: Client, f: Flight, summary: Summary) -> None:
+def _end(client: Client, f: Flight, traffic: Traffic) -> None:
     if f.state not in IN_FLIGHT:
         return
     code, data, _ = client.post(f"/operations/{f.id}/end", ovn=f.ovn)
     if code == 200:
         f.ended, f.state = True, data["state"]
     else:
-        summary.errors.append(f"end {f.id}: {code} {data.get('detail')}")
+        traffic.errors.append(f"end {f.id}: {code} {data.get('detail')}")

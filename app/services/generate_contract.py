@@ -46,10 +46,13 @@ log = logging.getLogger(__name__)
 
 
 def monte_carlo_settings(op: OperationRecord) -> MonteCarloSettings:
-    """The operation's Monte-Carlo settings (unknown keys are ignored), flown mid-band."""
+    """The operation's Monte-Carlo settings (unknown keys are ignored), flown mid-band. The seed is the
+    operation's plus its re-plan count: a re-plan after a refused contract draws a new fleet (the same
+    route with the same draws would be refused again), and every run of one history is reproducible."""
     names = {f.name for f in dataclasses.fields(MonteCarloSettings)}
     kwargs = {k: v for k, v in op.monte_carlo.items() if k in names and k != "wind"}
     kwargs["aircraft_type"] = op.aircraft_type
+    kwargs["seed"] = int(kwargs.get("seed", 0)) + op.replans
     kwargs.setdefault("altitude_m", (op.altitude_lower_m + op.altitude_upper_m) / 2.0)
     return MonteCarloSettings(**kwargs)
 
