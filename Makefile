@@ -30,8 +30,9 @@ run: migrate  ## migrations, demo airspace, API + worker in the foreground (Ctrl
 lint: deps
 	$(PYTHON) -m ruff check .
 	lint-imports
+	$(PYTHON) -m mypy
 
-test: sysdeps lint db  ## Debian packages, ruff, import contracts, then pytest against a real PostGIS (throwaway database)
+test: sysdeps lint db  ## Debian packages, ruff, import contracts, mypy, then pytest against a real PostGIS (throwaway database)
 	$(PYTHON) -m pytest
 
 openapi: deps  ## regenerate openapi/openapi.json from the app

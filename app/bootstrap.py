@@ -73,8 +73,11 @@ def run_worker(settings: Settings | None = None) -> None:
             app = jobs.make_app(conf, decide)
             outbox = partial(run_outbox, container.engine, conf.uss, conf.auth)
 
-            def janitor() -> int:  # stuck Planned operations, and flights that stopped reporting
-                return reject_stuck(ctx) + check_silent(ctx)
+            def janitor() -> dict[str, int]:  # stuck contract jobs, and flights that stopped reporting
+                return {
+                    "stuck operation(s) rejected": reject_stuck(ctx),
+                    "silent flight(s) changed": check_silent(ctx),
+                }
 
             asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
     finally:

@@ -4,7 +4,8 @@ Jobs are enqueued by the API inside its own transaction (``JobRepository.defer``
 SQL function); this module only *runs* them. The composition root (:func:`app.bootstrap.run_worker`)
 says what the task does (``decide``) and what else runs beside the worker: a janitor loop that retries
 the jobs of dead workers (no heartbeat for ``WORKER_STALLED_AFTER_S``) and then runs ``janitor_round``
-(reject operations whose contract cannot be decided), and any ``background`` loops (the F3548 outbox).
+(reject operations whose contract cannot be decided, move silent flights on), and any ``background``
+loops (the F3548 outbox).
 """
 
 from __future__ import annotations
@@ -41,8 +42,11 @@ def make_app(settings: Settings, decide: Decide) -> procrastinate.App:
     return app
 
 
-async def janitor(app: procrastinate.App, w: WorkerSettings, janitor_round: Callable[[], int]) -> None:
-    """Every ``janitor_interval_s``: retry stalled jobs, then ``janitor_round`` (in a thread)."""
+async def janitor(
+    app: procrastinate.App, w: WorkerSettings, janitor_round: Callable[[], dict[str, int]]
+) -> None:
+    """Every ``janitor_interval_s``: retry stalled jobs, then ``janitor_round`` (in a thread), which says
+    how many of what it changed (logged when any)."""
     while True:
         await asyncio.sleep(w.janitor_interval_s)
         try:
@@ -54,9 +58,9 @@ async def janitor(app: procrastinate.App, w: WorkerSettings, janitor_round: Call
                     await app.job_manager.retry_job(job)
                 except Exception as exc:  # another janitor may have retried it first
                     log.info("job %s: retry skipped (%s)", job.id, exc)
-            n = await asyncio.to_thread(janitor_round)
-            if n:
-                log.warning("rejected %d stuck operation(s)", n)
+            done = await asyncio.to_thread(janitor_round)
+            if any(done.values()):
+                log.warning("janitor: %s", ", ".join(f"{n} {what}" for what, n in done.items() if n))
         except Exception:
             log.exception("janitor round failed (will retry)")
 
@@ -64,7 +68,7 @@ async def janitor(app: procrastinate.App, w: WorkerSettings, janitor_round: Call
 async def run_worker(
     app: procrastinate.App,
     w: WorkerSettings,
-    janitor_round: Callable[[], int],
+    janitor_round: Callable[[], dict[str, int]],
     background: Sequence[Background] = (),
 ) -> None:
     """Run the worker (one job at a time) with the janitor and ``background`` loops until a signal."""

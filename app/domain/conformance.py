@@ -44,6 +44,7 @@ from typing import Protocol
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 
 from app.domain.volumes import OperationalVolume
 
@@ -120,18 +121,18 @@ class Reports:
     @classmethod
     def of(
         cls,
-        t: Sequence[float],
-        x: Sequence[float],
-        y: Sequence[float],
-        alt: Sequence[float],
-        accuracy_h_m: Sequence[float] | None = None,
-        accuracy_v_m: Sequence[float] | None = None,
-        ground_speed_mps: Sequence[float] | None = None,
+        t: ArrayLike,
+        x: ArrayLike,
+        y: ArrayLike,
+        alt: ArrayLike,
+        accuracy_h_m: ArrayLike | None = None,
+        accuracy_v_m: ArrayLike | None = None,
+        ground_speed_mps: ArrayLike | None = None,
     ) -> Reports:
-        n = len(t)
+        n = np.size(t)
         nan = np.full(n, np.nan)
 
-        def arr(v: Sequence[float] | None) -> np.ndarray:
+        def arr(v: ArrayLike | None) -> np.ndarray:
             return nan.copy() if v is None else np.asarray(v, dtype=float).reshape(n)
 
         order = np.argsort(np.asarray(t, dtype=float), kind="stable")

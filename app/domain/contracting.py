@@ -292,11 +292,11 @@ def fit_progress_groups(
         fly = np.flatnonzero(flying[k]) if flying[k].any() else np.arange(n_all)
         prog = job.progress(pts[k, fly], traces.active[k, fly])
         ranked = fly[np.argsort(prog, kind="stable")]
-        nxt = min(k + 1, len(traces.t) - 1)
+        k_next = min(int(k) + 1, len(traces.t) - 1)
         for lo, hi in _group_bounds(len(ranked), group_size):
             m = ranked[lo : hi + 1]
             f = fit_ellipse(float(times[k]), pts[k, m], rng, settings)
-            d = (pts[nxt, m] - pts[k, m]).mean(axis=0)
+            d = (pts[k_next, m] - pts[k, m]).mean(axis=0)
             out.append(GroupFit(int(k), f, (float(d[0]), float(d[1]))))
     out.sort(key=lambda g: g.k)
     return out
@@ -340,7 +340,7 @@ def sweep_hulls(vertices: np.ndarray) -> np.ndarray:
     return shapely.convex_hull(shapely.multipoints(pairs))
 
 
-def _outline(hulls: Sequence[shapely.Geometry]) -> shapely.Polygon:
+def _outline(hulls: Sequence[shapely.Geometry] | np.ndarray) -> shapely.Polygon:
     geom = shapely.union_all(np.asarray(hulls))
     if geom.geom_type != "Polygon":  # should not happen: consecutive hulls overlap
         geom = shapely.convex_hull(geom)
@@ -403,10 +403,10 @@ def build_contract(
         for block in cohorts:
             inwin = (t[block.rows] >= lo - 1e-9) & (t[block.rows] <= hi + 1e-9)
             if inwin.any():
-                mine = np.flatnonzero(inwin)
-                extra += _sample_ellipses([f.ellipse for f in block.fits], mine, block.pieces)
+                rows = np.flatnonzero(inwin)
+                extra += _sample_ellipses([f.ellipse for f in block.fits], rows, block.pieces)
                 cverts = ellipse_vertices([f.ellipse for f in block.fits])
-                hulls.append(sweep_hulls(_sample_vertices(cverts, mine, block.pieces)))
+                hulls.append(sweep_hulls(_sample_vertices(cverts, rows, block.pieces)))
         if arrival is not None and not traces.flying[sel].all():
             ax, ay, ar = arrival
             pad = Ellipse(t=float(t[sel[-1]]), mean=(ax, ay), cov=((ar * ar, 0.0), (0.0, ar * ar)), z=1.0)

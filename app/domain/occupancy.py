@@ -250,6 +250,7 @@ class OccupancyIndex:
         """Obstacles overlapping [t0, t1] (and the altitude band) whose footprint lies within
         ``distance_m`` of ``geom`` (intersecting when 0). Uses one STRtree per time bin."""
         found: set[int] = set()
+        bins: Iterable[int]
         if math.isfinite(t0) and math.isfinite(t1):
             bins = range(math.floor(t0 / self.bin_s), math.floor(t1 / self.bin_s) + 1)
             if len(bins) > 4 * len(self._bins) + 8:
@@ -374,7 +375,7 @@ def reservation_obstacles(
             altitude_upper_m=hi_alt,
         )
 
-    out = []
+    out: list[Obstacle4D] = []
     t = dep
     stop = end + arrival_tail_s
     while t < stop or not out:

@@ -73,6 +73,7 @@ from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from app.domain.bounds import above, at_least
 from app.domain.geo import LocalFrame
@@ -235,8 +236,8 @@ def clean_waypoints(xy: np.ndarray, tol_m: float = 0.5, min_leg_m: float = 20.0)
     return np.array(out)
 
 
-def _merge_short_legs(pts: np.ndarray, min_leg_m: float) -> np.ndarray:
-    pts = [np.asarray(p, dtype=float) for p in pts]
+def _merge_short_legs(xy: np.ndarray, min_leg_m: float) -> np.ndarray:
+    pts = [np.asarray(p, dtype=float) for p in xy]
     changed = True
     while changed and len(pts) > 2:
         changed = False
@@ -438,7 +439,7 @@ def initial_fleet(job: SimulationJob, rng: np.random.Generator) -> FleetState:
     return FleetState(xy, np.ones(n, dtype=np.int64), draw_speeds(job, rng, n))
 
 
-def allocate(counts: Sequence[int], n_new: int) -> np.ndarray:
+def allocate(counts: ArrayLike, n_new: int) -> np.ndarray:
     """Largest-remainder allocation of ``n_new`` in proportion to ``counts`` (ties: lower index first)."""
     c = np.asarray(counts, dtype=np.int64)
     total = int(c.sum())

@@ -157,8 +157,9 @@ class Volume4D:
         return out
 
     @classmethod
-    def from_f3548(cls, d: Mapping[str, Any]) -> Volume4D:
-        """Parse an F3548-21 ``Volume4D`` dict; raises :class:`Volume4DError` naming the bad field."""
+    def from_f3548(cls, d: object) -> Volume4D:
+        """Parse an F3548-21 ``Volume4D`` dict (any JSON value is checked); raises
+        :class:`Volume4DError` naming the bad field."""
         if not isinstance(d, Mapping):
             raise Volume4DError("Volume4D must be an object")
         vol = d.get("volume")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, replace
-from typing import Any
+from typing import Any, TypeGuard
 
 from app.domain.contract_check import CommitFacts, Violation, check_contract
 from app.domain.occupancy import Obstacle4D
@@ -39,7 +39,7 @@ REPLAN_CAUSES = ("constraint", "airspace", "modification")
 DEPARTURE_LEAD_S = 30.0  # a re-planned route departs at least this long after the re-plan
 
 
-def pending(op: OperationRecord | None) -> bool:
+def pending(op: OperationRecord | None) -> TypeGuard[OperationRecord]:
     """True when the contract job has a decision to make for ``op``."""
     return op is not None and op.contract_pending
 

@@ -94,7 +94,7 @@ def ellipses_from_json(items: list[dict[str, Any]], frame: LocalFrame) -> tuple[
 def volume_records(
     operation_id: UUID,
     kind: VolumeKind,
-    items: Sequence[OperationalVolume] | Sequence[Obstacle4D],
+    items: Sequence[OperationalVolume | Obstacle4D],
     frame: LocalFrame,
 ) -> list[VolumeRecord]:
     """Local-frame volumes (OperationalVolume or Obstacle4D: footprint, times, altitudes) as WGS84 records."""

@@ -13,28 +13,32 @@ from __future__ import annotations
 from typing import Any
 from uuid import UUID
 
+from app.services.context import ServiceContext
 from app.services.errors import NotFound
 from app.services.flight_records import OperatorEvent
 from app.services.model import OperationRecord
+from app.services.ports import UnitOfWork
 
 MAX_PAGE = 1000
 
 
-def record_event(uow: Any, op: OperationRecord, kind: str, payload: dict[str, Any]) -> OperatorEvent:
+def record_event(uow: UnitOfWork, op: OperationRecord, kind: str, payload: dict[str, Any]) -> OperatorEvent:
     """Store an event for ``op``'s owner in ``uow``'s transaction; subscribers get it at commit."""
     event = uow.events.add(op.owner, op.id, kind, payload)
     uow.notify_event(op.owner, event.id)
     return event
 
 
-def events_after(ctx: Any, owner: str, after_id: int = 0, limit: int = MAX_PAGE) -> list[OperatorEvent]:
+def events_after(
+    ctx: ServiceContext, owner: str, after_id: int = 0, limit: int = MAX_PAGE
+) -> list[OperatorEvent]:
     """The owner's events with id > ``after_id``, oldest first."""
     with ctx.uow() as uow:
         return uow.events.after(owner, after_id, min(limit, MAX_PAGE))
 
 
 def operation_events(
-    ctx: Any, operation_id: UUID, owner: str | None, after_id: int = 0, limit: int = MAX_PAGE
+    ctx: ServiceContext, operation_id: UUID, owner: str | None, after_id: int = 0, limit: int = MAX_PAGE
 ) -> list[OperatorEvent]:
     """One operation's event history (404 unknown; ``owner`` set: 404 for another owner's)."""
     with ctx.uow() as uow:

@@ -24,7 +24,6 @@ from __future__ import annotations
 import time
 import uuid
 from dataclasses import dataclass
-from typing import Any
 from uuid import UUID
 
 from app.domain import f3548_rules as rules
@@ -40,7 +39,8 @@ from app.services.flight_planning_checks import (
     parse_extent,
 )
 from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
-from app.services.ports import JsonDict
+from app.services.model import OperationRecord
+from app.services.ports import JsonDict, UnitOfWork
 
 API_NAME = "Flight Planning Automated Testing Interface"
 API_VERSION = "v0.7.0"
@@ -169,7 +169,7 @@ def _repeat(earlier: tuple[str, UUID | None, JsonDict], kind: str, flight_plan_i
 
 
 def _plan(
-    uow: Any,
+    uow: UnitOfWork,
     ctx: ServiceContext,
     owner: str,
     flight_plan_id: UUID,
@@ -177,7 +177,7 @@ def _plan(
     style: str,
     priority: int,
     target: str,
-    op: Any,
+    op: OperationRecord | None,
     current: str | None,
 ) -> Outcome:
     keep = None if op is None else op.id

@@ -147,14 +147,11 @@ def conflicts(
         theirs = by_op[op_id]
         if rules.any_conflict(new, theirs):
             facts.append(rules.ConflictFact(str(op_id), int(op.priority), rules.any_conflict(old, theirs)))
-    for rec in uow.foreign_intents.overlapping(envelope.area, envelope.time_start, envelope.time_end):
-        theirs = [Volume4D.from_f3548(d) for d in rec.volumes]
+    for foreign in uow.foreign_intents.overlapping(envelope.area, envelope.time_start, envelope.time_end):
+        theirs = [Volume4D.from_f3548(d) for d in foreign.volumes]
         if rules.any_conflict(new, theirs):
-            facts.append(
-                rules.ConflictFact(
-                    f"{rec.manager}:{rec.id}", int(rec.priority), rules.any_conflict(old, theirs)
-                )
-            )
+            key = f"{foreign.manager}:{foreign.id}"
+            facts.append(rules.ConflictFact(key, int(foreign.priority), rules.any_conflict(old, theirs)))
     return facts
 
 

@@ -10,20 +10,21 @@ it runs out. The off-nominal volume starts now at the last reported position
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import numpy as np
 
 from app.domain.conformance import FlightState, Schedule, gap_violation, next_state
 from app.services import off_nominal
+from app.services.context import ServiceContext
 from app.services.model import OperationRecord, OperationState, VolumeKind
+from app.services.ports import UnitOfWork
 from app.services.promise import operation_frame
 from app.services.telemetry import monitor_settings
 
 SILENT_STATES = (OperationState.ACTIVATED, OperationState.NONCONFORMING, OperationState.CONTINGENT)
 
 
-def check_silent(ctx: Any, now: float | None = None) -> int:
+def check_silent(ctx: ServiceContext, now: float | None = None) -> int:
     """Flights silent for longer than CONFORMANCE_MAX_GAP_S: Activated -> Nonconforming, and
     Nonconforming -> Contingent after CONFORMANCE_CONTINGENT_AFTER_S; a silent off-nominal flight's
     off-nominal volume is renewed (grown by the silence) before it runs out. Returns the changes made."""
@@ -66,7 +67,7 @@ def check_silent(ctx: Any, now: float | None = None) -> int:
     return changed
 
 
-def _running_out(uow: Any, op: OperationRecord, now: float, horizon_s: float) -> bool:
+def _running_out(uow: UnitOfWork, op: OperationRecord, now: float, horizon_s: float) -> bool:
     """An off-nominal flight whose off-nominal volume covers less than half a horizon from now."""
     if op.state is OperationState.ACTIVATED:
         return False
@@ -74,7 +75,7 @@ def _running_out(uow: Any, op: OperationRecord, now: float, horizon_s: float) ->
     return not current or max(v.time_end for v in current) < now + horizon_s / 2.0
 
 
-def _stored_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:
+def _stored_last(uow: UnitOfWork, op: OperationRecord, now: float) -> dict[str, float]:
     rec = uow.telemetry.latest(op.id)
     assert rec is not None and op.route is not None
     frame = operation_frame(op)
@@ -93,7 +94,7 @@ def _stored_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:
     }
 
 
-def _nominal_last(uow: Any, op: OperationRecord, now: float) -> dict[str, float]:
+def _nominal_last(uow: UnitOfWork, op: OperationRecord, now: float) -> dict[str, float]:
     """No report ever: the nominal position now, with the whole schedule tolerance as its accuracy."""
     assert op.route is not None
     frame = operation_frame(op)

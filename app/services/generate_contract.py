@@ -26,7 +26,7 @@ from app.domain.contract_check import summary
 from app.domain.contracting import ContractResult
 from app.domain.contracting import generate_contract as fit_contract
 from app.domain.fitting import FitSettings
-from app.domain.planning.route import NoRoute
+from app.domain.planning.route import NoRoute, Route
 from app.domain.simulation import MonteCarloSettings, Simulator
 from app.domain.volumes import Contract
 from app.services import contract_commit as commit
@@ -153,11 +153,11 @@ def _replanned(ctx: ServiceContext, op: OperationRecord, why: str | None) -> Ope
     with ctx.view.mutex:  # the search takes the operation out of this process's index: no one else plans
         for _ in range(ctx.settings.planning.search_tries):
             airspace = ctx.view.airspace_version
+            found: Route | NoRoute
             try:
-                req, route = commit.replan_route(ctx, op)
-                missing: NoRoute | None = None
+                req, found = commit.replan_route(ctx, op)
             except NoRoute as exc:
-                route, missing = None, exc
+                found = exc
             except BaseException:
                 ctx.view.invalidate()
                 raise
@@ -169,10 +169,10 @@ def _replanned(ctx: ServiceContext, op: OperationRecord, why: str | None) -> Ope
                     restore_own(ctx, uow, op.id)  # overtaken (changed, decided): nothing stored here
                     return None
                 if ctx.view.airspace_version == airspace:
-                    if missing is not None:
-                        return commit.fail(uow, ctx, cur, no_route(missing))
-                    if still_clear(ctx, req, route):
-                        commit.store_replan(uow, ctx, cur, route, counted)
+                    if isinstance(found, NoRoute):
+                        return commit.fail(uow, ctx, cur, no_route(found))
+                    if still_clear(ctx, req, found):
+                        commit.store_replan(uow, ctx, cur, found, counted)
                         return None
             log.info("operation %s: a commit met the re-planned route; planning again", op.id)
         with ctx.locked() as uow:

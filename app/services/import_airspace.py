@@ -46,4 +46,6 @@ def current_airspace(ctx: ServiceContext) -> tuple[int, JsonDict, float]:
         if state.airspace_id is None:
             raise NoAirspace()
         stored = uow.airspaces.get(state.airspace_id)
+        if stored is None:
+            raise NoAirspace()
     return stored.id, stored.scenario, stored.imported_at

@@ -12,17 +12,19 @@ import functools
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any
 from uuid import UUID
 
 import numpy as np
 
+from app.domain.conformance import Promise as PromisedModel
 from app.domain.conformance import Schedule
 from app.domain.flight_model import FlightModel, FlightModelError
 from app.domain.geo import LocalFrame
 from app.domain.volumes import OperationalVolume
+from app.services.context import ServiceContext
 from app.services.errors import Conflict
 from app.services.model import OperationRecord, VolumeKind
+from app.services.ports import UnitOfWork
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,7 +34,7 @@ class Promise:
     frame: LocalFrame
     volumes: tuple[OperationalVolume, ...]
     schedule: Schedule
-    model: Any  # FlightModel, or a stand-in with along_track_tolerance_m and initial_radius_m
+    model: PromisedModel  # the stored FlightModel, or the service's default promise
     time_start: float
     time_end: float
 
@@ -51,7 +53,7 @@ class PromiseCache:
         self._items: OrderedDict[tuple[UUID, int | None, float | None], Promise] = OrderedDict()
         self._mutex = threading.Lock()
 
-    def get(self, uow: Any, op: OperationRecord, ctx: Any) -> Promise:
+    def get(self, uow: UnitOfWork, op: OperationRecord, ctx: ServiceContext) -> Promise:
         # the contract changes only with a new route version (re-plan, modification) or a new
         # departure; a state change (new OVN and version) keeps it
         key = (op.id, op.contract_route_version, op.departure)
@@ -84,7 +86,7 @@ def _frame(lon: float, lat: float) -> LocalFrame:
     return LocalFrame(lon, lat)
 
 
-def load_promise(uow: Any, op: OperationRecord, ctx: Any) -> Promise:
+def load_promise(uow: UnitOfWork, op: OperationRecord, ctx: ServiceContext) -> Promise:
     """The operation's contract OVs, schedule and flight model, in a frame centred on its origin."""
     if op.route is None:
         raise Conflict(f"operation {op.id} has no route")
@@ -115,7 +117,7 @@ def load_promise(uow: Any, op: OperationRecord, ctx: Any) -> Promise:
     )
 
 
-def flight_model_of(uow: Any, op: OperationRecord, ctx: Any) -> Any:
+def flight_model_of(uow: UnitOfWork, op: OperationRecord, ctx: ServiceContext) -> PromisedModel:
     """The contract's stated flight model, or (contracts from before it was stored) the service's
     planning promise: schedule keeping within PLANNING_ALONG_TRACK_TOLERANCE_M from the MC take-off disc."""
     if op.flight_model:

@@ -62,7 +62,7 @@ def list_operations(
     ctx: ServiceContext, state: OperationState | None, owner: str | None, limit: int, offset: int
 ) -> list[OperationRecord]:
     with ctx.uow() as uow:
-        return uow.operations.list(state=state, owner=owner, limit=limit, offset=offset)
+        return uow.operations.page(state=state, owner=owner, limit=limit, offset=offset)
 
 
 def get_contract(ctx: ServiceContext, operation_id: UUID) -> tuple[OperationRecord, list[VolumeRecord]]:

@@ -171,7 +171,7 @@ def _store(
         updated_at=now,
         deadline_at=now + ctx.settings.worker.contract_timeout_s,
         seq=seq,
-        rejection_reason=None if route is not None else f"no route: {found.reason}",
+        rejection_reason=f"no route: {found.reason}" if isinstance(found, NoRoute) else None,
         decided_at=None if route is not None else now,
     )
     uow.operations.add(rec)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any
 from uuid import UUID
 
 import numpy as np
@@ -32,6 +31,7 @@ from app.domain.conformance import (
 from app.domain.conformance import ConformanceSettings as MonitorSettings
 from app.domain.geo import LocalFrame
 from app.services import off_nominal
+from app.services.context import ServiceContext
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
 from app.services.flight_records import FlightStatus, PositionReport, TelemetryRecord
 from app.services.model import OperationRecord, OperationState
@@ -140,7 +140,9 @@ def life_of(
     return start, promise.time_end + settings.end_grace_s
 
 
-def ingest(ctx: Any, operation_id: UUID, owner: str | None, reports: list[PositionReport]) -> IngestResult:
+def ingest(
+    ctx: ServiceContext, operation_id: UUID, owner: str | None, reports: list[PositionReport]
+) -> IngestResult:
     """Store and check one batch (module docstring). ``owner`` None: no ownership check (auth off)."""
     settings = ctx.settings.conformance
     validate(reports, settings, time.time())
@@ -152,7 +154,7 @@ def ingest(ctx: Any, operation_id: UUID, owner: str | None, reports: list[Positi
 
 
 def _ingest(
-    ctx: Any, operation_id: UUID, owner: str | None, reports: list[PositionReport], locked: bool
+    ctx: ServiceContext, operation_id: UUID, owner: str | None, reports: list[PositionReport], locked: bool
 ) -> IngestResult | None:
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
@@ -240,7 +242,7 @@ def _last_report(local: Reports) -> dict[str, float]:
 
 
 def telemetry_after(
-    ctx: Any, operation_id: UUID, owner: str | None, after: float | None, limit: int = 1000
+    ctx: ServiceContext, operation_id: UUID, owner: str | None, after: float | None, limit: int = 1000
 ) -> tuple[OperationRecord, list[TelemetryRecord]]:
     """Stored reports of one operation after ``after`` (POSIX s), oldest first."""
     with ctx.uow() as uow:
@@ -253,11 +255,11 @@ def telemetry_after(
 
 
 def latest_positions(
-    ctx: Any, limit: int = 2000
+    ctx: ServiceContext, limit: int = 2000
 ) -> list[tuple[OperationRecord, TelemetryRecord | None, str | None]]:
     """Operations in flight with their newest report and why they are off-nominal (the map's live layer)."""
     with ctx.uow() as uow:
-        ops = [o for s in IN_FLIGHT for o in uow.operations.list(state=s, limit=limit)]
+        ops = [o for s in IN_FLIGHT for o in uow.operations.page(state=s, limit=limit)]
         latest = uow.telemetry.latest_of([o.id for o in ops])
         why = {o.id: (uow.flight.get(o.id) or FlightStatus()).conformance_reason for o in ops}
     return [(o, latest.get(o.id), why[o.id]) for o in ops]

@@ -13,6 +13,7 @@ from typing import Any
 from uuid import UUID
 
 from app.domain.volume4d import f3548_time
+from app.services.context import ServiceContext
 from app.services.errors import Conflict, NotFound, ServiceError
 from app.services.model import OperationState
 
@@ -60,7 +61,7 @@ def accuracy_v(metres: float | None) -> str:
     return next((name for bound, name in VERTICAL if metres <= bound), "VA150mPlus")
 
 
-def get_telemetry(ctx: Any, intent_id: UUID, next_in_s: float = 1.0) -> dict[str, Any]:
+def get_telemetry(ctx: ServiceContext, intent_id: UUID, next_in_s: float = 1.0) -> dict[str, Any]:
     """The ``GetOperationalIntentTelemetryResponse`` of one of our off-nominal intents."""
     with ctx.uow() as uow:
         op = uow.operations.get(intent_id)

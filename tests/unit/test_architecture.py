@@ -111,3 +111,40 @@ def test_the_database_adapters_implement_the_ports():
     assert attributes <= set(UnitOfWork.__init__.__code__.co_names) | set(
         UnitOfWork.__enter__.__code__.co_names
     )
+
+
+SEAM_PARAMETERS = {"ctx": "ServiceContext", "uow": "UnitOfWork"}
+
+
+def _seam_annotations(source: str) -> list[tuple[str, str, str]]:
+    """(function, parameter, annotation) of every ``ctx`` / ``uow`` parameter in ``source``."""
+    import ast
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            for a in node.args.posonlyargs + node.args.args + node.args.kwonlyargs:
+                if a.arg in SEAM_PARAMETERS:
+                    found.append((node.name, a.arg, "" if a.annotation is None else ast.unparse(a.annotation)))
+    return found
+
+
+def test_the_use_cases_take_a_typed_context_and_unit_of_work():
+    """mypy checks the calls; this keeps the seams from going back to ``Any`` (or no annotation)."""
+    wrong = [
+        f"{path.name}:{fn}({arg}: {ann or '?'})"
+        for path in sorted(SERVICES.glob("*.py"))
+        for fn, arg, ann in _seam_annotations(path.read_text())
+        if ann != SEAM_PARAMETERS[arg]
+    ]
+    assert wrong == []
+
+
+def test_the_seam_check_can_fail():
+    bad = "def f(ctx: Any, uow) -> None: ...\ndef g(ctx: ServiceContext, uow: UnitOfWork) -> None: ..."
+    assert _seam_annotations(bad) == [
+        ("f", "ctx", "Any"),
+        ("f", "uow", ""),
+        ("g", "ctx", "ServiceContext"),
+        ("g", "uow", "UnitOfWork"),
+    ]

@@ -23,7 +23,7 @@ def get_row(conn: Connection, table: Table, key: Any, for_update: bool = False) 
 def upsert_row(conn: Connection, table: Table, values: dict[str, Any]) -> None:
     """INSERT ``values``; on a clash of ``id``, UPDATE the other given columns and ``updated_at = now()``."""
     stmt = pg_insert(table).values(**values)
-    update_cols = {k: stmt.excluded[k] for k in values if k != "id"}
+    update_cols: dict[str, Any] = {k: stmt.excluded[k] for k in values if k != "id"}
     update_cols["updated_at"] = func.now()
     conn.execute(stmt.on_conflict_do_update(index_elements=[table.c.id], set_=update_cols))
 

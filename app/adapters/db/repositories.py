@@ -201,7 +201,7 @@ class OperationRepository(KeyedRepository[OperationRecord]):
             .values(job_stage=JobStage(stage).value, job_progress=progress)
         )
 
-    def list(
+    def page(
         self, state: OperationState | None = None, owner: str | None = None, limit: int = 100, offset: int = 0
     ) -> list[OperationRecord]:
         q = select(t.operations).order_by(t.operations.c.created_at.desc()).limit(limit).offset(offset)

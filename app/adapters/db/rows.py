@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import functools
 import types
 import typing
 from typing import Any, TypeVar
@@ -94,20 +93,28 @@ def _from_column(value: Any, hint: Any) -> Any:
     return value
 
 
-@functools.cache
+_HINTS: dict[type, dict[str, Any]] = {}  # record class -> its resolved field types (classes are few)
+
+
 def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
 
 
-@functools.cache
+_EMBEDDED: dict[tuple[type, str], type | None] = {}
+
+
 def _embedded(cls: type, name: str) -> type | None:
     """The record type of field ``name`` of ``cls`` when it is ``SomeRecord | None`` (else None)."""
-    hint = _hints(cls)[name]
-    kinds = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
-    inner = [k for k in kinds if k is not type(None)]
-    if len(inner) == 1 and dataclasses.is_dataclass(inner[0]) and isinstance(inner[0], type):
-        return inner[0]
-    return None
+    key = (cls, name)
+    if key not in _EMBEDDED:
+        hint = _hints(cls)[name]
+        kinds = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+        inner = [k for k in kinds if k is not type(None)]
+        one = len(inner) == 1 and dataclasses.is_dataclass(inner[0]) and isinstance(inner[0], type)
+        _EMBEDDED[key] = inner[0] if one else None
+    return _EMBEDDED[key]
 
 
 def _embedded_record(inner: type, prefix: str, m: Any) -> Any:

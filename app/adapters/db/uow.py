@@ -31,6 +31,7 @@ from app.adapters.db.uss_repositories import (
     OutboxWriter,
     SubscriptionRepository,
 )
+from app.services import ports
 from app.services.airspace_records import AirspaceState
 
 NOTIFY_CHANNEL = "uam_operation_decided"
@@ -56,23 +57,23 @@ class UnitOfWork:
         self.conn = self.engine.connect()
         self.conn.begin()
         c = self.conn
-        self.state = StateRepository(c)
-        self.airspaces = AirspaceRepository(c)
-        self.constraints = ConstraintRepository(c)
-        self.operations = OperationRepository(c)
-        self.volumes = VolumeRepository(c)
-        self.jobs = JobRepository(c)
-        self.foreign_intents = ForeignIntentRepository(c)  # F3548 side (issue 5)
-        self.subscriptions = SubscriptionRepository(c)
-        self.outbox = OutboxWriter(c)
-        self.telemetry = TelemetryRepository(c)  # flight conformance (issue 12)
-        self.events = OperatorEventRepository(c)
-        self.flight = FlightStatusRepository(c)
-        self.flight_plans = FlightPlanRepository(c)  # flight_planning v1 (issue 15)
-        self.planning_requests = PlanningRequestRepository(c)
-        self.user_notifications = UserNotificationRepository(c)
-        self.uss_reports = UssReportRepository(c)
-        self.airspace_changes = AirspaceChangeRepository(c)  # airspace-change propagation (issue 14)
+        self.state: ports.StateRepository = StateRepository(c)
+        self.airspaces: ports.AirspaceRepository = AirspaceRepository(c)
+        self.constraints: ports.ConstraintRepository = ConstraintRepository(c)
+        self.operations: ports.OperationRepository = OperationRepository(c)
+        self.volumes: ports.VolumeRepository = VolumeRepository(c)
+        self.jobs: ports.JobRepository = JobRepository(c)
+        self.foreign_intents: ports.ForeignIntentRepository = ForeignIntentRepository(c)
+        self.subscriptions: ports.SubscriptionRepository = SubscriptionRepository(c)
+        self.outbox: ports.OutboxWriter = OutboxWriter(c)
+        self.telemetry: ports.TelemetryRepository = TelemetryRepository(c)
+        self.events: ports.OperatorEventRepository = OperatorEventRepository(c)
+        self.flight: ports.FlightStatusRepository = FlightStatusRepository(c)
+        self.flight_plans: ports.FlightPlanRepository = FlightPlanRepository(c)
+        self.planning_requests: ports.PlanningRequestRepository = PlanningRequestRepository(c)
+        self.user_notifications: ports.UserNotificationRepository = UserNotificationRepository(c)
+        self.uss_reports: ports.UssReportRepository = UssReportRepository(c)
+        self.airspace_changes: ports.AirspaceChangeRepository = AirspaceChangeRepository(c)
         return self
 
     def __exit__(

@@ -464,7 +464,7 @@ def search(problem: SearchProblem) -> SearchResult:
         RadiusMerge(n, p.merge_radius_m) if paper else CellMerge(n, p.merge_radius_m)
     )
     sid = n.add(start[0], start[1], math.nan, 0.0, 0.0, -1, float(h0[0]), True, tuple(t0[0]))
-    if paper:
+    if isinstance(merge, RadiusMerge):  # the paper's merge
         merge.seed(sid)
     else:
         merge.cells[_START_KEY] = sid
@@ -507,6 +507,7 @@ def search(problem: SearchProblem) -> SearchResult:
                 continue
             on_target = j == aimed and e.reached
             is_goal = on_target and on_goal
+            tg: Point | None
             if is_goal:
                 x, y, hv, tg = gx, gy, 0.0, goal
             else:

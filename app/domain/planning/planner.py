@@ -192,6 +192,7 @@ class Planner:
             shortest = float(exact_heur.evaluate(np.array([o]))[0][0])
             if not math.isfinite(shortest):
                 raise NoRoute("the destination is unreachable from the origin")
+            heur: VisibilityHeuristic | ExtremeVertexHeuristic
             if p.heuristic == "visibility":
                 heur = exact_heur
                 consistent = True

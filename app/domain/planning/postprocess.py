@@ -57,9 +57,9 @@ def rope_pull(
         i = 0
         dist_i = 0.0
         heading_in: float | None = None
-        weighted = timing is not None and beta > 0
-        if weighted:
-            legs = np.hypot(*np.diff(pts, axis=0).T) + _leg_costs(pts, timing, beta)
+        weighted = timing if beta > 0 else None  # the timing, when leg costs are weighted by beta * delta
+        if weighted is not None:
+            legs = np.hypot(*np.diff(pts, axis=0).T) + _leg_costs(pts, weighted, beta)
             cum_cost = np.concatenate([[0.0], np.cumsum(legs)])
         while i < n - 1:
             chosen = i + 1
@@ -78,9 +78,11 @@ def rope_pull(
                         np.vstack([pts[i : i + 1], pts[j:]]), dist_i, timing
                     ):
                         continue
-                    if weighted:
+                    if weighted is not None:
                         short = np.vstack([pts[i], pts[j]])
-                        cost = float(np.hypot(*(pts[j] - pts[i]))) + float(_leg_costs(short, timing, beta)[0])
+                        cost = float(np.hypot(*(pts[j] - pts[i]))) + float(
+                            _leg_costs(short, weighted, beta)[0]
+                        )
                         if cost > cum_cost[j] - cum_cost[i] + 1e-6:
                             continue
                     chosen = int(j)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -28,7 +29,8 @@ class RrtResult:
     exact: bool  # OMPL reached the goal exactly (not just the nearest state)
 
 
-def _ompl():
+def _ompl() -> tuple[Any, Any, Any]:
+    """OMPL's base, geometric and util modules (an optional extra, untyped)."""
     try:
         from ompl import base as ob
         from ompl import geometric as og
@@ -68,7 +70,9 @@ def rrt_plan(
     def valid(state) -> bool:
         return bool(shapely.contains_xy(free, state[0], state[1]))
 
-    class SegmentValidator(ob.MotionValidator):
+    motion_validator: Any = ob.MotionValidator  # OMPL's base class (untyped)
+
+    class SegmentValidator(motion_validator):
         def checkMotion(self, s1, s2, *rest) -> bool:  # noqa: N802 - OMPL's name
             return valid(s2) and geom.segment_clear((s1[0], s1[1]), (s2[0], s2[1]))
 

@@ -45,7 +45,7 @@ class FlightTiming:
         self,
         p: np.ndarray,
         q: np.ndarray,
-        d0: np.ndarray,
+        d0: np.ndarray | float,
         d1: np.ndarray,
         owners: list | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
