@@ -52,24 +52,11 @@ PAPER_CODE_HERE = {"4-5": (69.5, 0.0436), "0-9": (79.8, 0.0452)}
 
 
 def service_mode_from_settings(seed: int):
-    from app.domain.contract_modes import service_mode
+    """The service's contract mode for an intent that overrides nothing (what the worker flies)."""
+    from app.services.monte_carlo import default_contract_mode
     from app.settings import load_settings
 
-    st = load_settings()
-    mc, pl = st.monte_carlo, st.planning
-    return service_mode(
-        aircraft=mc.aircraft,
-        seed=seed,
-        altitude_m=(pl.altitude_lower_m + pl.altitude_upper_m) / 2.0,
-        speed_spread_mps=mc.speed_spread_mps,
-        initial_radius_m=mc.initial_radius_m,
-        chunk_s=mc.chunk_s,
-        window_s=pl.window_s,
-        window_margin_s=pl.window_margin_s,
-        footprint_margin_m=pl.footprint_margin_m,
-        along_track_tolerance_m=pl.along_track_tolerance_m,
-        aircraft_type=mc.aircraft_type,
-    )
+    return default_contract_mode(load_settings(), seed)
 
 
 def mode_sentence(mode) -> str:

@@ -167,26 +167,13 @@ def contract_mode(args: argparse.Namespace) -> Any:
     """
     from dataclasses import replace
 
-    from app.domain.contract_modes import paper_mode, service_mode, sound_mode
+    from app.domain.contract_modes import paper_mode, sound_mode
 
     if args.mode == "service":
+        from app.services.monte_carlo import default_contract_mode
         from app.settings import load_settings
 
-        st = load_settings()
-        mc, pl = st.monte_carlo, st.planning
-        mode = service_mode(
-            aircraft=mc.aircraft,
-            seed=args.seed,
-            altitude_m=(pl.altitude_lower_m + pl.altitude_upper_m) / 2.0,
-            speed_spread_mps=mc.speed_spread_mps,
-            initial_radius_m=mc.initial_radius_m,
-            chunk_s=mc.chunk_s,
-            window_s=pl.window_s,
-            window_margin_s=pl.window_margin_s,
-            footprint_margin_m=pl.footprint_margin_m,
-            along_track_tolerance_m=pl.along_track_tolerance_m,
-            aircraft_type=mc.aircraft_type,
-        )
+        mode = default_contract_mode(load_settings(), args.seed)  # what the worker flies for such an intent
     else:
         mode = (paper_mode if args.mode == "paper" else sound_mode)(seed=args.seed)
     over: dict[str, Any] = {}

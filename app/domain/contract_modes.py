@@ -13,8 +13,8 @@ seconds, m/s; altitudes metres W84.
   every aircraft keeps its state and speed, jittered in a small disc), so the Monte-Carlo fleet spreads
   as a freely flying one does. Settings chosen on one seed (benchmarks/ov_table.py states which).
 * ``service``: the service's own default model (cruise +- spread, schedule keeping with the planner's
-  along-track tolerance, short OVs); built by the caller from ``app.settings`` (the domain reads no
-  settings): :func:`service_mode`.
+  along-track tolerance, short OVs); built from ``app.settings`` by
+  :mod:`app.services.monte_carlo` (the domain reads no settings): :func:`service_mode`.
 """
 
 from __future__ import annotations
@@ -89,29 +89,14 @@ def sound_mode(
 
 
 def service_mode(
-    aircraft: int,
-    seed: int,
-    altitude_m: float,
-    speed_spread_mps: float,
-    initial_radius_m: float,
-    chunk_s: float,
+    settings: MonteCarloSettings,
     window_s: float,
     window_margin_s: float,
     footprint_margin_m: float,
     along_track_tolerance_m: float,
-    aircraft_type: str = "AMZN",
 ) -> ContractMode:
-    """The service's model from its settings' values (``MC_*`` and ``PLANNING_*``; module docstring)."""
-    settings = MonteCarloSettings(
-        aircraft=aircraft,
-        seed=seed,
-        aircraft_type=aircraft_type,
-        altitude_m=altitude_m,
-        speed_mode="cruise",
-        speed_spread_mps=speed_spread_mps,
-        initial_radius_m=initial_radius_m,
-        chunk_s=chunk_s,
-        schedule_anchor=True,
-    )
+    """The service's model (module docstring): its Monte-Carlo ``settings`` as given (cruise +- spread,
+    schedule keeping in cruise mode), OVs of ``window_s`` widened by ``window_margin_s`` and buffered by
+    ``footprint_margin_m``, and the along-track tolerance it promises."""
     fit = FitSettings(time_margin_s=window_margin_s, footprint_margin_m=footprint_margin_m)
     return ContractMode("service", settings, fit, window_s, along_track_tolerance_m)

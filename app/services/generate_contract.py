@@ -15,7 +15,6 @@ version that was replaced meanwhile is never committed: the stored route is simu
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from uuid import UUID
 
@@ -25,9 +24,8 @@ from shapely.geometry.base import BaseGeometry
 from app.domain.contract_check import summary
 from app.domain.contracting import ContractResult
 from app.domain.contracting import generate_contract as fit_contract
-from app.domain.fitting import FitSettings
 from app.domain.planning.route import NoRoute, Route
-from app.domain.simulation import MonteCarloSettings, Simulator
+from app.domain.simulation import Simulator
 from app.domain.volumes import Contract
 from app.services import contract_commit as commit
 from app.services.context import ServiceContext
@@ -39,22 +37,11 @@ from app.services.conversions import (
 )
 from app.services.foreign_intents import foreign_conflicts
 from app.services.model import JobStage, OperationRecord, OperationState, VolumeKind
+from app.services.monte_carlo import contract_mode, monte_carlo_settings
 from app.services.planning import restore_own, still_clear
 from app.services.ports import UnitOfWork
 
 log = logging.getLogger(__name__)
-
-
-def monte_carlo_settings(op: OperationRecord) -> MonteCarloSettings:
-    """The operation's Monte-Carlo settings (unknown keys are ignored), flown mid-band. The seed is the
-    operation's plus its re-plan count: a re-plan after a refused contract draws a new fleet (the same
-    route with the same draws would be refused again), and every run of one history is reproducible."""
-    names = {f.name for f in dataclasses.fields(MonteCarloSettings)}
-    kwargs = {k: v for k, v in op.monte_carlo.items() if k in names and k != "wind"}
-    kwargs["aircraft_type"] = op.aircraft_type
-    kwargs["seed"] = int(kwargs.get("seed", 0)) + op.replans
-    kwargs.setdefault("altitude_m", (op.altitude_lower_m + op.altitude_upper_m) / 2.0)
-    return MonteCarloSettings(**kwargs)
 
 
 Areas = list[tuple[str, float, float, float, float]]
@@ -114,19 +101,17 @@ def _simulated(
     frame = ctx.view.base_airspace.frame
     assert op.route is not None
     route = route_domain(op.route, frame)
-    planning = ctx.settings.planning
+    mode = contract_mode(ctx.settings, monte_carlo_settings(op))
     return fit_contract(
         route,
         frame,
         simulator,
-        monte_carlo_settings(op),
-        window_s=planning.window_s,
-        fit_settings=FitSettings(
-            time_margin_s=planning.window_margin_s, footprint_margin_m=planning.footprint_margin_m
-        ),
+        mode.settings,
+        window_s=mode.window_s,
+        fit_settings=mode.fit,
         altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
         until=corridor_end,
-        along_track_tolerance_m=planning.along_track_tolerance_m,  # the promise the contract states
+        along_track_tolerance_m=mode.along_track_tolerance_m,  # the promise the contract states
     )
 
 

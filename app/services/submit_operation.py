@@ -16,6 +16,7 @@ from app.services.conversions import route_record
 from app.services.errors import InvalidInput
 from app.services.lifecycle import new_ovn
 from app.services.model import CONTRACT_TASK, Endpoint, Intent, JobStage, OperationRecord, OperationState
+from app.services.monte_carlo import mc_defaults
 from app.services.planning import PlanRequest, plan, reserve
 from app.services.ports import UnitOfWork
 
@@ -100,7 +101,7 @@ def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
     if problems or origin is None or dest is None:
         raise InvalidInput("invalid intent", problems)
     band = altitude_band(intent, ctx)
-    mc = {**_mc_defaults(ctx), **intent.monte_carlo}
+    mc = {**mc_defaults(ctx.settings), **intent.monte_carlo}
     aircraft_type = intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
     req = PlanRequest(
         origin_xy=origin[1],
@@ -198,21 +199,6 @@ def _same_place(origin: Resolved, dest: Resolved) -> bool:
         return True
     (x0, y0), (x1, y1) = origin[1], dest[1]
     return bool(((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 < MIN_TRIP_M)
-
-
-def _mc_defaults(ctx: ServiceContext) -> dict[str, Any]:
-    d = ctx.settings.monte_carlo
-    out: dict[str, Any] = {
-        "aircraft": d.aircraft,
-        "aircraft_type": d.aircraft_type,
-        "initial_radius_m": d.initial_radius_m,
-        "speed_mode": d.speed_mode,
-        "speed_spread_mps": d.speed_spread_mps,
-        "chunk_s": d.chunk_s,
-    }
-    if d.seed is not None:
-        out["seed"] = d.seed
-    return out
 
 
 def _intent_json(intent: Intent) -> dict[str, Any]:

@@ -125,7 +125,9 @@ def _seam_annotations(source: str) -> list[tuple[str, str, str]]:
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
             for a in node.args.posonlyargs + node.args.args + node.args.kwonlyargs:
                 if a.arg in SEAM_PARAMETERS:
-                    found.append((node.name, a.arg, "" if a.annotation is None else ast.unparse(a.annotation)))
+                    found.append(
+                        (node.name, a.arg, "" if a.annotation is None else ast.unparse(a.annotation))
+                    )
     return found
 
 

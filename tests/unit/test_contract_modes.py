@@ -29,17 +29,17 @@ from tests.sim_helpers import FRAME, HandRoute, hand_job
 
 
 def _service():
-    return service_mode(
+    mc = MonteCarloSettings(
         aircraft=50,
         seed=3,
         altitude_m=90.0,
+        speed_mode="cruise",
         speed_spread_mps=1.0,
         initial_radius_m=30.0,
         chunk_s=20.0,
-        window_s=10.0,
-        window_margin_s=2.0,
-        footprint_margin_m=3.0,
-        along_track_tolerance_m=30.0,
+    )
+    return service_mode(
+        mc, window_s=10.0, window_margin_s=2.0, footprint_margin_m=3.0, along_track_tolerance_m=30.0
     )
 
 
