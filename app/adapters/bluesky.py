@@ -286,7 +286,7 @@ class _Engine:
         samples_per_chunk = round(s0.chunk_s / s0.sample_s)
         limits = [j.duration_limit_s() for j in jobs]
         done = [False] * len(jobs)
-        rec: list[dict[str, list[np.ndarray]]] = [
+        rec: list[dict[str, list[Any]]] = [  # per job: sample time (s) and per-aircraft columns
             {"t": [], "lat": [], "lon": [], "alt": [], "act": [], "tas": [], "chunk": [], "cohort": []}
             for _ in jobs
         ]
@@ -374,7 +374,18 @@ class _Engine:
             return np.argmax(eq, axis=1).astype(np.int64) + 1
         return np.fromiter((r.iactwp for r in routes[sl]), dtype=np.int64) + 1
 
-    def _record(self, jobs, rec, offsets, done, t, arrived, routes, chunk) -> None:
+    def _record(
+        self,
+        jobs: list[SimulationJob],
+        rec: list[dict[str, list[Any]]],
+        offsets: np.ndarray,
+        done: list[bool],
+        t: float,
+        arrived: np.ndarray,
+        routes: list,
+        chunk: int,
+    ) -> None:
+        """Append the sample at sim time ``t`` (s) of every unfinished job to its columns in ``rec``."""
         bs = self.bs
         for j, job in enumerate(jobs):
             if done[j]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -21,6 +22,9 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import substring
 
 from app.domain.volumes import Contract
+
+if TYPE_CHECKING:  # (the planner imports this module: no import at run time)
+    from app.domain.planning.route import Route
 
 MAX_BINS_PER_OBSTACLE = 10_000  # longer (or unbounded) obstacles are kept in an always-checked list
 
@@ -335,7 +339,7 @@ def obstacles_from_contract(owner: str, contract: Contract) -> list[Obstacle4D]:
 
 def reservation_obstacles(
     owner: str,
-    route,
+    route: Route,
     width_m: float,
     altitude_band: tuple[float, float] | None,
     window_s: float = 60.0,

@@ -237,7 +237,19 @@ class Nodes:
         self.heap: list[tuple[float, bool, float, int, int]] = []
         self.counter = 0
 
-    def add(self, x, y, hd, gc, dc, par, hv, ex, tg) -> int:
+    def add(
+        self,
+        x: float,
+        y: float,
+        hd: float,
+        gc: float,
+        dc: float,
+        par: int,
+        hv: float,
+        ex: bool,
+        tg: Point | None,
+    ) -> int:
+        """Append a node (position, heading, cost, length, parent, h, h exact?, first target) and push it."""
         nid = len(self.x)
         self.x.append(x)
         self.y.append(y)
@@ -278,7 +290,20 @@ class CellMerge:
         self.nodes, self.cell = nodes, cell
         self.cells: dict[object, int] = {}
 
-    def offer(self, x, y, is_goal: bool, is_corner: bool, hd, gc, dc, par, hv, ex, tg) -> None:
+    def offer(
+        self,
+        x: float,
+        y: float,
+        is_goal: bool,
+        is_corner: bool,
+        hd: float,
+        gc: float,
+        dc: float,
+        par: int,
+        hv: float,
+        ex: bool,
+        tg: Point | None,
+    ) -> None:
         """Offer a successor at (x, y) (the goal, or a corner the aimed successor landed on)."""
         if is_goal:
             key: object = _GOAL_KEY
@@ -319,7 +344,20 @@ class RadiusMerge:
                         best, best_d = nid, d
         return best
 
-    def offer(self, x, y, is_goal: bool, is_corner: bool, hd, gc, dc, par, hv, ex, tg) -> None:
+    def offer(
+        self,
+        x: float,
+        y: float,
+        is_goal: bool,
+        is_corner: bool,
+        hd: float,
+        gc: float,
+        dc: float,
+        par: int,
+        hv: float,
+        ex: bool,
+        tg: Point | None,
+    ) -> None:
         """Offer a successor at (x, y) (``is_corner`` does not occur: the paper has no aimed successor)."""
         n = self.nodes
         old = self.goal if is_goal else self._nearest(x, y)

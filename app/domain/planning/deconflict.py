@@ -16,11 +16,12 @@ scale depends on the covariance's determinant) makes beta independent of the vol
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
 import shapely
 
+from app.domain.airspace import NoFlyZone
 from app.domain.occupancy import Obstacle4D, ObstacleArrays, OccupancyIndex
 
 
@@ -53,7 +54,7 @@ class TimeChecker:
     def empty(self) -> bool:
         return self.occupancy is None and not self._fixed
 
-    def _sets(self, t0: float, t1: float):
+    def _sets(self, t0: float, t1: float) -> Iterator[tuple[ObstacleArrays, float]]:
         yield from self._fixed
         if self.occupancy is not None:
             bins = tuple(self.occupancy.bins_of(t0, t1))
@@ -149,12 +150,12 @@ def peak_normalised_density(p: np.ndarray, q: np.ndarray, mean: np.ndarray, icov
     return np.exp(-0.5 * np.maximum(m2, 0.0))
 
 
-def is_full_static(zone) -> bool:
+def is_full_static(zone: NoFlyZone) -> bool:
     """A static NFZ without altitude band: part of the planner's static geometry."""
     return zone.is_static and zone.altitude_lower_m is None and zone.altitude_upper_m is None
 
 
-def nfz_obstacles(nfzs, time_from: float = -math.inf) -> list[Obstacle4D]:
+def nfz_obstacles(nfzs: Iterable[NoFlyZone], time_from: float = -math.inf) -> list[Obstacle4D]:
     """NFZs with a time window or an altitude band as 4D obstacles; missing bounds mean unbounded."""
     out = []
     for z in nfzs:

@@ -13,6 +13,8 @@ corner), which the A* uses for its extra, any-angle successor.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from shapely.geometry import MultiPolygon, Polygon
 
@@ -97,7 +99,7 @@ class VisibilityHeuristic:
 class ExtremeVertexHeuristic:
     """The paper's extreme-vertex heuristic (equation 3) over the buffered NFZs, weighted by omega."""
 
-    def __init__(self, geom: StaticGeometry, goal_xy, omega: float) -> None:
+    def __init__(self, geom: StaticGeometry, goal_xy: Sequence[float] | np.ndarray, omega: float) -> None:
         self.goal = np.asarray(goal_xy, dtype=float)
         self.omega = float(omega)
         obs = geom.obstacles

@@ -117,7 +117,9 @@ class Planner:
         return float(hv[0])
 
     # ------------------------------------------------------------------ planning
-    def _checker(self, occupancy, altitude_band) -> TimeChecker | None:
+    def _checker(
+        self, occupancy: OccupancyIndex | None, altitude_band: tuple[float, float] | None
+    ) -> TimeChecker | None:
         checker = TimeChecker(
             occupancy,
             self._nfz_obstacles,

@@ -67,13 +67,13 @@ def rrt_plan(
     si = ob.SpaceInformation(space)
     free = geom.free
 
-    def valid(state) -> bool:
+    def valid(state: Any) -> bool:  # an OMPL state
         return bool(shapely.contains_xy(free, state[0], state[1]))
 
     motion_validator: Any = ob.MotionValidator  # OMPL's base class (untyped)
 
     class SegmentValidator(motion_validator):
-        def checkMotion(self, s1, s2, *rest) -> bool:  # noqa: N802 - OMPL's name
+        def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 - OMPL's name
             return valid(s2) and geom.segment_clear((s1[0], s1[1]), (s2[0], s2[1]))
 
     si.setStateValidityChecker(valid)

@@ -53,14 +53,14 @@ class FlightTiming:
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         q = np.asarray(q, dtype=float).reshape(-1, 2)
         n = len(p)
-        d0 = np.broadcast_to(np.asarray(d0, dtype=float), (n,))
-        d1 = np.broadcast_to(np.asarray(d1, dtype=float), (n,))
+        s0 = np.broadcast_to(np.asarray(d0, dtype=float), (n,))
+        s1 = np.broadcast_to(np.asarray(d1, dtype=float), (n,))
         if self.window_s is None:
             b = self.band
             return self.checker.check(
-                p, q, self.departure + b.earliest(d0), self.departure + b.latest(d1), owners=owners
+                p, q, self.departure + b.earliest(s0), self.departure + b.latest(s1), owners=owners
             )
-        pp, qq, t0, t1, leg = self._pieces(p, q, d0, d1)
+        pp, qq, t0, t1, leg = self._pieces(p, q, s0, s1, float(self.window_s))
         ok_piece, delta_piece = self.checker.check(pp, qq, t0, t1, owners=owners)
         valid = np.ones(n, dtype=bool)
         np.logical_and.at(valid, leg, ok_piece)
@@ -68,9 +68,12 @@ class FlightTiming:
         np.maximum.at(delta, leg, delta_piece)
         return valid, delta
 
-    def _pieces(self, p, q, d0, d1):
-        """Sub-legs per corridor window: points, time ranges and the index of the leg they belong to."""
-        w, m = float(self.window_s), float(self.margin_s)
+    def _pieces(
+        self, p: np.ndarray, q: np.ndarray, d0: np.ndarray, d1: np.ndarray, w: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Sub-legs per corridor window of ``w`` s: points, time ranges and the index of the leg they
+        belong to."""
+        m = float(self.margin_s)
         band = self.band
         t_first, t_last = band.earliest(d0), band.latest(d1)  # s after departure
         k_lo = np.maximum(0, np.ceil((t_first - m) / w - 1.0 - 1e-9)).astype(int)

@@ -16,6 +16,7 @@ gives exact shortest distances (all pairs precomputed once with Dijkstra).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,16 +24,17 @@ import shapely
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 from shapely.geometry import MultiPolygon, Point, Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
 EPS_M = 0.01  # corners pushed this far into free space
 
 
-def _cross(ax, ay, bx, by):
+def _cross(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
     return ax * by - ay * bx
 
 
-def _ring_segments(geom) -> np.ndarray:
+def _ring_segments(geom: BaseGeometry) -> np.ndarray:
     """All edges of all rings of a (multi)polygon as an array of 2-point linestrings."""
     out = []
     for part in shapely.get_parts(geom):
@@ -124,11 +126,11 @@ class StaticGeometry:
         self._build_graph()
 
     # ------------------------------------------------------------------ point and segment tests
-    def contains(self, xy) -> bool:
+    def contains(self, xy: Sequence[float] | np.ndarray) -> bool:
         """True when the point (local metres) lies in free space."""
         return bool(self.free.contains(Point(float(xy[0]), float(xy[1]))))
 
-    def component_of(self, xy) -> int | None:
+    def component_of(self, xy: Sequence[float] | np.ndarray) -> int | None:
         """Index of the free-space component containing the point, or None."""
         pt = Point(float(xy[0]), float(xy[1]))
         for i, comp in enumerate(self.components):
@@ -149,7 +151,7 @@ class StaticGeometry:
         lines = shapely.linestrings(np.stack([p, q], axis=1))
         return ~shapely.intersects(self.boundary, lines)
 
-    def segment_clear(self, p, q) -> bool:
+    def segment_clear(self, p: Sequence[float] | np.ndarray, q: Sequence[float] | np.ndarray) -> bool:
         return bool(self.segments_clear(np.asarray(p)[None], np.asarray(q)[None])[0])
 
     def tangent_mask(
@@ -184,7 +186,7 @@ class StaticGeometry:
         self.graph_edges = len(iu)
         self.dist, self.pred = shortest_path(graph, method="D", directed=False, return_predecessors=True)
 
-    def visible_corners(self, xy) -> np.ndarray:
+    def visible_corners(self, xy: Sequence[float] | np.ndarray) -> np.ndarray:
         """Indices of corners visible from xy along a line tangent at the corner."""
         pt = np.asarray(xy, dtype=float).reshape(1, 2)
         cand = np.nonzero(self.tangent_mask(pt)[0])[0]
@@ -193,7 +195,7 @@ class StaticGeometry:
         ok = self.segments_clear(np.repeat(pt, len(cand), axis=0), self.corner_xy[cand])
         return cand[ok]
 
-    def goal_table(self, goal_xy) -> GoalTable:
+    def goal_table(self, goal_xy: Sequence[float] | np.ndarray) -> GoalTable:
         """Exact obstacle-aware distances from every corner to the goal (metres), and the next hop."""
         g = np.asarray(goal_xy, dtype=float)
         v = len(self.corner_xy)
