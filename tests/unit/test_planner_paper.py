@@ -10,7 +10,7 @@ import pytest
 
 from app.domain.airspace import load_scenario
 from app.domain.planning import Planner, PlannerParams
-from app.domain.planning.astar import CellMerge, Nodes, RadiusMerge
+from app.domain.planning.astar import REFUSED, CellMerge, Nodes, RadiusMerge
 from tests.unit.planner_helpers import DC_PATH, check_route
 
 PAIRS = [("0", "2"), ("4", "5"), ("0", "9")]  # three of the paper's Table I routes
@@ -53,7 +53,10 @@ def test_the_improved_planner_is_not_restricted_to_arc_steps(dc):
 
 
 def _offer(merge, nodes, x, y, g, h):
-    merge.offer(x, y, False, False, 0.0, g, g, 0, h, True, None)
+    """A successor at (x, y) with cost and length g and an exact h, as the search loop offers it."""
+    slot = merge.slot(x, y, False, False, g, g, h, True)
+    if slot is not REFUSED:
+        merge.keep(slot, nodes.add(x, y, 0.0, g, g, 0, h, True, None), x, y)
 
 
 def test_paper_merge_compares_g_and_improved_compares_f():

@@ -281,7 +281,25 @@ class Nodes:
         return np.array(out[::-1])
 
 
-class CellMerge:
+REFUSED = object()  # a merge's answer when a successor is no better than the node it would replace
+
+
+class Merge:
+    """Where a successor goes (the node merge rules below): ``slot`` is the place it takes, killing the
+    node there if the newcomer is better, or :data:`REFUSED`; ``keep`` records the node added there."""
+
+    def slot(
+        self, x: float, y: float, is_goal: bool, is_corner: bool, gc: float, dc: float, hv: float, ex: bool
+    ) -> object:
+        """The slot of a successor at (x, y) with path cost ``gc``, length ``dc``, h ``hv`` (exact?)."""
+        raise NotImplementedError
+
+    def keep(self, slot: object, nid: int, x: float, y: float) -> None:
+        """Node ``nid`` at (x, y) now holds ``slot``."""
+        raise NotImplementedError
+
+
+class CellMerge(Merge):
     """The improved merge rule: one node per spatial-hash cell (cell = merge radius, metres); corners and
     the goal merge only with themselves. A newcomer replaces the cell's node if its f is lower (or equal
     with an exact h against a lower bound); the old node dies, so a closed one is in effect re-opened."""
@@ -290,21 +308,9 @@ class CellMerge:
         self.nodes, self.cell = nodes, cell
         self.cells: dict[object, int] = {}
 
-    def offer(
-        self,
-        x: float,
-        y: float,
-        is_goal: bool,
-        is_corner: bool,
-        hd: float,
-        gc: float,
-        dc: float,
-        par: int,
-        hv: float,
-        ex: bool,
-        tg: Point | None,
-    ) -> None:
-        """Offer a successor at (x, y) (the goal, or a corner the aimed successor landed on)."""
+    def slot(
+        self, x: float, y: float, is_goal: bool, is_corner: bool, gc: float, dc: float, hv: float, ex: bool
+    ) -> object:
         if is_goal:
             key: object = _GOAL_KEY
         elif is_corner:
@@ -317,24 +323,30 @@ class CellMerge:
             fnew = gc + max(hv, n.l_arr - dc)
             fold = n.g[old] + max(n.h[old], n.l_arr - n.dist[old])
             if not (fnew < fold - 1e-6 or (ex and not n.exact[old] and fnew <= fold + 1e-6)):
-                return
+                return REFUSED
             n.alive[old] = False
-        self.cells[key] = n.add(x, y, hd, gc, dc, par, hv, ex, tg)
+        return key
+
+    def keep(self, slot: object, nid: int, x: float, y: float) -> None:
+        self.cells[slot] = nid
 
 
-class RadiusMerge:
+class RadiusMerge(Merge):
     """The paper's merge rule: a newcomer within ``radius`` metres (Euclidean) of the nearest existing node
     is that node; it replaces it (position, parent, g) only with a lower g, and is (re-)opened. The goal
-    merges only with itself."""
+    merges only with itself (``is_corner`` does not occur: the paper has no aimed successor)."""
 
     def __init__(self, nodes: Nodes, radius: float) -> None:
         self.nodes, self.radius = nodes, radius
         self.grid: dict[tuple[int, int], list[int]] = {}
         self.goal: int | None = None
 
+    def _cell(self, x: float, y: float) -> tuple[int, int]:
+        return math.floor(x / self.radius), math.floor(y / self.radius)
+
     def _nearest(self, x: float, y: float) -> int | None:
         n, r = self.nodes, self.radius
-        cx, cy = math.floor(x / r), math.floor(y / r)
+        cx, cy = self._cell(x, y)
         best, best_d = None, r
         for i in (cx - 1, cx, cx + 1):
             for j in (cy - 1, cy, cy + 1):
@@ -344,43 +356,29 @@ class RadiusMerge:
                         best, best_d = nid, d
         return best
 
-    def offer(
-        self,
-        x: float,
-        y: float,
-        is_goal: bool,
-        is_corner: bool,
-        hd: float,
-        gc: float,
-        dc: float,
-        par: int,
-        hv: float,
-        ex: bool,
-        tg: Point | None,
-    ) -> None:
-        """Offer a successor at (x, y) (``is_corner`` does not occur: the paper has no aimed successor)."""
+    def slot(
+        self, x: float, y: float, is_goal: bool, is_corner: bool, gc: float, dc: float, hv: float, ex: bool
+    ) -> object:
         n = self.nodes
         old = self.goal if is_goal else self._nearest(x, y)
         if old is not None:
             if not gc < n.g[old] - 1e-6:
-                return
+                return REFUSED
             n.alive[old] = False
             if not is_goal:
-                self.grid[(math.floor(n.x[old] / self.radius), math.floor(n.y[old] / self.radius))].remove(
-                    old
-                )
-        nid = n.add(x, y, hd, gc, dc, par, hv, ex, tg)
-        if is_goal:
+                self.grid[self._cell(n.x[old], n.y[old])].remove(old)
+        return is_goal
+
+    def keep(self, slot: object, nid: int, x: float, y: float) -> None:
+        if slot:  # the goal
             self.goal = nid
         else:
-            self.grid.setdefault((math.floor(x / self.radius), math.floor(y / self.radius)), []).append(nid)
+            self.grid.setdefault(self._cell(x, y), []).append(nid)
 
     def seed(self, nid: int) -> None:
         """Register the start node."""
         n = self.nodes
-        self.grid.setdefault(
-            (math.floor(n.x[nid] / self.radius), math.floor(n.y[nid] / self.radius)), []
-        ).append(nid)
+        self.grid.setdefault(self._cell(n.x[nid], n.y[nid]), []).append(nid)
 
 
 # ---------------------------------------------------------------------------------------------- the loop
@@ -550,19 +548,11 @@ def search(problem: SearchProblem) -> SearchResult:
                 x, y, hv, tg = gx, gy, 0.0, goal
             else:
                 x, y, tg = float(pts[j, 0]), float(pts[j, 1]), tgs[k]
-            merge.offer(
-                x,
-                y,
-                is_goal,
-                on_target,
-                math.atan2(y - py, x - px),
-                g0 + float(steps[j]) + beta * float(delta[j]),  # the cost: length + beta * delta
-                d0 + float(steps[j]),
-                nid,
-                hv,
-                exs[k],
-                tg,
-            )
+            gc = g0 + float(steps[j]) + beta * float(delta[j])  # the cost: length + beta * delta
+            dc = d0 + float(steps[j])
+            slot = merge.slot(x, y, is_goal, on_target, gc, dc, hv, exs[k])
+            if slot is not REFUSED:
+                merge.keep(slot, n.add(x, y, math.atan2(y - py, x - px), gc, dc, nid, hv, exs[k], tg), x, y)
     raise NoRoute(
         f"no conflict-free route: the search exhausted the reachable airspace ({expanded} expansions)",
         expanded=expanded,
