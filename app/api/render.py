@@ -6,11 +6,18 @@ import enum
 import typing
 from typing import Any
 
+from fastapi.responses import JSONResponse
 from shapely.geometry import mapping
 
 from app.api.schemas import FlaggedOut, JobLink, LineStringGeo, OperationOut, ReplanOut, WaypointEta, t
 from app.services.airspace_records import ConstraintRecord
 from app.services.model import Flag, OperationRecord, PendingReplan, VolumeRecord
+
+
+class GeoJSONResponse(JSONResponse):
+    """A GeoJSON document (RFC 7946): JSON under its own media type, which the OpenAPI document states."""
+
+    media_type = "application/geo+json"
 
 
 def operation_out(op: OperationRecord) -> OperationOut:

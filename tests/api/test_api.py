@@ -218,6 +218,8 @@ def test_constraints_are_respected_by_planning_and_removable(client):
     assert r.status_code == 201, r.text
     cid = r.json()["id"]
     assert [f["id"] for f in client.get("/constraints").json()["features"]] == [cid]
+    geojson = [r, client.get("/constraints"), client.get(f"/constraints/{cid}"), client.get("/airspace")]
+    assert {g.headers["content-type"] for g in geojson} == {"application/geo+json"}
     around = client.post("/operations", json=INTENT).json()
     assert around["state"] == "Planned"
     assert not LineString(around["route"]["coordinates"]).intersects(shape(body["geometry"]))
@@ -243,3 +245,18 @@ def test_committed_openapi_document_is_current():
 
     committed = json.loads((REPO / "openapi" / "openapi.json").read_text())
     assert committed == json.loads(json.dumps(openapi_document())), "run `make openapi` and commit the result"
+
+
+def test_the_openapi_document_states_the_geojson_media_type_the_routes_answer():
+    """Routes answering GeoJSON declare application/geo+json, and only it (not also application/json)."""
+    from app.api.openapi import openapi_document
+
+    content = {
+        (path, method): set(answer.get("content", {}))
+        for path, item in openapi_document()["paths"].items()
+        for method, op in item.items()
+        for code, answer in op["responses"].items()
+        if code in ("200", "201") and "application/geo+json" in answer.get("content", {})
+    }
+    assert ("/volumes", "get") in content and ("/operations/{operation_id}/contract", "get") in content
+    assert {k: v for k, v in content.items() if v != {"application/geo+json"}} == {}

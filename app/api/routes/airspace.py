@@ -7,13 +7,12 @@ from typing import Any
 from uuid import UUID
 
 from fastapi import APIRouter, Body, Path, Query, Response
-from fastapi.responses import JSONResponse
 from shapely.geometry import Polygon, box, shape
 
 from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, check_vertex_count
-from app.api.render import constraint_feature, feature_collection, volume_feature
+from app.api.render import GeoJSONResponse, constraint_feature, feature_collection, volume_feature
 from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
 from app.services import constraints as uc
 from app.services.airspace_changes import affected_out
@@ -25,7 +24,6 @@ from app.services.model import VolumeKind, VolumeQuery
 from app.services.query_volumes import get_job, query_volumes
 
 router = APIRouter(responses=PROBLEM_RESPONSES)
-GEOJSON = "application/geo+json"
 
 
 @router.put(
@@ -54,12 +52,11 @@ def put_airspace(
     "/airspace",
     tags=["airspace"],
     summary="The scenario GeoJSON in force",
-    response_class=JSONResponse,
-    responses={200: {"content": {GEOJSON: {}}}},
+    response_class=GeoJSONResponse,
 )
 def get_airspace(ctx: Ctx) -> Any:
     airspace_id, doc, imported = current_airspace(ctx)
-    return JSONResponse({**doc, "airspace_id": airspace_id, "imported_at": t(imported)}, media_type=GEOJSON)
+    return GeoJSONResponse({**doc, "airspace_id": airspace_id, "imported_at": t(imported)})
 
 
 def _floats(text: str, what: str) -> list[float]:
@@ -98,8 +95,7 @@ def _area(bbox: str | None, polygon: str | None, max_vertices: int) -> Polygon:
 @router.get(
     "/volumes",
     tags=["volumes"],
-    response_class=JSONResponse,
-    responses={200: {"content": {GEOJSON: {}}}},
+    response_class=GeoJSONResponse,
     summary="4D query: everyone's volumes intersecting an area, time range and altitude band",
 )
 def get_volumes(
@@ -125,15 +121,14 @@ def get_volumes(
     extent = Extent4D(area, t0, t1, altitude_lower_m, altitude_upper_m)
     q = VolumeQuery(extent, kinds=(kind,) if kind else tuple(VolumeKind), limit=limit)
     vols = query_volumes(ctx, q)
-    return JSONResponse(feature_collection([volume_feature(v, ellipses) for v in vols]), media_type=GEOJSON)
+    return GeoJSONResponse(feature_collection([volume_feature(v, ellipses) for v in vols]))
 
 
 @router.post(
     "/constraints",
     status_code=201,
     tags=["constraints"],
-    response_class=JSONResponse,
-    responses={201: {"content": {GEOJSON: {}}}},
+    response_class=GeoJSONResponse,
     summary="Add a temporary NFZ with a time window; lists the operations it meets (re-planned or flagged, "
     "not waited for)",
 )
@@ -141,12 +136,7 @@ def post_constraint(body: ConstraintIn, response: Response, ctx: Ctx) -> Any:
     rec, affected = uc.add_constraint_and_propagate(ctx, body.name, _constraint_extent(body, ctx), body.owner)
     feature = constraint_feature(rec)
     feature["properties"]["affected_operations"] = affected_out(affected)
-    return JSONResponse(
-        feature,
-        status_code=201,
-        media_type=GEOJSON,
-        headers={"Location": f"/constraints/{rec.id}"},
-    )
+    return GeoJSONResponse(feature, status_code=201, headers={"Location": f"/constraints/{rec.id}"})
 
 
 def _constraint_extent(body: ConstraintIn, ctx: ServiceContext) -> Extent4D:
@@ -167,37 +157,34 @@ def _constraint_extent(body: ConstraintIn, ctx: ServiceContext) -> Extent4D:
 @router.put(
     "/constraints/{constraint_id}",
     tags=["constraints"],
-    response_class=JSONResponse,
-    responses={200: {"content": {GEOJSON: {}}}},
+    response_class=GeoJSONResponse,
     summary="Change a constraint in place; the operations its new extent meets are re-planned or flagged",
 )
 def put_constraint(constraint_id: UUID, body: ConstraintIn, ctx: Ctx) -> Any:
     rec, affected = uc.change_constraint(ctx, constraint_id, body.name, _constraint_extent(body, ctx))
     feature = constraint_feature(rec)
     feature["properties"]["affected_operations"] = affected_out(affected)
-    return JSONResponse(feature, media_type=GEOJSON)
+    return GeoJSONResponse(feature)
 
 
 @router.get(
     "/constraints",
     tags=["constraints"],
-    response_class=JSONResponse,
-    responses={200: {"content": {GEOJSON: {}}}},
+    response_class=GeoJSONResponse,
     summary="Active constraints",
 )
 def get_constraints(ctx: Ctx) -> Any:
     feats = [constraint_feature(r) for r in uc.list_constraints(ctx)]
-    return JSONResponse(feature_collection(feats), media_type=GEOJSON)
+    return GeoJSONResponse(feature_collection(feats))
 
 
 @router.get(
     "/constraints/{constraint_id}",
     tags=["constraints"],
-    response_class=JSONResponse,
-    responses={200: {"content": {GEOJSON: {}}}},
+    response_class=GeoJSONResponse,
 )
 def get_constraint(constraint_id: UUID, ctx: Ctx) -> Any:
-    return JSONResponse(constraint_feature(uc.get_constraint(ctx, constraint_id)), media_type=GEOJSON)
+    return GeoJSONResponse(constraint_feature(uc.get_constraint(ctx, constraint_id)))
 
 
 @router.delete("/constraints/{constraint_id}", status_code=204, tags=["constraints"])

@@ -6,12 +6,11 @@ from typing import Annotated, Any
 from uuid import UUID
 
 from fastapi import APIRouter, Depends, Query, Response
-from fastapi.responses import JSONResponse
 
 from app.api.auth import Caller, ensure_owner
 from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
-from app.api.render import feature_collection, operation_out, volume_feature
+from app.api.render import GeoJSONResponse, feature_collection, operation_out, volume_feature
 from app.api.schemas import IntentIn, LonLat, OperationChangeIn, OperationList, OperationOut, t
 from app.services.cancel_operation import cancel_operation
 from app.services.errors import InvalidInput
@@ -151,8 +150,7 @@ def put_one(
 @router.get(
     "/operations/{operation_id}/contract",
     summary="The contract: a GeoJSON FeatureCollection of its OVs (footprint, times, altitudes, ellipses)",
-    response_class=JSONResponse,
-    responses={200: {"content": {"application/geo+json": {}}}},
+    response_class=GeoJSONResponse,
 )
 def get_contract_route(operation_id: UUID, ctx: Ctx) -> Any:
     op, vols = get_contract(ctx, operation_id)
@@ -165,4 +163,4 @@ def get_contract_route(operation_id: UUID, ctx: Ctx) -> Any:
         time_end=t(vols[-1].time_end) if vols else None,
         flight_model=op.flight_model,  # the promise the OVs were made for (app.domain.flight_model)
     )
-    return JSONResponse(body, media_type="application/geo+json")
+    return GeoJSONResponse(body)
