@@ -19,6 +19,7 @@ from app.adapters.db.notify import wait_until
 from app.adapters.db.uow import UnitOfWork
 from app.services.airspace_view import AirspaceView
 from app.services.context import ServiceContext
+from app.services.flight_planning.notices import on_foreign_intent
 from app.settings import Settings, load_settings
 
 
@@ -46,20 +47,21 @@ def build(settings: Settings | None = None) -> Container:
         view=AirspaceView(settings.planning),
         settings=settings,
         wait_decided=partial(wait_until, settings.database),
+        foreign_intent_observers=(on_foreign_intent,),
     )
     return Container(settings=settings, engine=engine, ctx=ctx, events=EventListener(settings.database))
 
 
 def run_worker(settings: Settings | None = None) -> None:
     """One contract worker process until SIGINT/SIGTERM: one BlueSky simulator reused for every job,
-    the procrastinate task calling :func:`app.services.generate_contract.generate_contract`, the janitor
-    calling :func:`app.services.maintenance.reject_stuck`, and the F3548 outbox loop."""
+    the procrastinate task calling :func:`app.services.operations.contract_job.generate_contract`, the janitor
+    calling :func:`app.services.operations.janitor.reject_stuck`, and the F3548 outbox loop."""
     from app.adapters import jobs
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
-    from app.services.gap_monitor import check_silent
-    from app.services.generate_contract import generate_contract
-    from app.services.maintenance import reject_stuck
+    from app.services.flight.gap_monitor import check_silent
+    from app.services.operations.contract_job import generate_contract
+    from app.services.operations.janitor import reject_stuck
 
     container = build(settings)
     conf, ctx = container.settings, container.ctx

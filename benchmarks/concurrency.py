@@ -276,7 +276,7 @@ def run_mode(args: argparse.Namespace, intents: list[dict], search_tries: int) -
     from app.adapters.db.migrate import upgrade_to_head
     from app.api.auth import SCOPE_STRATEGIC_COORDINATION, AuthSettings, mint_dev_token
     from app.bootstrap import build
-    from app.services.import_airspace import import_airspace
+    from app.services.airspace.importing import import_airspace
     from app.settings import DatabaseSettings, Settings
 
     admin = os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam")

@@ -54,8 +54,8 @@ def main() -> int:
 
     from app.adapters.bluesky import BlueSkySimulator
     from app.domain.airspace import format_time, load_scenario
-    from app.domain.contract_modes import sound_mode
-    from app.domain.contracting import generate_contracts
+    from app.domain.contracts.assembly import generate_contracts
+    from app.domain.contracts.modes import sound_mode
     from app.domain.planning import Planner
     from app.verification import flights as vf
 

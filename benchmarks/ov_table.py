@@ -8,12 +8,13 @@ independent fleet of the mode's *flight model* (the contract's promise) flies th
 **continuously** (another seed, no re-injection, no teleport; schedule keeping only where the model
 assumes it) and "incl %" is the share of its 1-Hz positions inside a valid OV.
 
-Modes (app/domain/contract_modes.py; every model sentence below is printed from the parameters used):
+Modes (app/domain/contracts/modes.py; every model sentence below is printed from the parameters used):
 
 * paper: the paper's rules as they are (group-centroid re-injection every 60 s);
 * sound: the same promise, made with the resampling re-injection and progress-group ellipses;
 * service: the service's default model (read from app.settings defaults: MC_* and PLANNING_*);
-* DryVR: DryVR as published (app/domain/reachtube.py: dryvr_contract) on the paper mode's own traces,
+* DryVR: DryVR as published (app/domain/contracts/reachtube.py: dryvr_contract) on the paper mode's own
+traces,
   with the same 60-s windows, checked against the paper model's continuous fleet; "DryVR@paper" uses
   windows of (flight time / the paper's DryVR OV count), the paper's OV length for DryVR.
 
@@ -53,7 +54,7 @@ PAPER_CODE_HERE = {"4-5": (69.5, 0.0436), "0-9": (79.8, 0.0452)}
 
 def service_mode_from_settings(seed: int):
     """The service's contract mode for an intent that overrides nothing (what the worker flies)."""
-    from app.services.monte_carlo import default_contract_mode
+    from app.services.operations.monte_carlo import default_contract_mode
     from app.settings import load_settings
 
     return default_contract_mode(load_settings(), seed)
@@ -94,16 +95,16 @@ def main() -> int:
 
     from app.adapters.bluesky import BlueSkySimulator
     from app.domain.airspace import load_scenario
-    from app.domain.contract_modes import paper_mode, sound_mode
-    from app.domain.contracting import (
+    from app.domain.contracts.assembly import (
         continuous_settings,
         contract_accuracy,
         generate_contract,
         generate_contracts,
     )
+    from app.domain.contracts.modes import paper_mode, sound_mode
+    from app.domain.contracts.reachtube import dryvr_contract
+    from app.domain.contracts.simulation import SimulationJob
     from app.domain.planning import Planner
-    from app.domain.reachtube import dryvr_contract
-    from app.domain.simulation import SimulationJob
 
     airspace = load_scenario(DC)
     frame = airspace.frame

@@ -60,8 +60,8 @@ def accept_with_corridor_contract(ctx, op) -> None:
     """Accept a Planned operation with a contract made of its reservation corridors (no simulation)."""
     from app.domain.volumes import Contract, OperationalVolume
     from app.services.conversions import contract_records
-    from app.services.lifecycle import accept_operation
-    from app.services.model import VolumeKind
+    from app.services.operations.lifecycle import accept_operation
+    from app.services.records.operations import VolumeKind
 
     with ctx.locked() as uow:
         frame = ctx.view.base_airspace.frame
@@ -106,13 +106,13 @@ def main() -> int:
 
     from app.bootstrap import build
     from app.domain.airspace import parse_time
-    from app.services.model import Endpoint, Intent, OperationState, VolumeKind, VolumeRecord
-    from app.services.submit_operation import submit_operation
+    from app.services.operations.submit import submit_operation
+    from app.services.records.operations import Endpoint, Intent, OperationState, VolumeKind, VolumeRecord
     from app.settings import DatabaseSettings, Settings
 
     url = setup_db(os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam"))
     container = build(Settings(database=DatabaseSettings(url=url)))
-    from app.services.import_airspace import import_airspace
+    from app.services.airspace.importing import import_airspace
 
     _, airspace = import_airspace(container.ctx, json.loads(DC.read_text()))
     ids = sorted(airspace.vertiports)

@@ -78,10 +78,10 @@ def prepare(ctx, n: int, ids: list[str], cruise_mps: float) -> list:
     import random
 
     from app.domain.volumes import OperationalVolume
-    from app.services import lifecycle
     from app.services.conversions import contract_records
-    from app.services.model import Endpoint, Intent, OperationState, VolumeKind
-    from app.services.submit_operation import submit_operation
+    from app.services.operations import lifecycle
+    from app.services.operations.submit import submit_operation
+    from app.services.records.operations import Endpoint, Intent, OperationState, VolumeKind
 
     rng = random.Random(3)
     out = []
@@ -244,7 +244,7 @@ def main() -> int:
     args = ap.parse_args()
 
     from app.bootstrap import build
-    from app.services.import_airspace import import_airspace
+    from app.services.airspace.importing import import_airspace
     from app.settings import ConformanceSettings, DatabaseSettings, Settings
 
     url = setup_db(os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam"))

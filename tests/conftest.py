@@ -76,7 +76,7 @@ def make_settings(url: str, **worker: object):
 def reset_database(url: str, dc_doc: dict) -> None:
     """Empty every service table and load the DC airspace."""
     from app.bootstrap import build
-    from app.services.import_airspace import import_airspace
+    from app.services.airspace.importing import import_airspace
 
     with psycopg.connect(url, autocommit=True) as conn:
         conn.execute(f"TRUNCATE {SERVICE_TABLES} CASCADE")

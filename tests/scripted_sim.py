@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from app.domain.simulation import ARRIVED, SimulationJob, Traces
+from app.domain.contracts.simulation import ARRIVED, SimulationJob, Traces
 
 
 class ScriptedSimulator:

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.domain.contracts.simulation import MonteCarloSettings, SimulationJob
 from app.domain.geo import LocalFrame
-from app.domain.simulation import MonteCarloSettings, SimulationJob
 
 FRAME = LocalFrame(-77.03, 38.88)
 

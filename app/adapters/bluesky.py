@@ -1,4 +1,4 @@
-"""The :class:`~app.domain.simulation.Simulator` implementation around headless BlueSky.
+"""The :class:`~app.domain.contracts.simulation.Simulator` implementation around headless BlueSky.
 
 BlueSky keeps its whole simulation in module-level singletons (``bs.traf``, ``bs.sim``) and takes
 ~5 s to initialise, so each worker *process* initialises it once (``bs.init(mode="sim",
@@ -17,7 +17,7 @@ switched off (identical traces).
 
 Jobs with ``reinjection="none"`` fly continuously (no teleport after take-off); with
 ``schedule_keeping_tau_s`` their speed commands are set every sample from their measured progress
-(:func:`~app.domain.simulation.schedule_speeds`). Implements ``simulate`` and the streaming
+(:func:`~app.domain.contracts.simulation.schedule_speeds`). Implements ``simulate`` and the streaming
 ``simulate_iter`` of the port.
 """
 
@@ -37,8 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from app.domain.geo import LocalFrame
-from app.domain.simulation import (
+from app.domain.contracts.simulation import (
     ARRIVED,
     FleetState,
     MonteCarloSettings,
@@ -49,6 +48,7 @@ from app.domain.simulation import (
     reinject,
     schedule_speeds,
 )
+from app.domain.geo import LocalFrame
 
 
 class SimulatorError(RuntimeError):

@@ -20,7 +20,7 @@ from uuid import UUID
 
 import procrastinate
 
-from app.services.model import CONTRACT_TASK
+from app.services.records.operations import CONTRACT_TASK
 from app.settings import Settings, WorkerSettings
 
 log = logging.getLogger(__name__)

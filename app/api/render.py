@@ -10,8 +10,8 @@ from fastapi.responses import JSONResponse
 from shapely.geometry import mapping
 
 from app.api.schemas import FlaggedOut, JobLink, LineStringGeo, OperationOut, ReplanOut, WaypointEta, t
-from app.services.airspace_records import ConstraintRecord
-from app.services.model import Flag, OperationRecord, PendingReplan, VolumeRecord
+from app.services.records.airspace import ConstraintRecord
+from app.services.records.operations import Flag, OperationRecord, PendingReplan, VolumeRecord
 
 
 class GeoJSONResponse(JSONResponse):

@@ -37,9 +37,11 @@ from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, LimitSettings, check_area, check_time_window, check_vertex_count
 from app.api.wire import WireRoute
 from app.domain.volume4d import Volume4D
-from app.services import foreign_intents, lifecycle, publishing, subscriptions, uss_reports
 from app.services.errors import InvalidInput
-from app.services.query_volumes import get_operation
+from app.services.operations import lifecycle
+from app.services.operations.queries import get_operation
+from app.services.uss import foreign_intents, publishing, subscriptions
+from app.services.uss import reports as uss_reports
 
 router = APIRouter(
     tags=["uss (ASTM F3548-21)"], responses={**AUTH_RESPONSES, **PROBLEM_RESPONSES}, route_class=WireRoute

@@ -3,11 +3,11 @@
 ``python -m app contract --airspace FILE --from ID --to ID --depart ISO8601 [--mode paper|sound|service]
 [--aircraft N] [--seed S] [--speed M/S] [--altitude M] [--window S] [--no-accuracy] --json`` prints one
 JSON object: the route, the ``mode`` and its ``flight_model`` (the contract's promise,
-:class:`~app.domain.flight_model.FlightModel`), ``ovs`` (each with ``time_start``/``time_end`` RFC 3339
+:class:`~app.domain.flight.model.FlightModel`), ``ovs`` (each with ``time_start``/``time_end`` RFC 3339
 UTC, ``altitude_lower_m``/``altitude_upper_m``, ``polygon`` as [[lon, lat], ...] WGS84 and
 ``ellipses``), ``seconds`` (simulate, fit, total) and ``accuracy``: the share of the 1-s positions of an
 independent fleet flying the flight model **continuously** (no re-injection) that lie inside a valid
-OV. Modes: :mod:`app.domain.contract_modes` (``service`` reads the settings defaults). Bad input exits
+OV. Modes: :mod:`app.domain.contracts.modes` (``service`` reads the settings defaults). Bad input exits
 2 with one line on stderr; no route exits 3; a simulator failure exits 1.
 """
 
@@ -69,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
     from app.cli import CliError
     from app.cli.common import airspace_arg, departure_arg, no_route, vertiport_pair
     from app.domain.airspace import format_time
+    from app.domain.contracts.simulation import SimulationError
     from app.domain.planning import NoRoute, Planner
-    from app.domain.simulation import SimulationError
 
     _validate(args)
     departure = departure_arg(args.depart)
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         return no_route(args, origin, dest, exc)
 
     from app.adapters.bluesky import BlueSkySimulator, SimulatorError
-    from app.domain.contracting import generate_contract
+    from app.domain.contracts.assembly import generate_contract
 
     try:
         with BlueSkySimulator(processes=1) as sim:
@@ -160,17 +160,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def contract_mode(args: argparse.Namespace) -> Any:
-    """The :class:`~app.domain.contract_modes.ContractMode` of ``--mode`` with the CLI's overrides.
+    """The :class:`~app.domain.contracts.modes.ContractMode` of ``--mode`` with the CLI's overrides.
 
     ``service`` is the service's default model, read from the settings defaults (``MC_*``, ``PLANNING_*``;
     the altitude is the middle of the default band).
     """
     from dataclasses import replace
 
-    from app.domain.contract_modes import paper_mode, sound_mode
+    from app.domain.contracts.modes import paper_mode, sound_mode
 
     if args.mode == "service":
-        from app.services.monte_carlo import default_contract_mode
+        from app.services.operations.monte_carlo import default_contract_mode
         from app.settings import load_settings
 
         mode = default_contract_mode(load_settings(), args.seed)  # what the worker flies for such an intent

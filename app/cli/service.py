@@ -59,8 +59,8 @@ def _worker(args: argparse.Namespace) -> int:
 
 def _import_airspace(args: argparse.Namespace) -> int:
     from app.bootstrap import build
+    from app.services.airspace.importing import current_airspace, import_airspace
     from app.services.errors import InvalidInput, NoAirspace
-    from app.services.import_airspace import current_airspace, import_airspace
 
     path = Path(args.path)
     try:

@@ -14,7 +14,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from app.domain.flight_model import FlightModel
+from app.domain.flight.model import FlightModel
 from app.domain.geo import ellipse_polygon
 
 
@@ -122,7 +122,7 @@ class Contract:
     """The ordered OVs of one operation (the paper's Xi) and the flight model they were made for."""
 
     ovs: tuple[OperationalVolume, ...]
-    flight_model: FlightModel | None = None  # the promise (app.domain.flight_model); None: unstated
+    flight_model: FlightModel | None = None  # the promise (app.domain.flight.model); None: unstated
 
     @property
     def time_start(self) -> float:

@@ -17,10 +17,10 @@ from app.domain.airspace import Airspace, parse_scenario
 from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
 from app.domain.planning import Planner, PlannerParams
-from app.services.airspace_records import AirspaceState, ConstraintRecord
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
 from app.services.ports import UnitOfWork
+from app.services.records.airspace import AirspaceState, ConstraintRecord
 from app.settings import PlanningSettings
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 from app.services.airspace_view import AirspaceView
 from app.services.errors import ServiceError
-from app.services.ports import DecisionWaiter, UnitOfWork, UnitOfWorkFactory
+from app.services.ports import DecisionWaiter, ForeignIntentObserver, UnitOfWork, UnitOfWorkFactory
 from app.settings import Settings
 
 
@@ -18,12 +18,14 @@ class ServiceContext:
 
     ``wait_decided`` blocks until a decision notice (or a time-out); it is separate from the unit of
     work because it holds its own listening connection while no transaction is open.
+    ``foreign_intent_observers`` are told of every peer intent stored, in its transaction.
     """
 
     uow: UnitOfWorkFactory
     view: AirspaceView
     settings: Settings
     wait_decided: DecisionWaiter
+    foreign_intent_observers: tuple[ForeignIntentObserver, ...] = ()
 
     @contextlib.contextmanager
     def locked(self, index: bool = True) -> Iterator[UnitOfWork]:

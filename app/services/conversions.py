@@ -19,8 +19,8 @@ from app.domain.planning.route import Route
 from app.domain.volume4d import PREFILTER_MARGIN_DEG as PREFILTER_MARGIN_DEG  # (re-exported)
 from app.domain.volume4d import Volume4D
 from app.domain.volumes import Contract, Ellipse, OperationalVolume
-from app.services.airspace_records import ConstraintRecord
-from app.services.model import ForeignIntentRecord, RouteRecord, VolumeKind, VolumeRecord
+from app.services.records.airspace import ConstraintRecord
+from app.services.records.operations import ForeignIntentRecord, RouteRecord, VolumeKind, VolumeRecord
 
 FOREIGN_PREFIX = "foreign:"  # occupancy owner prefix of other USSs' intents
 

@@ -2,7 +2,8 @@
 
 The unit of work is one database transaction with its repositories; the use cases only ever reach
 storage through it. Geometry WGS84 lon/lat (shapely, degrees), times POSIX seconds, altitudes metres
-W84, as in :mod:`app.services.model`. The adapters may import this module and the records (and nothing
+W84, as in :mod:`app.services.records.operations`. The adapters may import this module and the records
+(and nothing
 else of ``app.services``).
 """
 
@@ -16,15 +17,15 @@ from uuid import UUID
 from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace
-from app.services.airspace_records import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
-from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
-from app.services.flight_records import (
+from app.services.records.airspace import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
+from app.services.records.flight import (
     FlightStatus,
     OperatorEvent,
     PositionReport,
     TelemetryRecord,
 )
-from app.services.model import (
+from app.services.records.flight_planning import FlightPlanRecord, UserNotificationRecord
+from app.services.records.operations import (
     ForeignIntentRecord,
     JobStage,
     JobStatus,
@@ -248,3 +249,12 @@ class DecisionWaiter(Protocol):
     """Blocks until ``decided()`` is true (re-checked on each decision notice) or ``timeout_s`` passes."""
 
     def __call__(self, operation_id: str, decided: Callable[[], bool], timeout_s: float) -> bool: ...
+
+
+class ForeignIntentObserver(Protocol):
+    """Told of each peer intent stored (created or updated), inside the storing transaction.
+
+    The composition root wires the flight_planning interface's user notifications here (SCD0095), so
+    the F3548 side does not import the interface that is its client."""
+
+    def __call__(self, uow: UnitOfWork, intent: ForeignIntentRecord, /) -> object: ...

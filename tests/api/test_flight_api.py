@@ -53,7 +53,7 @@ def problem(r, status: int) -> dict:
 
 def accepted(client, auth, container, departs_in_s: float = 120.0, owner: str = "alice") -> dict:
     """An Accepted operation of ``owner`` (contract fitted from the scripted fleet)."""
-    from app.services.generate_contract import generate_contract
+    from app.services.operations.contract_job import generate_contract
 
     t = math.floor(time.time() + departs_in_s)
     body = {
@@ -255,8 +255,8 @@ def test_end_frees_the_volumes_and_stops_telemetry(env):
 
 def test_a_silent_flight_becomes_nonconforming_then_contingent(env):
     client, auth, c = env
-    from app.services.gap_monitor import check_silent
-    from app.services.model import VolumeKind
+    from app.services.flight.gap_monitor import check_silent
+    from app.services.records.operations import VolumeKind
 
     op = activate(client, auth, accepted(client, auth, c))
     dep = parse(op["departure"])

@@ -43,7 +43,7 @@ def test_the_map_shows_live_positions_and_states(processes, fresh_db, browser): 
     from selenium.webdriver.support.ui import WebDriverWait
 
     from app.bootstrap import build
-    from app.services.generate_contract import generate_contract
+    from app.services.operations.contract_job import generate_contract
 
     base = processes.api(AUTH_MODE="none", CONFORMANCE_MAX_FUTURE_S="3600")
     dep = math.floor(time.time() + 120)

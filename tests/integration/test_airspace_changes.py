@@ -12,12 +12,12 @@ import psycopg
 import pytest
 from shapely.geometry import box, mapping
 
-from app.domain.contract_check import zone_meets
-from app.services.airspace_records import Extent4D
+from app.domain.contracts.check import zone_meets
 from app.services.conversions import constraint_nfz, operational_volume
-from app.services.generate_contract import generate_contract
-from app.services.maintenance import reject_stuck
-from app.services.model import Endpoint, Intent, OperationState, VolumeKind
+from app.services.operations.contract_job import generate_contract
+from app.services.operations.janitor import reject_stuck
+from app.services.records.airspace import Extent4D
+from app.services.records.operations import Endpoint, Intent, OperationState, VolumeKind
 from tests.scripted_sim import ScriptedSimulator
 from tests.timeutil import at, iso
 
@@ -32,7 +32,7 @@ def ctx(container):
 
 
 def submit(ctx, o="0", d="2", t0=T0, window_s=300.0, **kw):
-    from app.services.submit_operation import submit_operation
+    from app.services.operations.submit import submit_operation
 
     intent = Intent(
         origin=Endpoint(vertiport=o),
@@ -91,7 +91,7 @@ def mid_box(ctx, op, half_m=150.0):
 
 
 def add_constraint(ctx, polygon, t0, t1):
-    from app.services.constraints import add_constraint_and_propagate as uc
+    from app.services.airspace.constraints import add_constraint_and_propagate as uc
 
     return uc(ctx, "test closure", Extent4D(polygon, t0, t1))[0]
 
@@ -192,7 +192,7 @@ def _foreign_body(ctx, op, priority: int) -> dict:
 def test_the_f3548_priority_rule_at_commit(ctx, foreign_priority, replanned):
     """A peer's intent over our route arrives while our contract is simulated: one of equal priority
     may not be conflicted with (re-plan around it); one of lower priority may (accepted as it is)."""
-    from app.services.foreign_intents import receive_notification
+    from app.services.uss.foreign_intents import receive_notification
 
     op = submit(ctx, priority=0)
     body = _foreign_body(ctx, op, foreign_priority)
@@ -225,8 +225,8 @@ def test_the_janitor_rejects_overdue_and_dead_job_operations(ctx, fresh_db):
 def test_the_janitor_decides_a_pending_replan_whose_job_died(ctx, fresh_db):
     """A constraint's re-plan job fails: the operation, whose contract meets the constraint, is
     Rejected with the reason and the constraint's id; an operator's change is dropped instead."""
-    from app.services.constraints import add_constraint_and_propagate
-    from app.services.modify_operation import IntentChange, modify_operation
+    from app.services.airspace.constraints import add_constraint_and_propagate
+    from app.services.operations.modify import IntentChange, modify_operation
 
     hit = accepted(ctx)
     changed = accepted(ctx, o="4", d="5")
@@ -249,7 +249,7 @@ def test_the_janitor_decides_a_pending_replan_whose_job_died(ctx, fresh_db):
 def test_a_constraint_replans_an_accepted_operation_keeping_the_old_contract_until_the_new_commits(
     ctx, fresh_db
 ):
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
 
     op = accepted(ctx)
     far = accepted(ctx, o="4", d="5")
@@ -287,7 +287,7 @@ def test_a_constraint_replans_an_accepted_operation_keeping_the_old_contract_unt
 
 
 def test_a_constraint_over_the_destination_rejects_with_its_id(ctx):
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
 
     op = accepted(ctx)
     frame = ctx.view.base_airspace.frame
@@ -302,7 +302,7 @@ def test_a_constraint_over_the_destination_rejects_with_its_id(ctx):
 
 
 def test_a_constraint_marks_a_planned_operation_whose_job_then_replans_it(ctx):
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
 
     op = submit(ctx)
     rec, affected = add_constraint_and_propagate(
@@ -317,7 +317,7 @@ def test_a_constraint_marks_a_planned_operation_whose_job_then_replans_it(ctx):
 
 
 def test_an_activated_operation_is_flagged_not_moved(ctx, fresh_db):
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
 
     op = accepted(ctx)
     with psycopg.connect(fresh_db, autocommit=True) as conn:
@@ -337,7 +337,7 @@ def test_an_activated_operation_is_flagged_not_moved(ctx, fresh_db):
 
 
 def test_an_airspace_import_with_a_new_nfz_replans_what_it_meets(ctx, dc_doc):
-    from app.services.import_airspace import import_and_propagate
+    from app.services.airspace.importing import import_and_propagate
 
     op = accepted(ctx)
     doc = dict(dc_doc)
@@ -355,7 +355,7 @@ def test_an_airspace_import_with_a_new_nfz_replans_what_it_meets(ctx, dc_doc):
 
 # ------------------------------------------------------------------------------- modifications
 def test_modify_an_accepted_operation_then_commit_the_new_contract(ctx, fresh_db):
-    from app.services.modify_operation import IntentChange, modify_operation
+    from app.services.operations.modify import IntentChange, modify_operation
 
     op = accepted(ctx)
     old_contract = volumes(ctx, op.id, VolumeKind.CONTRACT)
@@ -377,7 +377,7 @@ def test_modify_an_accepted_operation_then_commit_the_new_contract(ctx, fresh_db
 
 def test_a_stale_ovn_or_an_unplannable_change_leaves_the_old_contract(ctx):
     from app.services.errors import Conflict, InvalidInput
-    from app.services.modify_operation import IntentChange, modify_operation
+    from app.services.operations.modify import IntentChange, modify_operation
 
     op = accepted(ctx)
     contract = volumes(ctx, op.id, VolumeKind.CONTRACT)
@@ -386,7 +386,7 @@ def test_a_stale_ovn_or_an_unplannable_change_leaves_the_old_contract(ctx):
     with pytest.raises(InvalidInput):
         modify_operation(ctx, op.id, op.owner, op.ovn, IntentChange(altitude_lower_m=130.0))
     # the destination is closed for the whole new window: no route, 409 that says why
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
 
     frame = ctx.view.base_airspace.frame
     dx, dy = frame.point_to_local(*op.destination_lonlat)
@@ -410,7 +410,7 @@ def test_a_stale_ovn_or_an_unplannable_change_leaves_the_old_contract(ctx):
 def test_concurrent_modifications_of_one_operation_serialise(container):
     from app.bootstrap import build
     from app.services.errors import Conflict
-    from app.services.modify_operation import IntentChange, modify_operation
+    from app.services.operations.modify import IntentChange, modify_operation
 
     ctx = container.ctx
     op = accepted(ctx)
@@ -547,8 +547,7 @@ def _point_far_from(ctx, route, vols):
 def _search_with(monkeypatch, during):
     """Wrap the contract job's route search: ``during(k, route)`` runs after search k returned a route,
     before the job looks at it (the moment a concurrent request can change the world under it)."""
-    from app.services import contract_commit
-
+    from app.services.operations import contract_commit
     real = contract_commit.plan
     routes = []
 
@@ -588,8 +587,8 @@ def test_a_constraint_posted_during_an_unlocked_replan_search(container, monkeyp
     that route makes the job search again (never storing or committing into it); one elsewhere lets the
     first route stand."""
     from app.bootstrap import build
-    from app.services import generate_contract as gc
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
+    from app.services.operations import contract_job as gc
 
     ctx = container.ctx
     op = accepted(ctx)
@@ -644,8 +643,8 @@ def test_an_operation_changed_during_the_unlocked_search_stores_nothing_from_it(
     found is dropped (the operation has another route version), the process's index gets the
     operation's volumes back, and the job decides the changed operation."""
     from app.bootstrap import build
-    from app.services.constraints import add_constraint_and_propagate
-    from app.services.modify_operation import IntentChange, modify_operation
+    from app.services.airspace.constraints import add_constraint_and_propagate
+    from app.services.operations.modify import IntentChange, modify_operation
 
     ctx = container.ctx
     op = accepted(ctx)
@@ -677,8 +676,8 @@ def test_no_route_found_without_the_lock_rejects_even_after_other_commits(contai
     """The search finds no route while another process commits a constraint elsewhere: the job rejects
     with the reason and the first constraint's id, without searching again under the lock."""
     from app.bootstrap import build
-    from app.services import contract_commit
-    from app.services.constraints import add_constraint_and_propagate
+    from app.services.airspace.constraints import add_constraint_and_propagate
+    from app.services.operations import contract_commit
 
     ctx = container.ctx
     op = accepted(ctx)

@@ -18,10 +18,10 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from app.adapters.bluesky import BlueSkySimulator, SimulatorError
-from app.domain.contract_modes import paper_mode, sound_mode
-from app.domain.contracting import ellipse_vertices, generate_contract, generate_contracts
-from app.domain.flight_model import FlightModel
-from app.domain.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
+from app.domain.contracts.assembly import ellipse_vertices, generate_contract, generate_contracts
+from app.domain.contracts.modes import paper_mode, sound_mode
+from app.domain.contracts.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
+from app.domain.flight.model import FlightModel
 from tests.sim_helpers import FRAME, HandRoute
 from tests.timeutil import at, iso, iso_ms
 

@@ -32,7 +32,7 @@ def parse(value: str) -> float:
 
 def test_events_reach_the_stream_of_another_replica_and_resume(processes, fresh_db):
     from app.bootstrap import build
-    from app.services.generate_contract import generate_contract
+    from app.services.operations.contract_job import generate_contract
 
     # streams re-read the table only every 10 minutes: within this test only a NOTIFY can deliver
     env = {"AUTH_MODE": "none", "CONFORMANCE_MAX_FUTURE_S": "3600", "CONFORMANCE_EVENTS_RECHECK_S": "600"}

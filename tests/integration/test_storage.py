@@ -10,9 +10,16 @@ from sqlalchemy import event, text
 
 from app.adapters.db.migrate import current_revision, head_revision
 from app.adapters.db.uow import UnitOfWork
-from app.services.airspace_records import Extent4D
-from app.services.model import Endpoint, Intent, OperationState, VolumeKind, VolumeQuery, VolumeRecord
-from app.services.submit_operation import submit_operation
+from app.services.operations.submit import submit_operation
+from app.services.records.airspace import Extent4D
+from app.services.records.operations import (
+    Endpoint,
+    Intent,
+    OperationState,
+    VolumeKind,
+    VolumeQuery,
+    VolumeRecord,
+)
 from tests.conftest import make_settings
 from tests.timeutil import at
 
@@ -99,7 +106,7 @@ def test_volume_query_uses_the_spatiotemporal_gist_index(container):
 def test_two_processes_views_stay_coherent_through_the_sequence(fresh_db):
     """Two containers (as two API replicas) plan against each other's committed changes."""
     from app.bootstrap import build
-    from app.services.cancel_operation import cancel_operation
+    from app.services.operations.cancel import cancel_operation
 
     a, b = build(make_settings(fresh_db)), build(make_settings(fresh_db))
     try:
@@ -121,7 +128,7 @@ def test_two_processes_views_stay_coherent_through_the_sequence(fresh_db):
 
 def test_unknown_operation_ids_are_not_found(container):
     from app.services.errors import NotFound
-    from app.services.query_volumes import get_operation
+    from app.services.operations.queries import get_operation
 
     try:
         get_operation(container.ctx, uuid.uuid4())

@@ -16,10 +16,50 @@ SERVICES = Path(__file__).resolve().parents[2] / "app" / "services"
 MAX_LINES = 300
 
 
+REPO = SERVICES.parents[1]
+MAX_MODULE_LINES = 500  # issue 21: no module in app/ or benchmarks/ over 500 lines
+LONG_ON_PURPOSE = "spec-defined table"  # the marker a longer generated or spec-defined module carries
+KERNEL = {"__init__.py", "context.py", "ports.py", "errors.py", "conversions.py", "airspace_view.py"}
+
+
 def test_no_module_in_app_services_is_over_300_lines():
-    sizes = {p.name: len(p.read_text().splitlines()) for p in SERVICES.glob("*.py")}
-    assert sizes, "no modules found"
+    sizes = {str(p.relative_to(SERVICES)): len(p.read_text().splitlines()) for p in SERVICES.rglob("*.py")}
+    assert len(sizes) > 30, "no modules found"
     assert {name: n for name, n in sizes.items() if n > MAX_LINES} == {}
+
+
+def test_only_the_shared_kernel_lies_directly_under_app_services():
+    """The use cases live in capability packages (operations, flight, airspace, uss, flight_planning)."""
+    direct = {p.name for p in SERVICES.glob("*.py")}
+    assert direct <= KERNEL and len(direct - {"__init__.py"}) <= 6
+    packages = {p.parent.name for p in SERVICES.glob("*/__init__.py")}
+    assert packages >= {"operations", "flight", "airspace", "uss", "flight_planning", "records"}
+
+
+def oversized(root: Path) -> dict[str, int]:
+    """Modules under ``root`` over the line limit that do not say they are a generated or spec table."""
+    out = {}
+    for p in root.rglob("*.py"):
+        text = p.read_text()
+        n = len(text.splitlines())
+        if n > MAX_MODULE_LINES and LONG_ON_PURPOSE not in text[:2000]:
+            out[str(p.relative_to(REPO))] = n
+    return out
+
+
+def test_no_module_in_app_or_benchmarks_is_over_500_lines():
+    assert oversized(REPO / "app") == {} and oversized(REPO / "benchmarks") == {}
+
+
+def test_the_size_check_can_fail(tmp_path: Path):
+    (tmp_path / "big.py").write_text("x = 1\n" * (MAX_MODULE_LINES + 1))
+    (tmp_path / "table.py").write_text(f'"""A {LONG_ON_PURPOSE}."""\n' + "x = 1\n" * (MAX_MODULE_LINES + 1))
+    global REPO
+    saved, REPO = REPO, tmp_path
+    try:
+        assert oversized(tmp_path) == {"big.py": MAX_MODULE_LINES + 1}
+    finally:
+        REPO = saved
 
 
 def _mentions_bare_any(hint: object) -> bool:

@@ -1,4 +1,4 @@
-"""Conformance monitor (app/domain/conformance.py): checks, state machine, off-nominal volumes.
+"""Conformance monitor (app/domain/flight/conformance.py): checks, state machine, off-nominal volumes.
 
 A straight 1-km route east along y = 0 at 10 m/s from t = 1000 s, OVs of 10 s: 40-m-wide boxes around
 the nominal position (+-30 m along track), altitude 90-110 m.
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from app.domain.conformance import (
+from app.domain.flight.conformance import (
     ConformanceSettings,
     FlightState,
     Reports,
@@ -26,7 +26,7 @@ from app.domain.conformance import (
     off_nominal_volume,
     run_batch,
 )
-from app.domain.flight_model import FlightModel
+from app.domain.flight.model import FlightModel
 from app.domain.volumes import OperationalVolume
 
 DEP, V = 1000.0, 10.0

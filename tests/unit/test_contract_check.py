@@ -1,4 +1,4 @@
-"""The commit check (app.domain.contract_check): honest contracts pass, each forced violation is found,
+"""The commit check (app.domain.contracts.check): honest contracts pass, each forced violation is found,
 typed and explained; the contract assembly clips altitudes to the intent and ends with the corridor."""
 
 from __future__ import annotations
@@ -12,16 +12,16 @@ from shapely import affinity
 from shapely.geometry import box
 
 from app.domain.airspace import NoFlyZone
-from app.domain.contract_check import (
+from app.domain.contracts.assembly import clip_altitude, trim_traces
+from app.domain.contracts.check import (
     CommitFacts,
     ViolationKind,
     check_contract,
     corridor_span,
     summary,
 )
-from app.domain.contracting import clip_altitude, trim_traces
+from app.domain.contracts.simulation import Traces
 from app.domain.planning import Planner, PlannerParams
-from app.domain.simulation import Traces
 from app.domain.volumes import Contract, OperationalVolume
 from tests.timeutil import at
 from tests.unit.planner_helpers import simple_airspace

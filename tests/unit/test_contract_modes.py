@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 import shapely
 
-from app.domain.contract_modes import paper_mode, service_mode, sound_mode
-from app.domain.contracting import (
+from app.domain.contracts.assembly import (
     build_contract,
     continuous_settings,
     contract_accuracy,
     fit_progress_groups,
     fit_samples,
 )
-from app.domain.fitting import FitSettings
-from app.domain.simulation import (
+from app.domain.contracts.fitting import FitSettings
+from app.domain.contracts.modes import paper_mode, service_mode, sound_mode
+from app.domain.contracts.simulation import (
     ARRIVED,
     FleetState,
     MonteCarloSettings,

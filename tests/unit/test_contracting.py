@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
-from app.domain.contracting import (
+from app.domain.contracts.assembly import (
     SPLIT_Z_RATIO,
     build_contract,
     contract_accuracy,
@@ -17,8 +17,8 @@ from app.domain.contracting import (
     fit_pieces,
     fit_samples,
 )
-from app.domain.fitting import FitSettings, base_z
-from app.domain.simulation import (
+from app.domain.contracts.fitting import FitSettings, base_z
+from app.domain.contracts.simulation import (
     ARRIVED,
     FleetState,
     MonteCarloSettings,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from app.domain.contracting import (
+from app.domain.contracts.assembly import (
     SPLIT_Z_RATIO,
     build_contract,
     ellipse_vertices,
@@ -20,8 +20,8 @@ from app.domain.contracting import (
     fit_pieces,
     fit_samples,
 )
-from app.domain.fitting import FitSettings, base_z
-from app.domain.simulation import Traces
+from app.domain.contracts.fitting import FitSettings, base_z
+from app.domain.contracts.simulation import Traces
 
 LIMIT = SPLIT_Z_RATIO * base_z(FitSettings().inclusion)
 TURN_DEG = 30.0

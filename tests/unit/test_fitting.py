@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.domain.fitting import (
+from app.domain.contracts.fitting import (
     FitSettings,
     FittingError,
     altitude_band,

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from app.domain.contracting import declared_model
-from app.domain.fitting import FitSettings
-from app.domain.flight_model import FlightModel, FlightModelError
-from app.domain.simulation import MonteCarloSettings
+from app.domain.contracts.assembly import declared_model
+from app.domain.contracts.fitting import FitSettings
+from app.domain.contracts.simulation import MonteCarloSettings
+from app.domain.flight.model import FlightModel, FlightModelError
 
 
 def _model(**kw) -> FlightModel:

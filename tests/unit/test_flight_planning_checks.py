@@ -1,4 +1,4 @@
-"""Parsing a flight plan's area and meeting NFZs (app/services/flight_planning_checks.py), no database."""
+"""Parsing a flight plan's area and meeting NFZs (app/services/flight_planning/checks.py), no database."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace, NoFlyZone
 from app.domain.geo import LocalFrame
-from app.services.flight_planning_checks import (
+from app.services.flight_planning.checks import (
     InvalidArea,
     NotSupportedArea,
     airspace_hits,

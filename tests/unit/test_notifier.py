@@ -17,7 +17,7 @@ from app.adapters.notifier import NOTIFY_PATH, Notifier, RetryPolicy, notificati
 from app.domain.geo import LocalFrame
 from app.domain.volume4d import f3548_time, from_operational_volume
 from app.domain.volumes import OperationalVolume
-from app.services.publishing import notification_payload
+from app.services.uss.publishing import notification_payload
 
 T0 = 1_736_928_000.0  # a fixed instant (2025-01-15)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from app.domain.contracting import build_contract, contract_accuracy, fit_samples
-from app.domain.fitting import FitSettings
-from app.domain.reachtube import (
+from app.domain.contracts.assembly import build_contract, contract_accuracy, fit_samples
+from app.domain.contracts.fitting import FitSettings
+from app.domain.contracts.reachtube import (
     Discrepancy,
     _upper_envelope,
     dryvr_contract,
@@ -16,7 +16,7 @@ from app.domain.reachtube import (
     reachtube_boxes,
     reachtube_contract,
 )
-from app.domain.simulation import ARRIVED, Traces
+from app.domain.contracts.simulation import ARRIVED, Traces
 
 
 def _traces(seed: int = 0, n: int = 60, seconds: int = 130, angle: float = 0.0) -> Traces:

@@ -6,8 +6,13 @@ from __future__ import annotations
 from dataclasses import replace
 from uuid import uuid4
 
-from app.services.model import OperationRecord, OperationState
-from app.services.monte_carlo import contract_mode, default_contract_mode, mc_defaults, monte_carlo_settings
+from app.services.operations.monte_carlo import (
+    contract_mode,
+    default_contract_mode,
+    mc_defaults,
+    monte_carlo_settings,
+)
+from app.services.records.operations import OperationRecord, OperationState
 from app.settings import Settings
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.domain.simulation import (
+from app.domain.contracts.simulation import (
     ARRIVED,
     FleetState,
     MonteCarloSettings,

@@ -7,9 +7,9 @@ import math
 import pytest
 
 from app.services.errors import InvalidInput
-from app.services.flight_records import PositionReport
-from app.services.telemetry import validate
-from app.services.uss_telemetry import accuracy_h, accuracy_v
+from app.services.flight.telemetry import validate
+from app.services.records.flight import PositionReport
+from app.services.uss.telemetry import accuracy_h, accuracy_v
 from app.settings import ConformanceSettings
 
 NOW = 1_000_000.0

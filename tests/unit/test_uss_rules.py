@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from app.services.foreign_intents import may_conflict
-from app.services.lifecycle import TRANSITIONS
+from app.services.operations.lifecycle import TRANSITIONS
+from app.services.uss.foreign_intents import may_conflict
 
 
 def test_priority_rule_follows_f3548():

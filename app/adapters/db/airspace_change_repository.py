@@ -30,8 +30,8 @@ from app.adapters.db import tables as t
 from app.adapters.db.airspace_change_tables import airspace_changes
 from app.adapters.db.repositories import volume_conditions, volume_record
 from app.adapters.db.rows import row_values
-from app.services.airspace_records import ConstraintRecord, Extent4D
-from app.services.model import VolumeKind, VolumeRecord
+from app.services.records.airspace import ConstraintRecord, Extent4D
+from app.services.records.operations import VolumeKind, VolumeRecord
 
 
 class AirspaceChangeRepository:

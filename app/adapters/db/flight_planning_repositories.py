@@ -16,7 +16,7 @@ from app.adapters.db.flight_planning_tables import user_notifications as un
 from app.adapters.db.flight_planning_tables import uss_reports as rep
 from app.adapters.db.keyed import KeyedRepository, Repository, upsert_row
 from app.adapters.db.rows import record, row_values
-from app.services.flight_planning_model import FlightPlanRecord, UserNotificationRecord
+from app.services.records.flight_planning import FlightPlanRecord, UserNotificationRecord
 
 
 class FlightPlanRepository(KeyedRepository[FlightPlanRecord]):

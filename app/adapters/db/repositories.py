@@ -27,8 +27,8 @@ from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, meets, shape, to_dt, trange
 from app.adapters.db.keyed import KeyedRepository, Repository, get_row
 from app.adapters.db.rows import record, row_values
-from app.services.airspace_records import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
-from app.services.model import (
+from app.services.records.airspace import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
+from app.services.records.operations import (
     JobStage,
     JobStatus,
     OperationRecord,

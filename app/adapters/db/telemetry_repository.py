@@ -18,8 +18,8 @@ from sqlalchemy import Connection, Row, select, text
 from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, to_dt
 from app.adapters.db.repositories import _operation
-from app.services.flight_records import FlightStatus, OperatorEvent, PositionReport, TelemetryRecord
-from app.services.model import OperationRecord
+from app.services.records.flight import FlightStatus, OperatorEvent, PositionReport, TelemetryRecord
+from app.services.records.operations import OperationRecord
 
 # One statement per batch: the reports arrive as one JSON array (cheap to send), are inserted with
 # ON CONFLICT DO NOTHING (a retried batch is stored once) and the operation's last_report_at moves on.

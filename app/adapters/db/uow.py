@@ -32,7 +32,7 @@ from app.adapters.db.uss_repositories import (
     SubscriptionRepository,
 )
 from app.services import ports
-from app.services.airspace_records import AirspaceState
+from app.services.records.airspace import AirspaceState
 
 NOTIFY_CHANNEL = "uam_operation_decided"
 EVENTS_CHANNEL = "uam_operator_events"  # payload "<owner> <event id>" (app.adapters.db.event_listener)

@@ -16,7 +16,7 @@ from app.adapters.db.uss_tables import foreign_intents as fi
 from app.adapters.db.uss_tables import uss_outbox as ob
 from app.adapters.db.uss_tables import uss_subscriptions as sub
 from app.adapters.notifier import OutboxItem
-from app.services.model import ForeignIntentRecord, SubscriptionRecord, VolumeRecord
+from app.services.records.operations import ForeignIntentRecord, SubscriptionRecord, VolumeRecord
 
 
 class ForeignIntentRepository(KeyedRepository[ForeignIntentRecord]):

@@ -14,14 +14,14 @@ from app.api.errors import PROBLEM_RESPONSES
 from app.api.limits import LimitError, check_vertex_count
 from app.api.render import GeoJSONResponse, constraint_feature, feature_collection, volume_feature
 from app.api.schemas import AirspaceOut, ConstraintIn, JobOut, t
-from app.services import constraints as uc
-from app.services.airspace_changes import affected_out
-from app.services.airspace_records import Extent4D
+from app.services.airspace import constraints as uc
+from app.services.airspace.changes import affected_out
+from app.services.airspace.importing import current_airspace, import_and_propagate
 from app.services.context import ServiceContext
 from app.services.errors import InvalidInput
-from app.services.import_airspace import current_airspace, import_and_propagate
-from app.services.model import VolumeKind, VolumeQuery
-from app.services.query_volumes import get_job, query_volumes
+from app.services.operations.queries import get_job, query_volumes
+from app.services.records.airspace import Extent4D
+from app.services.records.operations import VolumeKind, VolumeQuery
 
 router = APIRouter(responses=PROBLEM_RESPONSES)
 

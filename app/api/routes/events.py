@@ -22,7 +22,7 @@ from sse_starlette.sse import EventSourceResponse
 from app.api.auth import Caller
 from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
-from app.services.events import event_out, events_after
+from app.services.operations.events import event_out, events_after
 
 router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
 

@@ -28,10 +28,11 @@ from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import operation_out
 from app.api.schemas import OperationOut
-from app.services import lifecycle, telemetry
-from app.services.events import event_out, operation_events
-from app.services.flight_records import PositionReport
-from app.services.model import OperationRecord
+from app.services.flight import telemetry
+from app.services.operations import lifecycle
+from app.services.operations.events import event_out, operation_events
+from app.services.records.flight import PositionReport
+from app.services.records.operations import OperationRecord
 
 router = APIRouter(tags=["flight"], responses=PROBLEM_RESPONSES)
 

@@ -10,7 +10,7 @@ Mounted at ``/flight_planning/v1``; paths, scopes and bodies as the interface sa
 * ``GET /user_notifications?after=…&before=…`` (plan): what the virtual user was shown.
 
 Handlers stay thin: bodies are checked by :mod:`app.api.flight_planning_models`, the work is in
-:mod:`app.services.flight_planning`.
+:mod:`app.services.flight_planning.plans`.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.wire import WireRoute, camel_case_operation_id
 from app.domain.volume4d import Volume4DError, parse_rfc3339
-from app.services import flight_planning as fp
 from app.services.errors import BadRequest, InvalidInput
+from app.services.flight_planning import plans as fp
 
 router = APIRouter(
     prefix="/flight_planning/v1",

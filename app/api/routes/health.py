@@ -9,7 +9,7 @@ from fastapi.responses import JSONResponse
 
 from app.api.deps import Ctx
 from app.api.schemas import Health
-from app.services.readiness import readiness
+from app.services.operations.readiness import readiness
 
 router = APIRouter(tags=["health"])
 

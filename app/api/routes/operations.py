@@ -12,12 +12,12 @@ from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES
 from app.api.render import GeoJSONResponse, feature_collection, operation_out, volume_feature
 from app.api.schemas import IntentIn, LonLat, OperationChangeIn, OperationList, OperationOut, t
-from app.services.cancel_operation import cancel_operation
 from app.services.errors import InvalidInput
-from app.services.model import Endpoint, Intent, OperationState
-from app.services.modify_operation import IntentChange, modify_operation
-from app.services.query_volumes import get_contract, get_operation, list_operations, wait_decided
-from app.services.submit_operation import submit_operation
+from app.services.operations.cancel import cancel_operation
+from app.services.operations.modify import IntentChange, modify_operation
+from app.services.operations.queries import get_contract, get_operation, list_operations, wait_decided
+from app.services.operations.submit import submit_operation
+from app.services.records.operations import Endpoint, Intent, OperationState
 
 router = APIRouter(tags=["operations"], responses=PROBLEM_RESPONSES)
 
@@ -161,6 +161,6 @@ def get_contract_route(operation_id: UUID, ctx: Ctx) -> Any:
         state=op.state.value,
         time_start=t(vols[0].time_start) if vols else None,
         time_end=t(vols[-1].time_end) if vols else None,
-        flight_model=op.flight_model,  # the promise the OVs were made for (app.domain.flight_model)
+        flight_model=op.flight_model,  # the promise the OVs were made for (app.domain.flight.model)
     )
     return GeoJSONResponse(body)

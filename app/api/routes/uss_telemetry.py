@@ -15,7 +15,7 @@ from fastapi import APIRouter, Depends, Request
 from app.api.auth import AUTH_RESPONSES, SCOPE_STRATEGIC_COORDINATION, require_scopes
 from app.api.deps import Ctx
 from app.api.errors import PROBLEM_RESPONSES, problem
-from app.services.uss_telemetry import NoTelemetry, get_telemetry
+from app.services.uss.telemetry import NoTelemetry, get_telemetry
 
 SCOPE_CONFORMANCE_MONITORING = "utm.conformance_monitoring_sa"
 

@@ -1,0 +1,98 @@
+"""Planning a flight against the shared airspace: the one door both use cases use.
+
+``submit_operation`` plans a new intent and ``generate_contract`` re-plans after a commit-time conflict;
+both describe the flight as a :class:`PlanRequest` and call :func:`plan` and :func:`reserve` here.
+Call :func:`reserve` holding the airspace lock (``ctx.locked()``), so the view is synced to the database.
+:func:`plan` may also run against a snapshot without the lock (the contract job's re-plans do): such a
+route is stored only if :func:`still_clear` passes under the lock, against the view synced to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from uuid import UUID
+
+from app.domain.planning.route import Route
+from app.domain.planning.schedule import schedule
+from app.services.context import ServiceContext
+from app.services.conversions import obstacles, reservation_records
+from app.services.ports import UnitOfWork
+from app.services.records.operations import OperationRecord, VolumeRecord
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """One flight to plan. Endpoints in the local metric frame (metres); times POSIX s; speed m/s;
+    altitude band metres W84. ``exclude`` is the occupancy owner to ignore (the operation being
+    re-planned, whose own corridor must not block it)."""
+
+    origin_xy: tuple[float, float]
+    destination_xy: tuple[float, float]
+    earliest_departure: float
+    latest_departure: float
+    cruise_speed_mps: float
+    altitude_band: tuple[float, float]
+    exclude: str | None = None
+
+    @classmethod
+    def replan_of(cls, op: OperationRecord, route: Route) -> PlanRequest:
+        """The same flight as a stored operation, from its current route's endpoints."""
+        xy = route.waypoints
+        return cls(
+            origin_xy=(float(xy[0][0]), float(xy[0][1])),
+            destination_xy=(float(xy[-1][0]), float(xy[-1][1])),
+            earliest_departure=op.earliest_departure,
+            latest_departure=op.latest_departure,
+            cruise_speed_mps=op.cruise_speed_mps,
+            altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
+            exclude=str(op.id),
+        )
+
+
+def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
+    """The route at the earliest feasible departure in the window, against the current occupancy.
+
+    Raises :class:`~app.domain.planning.route.NoRoute` (with the reason) when no slot works.
+    """
+    index = ctx.view.index
+    if req.exclude is not None:
+        index.remove(req.exclude)
+    return schedule(
+        ctx.view.planner(),
+        req.origin_xy,
+        req.destination_xy,
+        req.earliest_departure,
+        req.latest_departure,
+        req.cruise_speed_mps,
+        occupancy=index,
+        altitude_band=req.altitude_band,
+        step_s=ctx.settings.planning.step_s,
+    )
+
+
+def still_clear(ctx: ServiceContext, req: PlanRequest, route: Route) -> bool:
+    """True when ``route``, planned for ``req`` against an older view, passes the planner's own final
+    check against the current one (everything committed since: constraints, NFZs, others' volumes)."""
+    index = ctx.view.index
+    if req.exclude is not None:
+        index.remove(req.exclude)
+    return ctx.view.planner().still_clear(route, index, req.altitude_band)
+
+
+def restore_own(ctx: ServiceContext, uow: UnitOfWork, operation_id: UUID) -> None:
+    """Put an operation's stored volumes back into the view's index (under the lock), after a
+    :func:`plan` that excluded it was dropped without storing anything."""
+    owner = str(operation_id)
+    op = uow.operations.get(operation_id)
+    if op is None or not op.state.live:
+        ctx.view.index.remove(owner)
+        return
+    ctx.view.index.add(owner, obstacles(owner, uow.volumes.of(operation_id), ctx.view.base_airspace.frame))
+
+
+def reserve(
+    ctx: ServiceContext, operation_id: UUID, route: Route, band: tuple[float, float]
+) -> list[VolumeRecord]:
+    """The route's provisional corridor as records: exactly what the planner's windowed check kept clear."""
+    obs = ctx.view.planner().corridor(str(operation_id), route, band)
+    return reservation_records(operation_id, obs, ctx.view.base_airspace.frame)

@@ -1,0 +1,213 @@
+"""Use case: plan an intent under the airspace lock, store it with its reservation, enqueue its contract."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+from shapely.geometry import Point
+
+from app.domain.airspace import Airspace
+from app.domain.planning.route import NoRoute, Route
+from app.services.context import ServiceContext
+from app.services.conversions import route_record
+from app.services.errors import InvalidInput
+from app.services.operations.lifecycle import new_ovn
+from app.services.operations.monte_carlo import mc_defaults
+from app.services.operations.planning import PlanRequest, plan, reserve
+from app.services.ports import UnitOfWork
+from app.services.records.operations import (
+    CONTRACT_TASK,
+    Endpoint,
+    Intent,
+    JobStage,
+    OperationRecord,
+    OperationState,
+)
+
+Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
+
+
+def resolve_endpoint(airspace: Airspace, ep: Endpoint, which: str) -> Resolved:
+    """(vertiport id or None, local xy in metres, WGS84 lon/lat) of an origin or destination."""
+    if ep.vertiport is not None:
+        try:
+            v = airspace.vertiport(ep.vertiport)
+        except KeyError as exc:
+            raise InvalidInput(f"{which}: {exc.args[0]}") from None
+        return v.id, v.xy, (v.lon, v.lat)
+    if ep.lon is None or ep.lat is None:
+        raise InvalidInput(f"{which}: give a vertiport id or lon/lat")
+    xy = airspace.frame.point_to_local(ep.lon, ep.lat)
+    pt = Point(xy)
+    if not airspace.bounds.contains(pt):
+        raise InvalidInput(f"{which}: ({ep.lon}, {ep.lat}) lies outside the operational bounds")
+    for z in airspace.static_nfzs:
+        if z.polygon.contains(pt):
+            raise InvalidInput(f"{which}: ({ep.lon}, {ep.lat}) lies inside no-fly zone {z.id!r}")
+    return None, xy, (ep.lon, ep.lat)
+
+
+def validate_intent(intent: Intent, ctx: ServiceContext) -> list[str]:
+    problems = []
+    if not intent.latest_departure >= intent.earliest_departure:
+        problems.append("latest_departure must not be before earliest_departure")
+    now = time.time()
+    if intent.latest_departure < now:  # input limits (issue 5)
+        problems.append("latest_departure is in the past")
+    horizon_days = ctx.settings.limits.max_plan_horizon_days
+    if intent.latest_departure > now + horizon_days * 86400.0:  # F3548 OiMaxPlanHorizonDays
+        problems.append(
+            f"latest_departure is more than {horizon_days:g} days ahead (the plan horizon, "
+            "LIMITS_MAX_PLAN_HORIZON_DAYS)"
+        )
+    if not 0.5 <= intent.cruise_speed_mps <= 100.0:
+        problems.append("cruise_speed_mps must be between 0.5 and 100 m/s")
+    lo, hi = altitude_band(intent, ctx)
+    if not lo < hi:
+        problems.append("altitude_lower_m must be below altitude_upper_m")
+    return problems
+
+
+def altitude_band(intent: Intent, ctx: ServiceContext) -> tuple[float, float]:
+    p = ctx.settings.planning
+    lo = p.altitude_lower_m if intent.altitude_lower_m is None else intent.altitude_lower_m
+    hi = p.altitude_upper_m if intent.altitude_upper_m is None else intent.altitude_upper_m
+    return float(lo), float(hi)
+
+
+@dataclass(frozen=True)
+class _Flight:
+    """An intent resolved against one airspace: endpoints, Monte-Carlo settings, the request (with the
+    altitude band)."""
+
+    origin: Resolved
+    destination: Resolved
+    monte_carlo: dict[str, Any]
+    aircraft_type: str
+    request: PlanRequest
+
+
+def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
+    """The intent against the view's airspace; 422 with every problem found."""
+    airspace = ctx.view.airspace
+    problems = validate_intent(intent, ctx)
+    origin = dest = None
+    try:
+        origin = resolve_endpoint(airspace, intent.origin, "origin")
+    except InvalidInput as exc:
+        problems.append(exc.detail)
+    try:
+        dest = resolve_endpoint(airspace, intent.destination, "destination")
+    except InvalidInput as exc:
+        problems.append(exc.detail)
+    if origin is not None and dest is not None and _same_place(origin, dest):
+        problems.append("destination: the same place as the origin (a trip needs two distinct endpoints)")
+    if problems or origin is None or dest is None:
+        raise InvalidInput("invalid intent", problems)
+    band = altitude_band(intent, ctx)
+    mc = {**mc_defaults(ctx.settings), **intent.monte_carlo}
+    aircraft_type = intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
+    req = PlanRequest(
+        origin_xy=origin[1],
+        destination_xy=dest[1],
+        earliest_departure=intent.earliest_departure,
+        latest_departure=intent.latest_departure,
+        cruise_speed_mps=intent.cruise_speed_mps,
+        altitude_band=band,
+    )
+    return _Flight(origin, dest, mc, str(aircraft_type), req)
+
+
+def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
+    """The planned route, or the NoRoute saying why there is none."""
+    try:
+        return plan(ctx, req)
+    except NoRoute as exc:
+        return exc
+
+
+def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
+    """Plan and store one intent under the airspace lock. Returns the stored operation (Planned, or
+    Rejected when no route).
+
+    The search runs under the lock, against the view synced to it. Searching without the lock and
+    checking under it (as the contract job's re-plans do) was measured in ``benchmarks/concurrency.py
+    --search-tries 0,3`` on the 2-core machine and lost: fewer acceptances when a stale "no route"
+    rejected, a slower POST when it searched again (README, "Who holds the airspace lock").
+    """
+    now = time.time()
+    with ctx.locked() as uow:
+        flight = _resolve(ctx, intent)
+        return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+
+
+def _store(
+    uow: UnitOfWork, ctx: ServiceContext, intent: Intent, flight: _Flight, found: Route | NoRoute, now: float
+) -> OperationRecord:
+    """Store the operation (Planned with its corridor and queued contract job, or Rejected)."""
+    route = found if isinstance(found, Route) else None
+    airspace = ctx.view.base_airspace
+    band = flight.request.altitude_band
+    op_id = uuid.uuid4()
+    seq = uow.next_seq()
+    rec = OperationRecord(
+        id=op_id,
+        owner=intent.owner,
+        state=OperationState.PLANNED if route is not None else OperationState.REJECTED,
+        ovn=new_ovn(),
+        version=1,
+        priority=intent.priority,
+        intent=_intent_json(intent),
+        origin_ref=flight.origin[0],
+        destination_ref=flight.destination[0],
+        origin_lonlat=flight.origin[2],
+        destination_lonlat=flight.destination[2],
+        earliest_departure=intent.earliest_departure,
+        latest_departure=intent.latest_departure,
+        cruise_speed_mps=intent.cruise_speed_mps,
+        aircraft_type=flight.aircraft_type,
+        altitude_lower_m=band[0],
+        altitude_upper_m=band[1],
+        monte_carlo={**flight.monte_carlo, "aircraft_type": flight.aircraft_type},
+        route=None if route is None else route_record(route, airspace.frame),
+        departure=None if route is None else float(route.departure),
+        arrival=None if route is None else float(route.arrival),
+        created_at=now,
+        updated_at=now,
+        deadline_at=now + ctx.settings.worker.contract_timeout_s,
+        seq=seq,
+        rejection_reason=f"no route: {found.reason}" if isinstance(found, NoRoute) else None,
+        decided_at=None if route is not None else now,
+    )
+    uow.operations.add(rec)
+    if route is None:
+        return rec
+    uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
+    job_id = uow.jobs.defer(
+        CONTRACT_TASK,
+        ctx.settings.worker.queue,
+        {"operation_id": str(op_id)},
+        lock=str(op_id),
+        priority=intent.priority,
+    )
+    uow.operations.set_job(op_id, job_id)
+    return replace(rec, job_id=job_id, job_stage=JobStage.QUEUED)
+
+
+MIN_TRIP_M = 1.0  # endpoints closer than this (local metres) are one place
+
+
+def _same_place(origin: Resolved, dest: Resolved) -> bool:
+    """True when two resolved endpoints (see :func:`resolve_endpoint`) are one vertiport or point."""
+    if origin[0] is not None and origin[0] == dest[0]:
+        return True
+    (x0, y0), (x1, y1) = origin[1], dest[1]
+    return bool(((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 < MIN_TRIP_M)
+
+
+def _intent_json(intent: Intent) -> dict[str, Any]:
+    d = asdict(intent)
+    return {k: v for k, v in d.items() if v is not None}
