@@ -6,7 +6,9 @@ Mounted at ``/flight_planning/v1``; paths, scopes and bodies as the interface sa
 * ``POST /clear_area_requests`` (direct_automated_test): ends every flight of ours meeting the extent;
 * ``PUT /flight_plans/{flight_plan_id}`` (``interuss.flight_planning.plan``): plan, modify, activate,
   declare off-nominal or close a flight; a refusal is ``planning_result: Rejected`` with HTTP 200;
-* ``DELETE /flight_plans/{flight_plan_id}`` (direct_automated_test): close it (404 when unknown);
+* ``DELETE /flight_plans/{flight_plan_id}`` (plan or direct_automated_test): close it (404 when unknown).
+  The 0.7.0 YAML declares direct_automated_test, but InterUSS's client (``V1FlightPlannerClient``) sends
+  plan and their reference USS (mock_uss) accepts it, so either scope is enough;
 * ``GET /user_notifications?after=…&before=…`` (plan): what the virtual user was shown.
 
 Handlers stay thin: bodies are checked by :mod:`app.api.flight_planning_models`, the work is in
@@ -45,6 +47,9 @@ router = APIRouter(
 plan_principal = require_scopes(SCOPE_FLIGHT_PLANNING_PLAN)
 PlanCaller = Annotated[Principal, Depends(plan_principal)]  # the test driver planning a flight
 test_director = require_scopes(SCOPE_FLIGHT_PLANNING_TEST)
+# DELETE: the YAML's direct_automated_test, or the plan scope InterUSS's own client sends (their mock_uss
+# accepts both); a token with neither is 403.
+plan_or_test_director = require_scopes(SCOPE_FLIGHT_PLANNING_PLAN, SCOPE_FLIGHT_PLANNING_TEST, any_of=True)
 
 FlightPlanIdPath = Path(
     description="A UUID-formatted string identifying the user's flight plan intent (version 4).",
@@ -99,7 +104,7 @@ def upsert_flight_plan(
     "/flight_plans/{flight_plan_id}",
     response_model=m.DeleteFlightPlanResponse,
     summary="Close flight plan",
-    dependencies=[Depends(test_director)],
+    dependencies=[Depends(plan_or_test_director)],
 )
 def delete_flight_plan(c: Ctx, flight_plan_id: str = FlightPlanIdPath) -> Any:
     return fp.delete_flight_plan(c, _plan_id(flight_plan_id))
