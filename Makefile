@@ -4,11 +4,19 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 AIRSPACE ?= scenarios/demo-city.geojson
 export DATABASE_URL ?= postgresql://postgres@127.0.0.1:5432/uam
+INTEROP_URL ?= http://$(HOST):$(PORT)
 
-.PHONY: run test lint openapi db deps sysdeps migrate report clean
+.PHONY: run test lint openapi db deps sysdeps migrate report clean interop interop-venv
 
-sysdeps:  ## Debian packages the suite needs (PostGIS, Chromium + ChromeDriver, ...), when missing
+sysdeps:  ## Debian packages the suite needs (PostGIS, Chromium + ChromeDriver, ...), when missing; the interop venv
 	@bash scripts/install_system_packages.sh >/dev/null
+
+interop-venv:  ## Python 3.13 venv with InterUSS's interuss-monitoring (pinned in tests/interop/; rebuilt only when the pin changes)
+	@bash scripts/interop_venv.sh >/dev/null
+
+interop: interop-venv  ## InterUSS's own client against a running service (`make run`; INTEROP_URL=...): step, expected, actual
+	@"$$(bash scripts/interop_venv.sh | tail -n 1)" tests/interop/driver.py --base-url "$(INTEROP_URL)" \
+		--token-command "$(PYTHON) -m app token" --table
 
 DEPS_STAMP := .cache/deps-$(notdir $(PYTHON)).stamp
 

@@ -5,6 +5,8 @@
 #   postgresql, postgresql-15-postgis-3 the real PostGIS the tests run against (scripts/setup_postgis.sh starts it)
 #   chromium, chromium-driver          the map page's end-to-end test (tests/e2e/test_map.py, Selenium)
 #   python3, python3-pip, python3-dev  only when no Python with pip is found
+# Then the interop test venv (scripts/interop_venv.sh: a Python 3.13, found or installed, with InterUSS's
+# interuss-monitoring pinned; cached, rebuilt only when the pin changes).
 # Usage: install_system_packages.sh   (prints the Python to use on its last line)
 set -euo pipefail
 export DEBIAN_FRONTEND=noninteractive
@@ -29,4 +31,5 @@ if [ "${#missing[@]}" -gt 0 ]; then
     apt-get install -y -qq "${missing[@]}" >/dev/null
     python="$(command -v python3.11 || command -v python3)"
 fi
+bash "$(dirname "$0")/interop_venv.sh" >/dev/null
 echo "$python"

@@ -1,0 +1,113 @@
+"""InterUSS's own client drives the service: ``interuss-monitoring`` (their ``V1FlightPlannerClient``
+through their ``UTMClientSession``, and their F3548 ``DSSInstance`` client), unmodified, on Python 3.13.
+
+The service runs as real API and worker processes on the real PostGIS with the DC scenario, in
+``AUTH_MODE=dev``. The driver (``tests/interop/driver.py``) runs in the interop venv that
+``scripts/interop_venv.sh`` builds (cached; the install script and ``make test`` build it first) and
+prints JSON: each step with what the uss_qualifier scenario documents expect
+(``../shared/interfaces/uss_qualifier/``) and what happened, the parse errors of their types and the
+schema errors their validator found against the shared YAMLs. Our notifications go to the driver's
+receiver, which checks the token as their mock_uss does, with ``aud`` the receiver's host name (the
+InterUSS convention; ``USS_PEER_AUDIENCE``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import REPO, free_port
+
+pytestmark = [pytest.mark.db]
+
+#: The steps and their order (a step that disappears from the driver fails the test too).
+STEPS = [
+    "report_readiness",
+    "clear_area (PrepareFlightPlanners)",
+    "subscribe the receiver (PUT /subscriptions)",
+    "plan flight 1 (priority 0)",
+    "activate flight 1",
+    "flight 1 shared (F3548 details)",
+    "plan flight 2 over flight 1, equal priority",
+    "plan flight 2 over flight 1, priority 100",
+    "get_user_notifications (flight 2 planned in conflict)",
+    "end flight 1 (DELETE)",
+    "Hypothetical plan of flight 1 under flight 2",
+    "only flight 2 shared",
+    "activate flight 2",
+    "telemetry GET of flight 2, activated (nominal)",
+    "flight 2 off-nominal",
+    "telemetry GET of flight 2, nonconforming, no report yet",
+    "end flight 2 (DELETE)",
+    "DELETE an unknown flight",
+    "clear_area (cleanup)",
+    "area is clear (DSS query)",
+    "notifications of intent 1 (their token check, type, utm.yaml)",
+    "notifications of intent 2 (their token check, type, utm.yaml)",
+    "notification tokens refused by their validator",
+    "unsubscribe (DELETE /subscriptions)",
+]
+
+
+def interop_python() -> str:
+    """The interop venv's Python (built by scripts/interop_venv.sh when its pin changed or it is missing)."""
+    done = subprocess.run(
+        ["bash", str(REPO / "scripts" / "interop_venv.sh")], capture_output=True, text=True, timeout=1800
+    )
+    assert done.returncode == 0, f"the interop venv could not be made: {done.stderr[-2000:]}"
+    return done.stdout.strip().splitlines()[-1]
+
+
+def test_interuss_client_drives_the_flight_planning_interface(processes, tmp_path):
+    python = interop_python()
+    keys = tmp_path / "keys"
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    env = {
+        "AUTH_MODE": "dev",
+        "AUTH_DEV_KEY_DIR": str(keys),
+        "USS_BASE_URL": base,
+        "USS_ALLOW_SAME_PRIORITY_CONFLICTS": "false",
+        "USS_NOTIFY_BASE_DELAY_S": "0.2",
+        "USS_PEER_AUDIENCE": "127.0.0.1",  # the receiver's host name, as InterUSS's USSs expect
+    }
+    processes.api(port=port, **env)
+    processes.worker(**env)
+
+    driver_env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | env
+    done = subprocess.run(
+        [
+            python,
+            str(REPO / "tests" / "interop" / "driver.py"),
+            "--base-url",
+            base,
+            "--token-command",
+            f"{sys.executable} -m app token",
+            "--public-key",
+            str(keys / "dev-public.pem"),
+            "--peer-audience",
+            "127.0.0.1",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=driver_env,
+        timeout=600,
+    )
+    assert done.stdout.strip(), f"the driver printed nothing (exit {done.returncode}): {done.stderr[-3000:]}"
+    out = json.loads(done.stdout)
+    failed = [s for s in out["steps"] if not s["ok"]]
+    assert not failed, json.dumps(failed, indent=1)
+    assert [s["step"] for s in out["steps"]] == STEPS
+    assert out["parse_errors"] == []
+    assert out["schema"]["errors"] == []
+    assert out["schema"]["validated"] >= 35  # every request and response body that has a schema
+    # their client asked for the scopes it asks a real USS for, and DELETE took its plan-scoped token
+    assert "interuss.flight_planning.plan" in out["tokens_minted"]
+    assert done.returncode == 0, done.stderr[-3000:]
+    n, bodies = len(out["steps"]), out["schema"]["validated"]
+    print(f"\nInterUSS client: {n} steps, {bodies} bodies validated, driver {out['elapsed_s']} s")
