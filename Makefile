@@ -15,8 +15,7 @@ interop-venv:  ## Python 3.13 venv with InterUSS's interuss-monitoring (pinned i
 	@bash scripts/interop_venv.sh >/dev/null
 
 interop: interop-venv  ## InterUSS's own client against a running service (`make run`; INTEROP_URL=...): step, expected, actual
-	@"$$(bash scripts/interop_venv.sh | tail -n 1)" tests/interop/driver.py --base-url "$(INTEROP_URL)" \
-		--token-command "$(PYTHON) -m app token" --table
+	@"$$(bash scripts/interop_venv.sh | tail -n 1)" tests/interop/driver.py --base-url "$(INTEROP_URL)" --table
 
 DEPS_STAMP := .cache/deps-$(notdir $(PYTHON)).stamp
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 
 import pytest
 
@@ -85,10 +84,8 @@ def test_interuss_client_drives_the_flight_planning_interface(processes, tmp_pat
             str(REPO / "tests" / "interop" / "driver.py"),
             "--base-url",
             base,
-            "--token-command",
-            f"{sys.executable} -m app token",
-            "--public-key",
-            str(keys / "dev-public.pem"),
+            "--key-dir",
+            str(keys),
             "--peer-audience",
             "127.0.0.1",
         ],

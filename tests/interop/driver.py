@@ -1,10 +1,9 @@
-r"""Drive a running service with InterUSS's own client, unmodified: their ``V1FlightPlannerClient``
+"""Drive a running service with InterUSS's own client, unmodified: their ``V1FlightPlannerClient``
 through their ``UTMClientSession``, and their F3548 ``DSSInstance`` client for our USS endpoints.
 
 Run with the interop venv's Python (``scripts/interop_venv.sh`` prints it)::
 
-    $VENV_PY tests/interop/driver.py --base-url http://127.0.0.1:8000 \
-        --token-command "python3.11 -m app token" --table
+    $VENV_PY tests/interop/driver.py --base-url http://127.0.0.1:8000 --table
 
 The flights are their standard conflicting flights (:mod:`intents`) on the DC scenario; the steps follow
 the uss_qualifier scenario documents (``../shared/interfaces/uss_qualifier/``): PrepareFlightPlanners,
@@ -57,7 +56,7 @@ def _said(q: Query) -> str:
     """The status code, and for an error the problem's detail (or their ``message``)."""
     body = q.response.json or {}
     why = body.get("detail") or body.get("message") if q.status_code >= 400 else None
-    return f"{q.status_code}" + (f": {str(why)[:120]}" if why else "")
+    return f"{q.status_code}" + (f": {str(why)[:70]}" if why else "")
 
 
 class Run:
@@ -69,7 +68,7 @@ class Run:
         interfaces = Path(args.interfaces).resolve()
         self.utm_yaml = interfaces / "astm-f3548" / "utm.yaml"
         self.checker = SchemaChecker(interfaces)
-        self.adapter = DevTokenAdapter(args.token_command, args.subject, cwd=str(REPO))
+        self.adapter = DevTokenAdapter(Path(args.key_dir), args.subject, args.audience, args.issuer)
         self.session = UTMClientSession(args.base_url, self.adapter, timeout_seconds=args.timeout)
         # the planner's base URL ends with the interface's prefix, as in a uss_qualifier configuration
         planner = UTMClientSession(args.base_url + FLIGHT_PLANNING_PREFIX, self.adapter, args.timeout)
@@ -85,7 +84,10 @@ class Run:
         self.t0 = time.monotonic()
         self.parse_errors: list[str] = []
         self.receiver = NotificationReceiver(
-            Path(args.public_key).read_text(), args.peer_audience, self.checker, self.utm_yaml
+            (Path(args.key_dir) / "dev-public.pem").read_text(),
+            args.peer_audience,
+            self.checker,
+            self.utm_yaml,
         )
 
     # ---------------------------------------------------------------- bookkeeping
@@ -370,13 +372,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--base-url", default="http://127.0.0.1:8000", help="the service (AUTH_MODE=dev)")
-    p.add_argument("--token-command", default="python3.11 -m app token", help="mints a dev token (last line)")
     p.add_argument("--subject", default="uss_qualifier", help="the test driver's token subject")
+    p.add_argument("--key-dir", default=key_dir, help="the service's dev key pair (AUTH_DEV_KEY_DIR)")
+    p.add_argument("--audience", default=os.environ.get("AUTH_AUDIENCE") or "uam-deconfliction")
+    p.add_argument("--issuer", default=os.environ.get("AUTH_ISSUER"), help="AUTH_ISSUER, when set")
     p.add_argument(
         "--interfaces", default=str(REPO / ".." / "shared" / "interfaces"), help="the shared YAMLs"
-    )
-    p.add_argument(
-        "--public-key", default=str(Path(key_dir) / "dev-public.pem"), help="verifies our notifications"
     )
     p.add_argument(
         "--peer-audience",
@@ -394,11 +395,11 @@ def table(steps: list[dict[str, Any]]) -> str:
     w = [max(len(s[k]) for s in steps) for k in ("step", "expected", "actual")]
     rows = [
         f"| {'step':<{w[0]}} | {'expected':<{w[1]}} | {'actual':<{w[2]}} | ok |",
-        f"|{'-' * (w[0] + 2)}|{'-' * (w[1] + 2)}|{'-' * (w[2] + 2)}|----|",
+        f"|{'-' * (w[0] + 2)}|{'-' * (w[1] + 2)}|{'-' * (w[2] + 2)}|-----|",
     ]
     for s in steps:
         ok = "yes" if s["ok"] else "NO"
-        rows.append(f"| {s['step']:<{w[0]}} | {s['expected']:<{w[1]}} | {s['actual']:<{w[2]}} | {ok:<2} |")
+        rows.append(f"| {s['step']:<{w[0]}} | {s['expected']:<{w[1]}} | {s['actual']:<{w[2]}} | {ok:<3} |")
     return "\n".join(rows)
 
 

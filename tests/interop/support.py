@@ -8,18 +8,20 @@ Runs in the interop venv (Python 3.13, ``interuss-monitoring``), never in the se
 from __future__ import annotations
 
 import functools
+import hashlib
 import logging
 import re
-import shlex
-import subprocess
 import tempfile
 import threading
+import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
 import flask
+import jwt
 import yaml
 from implicitdict import ImplicitDict
 from monitoring.monitorlib import auth_validation, schema_validation
@@ -36,29 +38,46 @@ _UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12
 
 
 class DevTokenAdapter(AuthAdapter):
-    """Their ``AuthAdapter``: each token it is asked for is minted by the service's own CLI
-    (``python -m app token --subject S --scope ...``, signed by the local dev key, ``AUTH_MODE=dev``).
+    """Their ``AuthAdapter``, minting each token it is asked for as ``python -m app token`` does
+    (:func:`app.adapters.tokens.mint_dev_token`): RS256, signed by the service's dev key pair in
+    ``key_dir`` (``AUTH_DEV_KEY_DIR``; the service makes it at start-up in ``AUTH_MODE=dev``), ``kid``
+    ``dev-`` + the first 16 hex digits of the public PEM's SHA-256, claims ``sub``, ``aud``, space-separated
+    ``scope``, ``iat``/``nbf``/``exp``, ``jti`` and ``iss`` when the service has one.
 
-    ``intended_audience`` (their convention: the host name of the server called) is not passed on: our
-    dev tokens carry the service's ``AUTH_AUDIENCE``, which the CLI reads like the server does.
+    ``intended_audience`` (their convention: the host name of the server called) is not used: the
+    service checks its own ``AUTH_AUDIENCE``. Signing here rather than spawning the CLI per scope set
+    saves seconds per token on a loaded machine (the service's package is not in this venv anyway).
     """
 
-    def __init__(self, token_command: str, subject: str, cwd: str | None = None) -> None:
+    def __init__(
+        self, key_dir: Path, subject: str, audience: str, issuer: str | None = None, ttl_s: int = 3600
+    ) -> None:
         super().__init__()
-        self.command = shlex.split(token_command)
+        self.key_dir = Path(key_dir)
         self.subject = subject
-        self.cwd = cwd
+        self.audience = audience
+        self.issuer = issuer
+        self.ttl_s = ttl_s
         self.minted: list[tuple[str, ...]] = []
 
     def issue_token(self, intended_audience: str, scopes: list[str]) -> str:
-        args = [*self.command, "--subject", self.subject]
-        for s in scopes:
-            args += ["--scope", s]
-        done = subprocess.run(args, capture_output=True, text=True, cwd=self.cwd, timeout=120)
-        if done.returncode != 0:
-            raise RuntimeError(f"token command failed: {done.stderr.strip()[-500:]}")
+        private = (self.key_dir / "dev-private.pem").read_bytes()
+        public = (self.key_dir / "dev-public.pem").read_bytes()
+        now = int(time.time())
+        claims: dict[str, Any] = {
+            "sub": self.subject,
+            "aud": self.audience,
+            "scope": " ".join(scopes),
+            "iat": now,
+            "nbf": now,
+            "exp": now + self.ttl_s,
+            "jti": uuid.uuid4().hex,
+        }
+        if self.issuer:
+            claims["iss"] = self.issuer
+        kid = "dev-" + hashlib.sha256(public).hexdigest()[:16]
         self.minted.append(tuple(scopes))
-        return done.stdout.strip().splitlines()[-1]
+        return jwt.encode(claims, private, algorithm="RS256", headers={"kid": kid})
 
 
 # -------------------------------------------------------------------- schema validation
