@@ -52,17 +52,21 @@ STEPS = [
 ]
 
 
-def interop_python() -> str:
-    """The interop venv's Python (built by scripts/interop_venv.sh when its pin changed or it is missing)."""
-    done = subprocess.run(
-        ["bash", str(REPO / "scripts" / "interop_venv.sh")], capture_output=True, text=True, timeout=1800
-    )
-    assert done.returncode == 0, f"the interop venv could not be made: {done.stderr[-2000:]}"
-    return done.stdout.strip().splitlines()[-1]
+def interop_venv() -> subprocess.Popen:
+    """Start scripts/interop_venv.sh (it builds the venv only when its pin changed or it is missing)."""
+    script = REPO / "scripts" / "interop_venv.sh"
+    return subprocess.Popen(["bash", str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def venv_python(p: subprocess.Popen) -> str:
+    """The interop venv's Python, printed by the script on its last line."""
+    out, err = p.communicate(timeout=1800)
+    assert p.returncode == 0, f"the interop venv could not be made: {err[-2000:]}"
+    return out.strip().splitlines()[-1]
 
 
 def test_interuss_client_drives_the_flight_planning_interface(processes, tmp_path):
-    python = interop_python()
+    venv = interop_venv()  # meanwhile the service starts
     keys = tmp_path / "keys"
     port = free_port()
     base = f"http://127.0.0.1:{port}"
@@ -74,8 +78,11 @@ def test_interuss_client_drives_the_flight_planning_interface(processes, tmp_pat
         "USS_NOTIFY_BASE_DELAY_S": "0.2",
         "USS_PEER_AUDIENCE": "127.0.0.1",  # the receiver's host name, as InterUSS's USSs expect
     }
-    processes.api(port=port, **env)
-    processes.worker(**env)
+    try:
+        processes.worker(**env)  # starts in the background while the API comes up
+        processes.api(port=port, **env)
+    finally:
+        python = venv_python(venv)
 
     driver_env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | env
     done = subprocess.run(
