@@ -37,6 +37,9 @@ STEPS = [
     "end flight 1 (DELETE)",
     "Hypothetical plan of flight 1 under flight 2",
     "only flight 2 shared",
+    "control USS notifies its intent over flight 2 (their F3548 client)",
+    "get_user_notifications (SCD0095: the peer's intent meets flight 2)",
+    "control USS notifies its removal",
     "activate flight 2",
     "telemetry GET of flight 2, activated (nominal)",
     "flight 2 off-nominal",
@@ -109,7 +112,7 @@ def test_interuss_client_drives_the_flight_planning_interface(processes, tmp_pat
     assert [s["step"] for s in out["steps"]] == STEPS
     assert out["parse_errors"] == []
     assert out["schema"]["errors"] == []
-    assert out["schema"]["validated"] >= 35  # every request and response body that has a schema
+    assert out["schema"]["validated"] >= 40  # every request, response and notification body with a schema
     # their client asked for the scopes it asks a real USS for, and DELETE took its plan-scoped token
     assert "interuss.flight_planning.plan" in out["tokens_minted"]
     assert done.returncode == 0, done.stderr[-3000:]

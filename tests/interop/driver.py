@@ -24,9 +24,11 @@ import os
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from control_uss import ControlUss
 from intents import DC_REFERENCE, INTENTS, resolve
 from monitoring.monitorlib import fetch
 from monitoring.monitorlib.clients.flight_planning.client import PlanningActivityError
@@ -80,6 +82,8 @@ class Run:
             self.session,
             [F3548Scope.StrategicCoordination, F3548Scope.ConformanceMonitoringForSituationalAwareness],
         )
+        peer = DevTokenAdapter(Path(args.key_dir), "control_uss", args.audience, args.issuer)
+        self.control = ControlUss(args.base_url, peer, args.timeout, "control_uss")
         self.steps: list[dict[str, Any]] = []
         self.t0 = time.monotonic()
         self.parse_errors: list[str] = []
@@ -216,7 +220,7 @@ class Run:
         flight2 = self.plan("flight2_planned")
         self.planning_step("plan flight 2 over flight 1, priority 100", flight2, "Completed", "Planned")
         f2 = flight2.flight_id if not isinstance(flight2, str) else str(uuid.uuid4())
-        self.notifications_step(since)
+        self.notifications_step("get_user_notifications (flight 2 planned in conflict)", since)
 
         self.planning_step("end flight 1 (DELETE)", self.end(f1), "Completed", "Closed")
         self.planning_step(
@@ -227,6 +231,7 @@ class Run:
             "SCD0015",
         )
         f2_intent = self.sharing_step("only flight 2 shared", self.shared(), {100: "Accepted"})
+        self.control_uss_steps()
 
         self.planning_step(
             "activate flight 2", self.plan("flight2_activated", flight_id=f2), "Completed", "OkToFly"
@@ -293,7 +298,7 @@ class Run:
         self.record(step, expected, actual, got == want)
         return next((oi for oi in shared if oi.details.priority in want), None)
 
-    def notifications_step(self, since: datetime.datetime) -> None:
+    def notifications_step(self, step: str, since: datetime.datetime) -> None:
         got, q = self.client.get_user_notifications(since)
         self.checked([q])
         if got is None:
@@ -304,11 +309,34 @@ class Run:
             return
         kinds = sorted({_v(n.conflicts) for n in got.user_notifications})
         self.record(
-            "get_user_notifications (flight 2 planned in conflict)",
+            step,
             ">= 1 notification (conflicts Single)",
             f"{len(got.user_notifications)} ({', '.join(kinds) or '-'})",
             len(got.user_notifications) >= 1 and "Single" in kinds,
         )
+
+    def control_uss_steps(self) -> None:
+        """A control USS's intent (flight 1's shape, priority 0) notified over flight 2 with their F3548
+        client: 204 and our user told (SCD0095); then its removal, 204."""
+        intent_id = str(uuid.uuid4())
+        since = datetime.datetime.now(datetime.UTC) - datetime.timedelta(seconds=1)
+        volumes = resolve("flight1_planned", self.ref).basic_information.area.to_f3548v21()
+        if self.peer_step(
+            "control USS notifies its intent over flight 2 (their F3548 client)",
+            lambda: self.control.notify(intent_id, volumes, 0),
+        ):
+            self.notifications_step(
+                "get_user_notifications (SCD0095: the peer's intent meets flight 2)", since
+            )
+        self.peer_step("control USS notifies its removal", lambda: self.control.remove(intent_id))
+
+    def peer_step(self, step: str, call: Callable[[], Query]) -> bool:
+        try:
+            q = call()
+        except QueryError as exc:
+            return self.record(step, "204", self.failed("notify", exc), False)
+        self.checked([q])
+        return self.record(step, "204", _said(q), q.status_code == 204)
 
     def telemetry_step(self, step: str, intent: f3548.OperationalIntent | None, code: int) -> None:
         """Their getOperationalIntentTelemetry: 412 gives None (no data yet), any other error QueryError."""
