@@ -246,9 +246,7 @@ class Run:
         self.telemetry_step("telemetry GET of flight 2, nonconforming, no report yet", f2_intent, 412)
 
         self.planning_step("end flight 2 (DELETE)", self.end(f2), "Completed", "Closed")
-        unknown = self.end(str(uuid.uuid4()))
-        code = None if not isinstance(unknown, str) else unknown.split("HTTP ")[-1].split(")")[0]
-        self.record("DELETE an unknown flight", "404", code or "200", code == "404")
+        self.unknown_flight_step()
         self.clear_area("clear_area (cleanup)")
         left = self.shared()
         self.record(
@@ -258,6 +256,19 @@ class Run:
             left == [],
         )
         self.notification_steps([i for i in (f1_intent, f2_intent) if i is not None], sub_id)
+
+    def unknown_flight_step(self) -> None:
+        """Their try_end_flight of a flight we never had: a PlanningActivityError on our 404, which
+        their cleanup ("Successful flight deletion") accepts."""
+        try:
+            resp = self.client.try_end_flight(str(uuid.uuid4()), ExecutionStyle.IfAllowed)
+            self.checked(resp.queries)
+            self.record("DELETE an unknown flight", "404", f"200 {_v(resp.activity_result)}", False)
+        except PlanningActivityError as exc:
+            queries = exc.queries or []
+            self.checked(queries)
+            code = queries[-1].status_code if queries else None
+            self.record("DELETE an unknown flight", "404", str(code), code == 404)
 
     def clear_area(self, step: str) -> None:
         try:
