@@ -548,7 +548,6 @@ def _search_with(monkeypatch, during):
     """Wrap the contract job's route search: ``during(k, route)`` runs after search k returned a route,
     before the job looks at it (the moment a concurrent request can change the world under it)."""
     from app.services.operations import contract_commit
-
     real = contract_commit.plan
     routes = []
 
