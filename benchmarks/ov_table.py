@@ -95,12 +95,8 @@ def main() -> int:
 
     from app.adapters.bluesky import BlueSkySimulator
     from app.domain.airspace import load_scenario
-    from app.domain.contracts.assembly import (
-        continuous_settings,
-        contract_accuracy,
-        generate_contract,
-        generate_contracts,
-    )
+    from app.domain.contracts.accuracy import continuous_settings, contract_accuracy
+    from app.domain.contracts.assembly import generate_contract, generate_contracts
     from app.domain.contracts.modes import paper_mode, sound_mode
     from app.domain.contracts.reachtube import dryvr_contract
     from app.domain.contracts.simulation import SimulationJob

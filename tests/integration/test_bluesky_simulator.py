@@ -18,7 +18,8 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from app.adapters.bluesky import BlueSkySimulator, SimulatorError
-from app.domain.contracts.assembly import ellipse_vertices, generate_contract, generate_contracts
+from app.domain.contracts.assembly import generate_contract, generate_contracts
+from app.domain.contracts.footprint import ellipse_vertices
 from app.domain.contracts.modes import paper_mode, sound_mode
 from app.domain.contracts.simulation import ARRIVED, MonteCarloSettings, SimulationJob, Simulator, Wind
 from app.domain.flight.model import FlightModel

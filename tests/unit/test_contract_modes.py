@@ -6,15 +6,12 @@ import numpy as np
 import pytest
 import shapely
 
-from app.domain.contracts.assembly import (
-    build_contract,
-    continuous_settings,
-    contract_accuracy,
-    fit_progress_groups,
-    fit_samples,
-)
+from app.domain.contracts.accuracy import continuous_settings, contract_accuracy
 from app.domain.contracts.fitting import FitSettings
+from app.domain.contracts.footprint import build_contract
 from app.domain.contracts.modes import paper_mode, service_mode, sound_mode
+from app.domain.contracts.reinjection import reinject, schedule_speeds
+from app.domain.contracts.sample_fits import fit_progress_groups, fit_samples
 from app.domain.contracts.simulation import (
     ARRIVED,
     FleetState,
@@ -22,8 +19,6 @@ from app.domain.contracts.simulation import (
     SimulationError,
     SimulationJob,
     Traces,
-    reinject,
-    schedule_speeds,
 )
 from tests.sim_helpers import FRAME, HandRoute, hand_job
 

@@ -8,16 +8,11 @@ import numpy as np
 import pytest
 import shapely
 
-from app.domain.contracts.assembly import (
-    SPLIT_Z_RATIO,
-    build_contract,
-    contract_accuracy,
-    ellipse_vertices,
-    fit_cohorts,
-    fit_pieces,
-    fit_samples,
-)
+from app.domain.contracts.accuracy import contract_accuracy
 from app.domain.contracts.fitting import FitSettings, base_z
+from app.domain.contracts.footprint import build_contract, ellipse_vertices
+from app.domain.contracts.reinjection import allocate, draw_speeds, initial_fleet, job_rng, reinject
+from app.domain.contracts.sample_fits import SPLIT_Z_RATIO, fit_cohorts, fit_pieces, fit_samples
 from app.domain.contracts.simulation import (
     ARRIVED,
     FleetState,
@@ -25,12 +20,7 @@ from app.domain.contracts.simulation import (
     SimulationError,
     SimulationJob,
     Traces,
-    allocate,
     clean_waypoints,
-    draw_speeds,
-    initial_fleet,
-    job_rng,
-    reinject,
 )
 from tests.sim_helpers import FRAME, HandRoute, hand_job
 from tests.timeutil import in_hours

@@ -12,15 +12,9 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from app.domain.contracts.assembly import (
-    SPLIT_Z_RATIO,
-    build_contract,
-    ellipse_vertices,
-    fit_cohorts,
-    fit_pieces,
-    fit_samples,
-)
 from app.domain.contracts.fitting import FitSettings, base_z
+from app.domain.contracts.footprint import build_contract, ellipse_vertices
+from app.domain.contracts.sample_fits import SPLIT_Z_RATIO, fit_cohorts, fit_pieces, fit_samples
 from app.domain.contracts.simulation import Traces
 
 LIMIT = SPLIT_Z_RATIO * base_z(FitSettings().inclusion)

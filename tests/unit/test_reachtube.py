@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from app.domain.contracts.assembly import build_contract, contract_accuracy, fit_samples
+from app.domain.contracts.accuracy import contract_accuracy
 from app.domain.contracts.fitting import FitSettings
+from app.domain.contracts.footprint import build_contract
 from app.domain.contracts.reachtube import (
     Discrepancy,
     _upper_envelope,
@@ -16,6 +17,7 @@ from app.domain.contracts.reachtube import (
     reachtube_boxes,
     reachtube_contract,
 )
+from app.domain.contracts.sample_fits import fit_samples
 from app.domain.contracts.simulation import ARRIVED, Traces
 
 

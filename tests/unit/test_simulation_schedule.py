@@ -5,14 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.domain.contracts.simulation import (
-    ARRIVED,
-    FleetState,
-    MonteCarloSettings,
-    SimulationJob,
-    reinject,
-    schedule_shift,
-)
+from app.domain.contracts.reinjection import reinject, schedule_shift
+from app.domain.contracts.simulation import ARRIVED, FleetState, MonteCarloSettings, SimulationJob
 from tests.sim_helpers import hand_job
 
 
