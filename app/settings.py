@@ -123,6 +123,9 @@ class MonteCarloDefaults(BaseSettings):
     chunk_s: float = Field(
         20.0, gt=0, description="t_d: re-injection interval, short enough to keep the schedule tolerance"
     )
+    turn_radius_m: float = Field(
+        45.0, gt=0, description="the fleet turns no wider than this: it follows the route's corner arcs"
+    )
     seed: int | None = None
 
 

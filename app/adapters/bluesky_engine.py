@@ -33,7 +33,14 @@ import numpy as np
 
 from app.adapters.fast_local import FastLocal
 from app.domain.contracts.reinjection import initial_fleet, job_rng, reinject, schedule_speeds
-from app.domain.contracts.simulation import ARRIVED, FleetState, MonteCarloSettings, SimulationJob, Traces
+from app.domain.contracts.simulation import (
+    ARRIVED,
+    DEFAULT_BANK_RAD,
+    FleetState,
+    MonteCarloSettings,
+    SimulationJob,
+    Traces,
+)
 from app.domain.geo import LocalFrame
 
 
@@ -169,6 +176,9 @@ class Engine:
             raise SimulatorError(f"unknown aircraft type(s) for BlueSky OpenAP: {sorted(unknown)}")
         bs.traf.swvnav[:] = False
         bs.traf.swvnavspd[:] = False
+        for j, job in enumerate(jobs):  # turns no wider than the job's turn_radius_m (when set)
+            if job.settings.turn_radius_m is not None:
+                bs.traf.ap.bankdef[offsets[j] : offsets[j + 1]] = job.bank_rad(DEFAULT_BANK_RAD)
 
         rngs = [job_rng(j.settings) for j in jobs]
         legs = []

@@ -17,8 +17,10 @@ from dataclasses import dataclass, replace
 from typing import Concatenate, ParamSpec
 
 import numpy as np
+import shapely
 
 from app.domain.contracts.accuracy import continuous_settings, contract_accuracy
+from app.domain.contracts.check import TOLERANCE_S
 from app.domain.contracts.fitting import EllipseFit, FitSettings
 from app.domain.contracts.footprint import build_contract
 from app.domain.contracts.sample_fits import fit_cohorts, fit_pieces, fit_progress_groups, fit_samples
@@ -31,6 +33,7 @@ from app.domain.contracts.simulation import (
 )
 from app.domain.flight.model import FlightModel
 from app.domain.geo import LocalFrame
+from app.domain.occupancy import Obstacle4D
 from app.domain.volumes import Contract
 
 DEFAULT_ALONG_TRACK_TOLERANCE_M = 30.0  # schedule keeping: the service's PLANNING_ALONG_TRACK_TOLERANCE_M
@@ -101,6 +104,39 @@ def trim_traces(traces: Traces, t_max: float) -> Traces:
     )
 
 
+def clip_to_corridor(
+    contract: Contract, traces: Traces, departure: float, corridor: Sequence[Obstacle4D]
+) -> Contract:
+    """Every OV's footprint clipped to the reservation corridor (local metres) where its fleet lies inside.
+
+    The corridor pieces covering an OV are those spanning its whole time range (the commit check's rule,
+    :func:`~app.domain.contracts.check.corridor_violations`). An OV is clipped only when every flying
+    1-s position of its window lies inside those pieces: clipping then drops the tail of an ellipse
+    that reaches past the corridor (a fleet 37 m off a 30-m/s arc of a 54-m corridor, its fitted
+    ellipse 4-5 m beyond), never a sample. An OV whose fleet left the corridor keeps its footprint,
+    so that the commit check reports it (as :func:`clip_altitude` does for altitudes).
+    """
+    times = departure + traces.t
+    ovs = []
+    for ov in contract.ovs:
+        cover = [
+            p
+            for p in corridor
+            if p.time_start <= ov.time_start + TOLERANCE_S and p.time_end >= ov.time_end - TOLERANCE_S
+        ]
+        rows = np.flatnonzero((times >= ov.time_start - 1e-9) & (times <= ov.time_end + 1e-9))
+        if not cover or not len(rows):
+            ovs.append(ov)
+            continue
+        union = shapely.union_all([p.footprint for p in cover])
+        fly = traces.flying[rows]
+        inside = shapely.intersects_xy(union, traces.x[rows][fly], traces.y[rows][fly]).all()
+        clipped = ov.footprint.intersection(union) if inside else ov.footprint
+        ok = inside and clipped.geom_type == "Polygon" and not clipped.is_empty
+        ovs.append(replace(ov, footprint=clipped) if ok and clipped.area < ov.footprint.area else ov)
+    return replace(contract, ovs=tuple(ovs))
+
+
 def clip_altitude(contract: Contract, band: tuple[float, float], margin_m: float) -> Contract:
     """Every OV's altitude band (and the flight model's) clipped to ``band`` (metres W84).
 
@@ -155,6 +191,7 @@ def generate_contracts(
     group_size: int | None = None,
     altitude_band: tuple[float, float] | None = None,
     until: float | None = None,
+    corridor: Sequence[Obstacle4D] | None = None,
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
@@ -171,6 +208,8 @@ def generate_contracts(
     clips every OV's band and the model's (:func:`clip_altitude`), and ``until`` (POSIX s, the
     reservation corridor's end) drops the samples after ``until - time_margin_s`` (:func:`trim_traces`),
     so no OV outlasts the corridor (a fleet still flying then is behind the promised schedule).
+    ``corridor`` (the reservation pieces, local metres) clips each OV's footprint to it where the fleet
+    lies inside (:func:`clip_to_corridor`); a single route's, so only with one route.
     """
     fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
     t0 = time.perf_counter()
@@ -219,6 +258,8 @@ def generate_contracts(
         contract = replace(contract, flight_model=models[k])
         if altitude_band is not None:
             contract = clip_altitude(contract, altitude_band, fs.altitude_margin_m)
+        if corridor is not None:
+            contract = clip_to_corridor(contract, tr, dep, corridor)
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
     results = []

@@ -58,6 +58,15 @@ collinear points, within 0.5 m): the operator flies the published route, corner 
 included, and merging those legs into their midpoints moved the long legs' end points by up to 12 m
 sideways, which left aircraft flying the published route at the edge of the volumes.
 
+Turns (``turn_radius_m``): the planner's corner arcs around no-fly zones have the airspace's clearance
+radius (50 m on the DC map: 10-m legs turning 11 degrees each). BlueSky banks 25 degrees by default, a
+turn radius of v^2 / (g tan 25 deg): 49 m at 15 m/s, 197 m at 30 m/s. At 30 m/s its fly-by guidance
+cut those arcs by up to 100 m cross-track and the fleet itself left the 54-m reservation corridor by
+up to 46 m (no fit could have kept its contract inside). With ``turn_radius_m`` set, the fleet banks
+as much as a turn of that radius needs at its fastest speed (64 degrees at 30 m/s for 45 m), so it
+flies the published route's arcs as the route says; a real aircraft would slow down for such a turn
+instead, which the along-track tolerance and the schedule anchor absorb.
+
 Other re-injection rules (``reinjection``): ``"resample"`` (:func:`resample`) keeps the fleet's own
 distribution: every aircraft keeps its state and its speed, jittered in the re-injection disc, so the
 fleet spreads along track as a freely flying one does (the sound contract mode); ``"none"`` is
@@ -84,6 +93,8 @@ from app.domain.geo import LocalFrame
 SPEED_MODES = ("paper", "cruise")
 REINJECTION_MODES = ("groups", "resample", "none")
 PAPER_SPEED_RANGE_MPS = (13.0, 17.0)
+DEFAULT_BANK_RAD = float(np.radians(25.0))  # BlueSky's default bank angle
+G0_MPS2 = 9.80665
 ARRIVED = -1  # active-waypoint marker of an aircraft that has passed the last waypoint
 
 
@@ -134,6 +145,10 @@ class MonteCarloSettings:
     # speed + clip((cruise x t - progress) / tau, +-schedule_max_mps). None: free flight.
     schedule_keeping_tau_s: float | None = None
     schedule_max_mps: float = 2.0
+    # Turns no wider than this (m): every aircraft banks max(BlueSky's 25 deg, atan(v^2 / (g r))) at the
+    # job's fastest speed v, so the fleet follows the route's corner arcs at any cruise speed (the
+    # module docstring: turns). None: BlueSky's 25-deg default (the paper's fleets).
+    turn_radius_m: float | None = None
 
     @property
     def anchored(self) -> bool:
@@ -150,6 +165,10 @@ class MonteCarloSettings:
             lo, hi = self.speed_range_mps
             if not (np.isfinite(lo) and np.isfinite(hi) and 0.5 <= lo <= hi):
                 problems.append("speed_range_mps must be (lo, hi) with 0.5 <= lo <= hi")
+        if self.turn_radius_m is not None and not (
+            np.isfinite(self.turn_radius_m) and self.turn_radius_m > 0
+        ):
+            problems.append("turn_radius_m must be > 0")
         if self.schedule_keeping_tau_s is not None and not self.schedule_keeping_tau_s > 0:
             problems.append("schedule_keeping_tau_s must be > 0")
         problems += at_least(
@@ -309,6 +328,18 @@ class SimulationJob:
         rel = xy[fly] - self.waypoints_xy[leg]
         out[fly] = self.wp_dist[leg] + np.einsum("ij,ij->i", rel, self.leg_u[leg])
         return out
+
+    def bank_rad(self, default_rad: float = DEFAULT_BANK_RAD) -> float:
+        """The fleet's bank angle (radians): ``default_rad``, or more where the settings' ``turn_radius_m``
+        needs it at the job's fastest speed (``atan(v^2 / (g r))``, below 80 degrees)."""
+        r = self.settings.turn_radius_m
+        if r is None:
+            return float(default_rad)
+        s = self.settings
+        v = s.speed_bounds(self.cruise_speed_mps)[1] + 3.0 * s.speed_noise_mps
+        if s.schedule_keeping_tau_s is not None:
+            v += s.schedule_max_mps
+        return float(max(default_rad, min(np.radians(80.0), np.arctan(v * v / (G0_MPS2 * r)))))
 
     def schedule_m(self, t_s: float) -> float:
         """The planner's nominal progress (m) at ``t_s`` seconds after departure: cruise x t."""

@@ -17,6 +17,7 @@ version that was replaced meanwhile is never committed: the stored route is simu
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from uuid import UUID
 
 import shapely
@@ -26,6 +27,7 @@ from app.domain.contracts.assembly import ContractResult
 from app.domain.contracts.assembly import generate_contract as fit_contract
 from app.domain.contracts.check import summary
 from app.domain.contracts.simulation import Simulator
+from app.domain.occupancy import Obstacle4D
 from app.domain.planning.route import NoRoute, Route
 from app.domain.volumes import Contract
 from app.services.context import ServiceContext
@@ -96,9 +98,10 @@ def find_conflicts(
 
 
 def _simulated(
-    op: OperationRecord, ctx: ServiceContext, simulator: Simulator, corridor_end: float
+    op: OperationRecord, ctx: ServiceContext, simulator: Simulator, corridor: Sequence[Obstacle4D]
 ) -> ContractResult:
-    """The contract of the operation's stored route, simulated and fitted (outside the lock)."""
+    """The contract of the operation's stored route, simulated and fitted (outside the lock), ending
+    with its reservation ``corridor`` and clipped to it where the fleet lies inside."""
     frame = ctx.view.base_airspace.frame
     assert op.route is not None
     route = route_domain(op.route, frame)
@@ -111,7 +114,8 @@ def _simulated(
         window_s=mode.window_s,
         fit_settings=mode.fit,
         altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
-        until=corridor_end,
+        until=max(p.time_end for p in corridor),
+        corridor=corridor,
         along_track_tolerance_m=mode.along_track_tolerance_m,  # the promise the contract states
     )
 
@@ -199,7 +203,7 @@ def generate_contract(
                 return decided
             continue
         version, airspace = op.route_version, ctx.view.airspace_version
-        result = _simulated(op, ctx, simulator, max(p.time_end for p in corridor))
+        result = _simulated(op, ctx, simulator, corridor)
         log.info(
             "operation %s: contract of %d OVs (route version %d) in %.1f s",
             operation_id,

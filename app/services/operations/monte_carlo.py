@@ -26,6 +26,7 @@ def mc_defaults(settings: Settings) -> dict[str, Any]:
         "speed_mode": d.speed_mode,
         "speed_spread_mps": d.speed_spread_mps,
         "chunk_s": d.chunk_s,
+        "turn_radius_m": d.turn_radius_m,
     }
     if d.seed is not None:
         out["seed"] = d.seed
