@@ -17,6 +17,7 @@ from app.adapters.db.engine import make_engine
 from app.adapters.db.event_listener import EventListener
 from app.adapters.db.notify import wait_until
 from app.adapters.db.uow import UnitOfWork
+from app.domain.contracts.simulation import Simulator
 from app.services.airspace_view import AirspaceView
 from app.services.context import ServiceContext
 from app.services.flight_planning.notices import on_foreign_intent
@@ -53,10 +54,13 @@ def build(settings: Settings | None = None) -> Container:
 
 
 def run_worker(settings: Settings | None = None) -> None:
-    """One contract worker process until SIGINT/SIGTERM: one BlueSky simulator reused for every job,
+    """One contract worker process until SIGINT/SIGTERM: one BlueSky simulator reused for every job
+    (shared by ``WORKER_BATCH_SIZE`` concurrent jobs per run through a
+    :class:`~app.adapters.batching.BatchingSimulator`),
     the procrastinate task calling :func:`app.services.operations.contract_job.generate_contract`, the janitor
     calling :func:`app.services.operations.janitor.reject_stuck`, and the F3548 outbox loop."""
     from app.adapters import jobs
+    from app.adapters.batching import BatchingSimulator
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
     from app.services.flight.gap_monitor import check_silent
@@ -66,7 +70,10 @@ def run_worker(settings: Settings | None = None) -> None:
     container = build(settings)
     conf, ctx = container.settings, container.ctx
     try:
-        with BlueSkySimulator(processes=conf.worker.bluesky_processes) as simulator:
+        with BlueSkySimulator(processes=conf.worker.bluesky_processes) as bluesky:
+            simulator: Simulator = bluesky
+            if conf.worker.batch_size > 1:  # concurrent jobs share BlueSky runs
+                simulator = BatchingSimulator(bluesky, conf.worker.batch_size, conf.worker.batch_window_s)
 
             def decide(operation_id: UUID, attempt: int) -> str | None:
                 state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
@@ -81,6 +88,10 @@ def run_worker(settings: Settings | None = None) -> None:
                     "silent flight(s) changed": check_silent(ctx),
                 }
 
-            asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
+            try:
+                asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
+            finally:
+                if isinstance(simulator, BatchingSimulator):
+                    simulator.close()  # the run in flight ends before BlueSky does
     finally:
         container.close()

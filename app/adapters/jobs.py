@@ -15,6 +15,7 @@ import logging
 import os
 import socket
 from collections.abc import Callable, Coroutine, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 from uuid import UUID
 
@@ -40,6 +41,11 @@ def make_app(settings: Settings, decide: Decide) -> procrastinate.App:
         return decide(UUID(operation_id), job.attempts)
 
     return app
+
+
+def worker_concurrency(w: WorkerSettings) -> int:
+    """Jobs run at once: 1 unbatched, else twice ``batch_size`` (one batch flies, one is fitted)."""
+    return 1 if w.batch_size <= 1 else 2 * w.batch_size
 
 
 async def janitor(
@@ -71,7 +77,14 @@ async def run_worker(
     janitor_round: Callable[[], dict[str, int]],
     background: Sequence[Background] = (),
 ) -> None:
-    """Run the worker (one job at a time) with the janitor and ``background`` loops until a signal."""
+    """Run the worker with the janitor and ``background`` loops until a signal: one job at a time, or
+    with ``WORKER_BATCH_SIZE`` > 1 twice that many at once (each sync task in its own thread of the
+    loop's default executor, sized for them), so that one batch is fitted and committed while the next
+    flies (:mod:`app.adapters.batching`)."""
+    concurrency = worker_concurrency(w)
+    asyncio.get_running_loop().set_default_executor(
+        ThreadPoolExecutor(max_workers=concurrency + 2, thread_name_prefix="contract-job")
+    )
     async with app.open_async():
         tasks = [asyncio.create_task(janitor(app, w, janitor_round))]
         tasks += [asyncio.create_task(loop()) for loop in background]
@@ -79,7 +92,7 @@ async def run_worker(
             await app.run_worker_async(
                 queues=[w.queue],
                 name=f"{socket.gethostname()}:{os.getpid()}",
-                concurrency=1,
+                concurrency=concurrency,
                 update_heartbeat_interval=w.heartbeat_s,
                 stalled_worker_timeout=w.stalled_after_s,
                 shutdown_graceful_timeout=w.shutdown_timeout_s,
