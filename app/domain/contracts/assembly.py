@@ -117,19 +117,24 @@ def clip_to_corridor(
     so that the commit check reports it (as :func:`clip_altitude` does for altitudes).
     """
     times = departure + traces.t
+    flying = traces.flying
+    unions: dict[tuple[int, ...], shapely.Geometry] = {}  # covering pieces -> their (prepared) union
     ovs = []
     for ov in contract.ovs:
-        cover = [
-            p
-            for p in corridor
+        cover = tuple(
+            i
+            for i, p in enumerate(corridor)
             if p.time_start <= ov.time_start + TOLERANCE_S and p.time_end >= ov.time_end - TOLERANCE_S
-        ]
+        )
         rows = np.flatnonzero((times >= ov.time_start - 1e-9) & (times <= ov.time_end + 1e-9))
         if not cover or not len(rows):
             ovs.append(ov)
             continue
-        union = shapely.union_all([p.footprint for p in cover])
-        fly = traces.flying[rows]
+        if cover not in unions:
+            unions[cover] = shapely.union_all([corridor[i].footprint for i in cover])
+            shapely.prepare(unions[cover])
+        union = unions[cover]
+        fly = flying[rows]
         inside = shapely.intersects_xy(union, traces.x[rows][fly], traces.y[rows][fly]).all()
         clipped = ov.footprint.intersection(union) if inside else ov.footprint
         ok = inside and clipped.geom_type == "Polygon" and not clipped.is_empty

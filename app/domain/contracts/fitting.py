@@ -24,6 +24,7 @@ distance, so it contains every point.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -86,8 +87,10 @@ class EllipseFit:
     rotation_rad: float
 
 
+@functools.lru_cache(maxsize=64)
 def base_z(inclusion: float) -> float:
-    """``|PPF((1 - x) / 2)|`` of the standard normal distribution."""
+    """``|PPF((1 - x) / 2)|`` of the standard normal distribution (cached: scipy's PPF cost 40 % of a
+    contract's fitting, asked once per sample for the same x)."""
     return float(abs(norm.ppf((1.0 - inclusion) / 2.0)))
 
 

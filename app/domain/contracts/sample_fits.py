@@ -76,8 +76,9 @@ def fit_pieces(
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xB3D5]))
     out: dict[int, tuple[EllipseFit, ...]] = {}
+    flying = traces.flying
     for k, f in enumerate(fits):
-        fly = traces.flying[k]
+        fly = flying[k]
         pieces = _unbend(f, np.column_stack([traces.x[k, fly], traces.y[k, fly]]), rng, settings)
         if pieces is not None:
             out[k] = pieces
