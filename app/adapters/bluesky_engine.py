@@ -252,6 +252,17 @@ class Engine:
                 arrived[sl] = new.active == ARRIVED
                 self._cohort[sl] = new.active
                 self._apply(job, legs[j], idx, new)
+            # The aircraft of jobs that finished leave the run: a step costs in proportion to the
+            # aircraft flying, and the others' state is their own (identical traces).
+            gone = [j for j in range(len(jobs)) if done[j] and sizes[j] > 0]
+            if gone and not all(done):
+                drop = np.concatenate([np.arange(offsets[j], offsets[j + 1]) for j in gone])
+                bs.traf.delete(drop.tolist())
+                arrived = np.delete(arrived, drop)
+                self._cohort = np.delete(self._cohort, drop)
+                sizes = [0 if j in gone else n for j, n in enumerate(sizes)]
+                offsets = np.concatenate([[0], np.cumsum(sizes)])
+                routes = bs.traf.ap.route
             chunk += 1
 
     def _keep_schedule(
