@@ -89,6 +89,12 @@ class PlanningSettings(BaseSettings):
     altitude_lower_m: float = Field(60.0, description="default altitude band, metres W84")
     altitude_upper_m: float = Field(120.0)
     max_replans: int = Field(3, ge=0, description="re-plans of one operation after contract conflicts")
+    pads: bool = Field(
+        True, description="schedule vertiport pads (take-off and landing slots); false: airspace alone"
+    )
+    pad_movement_s: float = Field(
+        90.0, gt=0, le=3600, description="seconds one take-off or landing holds a pad (a vertiport's default)"
+    )
 
 
 class WorkerSettings(BaseSettings):

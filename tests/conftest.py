@@ -31,7 +31,7 @@ SERVICE_TABLES = (
     "volumes, operations, constraints, procrastinate_events, procrastinate_periodic_defers, "
     "procrastinate_jobs, procrastinate_workers, foreign_intents, uss_subscriptions, uss_outbox, "
     "telemetry, operator_events, flight_plans, flight_planning_requests, user_notifications, uss_reports, "
-    "airspace_changes"
+    "airspace_changes, pad_slots"
 )
 
 

@@ -5,7 +5,9 @@ A scenario is a GeoJSON FeatureCollection whose features carry ``properties.kind
 * ``operational_bounds``: one Polygon, the area every route must stay inside;
 * ``nfz``: a Polygon no-fly zone with ``id`` and ``name``; optionally ``altitude_lower_m`` /
   ``altitude_upper_m`` (metres) and ``time_start`` / ``time_end`` (RFC 3339) for a temporary restriction;
-* ``vertiport``: a Point with ``id`` and ``name``.
+* ``vertiport``: a Point with ``id`` and ``name``; optionally ``pads`` (an integer >= 1, default 1: how
+  many take-offs and landings it handles at once) and ``movement_s`` (seconds one take-off or landing
+  holds a pad; absent: the service's default, see :mod:`app.domain.pads`).
 
 Coordinates are WGS84 lon/lat. Parsing validates everything at once and raises :class:`ScenarioError`
 listing every problem.
@@ -39,13 +41,16 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Vertiport:
-    """A departure/arrival point. ``xy`` is in the airspace's local frame (metres)."""
+    """A departure/arrival point. ``xy`` is in the airspace's local frame (metres). ``pads``: pads (FATOs);
+    ``movement_s``: seconds one take-off or landing holds a pad (None: the service's default)."""
 
     id: str
     name: str
     lon: float
     lat: float
     xy: tuple[float, float]
+    pads: int = 1
+    movement_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -126,10 +131,15 @@ class Airspace:
                 props["time_end"] = format_time(z.time_end)
             features.append({"type": "Feature", "properties": props, "geometry": mapping(z.polygon_wgs84)})
         for v in self.vertiports.values():
+            vprops: dict[str, Any] = {"kind": "vertiport", "id": v.id, "name": v.name}
+            if v.pads != 1:
+                vprops["pads"] = v.pads
+            if v.movement_s is not None:
+                vprops["movement_s"] = v.movement_s
             features.append(
                 {
                     "type": "Feature",
-                    "properties": {"kind": "vertiport", "id": v.id, "name": v.name},
+                    "properties": vprops,
                     "geometry": {"type": "Point", "coordinates": [v.lon, v.lat]},
                 }
             )
@@ -185,6 +195,31 @@ def _polygon(feature_name: str, geom: Any, problems: list[str]) -> Polygon | Non
 
 
 _NOT_A_NUMBER = "{where}: {key} must be a number, got {value!r}"
+MAX_PADS = 1000
+MAX_MOVEMENT_S = 3600.0
+
+
+def _pad_props(props: Mapping[str, Any], where: str, problems: list[str]) -> tuple[int, float | None]:
+    """A vertiport's ``pads`` (default 1) and ``movement_s`` (default None); problems name the feature."""
+    pads, movement = props.get("pads", 1), props.get("movement_s")
+    if pads is None:
+        pads = 1
+    if isinstance(pads, bool) or not isinstance(pads, int) or not 1 <= pads <= MAX_PADS:
+        problems.append(f"{where}: pads must be an integer from 1 to {MAX_PADS}, got {pads!r}")
+        pads = 1
+    if movement is not None:
+        ok = isinstance(movement, int | float) and not isinstance(movement, bool)
+        if not ok or not 0 < float(movement) <= MAX_MOVEMENT_S:
+            problems.append(
+                f"{where}: movement_s must be a number of seconds in (0, {MAX_MOVEMENT_S:g}], "
+                f"got {movement!r}"
+            )
+            movement = None
+        else:
+            movement = float(movement)
+    return int(pads), movement
+
+
 _NOT_A_TIME = "{where}: {key}: {exc}"
 
 
@@ -224,7 +259,7 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
 
     bounds_wgs: list[Polygon] = []
     raw_nfz: list[tuple[str, str, Polygon, Mapping[str, Any]]] = []
-    raw_vp: list[tuple[str, str, float, float]] = []
+    raw_vp: list[tuple[str, str, float, float, int, float | None]] = []
     seen_ids: dict[str, str] = {}
 
     for i, feat in enumerate(features):
@@ -273,7 +308,7 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
             if not (-180 <= lon <= 180 and -90 <= lat <= 90):
                 problems.append(f"{where}: coordinates out of lon/lat range")
                 continue
-            raw_vp.append((fid, name, lon, lat))
+            raw_vp.append((fid, name, lon, lat, *_pad_props(props, where, problems)))
         else:
             problems.append(f"{where}: unknown kind {kind!r} (operational_bounds, nfz or vertiport)")
 
@@ -302,7 +337,7 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
     vertiports: dict[str, Vertiport] = {}
     static = [z for z in nfzs if z.is_static]
     static_tree = shapely.STRtree([z.polygon for z in static]) if static else None
-    for fid, name, lon, lat in raw_vp:
+    for fid, name, lon, lat, pads, movement in raw_vp:
         where = f"vertiport {fid!r}"
         x, y = frame.point_to_local(lon, lat)
         pt = Point(x, y)
@@ -324,7 +359,7 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
                         f"{where}: {d:.1f} m from no-fly zone {zone.id!r}, closer than the clearance "
                         f"{clearance_m:g} m"
                     )
-        vertiports[fid] = Vertiport(fid, name, lon, lat, (x, y))
+        vertiports[fid] = Vertiport(fid, name, lon, lat, (x, y), pads, movement)
 
     if problems:
         raise ScenarioError(problems)

@@ -4,7 +4,9 @@ Every change planning must see is written under the airspace lock and stamped wi
 ``airspace_state.seq``; so sequence numbers grow in commit order. Holding the lock, a process reads the
 current ``seq`` and applies exactly the rows changed since the ``seq`` it has seen (operations whose
 volumes changed, constraints added or deleted). A new airspace version (``PUT /airspace``) rebuilds the
-view from scratch. Several API replicas and workers therefore plan against the same picture.
+view from scratch. Several API replicas and workers therefore plan against the same picture. The
+vertiports' booked pad slots (:class:`~app.domain.pads.PadBook`) follow the operations the same way: an
+operation's slots change only in a transaction that stamps it with the sequence.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from uuid import UUID
 from app.domain.airspace import Airspace, parse_scenario
 from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
+from app.domain.pads import PadBook, PadSpec
 from app.domain.planning import Planner, PlannerParams
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
@@ -41,6 +44,7 @@ class AirspaceView:
         self._constraints: dict[UUID, ConstraintRecord] = {}
         self._seq = -1
         self._index: OccupancyIndex | None = None
+        self._pads: PadBook | None = None
         self._planner: Planner | None = None
         self._planner_key: tuple[int, frozenset[UUID]] | None = None
 
@@ -51,6 +55,7 @@ class AirspaceView:
             self._loaded = None
             self._seq = -1
             self._index = None
+            self._pads = None
             self._planner = None
             self._planner_key = None
 
@@ -75,14 +80,17 @@ class AirspaceView:
         live = uow.operations.live_ids()
         for op_id, records in uow.volumes.for_operations(live).items():
             index.add(str(op_id), obstacles(str(op_id), records, base.frame))
+        book = self._pads = PadBook(self.pad_specs(base))
+        for slots in uow.pads.for_operations(live).values():
+            book.add(slots)
         self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
         self._planner = None
         self._seq = state.seq
 
     def _apply_changes(self, uow: UnitOfWork, state: AirspaceState) -> None:
-        assert self._loaded is not None and self._index is not None
+        assert self._loaded is not None and self._index is not None and self._pads is not None
         frame = self._loaded.base.frame
-        index = self._index
+        index, book = self._index, self._pads
         for c in uow.constraints.changed_since(self._seq):
             if c.deleted_at is None:
                 self._constraints[c.id] = c
@@ -91,10 +99,13 @@ class AirspaceView:
         changed = uow.operations.changed_since(self._seq)
         live = [op_id for op_id, st in changed if st.live]
         for op_id, st in changed:
+            book.remove(str(op_id))
             if not st.live:
                 index.remove(str(op_id))
         for op_id, records in uow.volumes.for_operations(live).items():
             index.add(str(op_id), obstacles(str(op_id), records, frame))
+        for slots in uow.pads.for_operations(live).values():
+            book.add(slots)
         self._sync_foreign(uow, index, frame, self._seq)
         self._seq = state.seq
 
@@ -129,6 +140,23 @@ class AirspaceView:
     def index(self) -> OccupancyIndex:
         assert self._index is not None, "sync() first"
         return self._index
+
+    @property
+    def pads(self) -> PadBook:
+        """The vertiports' booked pad slots (empty specs when ``PLANNING_PADS`` is off)."""
+        assert self._pads is not None, "sync() first"
+        return self._pads
+
+    def pad_specs(self, airspace: Airspace) -> dict[str, PadSpec]:
+        """Each vertiport's pads and movement time (its own, else ``PLANNING_PAD_MOVEMENT_S``); none
+        when pad scheduling is off."""
+        if not self.settings.pads:
+            return {}
+        default = self.settings.pad_movement_s
+        return {
+            v.id: PadSpec(v.pads, default if v.movement_s is None else v.movement_s)
+            for v in airspace.vertiports.values()
+        }
 
     @property
     def seq(self) -> int:

@@ -17,6 +17,7 @@ from uuid import UUID
 from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace
+from app.domain.pads import PadSlot
 from app.services.records.airspace import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
 from app.services.records.flight import (
     FlightStatus,
@@ -36,6 +37,7 @@ from app.services.records.operations import (
     VolumeQuery,
     VolumeRecord,
 )
+from app.services.records.pads import BookedSlot, SlotKind
 
 JsonDict = dict[str, Any]
 
@@ -83,6 +85,21 @@ class VolumeRepository(Protocol):
     def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]: ...
     def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]: ...
     def query_4d(self, query: VolumeQuery, exclude_operation: UUID | None = None) -> list[VolumeRecord]: ...
+
+
+class PadSlotRepository(Protocol):
+    """Vertiport pad slots (migration 0106); the database refuses two operations on one pad at once."""
+
+    def replace(self, operation_id: UUID, slots: Sequence[PadSlot], kind: SlotKind, seq: int) -> None: ...
+    def promote(self, operation_id: UUID, seq: int) -> None: ...
+    def delete_for(self, operation_id: UUID) -> None: ...
+    def of(self, operation_id: UUID, kind: SlotKind | None = None) -> list[PadSlot]: ...
+    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[PadSlot]]: ...
+    def between(self, vertiport_id: str, time_start: float, time_end: float) -> list[BookedSlot]: ...
+    def clashes(self, operation_id: UUID) -> list[PadSlot]: ...
+    def at_vertiport(self, vertiport_id: str) -> list[tuple[int, PadSlot]]: ...
+    def vertiports(self) -> list[str]: ...
+    def move(self, slot_id: int, pad: int, seq: int) -> None: ...
 
 
 class JobRepository(Protocol):
@@ -204,6 +221,7 @@ class UnitOfWork(Protocol):
     constraints: ConstraintRepository
     operations: OperationRepository
     volumes: VolumeRepository
+    pads: PadSlotRepository  # vertiport take-off and landing slots (issue 24)
     jobs: JobRepository
     foreign_intents: ForeignIntentRepository
     subscriptions: SubscriptionRepository

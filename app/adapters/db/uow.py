@@ -13,6 +13,7 @@ from app.adapters.db.flight_planning_repositories import (
     UserNotificationRepository,
     UssReportRepository,
 )
+from app.adapters.db.pad_repository import PadSlotRepository
 from app.adapters.db.repositories import (
     AirspaceRepository,
     ConstraintRepository,
@@ -62,6 +63,7 @@ class UnitOfWork:
         self.constraints: ports.ConstraintRepository = ConstraintRepository(c)
         self.operations: ports.OperationRepository = OperationRepository(c)
         self.volumes: ports.VolumeRepository = VolumeRepository(c)
+        self.pads: ports.PadSlotRepository = PadSlotRepository(c)
         self.jobs: ports.JobRepository = JobRepository(c)
         self.foreign_intents: ports.ForeignIntentRepository = ForeignIntentRepository(c)
         self.subscriptions: ports.SubscriptionRepository = SubscriptionRepository(c)

@@ -57,6 +57,7 @@ class ViolationKind(StrEnum):
     CORRIDOR_ALTITUDE = "outside_corridor_altitude"
     INTENT_ALTITUDE = "outside_intent_altitude"
     ROUTE_VERSION = "route_version"
+    PAD = "pad_slot"  # a take-off or landing without its free vertiport pad (checked by the service)
 
 
 @dataclass(frozen=True)

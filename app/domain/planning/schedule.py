@@ -12,7 +12,10 @@ Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest +
 2. A second pass tries the slots the first left open (not those whose origin was occupied) with
    ``max_detour_ratio``, the planner's merge radius and its time budget per try.
 
-The first route found wins. A statically impossible request (endpoint in an NFZ, destination walled in)
+The first route found wins. An optional ``gate`` (e.g. :class:`app.domain.pads.PadGate`) is asked
+per slot before its search (``gate(departure, None)``) and on the found route's ETA band at the
+destination (``gate(departure, (early, late))``); a reason from it closes the slot for both passes.
+A statically impossible request (endpoint in an NFZ, destination walled in)
 fails at once, since no shift can help. The whole call is bounded by ``budget_s`` wall seconds (default
 three planner time budgets).
 """
@@ -21,11 +24,13 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from app.domain.occupancy import OccupancyIndex
 from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
+
+SlotGate = Callable[[float, tuple[float, float] | None], str | None]  # (departure, ETA band) -> reason
 
 
 def departure_slots(earliest: float, latest: float, step_s: float) -> list[float]:
@@ -51,6 +56,7 @@ def schedule(
     altitude_band: tuple[float, float] | None = None,
     step_s: float = 30.0,
     budget_s: float | None = None,
+    gate: SlotGate | None = None,
 ) -> Route:
     """The route at the earliest feasible slot; NoRoute with the reason when no slot works."""
     t0 = time.perf_counter()
@@ -78,8 +84,12 @@ def schedule(
                     f"slots (last: {last_reason})",
                     seconds=now - t0,
                 )
+            closed = gate(dep, None) if gate is not None else None
+            if closed is not None:
+                tried, last_reason = tried + 1, closed
+                continue
             try:
-                return planner.plan(
+                route = planner.plan(
                     origin_xy,
                     dest_xy,
                     dep,
@@ -96,6 +106,11 @@ def schedule(
                 last_reason = exc.reason
                 if not exc.departure_blocked:
                     still_open.append(dep)
+                continue
+            closed = gate(dep, (float(route.eta_early[-1]), float(route.eta_late[-1]))) if gate else None
+            if closed is None:
+                return route
+            tried, last_reason = tried + 1, closed
         open_slots = still_open
     raise NoRoute(
         f"no feasible departure in the window ({len(slots)} slots every {step_s:g} s); last: {last_reason}",

@@ -16,6 +16,10 @@ metres) confirms each candidate. Then, in the same transaction:
   interface (their volumes are the driver's, not a route of ours): flagged, not moved; the operator gets an
   ``airspace_change`` event and subscribed USSs a notification of the intent.
 
+An import that lowers a vertiport's pads (or removes the vertiport) propagates the same way: a booked
+take-off or landing slot on a pad that no longer exists moves to a free pad when one is free over its
+time, else its operation is re-planned (Planned, Accepted not departed) or flagged, with the reason.
+
 A deleted constraint frees airspace and invalidates nothing: the operations it still meets (a pending
 re-plan's) are only listed. Every change is logged with what was done (``airspace_changes``).
 """
@@ -31,6 +35,7 @@ from uuid import UUID
 from app.domain.airspace import Airspace, NoFlyZone
 from app.domain.contracts.check import zone_meets
 from app.domain.geo import LocalFrame
+from app.domain.pads import DEPARTURE, PadBook, PadSpec
 from app.services.context import ServiceContext
 from app.services.conversions import constraint_nfz, operational_volume
 from app.services.operations.events import record_event
@@ -112,14 +117,43 @@ def on_airspace(
     zones = {z.id: z for z in airspace.nfzs}
     hits = ((op_id, st, v, zones[nfz]) for op_id, st, nfz, v in rows if nfz in zones)
     met = _met(hits, airspace.frame)
+    why = {
+        op_id: [f"NFZ {', '.join(ids)} of the new airspace meets its volumes"] for op_id, ids in met.items()
+    }
+    for op_id, reason in _pad_misfits(uow, ctx, airspace).items():
+        why.setdefault(op_id, []).append(reason)
     affected = [
-        _handle(
-            uow, ctx, op_id, "airspace", None, f"NFZ {', '.join(ids)} of the new airspace meets its volumes"
-        )
-        for op_id, ids in met.items()
+        _handle(uow, ctx, op_id, "airspace", None, "; ".join(reasons)) for op_id, reasons in why.items()
     ]
     uow.airspace_changes.log("airspace_imported", [a.as_json() for a in affected], airspace_version=version)
     return affected
+
+
+def _pad_misfits(uow: UnitOfWork, ctx: ServiceContext, airspace: Airspace) -> dict[UUID, str]:
+    """Fit the booked pad slots to the new airspace's pad counts: a slot on a pad beyond its vertiport's
+    count moves to the lowest pad free over its time; the operations whose slot fits no pad, why."""
+    specs = ctx.view.pad_specs(airspace)
+    if not ctx.settings.planning.pads:
+        return {}
+    out: dict[UUID, str] = {}
+    seq = uow.next_seq()
+    for vid in uow.pads.vertiports():
+        n = specs[vid].pads if vid in specs else 0
+        rows = uow.pads.at_vertiport(vid)
+        book = PadBook({vid: PadSpec(n, 0.0)})
+        book.add(s for _, s in rows if s.pad <= n)
+        for slot_id, s in rows:
+            if s.pad <= n:
+                continue
+            pad = book.free_pad(vid, s.start, s.end, exclude=s.owner) if n else None
+            if pad is None:
+                have = f"now has {n} pad(s)" if n else "is no longer in the airspace"
+                what = "take-off" if s.movement == DEPARTURE else "landing"
+                out.setdefault(UUID(s.owner), f"vertiport {vid!r} {have}: its {what} slot no longer fits")
+                continue
+            uow.pads.move(slot_id, pad, seq)
+            book.add([replace(s, pad=pad)])
+    return out
 
 
 def _listed(uow: UnitOfWork, op_id: UUID, reason: str) -> Affected:

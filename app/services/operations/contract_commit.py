@@ -16,12 +16,13 @@ import time
 from dataclasses import asdict, replace
 from typing import Any, TypeGuard
 
-from app.domain.contracts.check import CommitFacts, Violation, check_contract
+from app.domain.contracts.check import CommitFacts, Violation, ViolationKind, check_contract
 from app.domain.occupancy import Obstacle4D
 from app.domain.planning.route import NoRoute, Route
 from app.domain.volumes import Contract
 from app.services.context import ServiceContext
 from app.services.conversions import contract_records, obstacles, route_record
+from app.services.operations import pad_slots
 from app.services.operations.events import record_event
 from app.services.operations.lifecycle import accept_operation, end_operation, new_ovn
 from app.services.operations.planning import PlanRequest, plan, reserve
@@ -34,6 +35,7 @@ from app.services.records.operations import (
     VolumeKind,
     VolumeRecord,
 )
+from app.services.records.pads import SlotKind
 
 REPLAN_CAUSES = ("constraint", "airspace", "modification")
 DEPARTURE_LEAD_S = 30.0  # a re-planned route departs at least this long after the re-plan
@@ -63,7 +65,11 @@ def prove(
         stored_version=op.route_version,
         footprint_margin_m=ctx.settings.planning.footprint_margin_m,
     )
-    return check_contract(contract, facts)
+    pads = [
+        Violation(ViolationKind.PAD, None, f"pad slot: {why}")
+        for why in pad_slots.commit_problems(uow, ctx, op)
+    ]
+    return check_contract(contract, facts) + pads
 
 
 def store_route(
@@ -79,6 +85,7 @@ def store_route(
     if op.state is OperationState.ACCEPTED:
         volumes = uow.volumes.of(op.id, VolumeKind.CONTRACT) + volumes
     uow.volumes.replace(op.id, volumes, seq)
+    pad_slots.book(uow, ctx, op.id, route, op.origin_ref, op.destination_ref, seq)  # raises NoRoute
     stored = replace(
         op,
         route=route_record(route, ctx.view.base_airspace.frame),
@@ -107,6 +114,8 @@ def replan_request(op: OperationRecord, ctx: ServiceContext, now: float | None =
         cruise_speed_mps=op.cruise_speed_mps,
         altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
         exclude=str(op.id),
+        origin_ref=op.origin_ref,
+        destination_ref=op.destination_ref,
     )
 
 
@@ -196,6 +205,7 @@ def restore(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, reason: s
     prev = dict(op.replan.previous or {}) if op.replan is not None else {}
     seq = uow.next_seq()
     uow.volumes.replace(op.id, uow.volumes.of(op.id, VolumeKind.CONTRACT), seq)
+    uow.pads.replace(op.id, [], SlotKind.RESERVATION, seq)  # the old contract's slots stay
     route = prev.pop("route", None)
     prev.pop("route_version", None)
     version = op.route_version + 1
@@ -237,6 +247,7 @@ def accept(
     if records is None:
         records = contract_records(op.id, contract, ctx.view.base_airspace.frame)
     fm = None if contract.flight_model is None else contract.flight_model.to_json()  # its promise (issue 12)
+    uow.pads.promote(op.id, seq)  # the committed route's pad slots become the contract's
     accepted = accept_operation(uow, cleared, records, seq, ctx.settings.uss, flight_model=fm)
     if pending is not None:
         payload = {"cause": pending.cause, "route_version": version, "ovn": accepted.ovn}

@@ -60,6 +60,7 @@ def end_operation(
     seq = uow.next_seq()
     publishing.on_operation_ending(uow, op)  # F3548 deletion notifications (same transaction)
     uow.volumes.delete_for(op.id)
+    uow.pads.delete_for(op.id)  # its vertiport pad slots
     now = time.time()
     has_job = op.job_id is not None
     ended = replace(

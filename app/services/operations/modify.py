@@ -105,6 +105,8 @@ def modify_operation(
             cruise_speed_mps=new["cruise_speed_mps"],
             altitude_band=(new["altitude_lower_m"], new["altitude_upper_m"]),
             exclude=str(op.id),
+            origin_ref=op.origin_ref,
+            destination_ref=op.destination_ref,
         )
         try:
             route = plan(ctx, req)

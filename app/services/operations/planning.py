@@ -16,6 +16,7 @@ from app.domain.planning.route import Route
 from app.domain.planning.schedule import schedule
 from app.services.context import ServiceContext
 from app.services.conversions import obstacles, reservation_records
+from app.services.operations import pad_slots
 from app.services.ports import UnitOfWork
 from app.services.records.operations import OperationRecord, VolumeRecord
 
@@ -24,7 +25,9 @@ from app.services.records.operations import OperationRecord, VolumeRecord
 class PlanRequest:
     """One flight to plan. Endpoints in the local metric frame (metres); times POSIX s; speed m/s;
     altitude band metres W84. ``exclude`` is the occupancy owner to ignore (the operation being
-    re-planned, whose own corridor must not block it)."""
+    re-planned, whose own corridor and pad slots must not block it). ``origin_ref`` /
+    ``destination_ref``: the vertiport ids of the endpoints (None: a lon/lat point), whose pads the
+    flight must find free (:mod:`app.services.operations.pad_slots`)."""
 
     origin_xy: tuple[float, float]
     destination_xy: tuple[float, float]
@@ -33,6 +36,8 @@ class PlanRequest:
     cruise_speed_mps: float
     altitude_band: tuple[float, float]
     exclude: str | None = None
+    origin_ref: str | None = None
+    destination_ref: str | None = None
 
     @classmethod
     def replan_of(cls, op: OperationRecord, route: Route) -> PlanRequest:
@@ -46,6 +51,8 @@ class PlanRequest:
             cruise_speed_mps=op.cruise_speed_mps,
             altitude_band=(op.altitude_lower_m, op.altitude_upper_m),
             exclude=str(op.id),
+            origin_ref=op.origin_ref,
+            destination_ref=op.destination_ref,
         )
 
 
@@ -67,6 +74,7 @@ def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
         occupancy=index,
         altitude_band=req.altitude_band,
         step_s=ctx.settings.planning.step_s,
+        gate=pad_slots.gate(ctx, req.origin_ref, req.destination_ref, req.exclude),
     )
 
 
@@ -76,6 +84,11 @@ def still_clear(ctx: ServiceContext, req: PlanRequest, route: Route) -> bool:
     index = ctx.view.index
     if req.exclude is not None:
         index.remove(req.exclude)
+    pads = pad_slots.gate(ctx, req.origin_ref, req.destination_ref, req.exclude)
+    if pads is not None and (
+        pads(route.departure, None) or pads(route.departure, pad_slots.arrival_band(route))
+    ):
+        return False
     return ctx.view.planner().still_clear(route, index, req.altitude_band)
 
 

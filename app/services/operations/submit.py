@@ -14,6 +14,7 @@ from app.domain.planning.route import NoRoute, Route
 from app.services.context import ServiceContext
 from app.services.conversions import route_record
 from app.services.errors import InvalidInput
+from app.services.operations import pad_slots
 from app.services.operations.lifecycle import new_ovn
 from app.services.operations.monte_carlo import mc_defaults
 from app.services.operations.planning import PlanRequest, plan, reserve
@@ -117,6 +118,8 @@ def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
         latest_departure=intent.latest_departure,
         cruise_speed_mps=intent.cruise_speed_mps,
         altitude_band=band,
+        origin_ref=origin[0],
+        destination_ref=dest[0],
     )
     return _Flight(origin, dest, mc, str(aircraft_type), req)
 
@@ -186,6 +189,7 @@ def _store(
     if route is None:
         return rec
     uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
+    pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
     job_id = uow.jobs.defer(
         CONTRACT_TASK,
         ctx.settings.worker.queue,
