@@ -12,7 +12,7 @@ from app.api import routes_uss
 from app.api.auth import AIRSPACE_ACCESS, OPERATOR_ACCESS, install_auth, start_auth
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimitMiddleware
-from app.api.routes import airspace, flight_planning, health, map, operations
+from app.api.routes import airspace, flight_planning, health, map, operations, vertiports
 from app.api.routes import events as event_routes
 from app.api.routes import flight as flight_routes
 from app.api.routes import uss_telemetry as uss_telemetry_routes
@@ -54,6 +54,7 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=conf.limits.max_body_bytes)
     app.include_router(operations.router, dependencies=[Depends(OPERATOR_ACCESS)])
     app.include_router(airspace.router, dependencies=[Depends(AIRSPACE_ACCESS)])
+    app.include_router(vertiports.router, dependencies=[Depends(AIRSPACE_ACCESS)])  # pads and slots
     app.include_router(routes_uss.router)
     app.include_router(routes_uss.lifecycle_router, dependencies=[Depends(OPERATOR_ACCESS)])
     app.include_router(uss_telemetry_routes.router)  # F3548 telemetry of off-nominal intents (issue 12)

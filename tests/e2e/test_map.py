@@ -207,3 +207,11 @@ def test_map_draws_the_volumes_of_the_slider_time(service, browser, tmp_path):
     assert op_id in details and "Accepted" in details
     n_ovs = sum(1 for f in contract_vols if f["properties"]["operation_id"] == op_id)
     assert f"contract: {n_ovs} OVs" in browser.find_element(By.ID, "contract-info").text
+
+    # A click on a vertiport shows its pads and the slots booked on them (GET /vertiports/{id}/slots).
+    origin = ops[0]["origin"]["vertiport"]
+    port = browser.find_element(By.CSS_SELECTOR, f'#layer-vertiports g.vertiport[data-id="{origin}"]')
+    browser.execute_script("arguments[0].dispatchEvent(new MouseEvent('click', {bubbles: true}))", port)
+    WebDriverWait(browser, 10).until(ec.text_to_be_present_in_element((By.ID, "details"), "pads busy now"))
+    assert css(By.CSS_SELECTOR, "#details table.pad-slots tr.pad-slot")
+    assert ops[0]["id"][:8] in browser.find_element(By.ID, "details").text  # the caller's own, named

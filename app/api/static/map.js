@@ -179,7 +179,7 @@
         label.textContent = `${p.id} ${p.name || ""}`;
         g.addEventListener("click", (ev) => {
           ev.stopPropagation();
-          showDetails("Vertiport", { id: p.id, name: p.name, lon: f.geometry.coordinates[0], lat: f.geometry.coordinates[1] });
+          showVertiport(p, f.geometry.coordinates);
         });
       }
     }
@@ -328,6 +328,27 @@
       .filter(([, v]) => v !== null && v !== undefined && typeof v !== "object")
       .map(([k, v]) => `<tr><td>${escapeHtml(k)}</td><td>${escapeHtml(v)}</td></tr>`).join("");
     $("details").innerHTML = `<h3>${escapeHtml(title)}</h3><table>${rows}</table>${extraHtml || ""}`;
+  }
+
+  // A vertiport's popup: its pads, how many are busy at the slider's time, and the booked take-off and
+  // landing slots over the slider's span (GET /vertiports/{id}/slots; others' slots are anonymous).
+  async function showVertiport(p, coords) {
+    const info = { id: p.id, name: p.name, lon: coords[0], lat: coords[1], pads: p.pads ?? 1 };
+    showDetails("Vertiport", info, "<p>loading pad slots...</p>");
+    try {
+      const q = `time_start=${encodeURIComponent(fmtT(state.tMin))}&time_end=${encodeURIComponent(fmtT(state.tMax + 3600))}`;
+      const r = await api(`/vertiports/${encodeURIComponent(String(p.id))}/slots?${q}`);
+      const busy = r.slots.filter((s) => parseT(s.time_start) <= state.t && state.t < parseT(s.time_end));
+      const rows = r.slots.map((s) => `<tr class="pad-slot"><td>${escapeHtml(s.pad)}</td><td>${escapeHtml(s.movement)}</td>` +
+        `<td>${escapeHtml(fmtT(parseT(s.time_start)))}</td><td>${escapeHtml(fmtT(parseT(s.time_end)))}</td>` +
+        `<td>${escapeHtml(s.operation_id ? s.operation_id.slice(0, 8) : "busy")}</td></tr>`).join("");
+      showDetails("Vertiport", {
+        ...info, pads: r.pads, "movement (s)": r.movement_s,
+        "pads busy now": `${new Set(busy.map((s) => s.pad)).size} of ${r.pads}`, "slots booked": r.slots.length,
+      }, `<table class="pad-slots"><tr><th>pad</th><th>movement</th><th>from</th><th>to</th><th>operation</th></tr>${rows}</table>`);
+    } catch (e) {
+      showDetails("Vertiport", info, `<p>pad slots unavailable: ${escapeHtml(e.message)}</p>`);
+    }
   }
 
   async function selectOperation(id, extra) {
