@@ -47,6 +47,8 @@ import httpx
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
+from benchmarks import pad_audit  # noqa: E402 (after the path)
+
 DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
 RESULTS = REPO / "benchmarks" / "results"
 SCOPES = ("uam.operations.write", "uam.operations.read", "uam.airspace.write", "utm.strategic_coordination")
@@ -147,7 +149,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     except httpx.HTTPError as exc:
         raise SystemExit(f"congested: the service at {args.url} does not answer: {exc}") from None
     if not args.no_load_airspace:
-        r = http.put("/airspace", json=json.loads(Path(args.airspace).read_text()))
+        r = http.put("/airspace", json=pad_audit.scenario(json.loads(Path(args.airspace).read_text()), args))
         if r.status_code != 200:
             raise SystemExit(f"congested: PUT /airspace failed ({r.status_code}): {r.text[:300]}")
     airspace = http.get("/airspace")
@@ -261,6 +263,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 print("congested: ... and again without schedule keeping ...", file=sys.stderr)
                 verification_free = verify(snap, free).to_dict()
                 verification_free["model_sentence"] = free.describe()
+    accepted_ids = [r["id"] for r in records if r["state"] == "Accepted"]
+    pads = (
+        pad_audit.audit(http, accepted_ids, start - 60, start + 4 * 3600) if args.pads is not None else None
+    )
     http.close()
 
     acc = [r for r in records if r["state"] == "Accepted"]
@@ -283,6 +289,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "p95_wall_s_per_placed": sorted(walls)[int(0.95 * (len(walls) - 1))] if walls else None,
         "elapsed_s_per_placed": elapsed / placed if placed else None,
         "mean_plan_s_all": statistics.fmean(r["plan_s"] for r in records) if records else None,
+        "p50_plan_s_all": statistics.median(r["plan_s"] for r in records) if records else None,
         "milestones": milestones,
         "departure_offsets_s": deps,
     }
@@ -299,7 +306,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "saturation": args.saturation,
             "max_contracts": args.max_contracts,
             "verify_aircraft_per_contract": args.verify_aircraft,
+            "pads": args.pads,
+            "movement_s": args.movement_s,
+            "load_average": os.getloadavg(),
         },
+        "pads": pads,
         "summary": summary,
         "verification": verification,
         "verification_free": verification_free,
@@ -351,6 +362,7 @@ def print_table(out: dict[str, Any]) -> None:
             "",
         ),
         ("mean planning s (placed)", f(s["mean_plan_s_placed"], "{:.3f}"), "", ""),
+        ("p50 planning s (all intents)", f(s["p50_plan_s_all"], "{:.3f}"), "", ""),
         ("mean OV s (placed)", f(s["mean_ov_s_placed"], "{:.3f}"), "", ""),
         ("mean wall s per placed (plan+OV)", f(s["mean_wall_s_per_placed"], "{:.3f}"), "<= 3", "~180"),
         ("p95 wall s per placed", f(s["p95_wall_s_per_placed"], "{:.3f}"), "", ""),
@@ -396,6 +408,7 @@ def print_table(out: dict[str, Any]) -> None:
             ),
             ("unfinished aircraft", f(v["unfinished_aircraft"], "{}"), "0", ""),
         ]
+    rows += pad_audit.rows(out)
     vf = out.get("verification_free")
     if vf:
         rows += [
@@ -429,6 +442,7 @@ def main(argv: list[str] | None = None) -> int:
         help="start a throwaway local service (fresh database, API + worker, auth off) instead of --url",
     )
     p.add_argument("--workers", type=int, default=1, help="workers of --start-service")
+    p.add_argument("--db-name", default="uam_bench_congested", help="the database --start-service creates")
     p.add_argument("--token", default=None, help="bearer token (default $UAM_TOKEN)")
     p.add_argument("--mint-token", action="store_true", help="mint a dev token with python -m app token")
     p.add_argument("--airspace", default=str(DC))
@@ -452,6 +466,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-verify-free", action="store_true", help="skip the free-flight verification")
     p.add_argument("--seed", type=int, default=2024)
     p.add_argument("--output", default=str(RESULTS / "congested.json"))
+    pad_audit.add_arguments(p)
     args = p.parse_args(argv)
     args.partial = str(Path(args.output).with_suffix(".partial.json"))
     signal.signal(signal.SIGTERM, _sigterm)
@@ -461,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.start_service:
         from benchmarks.local_service import local_service
 
-        with local_service("uam_bench_congested", workers=args.workers) as base:
+        with local_service(args.db_name, workers=args.workers, env=pad_audit.service_env(args)) as base:
             args.url = base
             out = run(args)
     else:
