@@ -290,6 +290,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "elapsed_s_per_placed": elapsed / placed if placed else None,
         "mean_plan_s_all": statistics.fmean(r["plan_s"] for r in records) if records else None,
         "p50_plan_s_all": statistics.median(r["plan_s"] for r in records) if records else None,
+        "p50_plan_s_placed": statistics.median(r["plan_s"] for r in acc) if acc else None,
         "milestones": milestones,
         "departure_offsets_s": deps,
     }
@@ -362,7 +363,6 @@ def print_table(out: dict[str, Any]) -> None:
             "",
         ),
         ("mean planning s (placed)", f(s["mean_plan_s_placed"], "{:.3f}"), "", ""),
-        ("p50 planning s (all intents)", f(s["p50_plan_s_all"], "{:.3f}"), "", ""),
         ("mean OV s (placed)", f(s["mean_ov_s_placed"], "{:.3f}"), "", ""),
         ("mean wall s per placed (plan+OV)", f(s["mean_wall_s_per_placed"], "{:.3f}"), "<= 3", "~180"),
         ("p95 wall s per placed", f(s["p95_wall_s_per_placed"], "{:.3f}"), "", ""),

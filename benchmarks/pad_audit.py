@@ -121,11 +121,15 @@ def service_env(args: Any) -> dict[str, str]:
 
 
 def rows(out: dict[str, Any]) -> list[tuple[str, str, str, str]]:
-    """The pad rows of the congested table (none without --pads)."""
+    """The congested table's p50 planning time (POST latency: the figure with and without pads are
+    compared on) and its pad rows (none without --pads)."""
+    s = out["summary"]
+    p50 = [f"{x:.3f}" if x is not None else "-" for x in (s["p50_plan_s_all"], s["p50_plan_s_placed"])]
+    head = [("p50 planning s (all / placed)", " / ".join(p50), "", "")]
     a = out.get("pads")
     if not a:
-        return []
-    return [
+        return head
+    return head + [
         (
             "pads per vertiport / movement s",
             f"{out['config']['pads']} / {out['config']['movement_s']:g}",
