@@ -125,7 +125,11 @@ def rows(out: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     compared on) and its pad rows (none without --pads)."""
     s = out["summary"]
     p50 = [f"{x:.3f}" if x is not None else "-" for x in (s["p50_plan_s_all"], s["p50_plan_s_placed"])]
-    head = [("p50 planning s (all / placed)", " / ".join(p50), "", "")]
+    load = " / ".join(f"{x:.1f}" for x in out["config"].get("load_average", ()))
+    head = [
+        ("p50 planning s (all / placed)", " / ".join(p50), "", ""),
+        ("load average 1/5/15 min", load, "", ""),
+    ]
     a = out.get("pads")
     if not a:
         return head
