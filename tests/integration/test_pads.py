@@ -197,3 +197,21 @@ def test_lon_lat_endpoints_hold_no_pad(ctx):
     )
     assert op.state is OperationState.PLANNED, op.rejection_reason
     assert [(s.vertiport_id, s.movement) for s in slots(ctx, op.id)] == [("3", "arrival")]
+
+
+def test_the_commit_re_checks_the_slots(ctx, fresh_db):
+    from app.services.operations import pad_slots
+
+    op = submit_operation(ctx, intent())
+    with psycopg.connect(fresh_db) as conn:  # a bug (simulated) lost its take-off slot
+        conn.execute("DELETE FROM pad_slots WHERE operation_id = %s AND movement = 'departure'", (op.id,))
+    with ctx.locked() as uow:
+        cur = uow.operations.get(op.id)
+        problems = pad_slots.commit_problems(uow, ctx, cur)
+    assert problems == ["its departure at vertiport '0' holds no pad slot"]
+    sim = ScriptedSimulator()
+    assert generate_contract(ctx, sim, op.id) is OperationState.ACCEPTED  # refused once, re-planned
+    assert sim.calls == 2
+    with ctx.uow() as uow:
+        assert uow.operations.get(op.id).replans == 1
+    assert {s.movement for s in slots(ctx, op.id, SlotKind.CONTRACT)} == {"departure", "arrival"}
