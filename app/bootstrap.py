@@ -7,6 +7,8 @@ through it alone (import-linter contract), and the worker's task and loops are c
 from __future__ import annotations
 
 import asyncio
+import logging
+import time
 from dataclasses import dataclass
 from functools import partial
 from uuid import UUID
@@ -18,9 +20,12 @@ from app.adapters.db.event_listener import EventListener
 from app.adapters.db.notify import wait_until
 from app.adapters.db.uow import UnitOfWork
 from app.services.airspace_view import AirspaceView
-from app.services.context import ServiceContext
+from app.services.context import NoMetrics, ServiceContext
 from app.services.flight_planning.notices import on_foreign_intent
+from app.services.ports import Metrics
 from app.settings import Settings, load_settings
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -38,16 +43,23 @@ class Container:
         self.engine.dispose()
 
 
-def build(settings: Settings | None = None) -> Container:
-    """The container: engine, unit-of-work factory, airspace view, decision waiter."""
+def build(settings: Settings | None = None, role: str = "api") -> Container:
+    """The container: engine, unit-of-work factory, airspace view, decision waiter, and (unless
+    ``METRICS_ENABLED=false``) the Prometheus metrics of a process of ``role`` ("api", "worker", "cli")."""
     settings = settings or load_settings()
     engine = make_engine(settings.database)
+    metrics: Metrics = NoMetrics()
+    if settings.observability.metrics_enabled:
+        from app.adapters.metrics import install
+
+        metrics = install(engine, role, settings.worker.queue, settings.api.worker_alive_s)
     ctx = ServiceContext(
         uow=partial(UnitOfWork, engine),
-        view=AirspaceView(settings.planning),
+        view=AirspaceView(settings.planning, metrics),
         settings=settings,
         wait_decided=partial(wait_until, settings.database),
         foreign_intent_observers=(on_foreign_intent,),
+        metrics=metrics,
     )
     return Container(settings=settings, engine=engine, ctx=ctx, events=EventListener(settings.database))
 
@@ -57,19 +69,32 @@ def run_worker(settings: Settings | None = None) -> None:
     the procrastinate task calling :func:`app.services.operations.contract_job.generate_contract`, the janitor
     calling :func:`app.services.operations.janitor.reject_stuck`, and the F3548 outbox loop."""
     from app.adapters import jobs
+    from app.adapters import metrics as prometheus
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
     from app.services.flight.gap_monitor import check_silent
     from app.services.operations.contract_job import generate_contract
     from app.services.operations.janitor import reject_stuck
 
-    container = build(settings)
+    container = build(settings, role="worker")
     conf, ctx = container.settings, container.ctx
+    obs = conf.observability
+    target_file = None
+    if obs.metrics_enabled:  # WORKER_METRICS_PORT (0: a free one, logged, and in METRICS_SD_DIR)
+        _, target_file = prometheus.serve(
+            obs.worker_metrics_host, obs.worker_metrics_port, obs.metrics_sd_dir
+        )
     try:
         with BlueSkySimulator(processes=conf.worker.bluesky_processes) as simulator:
 
             def decide(operation_id: UUID, attempt: int) -> str | None:
-                state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                t0, outcome = time.perf_counter(), "error"
+                try:
+                    state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                    outcome = "none" if state is None else state.value
+                finally:
+                    prometheus.job_done(time.perf_counter() - t0, outcome)
+                log.info("contract job done: %s", outcome)
                 return None if state is None else state.value
 
             app = jobs.make_app(conf, decide)
@@ -84,3 +109,5 @@ def run_worker(settings: Settings | None = None) -> None:
             asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
     finally:
         container.close()
+        if target_file is not None:
+            target_file.unlink(missing_ok=True)

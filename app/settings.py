@@ -203,6 +203,25 @@ class ConformanceSettings(BaseSettings):
     )
 
 
+class ObservabilitySettings(BaseSettings):
+    """Metrics (Prometheus) and logs (``METRICS_*``, ``LOG_*`` are read by their own names)."""
+
+    model_config = SettingsConfigDict(env_prefix="")
+
+    metrics_enabled: bool = Field(
+        True, description="METRICS_ENABLED: GET /metrics on the API's port, workers on WORKER_METRICS_PORT"
+    )
+    worker_metrics_port: int = Field(
+        9101, ge=0, le=65535, description="WORKER_METRICS_PORT: a worker's metrics port (0: any free port)"
+    )
+    worker_metrics_host: str = Field("127.0.0.1", description="WORKER_METRICS_HOST: its bind address")
+    metrics_sd_dir: Path | None = Field(
+        None, description="METRICS_SD_DIR: each worker writes its target here (Prometheus file_sd)"
+    )
+    log_format: Literal["json", "text"] = Field("json", description="LOG_FORMAT: json lines, or text")
+    log_level: str = Field("INFO", description="LOG_LEVEL")
+
+
 @dataclass(frozen=True)
 class Settings:
     """All settings of one process."""
@@ -216,6 +235,7 @@ class Settings:
     limits: LimitSettings = field(default_factory=LimitSettings)
     uss: UssSettings = field(default_factory=UssSettings)
     conformance: ConformanceSettings = field(default_factory=ConformanceSettings)
+    observability: ObservabilitySettings = field(default_factory=ObservabilitySettings)
 
 
 def load_settings() -> Settings:
@@ -230,4 +250,5 @@ def load_settings() -> Settings:
         limits=LimitSettings(),
         uss=UssSettings(),
         conformance=ConformanceSettings(),
+        observability=ObservabilitySettings(),
     )

@@ -20,6 +20,7 @@ from uuid import UUID
 
 import procrastinate
 
+from app.observability.context import bound
 from app.services.records.operations import CONTRACT_TASK
 from app.settings import Settings, WorkerSettings
 
@@ -34,10 +35,13 @@ def make_app(settings: Settings, decide: Decide) -> procrastinate.App:
     app = procrastinate.App(connector=procrastinate.PsycopgConnector(conninfo=settings.database.url))
 
     @app.task(name=CONTRACT_TASK, queue=settings.worker.queue, pass_context=True)
-    def generate_contract(context: procrastinate.JobContext, operation_id: str) -> str | None:
+    def generate_contract(
+        context: procrastinate.JobContext, operation_id: str, request_id: str | None = None
+    ) -> str | None:
         job = context.job
-        log.info("job %s: operation %s (attempt %d)", job.id, operation_id, job.attempts)
-        return decide(UUID(operation_id), job.attempts)
+        with bound(request=request_id, operation=operation_id, job=job.id):  # on each log line of the job
+            log.info("job %s: operation %s (attempt %d)", job.id, operation_id, job.attempts)
+            return decide(UUID(operation_id), job.attempts)
 
     return app
 

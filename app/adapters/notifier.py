@@ -164,6 +164,7 @@ class OutboxItem:
     peer_base_url: str
     payload: dict[str, Any]
     attempts: int = 0
+    created_at: float | None = None  # POSIX seconds it was queued (the delivery latency's start)
 
 
 class Outbox(Protocol):
@@ -185,6 +186,7 @@ class DrainStats:
     retried: int = 0
     failed: int = 0
     errors: list[str] = field(default_factory=list)
+    latencies_s: list[float] = field(default_factory=list)  # queued -> delivered, of each delivered
 
     @property
     def claimed(self) -> int:
@@ -202,6 +204,8 @@ def drain_outbox(
         if result.ok:
             outbox.mark_delivered(item.id, result.status)
             stats.delivered += 1
+            if item.created_at is not None:
+                stats.latencies_s.append(time.time() - item.created_at)
         elif result.permanent or policy.exhausted(attempts):
             outbox.mark_failed(item.id, attempts, result.error)
             log.warning(

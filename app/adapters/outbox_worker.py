@@ -14,6 +14,7 @@ from pathlib import Path
 
 from sqlalchemy import Engine
 
+from app.adapters import metrics
 from app.adapters.db.uss_repositories import OutboxStore
 from app.adapters.notifier import DrainStats, Notifier, RetryPolicy, drain_outbox
 from app.settings import AuthSettings, UssSettings
@@ -60,7 +61,9 @@ def policy_for(uss: UssSettings) -> RetryPolicy:
 
 
 def drain_once(engine: Engine, notifier: Notifier, policy: RetryPolicy, limit: int = 50) -> DrainStats:
-    return drain_outbox(OutboxStore(engine), notifier, policy, limit=limit)
+    stats = drain_outbox(OutboxStore(engine), notifier, policy, limit=limit)
+    metrics.outbox_round(stats.delivered, stats.retried, stats.failed, stats.latencies_s)
+    return stats
 
 
 async def run_outbox(engine: Engine, uss: UssSettings, auth: AuthSettings) -> None:

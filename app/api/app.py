@@ -12,6 +12,8 @@ from app.api import routes_uss
 from app.api.auth import AIRSPACE_ACCESS, OPERATOR_ACCESS, install_auth, start_auth
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimitMiddleware
+from app.api.observe import RequestIdMiddleware
+from app.api.observe import router as metrics_router
 from app.api.routes import airspace, flight_planning, health, map, operations
 from app.api.routes import events as event_routes
 from app.api.routes import flight as flight_routes
@@ -52,6 +54,8 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     conf = container.settings if container is not None else (settings or load_settings())
     install_auth(app, conf.auth)
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=conf.limits.max_body_bytes)
+    # outermost: X-Request-ID on every answer, and (METRICS_ENABLED) the HTTP histogram
+    app.add_middleware(RequestIdMiddleware, measure=conf.observability.metrics_enabled)
     app.include_router(operations.router, dependencies=[Depends(OPERATOR_ACCESS)])
     app.include_router(airspace.router, dependencies=[Depends(AIRSPACE_ACCESS)])
     app.include_router(routes_uss.router)
@@ -62,4 +66,6 @@ def create_app(settings: Settings | None = None, container: Container | None = N
     app.include_router(flight_planning.router)  # InterUSS flight_planning v1 (scopes per endpoint)
     app.include_router(health.router)
     app.include_router(map.router)  # the offline /map page (app/api/static)
+    if conf.observability.metrics_enabled:
+        app.include_router(metrics_router)  # GET /metrics, on the API's port (README, "Operating")
     return app

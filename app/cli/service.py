@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from pathlib import Path
 
 from app.cli import CliError
+from app.observability.logs import configure as configure_logs
 
 
 def _migrate(args: argparse.Namespace) -> int:
@@ -33,7 +33,7 @@ def _serve(args: argparse.Namespace) -> int:
     settings = load_settings()
     host = args.host or settings.api.host
     port = args.port or settings.api.port
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    configure_logs(settings.observability.log_format, settings.observability.log_level)
     if settings.auth.mode == "jwt":  # a production server without a signing key: one line, exit 2
         from app.api.auth import build_verifier
 
@@ -42,8 +42,14 @@ def _serve(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise CliError(str(exc)) from None
     # uvloop + httptools (uvicorn[standard]): about twice the request rate of the pure-Python h11 stack
-    uvicorn.run(
-        create_app(settings), host=host, port=port, log_level=args.log_level, loop="uvloop", http="httptools"
+    uvicorn.run(  # log_config=None: uvicorn's loggers go through ours (JSON lines, request ids)
+        create_app(settings),
+        host=host,
+        port=port,
+        log_level=args.log_level,
+        log_config=None,
+        loop="uvloop",
+        http="httptools",
     )
     return 0
 
@@ -52,8 +58,9 @@ def _worker(args: argparse.Namespace) -> int:
     from app.bootstrap import run_worker
     from app.settings import load_settings
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    run_worker(load_settings())
+    settings = load_settings()
+    configure_logs(settings.observability.log_format, settings.observability.log_level)
+    run_worker(settings)
     return 0
 
 
@@ -69,7 +76,7 @@ def _import_airspace(args: argparse.Namespace) -> int:
         raise CliError(f"cannot read {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise CliError(f"{path} is not valid JSON: {exc}") from None
-    container = build()
+    container = build(role="cli")
     try:
         if args.if_empty:
             try:

@@ -10,6 +10,7 @@ view from scratch. Several API replicas and workers therefore plan against the s
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 from uuid import UUID
 
@@ -19,7 +20,7 @@ from app.domain.occupancy import OccupancyIndex
 from app.domain.planning import Planner, PlannerParams
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
-from app.services.ports import UnitOfWork
+from app.services.ports import Metrics, UnitOfWork
 from app.services.records.airspace import AirspaceState, ConstraintRecord
 from app.settings import PlanningSettings
 
@@ -34,8 +35,9 @@ class _Loaded:
 class AirspaceView:
     """Airspace + constraints + occupancy index + planner of one process (thread-safe)."""
 
-    def __init__(self, settings: PlanningSettings) -> None:
+    def __init__(self, settings: PlanningSettings, metrics: Metrics | None = None) -> None:
         self.settings = settings
+        self.metrics = metrics  # told each rebuild's and sync's seconds
         self.mutex = threading.RLock()
         self._loaded: _Loaded | None = None
         self._constraints: dict[UUID, ConstraintRecord] = {}
@@ -59,10 +61,17 @@ class AirspaceView:
         if state.airspace_id is None:
             raise NoAirspace()
         with self.mutex:
+            t0 = time.perf_counter()
             if self._loaded is None or self._loaded.version != state.airspace_version:
                 self._rebuild(uow, state)
+                kind = "rebuild"
             elif state.seq != self._seq:
                 self._apply_changes(uow, state)
+                kind = "changes"
+            else:
+                return
+            if self.metrics is not None:
+                self.metrics.view_synced(kind, time.perf_counter() - t0)
 
     def _rebuild(self, uow: UnitOfWork, state: AirspaceState) -> None:
         assert state.airspace_id is not None

@@ -3,13 +3,58 @@
 from __future__ import annotations
 
 import contextlib
+import sys
+import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from app.services.airspace_view import AirspaceView
 from app.services.errors import ServiceError
-from app.services.ports import DecisionWaiter, ForeignIntentObserver, UnitOfWork, UnitOfWorkFactory
+from app.services.ports import (
+    DecisionWaiter,
+    ForeignIntentObserver,
+    Metrics,
+    UnitOfWork,
+    UnitOfWorkFactory,
+)
 from app.settings import Settings
+
+
+class NoMetrics:
+    """The :class:`~app.services.ports.Metrics` of a process that measures nothing (METRICS_ENABLED=false)."""
+
+    def lock_waited(self, use_case: str, seconds: float) -> None:
+        pass
+
+    def lock_held(self, use_case: str, seconds: float) -> None:
+        pass
+
+    def planned(self, seconds: float, expansions: int, found: bool) -> None:
+        pass
+
+    def job_stage(self, stage: str, seconds: float) -> None:
+        pass
+
+    def aircraft_simulated(self, count: int) -> None:
+        pass
+
+    def conformance_transition(self, from_state: str, to_state: str) -> None:
+        pass
+
+    def telemetry_ingested(self, reports: int) -> None:
+        pass
+
+    def telemetry_refused(self, reports: int, reason: str) -> None:
+        pass
+
+    def view_synced(self, kind: str, seconds: float) -> None:
+        pass
+
+
+def caller_use_case(depth: int) -> str:
+    """The use case ``depth`` frames up: its module without ``app.services.`` (``operations.submit``)."""
+    name = str(sys._getframe(depth + 1).f_globals.get("__name__", "?"))
+    return name.removeprefix("app.services.")
 
 
 @dataclass
@@ -26,9 +71,10 @@ class ServiceContext:
     settings: Settings
     wait_decided: DecisionWaiter
     foreign_intent_observers: tuple[ForeignIntentObserver, ...] = ()
+    metrics: Metrics = field(default_factory=NoMetrics)
 
     @contextlib.contextmanager
-    def locked(self, index: bool = True) -> Iterator[UnitOfWork]:
+    def locked(self, index: bool = True, use_case: str | None = None) -> Iterator[UnitOfWork]:
         """A unit of work holding the airspace lock, with the view synced to it.
 
         The view is first brought up to the last committed sequence number without the lock (a
@@ -41,13 +87,23 @@ class ServiceContext:
         The view's mutex is held for the whole transaction. When the transaction fails for any reason
         but a use-case error (bad input, not found: raised before the view is touched), the view is
         invalidated, so the in-memory index never runs ahead of the database.
+
+        ``metrics`` gets the lock's wait (the view's mutex, then the database lock) and hold (until the
+        commit or roll-back ends), in seconds, labelled ``use_case`` (default: the caller's module).
         """
+        use_case = use_case or caller_use_case(2)  # 2: contextlib's __enter__, then the caller
+        t0 = time.perf_counter()
         with self.view.mutex:
+            waited = time.perf_counter() - t0
+            held_from: float | None = None
             try:
                 if index:
                     self.presync()
                 with self.uow() as uow:
+                    t1 = time.perf_counter()
                     state = uow.lock()
+                    held_from = time.perf_counter()
+                    self.metrics.lock_waited(use_case, waited + held_from - t1)
                     version = self.view.airspace_version
                     if index or state.airspace_id is None or version != state.airspace_version:
                         self.view.sync(uow, state)
@@ -57,6 +113,9 @@ class ServiceContext:
             except BaseException:
                 self.view.invalidate()
                 raise
+            finally:
+                if held_from is not None:
+                    self.metrics.lock_held(use_case, time.perf_counter() - held_from)
 
     def presync(self) -> None:
         """Sync the view to the last committed state without the lock (nothing when no airspace yet)."""

@@ -27,6 +27,7 @@ from app.adapters.db import tables as t
 from app.adapters.db.convert import from_dt, geom, meets, shape, to_dt, trange
 from app.adapters.db.keyed import KeyedRepository, Repository, get_row
 from app.adapters.db.rows import record, row_values
+from app.observability import context as log_context
 from app.services.records.airspace import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
 from app.services.records.operations import (
     JobStage,
@@ -364,12 +365,16 @@ class JobRepository(Repository):
 
     ``procrastinate_defer_jobs_v1`` is procrastinate's own (versioned) deferral function; calling it in
     the use case's transaction makes "operation stored" and "job enqueued" one atomic fact, and its
-    insert trigger NOTIFYs the workers at commit.
+    insert trigger NOTIFYs the workers at commit. A job carries the request id it was queued under
+    (``args["request_id"]``, when one is bound), so the worker's log lines name the client's request.
     """
 
     def defer(
         self, task_name: str, queue: str, args: dict[str, Any], lock: str | None = None, priority: int = 0
     ) -> int:
+        request_id = log_context.request_id.get()
+        if request_id is not None and "request_id" not in args:
+            args = {**args, "request_id": request_id}
         job_id = self.conn.execute(
             text(
                 "SELECT unnest(procrastinate_defer_jobs_v1(ARRAY[ROW(:queue, :task, :priority, :lock, NULL, "

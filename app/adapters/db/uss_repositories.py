@@ -154,9 +154,12 @@ class OutboxStore:
                 update(ob)
                 .where(ob.c.id.in_(due.scalar_subquery()))
                 .values(next_attempt_at=func.now() + text(f"interval '{float(lease_s)} seconds'"))
-                .returning(ob.c.id, ob.c.peer_base_url, ob.c.payload, ob.c.attempts)
+                .returning(ob.c.id, ob.c.peer_base_url, ob.c.payload, ob.c.attempts, ob.c.created_at)
             ).all()
-        return [OutboxItem(r.id, r.peer_base_url, dict(r.payload), r.attempts) for r in sorted(rows)]
+        return [
+            OutboxItem(r.id, r.peer_base_url, dict(r.payload), r.attempts, r.created_at.timestamp())
+            for r in sorted(rows)
+        ]
 
     def mark_delivered(self, item_id: int, status: int | None) -> None:
         with self.engine.begin() as conn:

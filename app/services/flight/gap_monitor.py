@@ -52,6 +52,8 @@ def check_silent(ctx: ServiceContext, now: float | None = None) -> int:
             last = (
                 _nominal_last(uow, op, now) if status.last_report_at is None else _stored_last(uow, op, now)
             )
+            if tr.state.value != op.state.value:
+                ctx.metrics.conformance_transition(op.state.value, tr.state.value)
             off_nominal.flight_state_change(
                 uow,
                 op,

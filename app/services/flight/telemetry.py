@@ -31,7 +31,7 @@ from app.domain.flight.conformance import (
 from app.domain.flight.conformance import ConformanceSettings as MonitorSettings
 from app.domain.geo import LocalFrame
 from app.services.context import ServiceContext
-from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
+from app.services.errors import Conflict, InvalidInput, NotFound, NotManager, ServiceError
 from app.services.flight import off_nominal
 from app.services.flight.promise import PROMISES, Promise
 from app.services.records.flight import FlightStatus, PositionReport, TelemetryRecord
@@ -145,11 +145,16 @@ def ingest(
 ) -> IngestResult:
     """Store and check one batch (module docstring). ``owner`` None: no ownership check (auth off)."""
     settings = ctx.settings.conformance
-    validate(reports, settings, time.time())
-    result = _ingest(ctx, operation_id, owner, reports, locked=False)
-    if result is None:  # the batch changes the state: again under the airspace lock
-        result = _ingest(ctx, operation_id, owner, reports, locked=True)
+    try:
+        validate(reports, settings, time.time())
+        result = _ingest(ctx, operation_id, owner, reports, locked=False)
+        if result is None:  # the batch changes the state: again under the airspace lock
+            result = _ingest(ctx, operation_id, owner, reports, locked=True)
+    except ServiceError as exc:  # refused whole: counted by the error's kind (a bounded set)
+        ctx.metrics.telemetry_refused(len(reports), type(exc).__name__)
+        raise
     assert result is not None
+    ctx.metrics.telemetry_ingested(len(reports))
     return result
 
 
@@ -162,7 +167,9 @@ def _ingest(
         if locked:
             # the airspace lock first (then the row), like every writer; the planner's in-memory view
             # is not touched here: it picks the change up by its sequence number at its next sync
+            t0 = time.perf_counter()
             uow.lock()
+            ctx.metrics.lock_waited("flight.telemetry", time.perf_counter() - t0)
         locked_op = uow.telemetry.lock_operation(operation_id)
         if locked_op is None:
             raise NotFound(f"operation {operation_id} not found")
@@ -209,6 +216,8 @@ def _ingest(
         stored = uow.telemetry.add_batch(op.id, by_time, check.conforming)
         violations = [v for i in idx for v in check.violations[i]]
         if final is not None or refresh:
+            if new_state.value != op.state.value:
+                ctx.metrics.conformance_transition(op.state.value, new_state.value)
             op = off_nominal.flight_state_change(
                 uow,
                 op,

@@ -17,6 +17,7 @@ version that was replaced meanwhile is never committed: the stored route is simu
 from __future__ import annotations
 
 import logging
+import time
 from uuid import UUID
 
 import shapely
@@ -103,6 +104,7 @@ def _simulated(
     assert op.route is not None
     route = route_domain(op.route, frame)
     mode = contract_mode(ctx.settings, monte_carlo_settings(op))
+    ctx.metrics.aircraft_simulated(mode.settings.aircraft)
     return fit_contract(
         route,
         frame,
@@ -194,12 +196,16 @@ def generate_contract(
                 uow.operations.set_stage(operation_id, JobStage.SIMULATING, 10)
                 corridor = commit.corridor(uow, ctx, op)
         if op.route_stale or failed is not None:  # a change met the route, or its contract was refused
+            t0 = time.perf_counter()
             decided = _replanned(ctx, op, None if failed is None else failed[1])
+            ctx.metrics.job_stage(JobStage.REPLANNED.value, time.perf_counter() - t0)
             if decided is not None:
                 return decided
             continue
         version, airspace = op.route_version, ctx.view.airspace_version
+        t0 = time.perf_counter()
         result = _simulated(op, ctx, simulator, max(p.time_end for p in corridor))
+        ctx.metrics.job_stage(JobStage.SIMULATING.value, time.perf_counter() - t0)
         log.info(
             "operation %s: contract of %d OVs (route version %d) in %.1f s",
             operation_id,
@@ -225,8 +231,10 @@ def generate_contract(
                 )
                 continue  # simulate the stored route (or re-plan a stale one)
             uow.operations.set_stage(operation_id, JobStage.COMMITTING, 90)
+            t0 = time.perf_counter()
             conflicts = find_conflicts(uow, ctx, operation_id, result.contract, query)
             violations = commit.prove(uow, ctx, op, result.contract, version)
+            ctx.metrics.job_stage(JobStage.COMMITTING.value, time.perf_counter() - t0)
             if not conflicts and not violations:
                 commit.accept(uow, ctx, op, result.contract, version, records)
                 return OperationState.ACCEPTED

@@ -9,10 +9,11 @@ route is stored only if :func:`still_clear` passes under the lock, against the v
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from uuid import UUID
 
-from app.domain.planning.route import Route
+from app.domain.planning.route import NoRoute, Route
 from app.domain.planning.schedule import schedule
 from app.services.context import ServiceContext
 from app.services.conversions import obstacles, reservation_records
@@ -52,22 +53,30 @@ class PlanRequest:
 def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
     """The route at the earliest feasible departure in the window, against the current occupancy.
 
-    Raises :class:`~app.domain.planning.route.NoRoute` (with the reason) when no slot works.
+    Raises :class:`~app.domain.planning.route.NoRoute` (with the reason) when no slot works. The
+    search's seconds and expansions go to ``ctx.metrics``.
     """
     index = ctx.view.index
     if req.exclude is not None:
         index.remove(req.exclude)
-    return schedule(
-        ctx.view.planner(),
-        req.origin_xy,
-        req.destination_xy,
-        req.earliest_departure,
-        req.latest_departure,
-        req.cruise_speed_mps,
-        occupancy=index,
-        altitude_band=req.altitude_band,
-        step_s=ctx.settings.planning.step_s,
-    )
+    t0 = time.perf_counter()
+    try:
+        route = schedule(
+            ctx.view.planner(),
+            req.origin_xy,
+            req.destination_xy,
+            req.earliest_departure,
+            req.latest_departure,
+            req.cruise_speed_mps,
+            occupancy=index,
+            altitude_band=req.altitude_band,
+            step_s=ctx.settings.planning.step_s,
+        )
+    except NoRoute as exc:
+        ctx.metrics.planned(time.perf_counter() - t0, exc.expanded, found=False)
+        raise
+    ctx.metrics.planned(time.perf_counter() - t0, route.expanded, found=True)
+    return route
 
 
 def still_clear(ctx: ServiceContext, req: PlanRequest, route: Route) -> bool:
