@@ -1,6 +1,7 @@
 # For users with Docker: one PostGIS, a one-shot migration (+ demo airspace), the API and workers.
 #   docker compose up --build            (API on http://localhost:8000)
 #   docker compose up --scale worker=3   (more contract workers)
+#   Prometheus on http://localhost:9090 (ops/prometheus), Grafana on http://localhost:3000 (ops/grafana)
 x-service: &service
   build: .
   image: uam-deconfliction:latest
@@ -10,6 +11,7 @@ x-service: &service
     # with AUTH_PUBLIC_KEY_FILE or AUTH_JWKS_FILE. Token: docker compose exec api python -m app token --subject alice
     AUTH_MODE: ${AUTH_MODE:-dev}
     AUTH_DEV_KEY_DIR: /var/cache/uam-keys
+    WORKER_METRICS_HOST: 0.0.0.0  # the workers' /metrics on :9101 inside the compose network
   volumes:
     - devkeys:/var/cache/uam-keys
   restart: unless-stopped
@@ -54,6 +56,33 @@ services:
       migrate:
         condition: service_completed_successfully
 
+  prometheus:
+    image: prom/prometheus:v2.53.0
+    command: ["--config.file=/etc/prometheus/prometheus.yml", "--storage.tsdb.retention.time=15d"]
+    volumes:
+      - ./ops/prometheus/prometheus.yml:/etc/prometheus/prometheus.yml:ro
+      - ./ops/prometheus/alerts.yml:/etc/prometheus/alerts.yml:ro
+      - promdata:/prometheus
+    ports:
+      - "9090:9090"
+    depends_on:
+      - api
+      - worker
+
+  grafana:
+    image: grafana/grafana:11.1.0
+    environment:
+      GF_AUTH_ANONYMOUS_ENABLED: "true"
+      GF_AUTH_ANONYMOUS_ORG_ROLE: Viewer
+    volumes:
+      - ./ops/grafana/provisioning:/etc/grafana/provisioning:ro
+      - ./ops/grafana/dashboards:/var/lib/grafana/dashboards:ro
+    ports:
+      - "3000:3000"
+    depends_on:
+      - prometheus
+
 volumes:
   devkeys:
   pgdata:
+  promdata:

@@ -4,12 +4,13 @@
 #   make, git                          the build and the repository
 #   postgresql, postgresql-15-postgis-3 the real PostGIS the tests run against (scripts/setup_postgis.sh starts it)
 #   chromium, chromium-driver          the map page's end-to-end test (tests/e2e/test_map.py, Selenium)
+#   prometheus                         promtool and the real Prometheus server (tests/integration/test_ops.py)
 #   python3, python3-pip, python3-dev  only when no Python with pip is found
 # Usage: install_system_packages.sh   (prints the Python to use on its last line)
 set -euo pipefail
 export DEBIAN_FRONTEND=noninteractive
 
-PACKAGES=(make git postgresql postgresql-15-postgis-3 chromium chromium-driver)
+PACKAGES=(make git postgresql postgresql-15-postgis-3 chromium chromium-driver prometheus)
 
 missing=()
 for pkg in "${PACKAGES[@]}"; do

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 import uuid
 from dataclasses import asdict, dataclass, replace
@@ -10,6 +11,7 @@ from typing import Any
 from shapely.geometry import Point
 
 from app.domain.airspace import Airspace
+from app.observability.context import bind_operation
 from app.domain.planning.route import NoRoute, Route
 from app.services.context import ServiceContext
 from app.services.conversions import route_record
@@ -28,6 +30,8 @@ from app.services.records.operations import (
 )
 
 Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
+
+log = logging.getLogger(__name__)
 
 
 def resolve_endpoint(airspace: Airspace, ep: Endpoint, which: str) -> Resolved:
@@ -141,7 +145,10 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
     now = time.time()
     with ctx.locked() as uow:
         flight = _resolve(ctx, intent)
-        return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+        rec = _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+    bind_operation(rec.id)  # the rest of this request's log lines name it
+    log.info("operation %s %s (contract job %s)", rec.id, rec.state.value, rec.job_id)
+    return rec
 
 
 def _store(
