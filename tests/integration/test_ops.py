@@ -38,7 +38,9 @@ def test_promtool_accepts_the_scrape_config_and_the_alert_rules():
     rules = _promtool("check", "rules", str(OPS / "alerts.yml"))
     assert rules.returncode == 0, rules.stdout + rules.stderr
     assert "SUCCESS: 6 rules found" in rules.stdout
-    names = {r["alert"] for g in yaml.safe_load((OPS / "alerts.yml").read_text())["groups"] for r in g["rules"]}
+    names = {
+        r["alert"] for g in yaml.safe_load((OPS / "alerts.yml").read_text())["groups"] for r in g["rules"]
+    }
     assert names == {
         "ContractQueueTooOld",
         "AirspaceLockWaitHigh",

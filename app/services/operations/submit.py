@@ -11,8 +11,8 @@ from typing import Any
 from shapely.geometry import Point
 
 from app.domain.airspace import Airspace
-from app.observability.context import bind_operation
 from app.domain.planning.route import NoRoute, Route
+from app.observability.context import bind_operation
 from app.services.context import ServiceContext
 from app.services.conversions import route_record
 from app.services.errors import InvalidInput
