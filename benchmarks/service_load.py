@@ -12,7 +12,12 @@ To save time, the accepted contracts are NOT Monte-Carlo contracts: each is plan
 (one OV per 60-s window), written through the service's repositories. The 10,000 volumes are topped up
 with synthetic 200-m boxes over the airspace and a day. No worker runs: jobs stay queued.
 
-    python benchmarks/service_load.py [--requests 40] [--queries 200]
+    python benchmarks/service_load.py [--requests 40] [--queries 200] [--metrics on|off|both]
+
+``--metrics both`` runs two API processes on the same database, one with ``METRICS_ENABLED=true`` and
+one with ``false``, and sends the POSTs of each level to them in turn (on, off, off, on, ...): the
+instrumentation's overhead side by side (issue 25, target: POST p95 at most 5 % higher with metrics on).
+``BENCH_DB`` names the throwaway database (default ``uam_bench``).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ sys.path.insert(0, str(REPO))  # run from a checkout without installing
 DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
 T0 = float(int(time.time() // 3600) * 3600 + 2 * 86400)  # departures from two days ahead (POSIX s)
 DAY = 86_400.0
+BENCH_DB = os.environ.get("BENCH_DB", "uam_bench")  # a name of your own on a shared server
 
 
 def pct(xs: list[float], q: float) -> float:
@@ -49,9 +55,9 @@ def setup_db(admin_url: str) -> str:
 
     base = admin_url.rpartition("/")[0]
     with psycopg.connect(f"{base}/postgres", autocommit=True) as conn:
-        conn.execute(sql.SQL("DROP DATABASE IF EXISTS uam_bench WITH (FORCE)"))
-        conn.execute(sql.SQL("CREATE DATABASE uam_bench"))
-    url = f"{base}/uam_bench"
+        conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(BENCH_DB)))
+        conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(BENCH_DB)))
+    url = f"{base}/{BENCH_DB}"
     upgrade_to_head(DatabaseSettings(url=url).sqlalchemy_url)
     return url
 
@@ -100,6 +106,7 @@ def main() -> int:
     ap.add_argument("--queries", type=int, default=200, help="GET /volumes measured")
     ap.add_argument("--levels", default="0,100,300")
     ap.add_argument("--port", type=int, default=0, help="default: a free port")
+    ap.add_argument("--metrics", choices=["on", "off", "both"], default="on", help="both: side by side")
     args = ap.parse_args()
 
     import json
@@ -116,31 +123,17 @@ def main() -> int:
 
     _, airspace = import_airspace(container.ctx, json.loads(DC.read_text()))
     ids = sorted(airspace.vertiports)
-    if not args.port:
-        with socket.socket() as sock:
-            sock.bind(("127.0.0.1", 0))
-            args.port = sock.getsockname()[1]
-    # Measures the service path, not token checks: the server runs without authentication.
-    env = {**os.environ, "DATABASE_URL": url, "PYTHONPATH": str(REPO), "AUTH_MODE": "none"}
-    server = subprocess.Popen(
-        [sys.executable, "-m", "app", "serve", "--port", str(args.port), "--log-level", "warning"],
-        env=env,
-        cwd=REPO,
-    )
-    base = f"http://127.0.0.1:{args.port}"
+    modes = ["on", "off"] if args.metrics == "both" else [args.metrics]
+    ports = {m: (args.port if k == 0 and args.port else _free_port()) for k, m in enumerate(modes)}
+    servers = {m: _start_server(url, port, m == "on") for m, port in ports.items()}
     rng = random.Random(7)
     rows = []
+    load0 = os.getloadavg()
     try:
-        for _ in range(150):
-            if server.poll() is not None:
-                raise SystemExit("the API server exited (port in use?)")
-            try:
-                httpx.get(f"{base}/healthz", timeout=1)
-                break
-            except httpx.HTTPError:
-                time.sleep(0.2)
-        client = httpx.Client(base_url=base, timeout=60)
-        client.post("/operations", json=intent_body(rng, ids))  # warm-up: planner construction
+        clients = {m: _client(servers[m], ports[m]) for m in modes}
+        client = clients[modes[0]]
+        for c in clients.values():
+            c.post("/operations", json=intent_body(rng, ids))  # warm-up: planner construction
         loaded = 0
         load_s = 0.0
         for level in [int(x) for x in args.levels.split(",")]:
@@ -161,19 +154,23 @@ def main() -> int:
                     accept_with_corridor_contract(container.ctx, op)
                     loaded += 1
             load_s += time.perf_counter() - t_load
-            lat, states = [], {}
+            lat: dict[str, list[float]] = {m: [] for m in modes}
+            states: dict[str, dict] = {m: {} for m in modes}
             made = []
-            for _ in range(args.requests):
+            for k in range(args.requests * len(modes)):
+                m = modes[(0, 1, 1, 0)[k % 4] % len(modes)]  # on, off, off, on: drift cancels out
                 t = time.perf_counter()
-                r = client.post("/operations", json=intent_body(rng, ids))
-                lat.append((time.perf_counter() - t) * 1000)
+                r = clients[m].post("/operations", json=intent_body(rng, ids))
+                lat[m].append((time.perf_counter() - t) * 1000)
                 state = r.json().get("state", r.status_code)
-                states[state] = states.get(state, 0) + 1
+                states[m][state] = states[m].get(state, 0) + 1
                 if state == "Planned":
                     made.append(r.json()["id"])
             for op_id in made:  # keep the level exact: the measured intents leave again
                 client.delete(f"/operations/{op_id}")
-            rows.append((level, len(lat), statistics.median(lat), pct(lat, 95), max(lat), states))
+            for m in modes:
+                ms = lat[m]
+                rows.append((level, m, len(ms), statistics.median(ms), pct(ms, 95), max(ms), states[m]))
 
         with container.engine.connect() as conn:
             from sqlalchemy import func, select
@@ -229,17 +226,35 @@ def main() -> int:
             qlat.append((time.perf_counter() - s) * 1000)
             hits.append(len(r.json()["features"]))
     finally:
-        server.terminate()
-        server.wait(timeout=20)
+        for server in servers.values():
+            server.terminate()
+            server.wait(timeout=20)
         container.close()
 
     print()
     print("POST /operations over HTTP (202: plan under the airspace lock + store + enqueue), DC airspace")
-    print(f"{'accepted contracts':>18} {'n':>4} {'p50 ms':>8} {'p95 ms':>8} {'max ms':>8}  states")
-    for level, n, p50, p95, mx, states in rows:
-        print(f"{level:>18} {n:>4} {p50:>8.1f} {p95:>8.1f} {mx:>8.1f}  {states}")
-    if len(rows) > 1 and rows[0][3] > 0:
-        print(f"p95 growth {rows[0][0]} -> {rows[-1][0]} contracts: x{rows[-1][3] / rows[0][3]:.2f}")
+    print(
+        f"load average {load0[0]:.2f} -> {os.getloadavg()[0]:.2f} (a shared 2-core machine); "
+        f"metrics: {' and '.join(modes)}"
+    )
+    print(
+        f"{'accepted contracts':>18} {'metrics':>7} {'n':>4} {'p50 ms':>8} {'p95 ms':>8} "
+        f"{'max ms':>8}  states"
+    )
+    for level, m, n, p50, p95, mx, st in rows:
+        print(f"{level:>18} {m:>7} {n:>4} {p50:>8.1f} {p95:>8.1f} {mx:>8.1f}  {st}")
+    first = [r for r in rows if r[1] == modes[0]]
+    if len(first) > 1 and first[0][4] > 0:
+        print(f"p95 growth {first[0][0]} -> {first[-1][0]} contracts: x{first[-1][4] / first[0][4]:.2f}")
+    if len(modes) == 2:
+        print()
+        print("| accepted contracts | POST p95 metrics on | off | on vs off | target |")
+        print("|---|---|---|---|---|")
+        for on, off in zip(rows[0::2], rows[1::2], strict=True):
+            print(
+                f"| {on[0]} | {on[4]:.1f} ms | {off[4]:.1f} ms | "
+                f"{100 * (on[4] / off[4] - 1):+.1f} % | <= +5 % |"
+            )
     print(
         f"(contracts loaded through submit_operation + repositories with corridor OVs, no Monte-Carlo; "
         f"{load_s:.1f} s to load)"
@@ -252,6 +267,41 @@ def main() -> int:
     )
     print("targets: POST p95 <= 300 ms at 300 contracts; GET /volumes p95 <= 30 ms at 10,000 volumes")
     return 0
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def _start_server(url: str, port: int, metrics: bool) -> subprocess.Popen:
+    """``python -m app serve`` on ``port``; measures the service path, not token checks (no auth)."""
+    env = {
+        **os.environ,
+        "DATABASE_URL": url,
+        "PYTHONPATH": str(REPO),
+        "AUTH_MODE": "none",
+        "METRICS_ENABLED": "true" if metrics else "false",
+    }
+    return subprocess.Popen(
+        [sys.executable, "-m", "app", "serve", "--port", str(port), "--log-level", "warning"],
+        env=env,
+        cwd=REPO,
+    )
+
+
+def _client(server: subprocess.Popen, port: int) -> httpx.Client:
+    base = f"http://127.0.0.1:{port}"
+    for _ in range(150):
+        if server.poll() is not None:
+            raise SystemExit("the API server exited (port in use?)")
+        try:
+            httpx.get(f"{base}/healthz", timeout=1)
+            break
+        except httpx.HTTPError:
+            time.sleep(0.2)
+    return httpx.Client(base_url=base, timeout=60)
 
 
 def _vals(v) -> dict:

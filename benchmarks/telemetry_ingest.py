@@ -21,7 +21,12 @@ The reports run ahead of the wall clock (whole flights are posted in seconds), s
 ``CONFORMANCE_MAX_FUTURE_S`` of a day and the gap monitor off (no worker runs).
 
     python benchmarks/telemetry_ingest.py [--operations 150] [--cruise 7.5] [--batch 100] [--clients 4]
-        [--rate 50]
+        [--rate 50] [--metrics on|off|both]
+
+``--metrics both`` measures the instrumentation's overhead instead (issue 25, target: at most 5 %
+lower throughput with metrics on): two API processes on the same database, one with
+``METRICS_ENABLED=true`` and one with ``false``, each warmed up, take turns (on, off, on, off, ...)
+posting equal shares of the batches as fast as the clients go; throughput and p95 per setting.
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ from psycopg import sql
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # run from a checkout without installing
 DC = REPO / ".." / "shared" / "scenarios" / "washington-dc.geojson"
-DB = "uam_bench_telemetry"
+DB = os.environ.get("BENCH_DB", "uam_bench_telemetry")  # a name of your own on a shared server
 
 
 def pct(xs: list[float], q: float) -> float:
@@ -147,7 +152,7 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def start_server(url: str, port: int) -> subprocess.Popen:
+def start_server(url: str, port: int, metrics: bool = True) -> subprocess.Popen:
     env = {
         **os.environ,
         "DATABASE_URL": url,
@@ -155,6 +160,7 @@ def start_server(url: str, port: int) -> subprocess.Popen:
         "AUTH_MODE": "none",
         "CONFORMANCE_MAX_FUTURE_S": "86400",
         "CONFORMANCE_MAX_GAP_S": "86400",
+        "METRICS_ENABLED": "true" if metrics else "false",
     }
     server = subprocess.Popen(
         [sys.executable, "-m", "app", "serve", "--port", str(port), "--log-level", "warning"],
@@ -241,6 +247,10 @@ def main() -> int:
     ap.add_argument("--clients", type=int, default=4)
     ap.add_argument("--rate", type=float, default=50.0, help="paced phase: batches per second")
     ap.add_argument("--port", type=int, default=0)
+    ap.add_argument(
+        "--metrics", choices=["on", "off", "both"], default="on", help="both: the metrics' overhead"
+    )
+    ap.add_argument("--rounds", type=int, default=6, help="--metrics both: turns (alternating on/off)")
     args = ap.parse_args()
 
     from app.bootstrap import build
@@ -267,7 +277,11 @@ def main() -> int:
     # collection of it would stall the client threads and count as server latency
     gc.collect()
     gc.freeze()
-    server = start_server(url, args.port)
+    if args.metrics == "both":
+        overhead(url, batches, args)
+        container.close()
+        return 0
+    server = start_server(url, args.port, metrics=args.metrics == "on")
     try:
         # warm-up: one batch of every operation (the server reads each contract once, then caches it)
         firsts: dict[str, int] = {}
@@ -351,6 +365,65 @@ def main() -> int:
         f"| kill -9 mid-load: batches whole / absent / partial | {whole} / {absent} / {partial} | partial 0 |"
     )
     return 0
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def overhead(url: str, batches: list[tuple[str, dict]], args: argparse.Namespace) -> None:
+    """Metrics on vs off side by side: two servers, alternating turns on disjoint equal shares."""
+    ports = {True: _free_port(), False: _free_port()}
+    servers = {on: start_server(url, port, on) for on, port in ports.items()}
+    bases = {on: f"http://127.0.0.1:{port}" for on, port in ports.items()}
+    firsts: dict[str, int] = {}
+    for k, (op_id, _) in enumerate(batches):
+        firsts.setdefault(op_id, k)
+    warm = [batches[k] for k in firsts.values()]
+    rest = [b for k, b in enumerate(batches) if k not in set(firsts.values())]
+    lat: dict[bool, list[float]] = {True: [], False: []}
+    wall = {True: 0.0, False: 0.0}
+    reports = {True: 0, False: 0}
+    errors: list[str] = []
+    load0 = os.getloadavg()
+    try:
+        for on in (True, False):  # each server reads every contract once (a retried batch: stored 0)
+            post_all(bases[on], warm, args.clients)
+        share = len(rest) // (2 * args.rounds)
+        for turn in range(2 * args.rounds):
+            on = (True, False, False, True)[turn % 4]  # ABBA: a drift of the machine cancels out
+            part = rest[turn * share : (turn + 1) * share]
+            t_lat, _, t_err, t_wall = post_all(bases[on], part, args.clients)
+            lat[on] += t_lat
+            wall[on] += t_wall
+            reports[on] += sum(len(b[1]["reports"]) for b in part)
+            errors += t_err
+    finally:
+        for s in servers.values():
+            s.terminate()
+            s.wait(timeout=20)
+    rate = {on: reports[on] / wall[on] for on in (True, False)}
+    print(
+        f"metrics overhead: {args.operations} Activated operations, batches of {args.batch}, "
+        f"{args.clients} clients, {2 * args.rounds} alternating turns of {share} batches; one API "
+        f"process per setting; load average {load0[0]:.2f} -> {os.getloadavg()[0]:.2f} "
+        f"(a shared 2-core machine)"
+    )
+    print()
+    print("| metrics | reports | throughput | batch p50 / p95 |")
+    print("|---|---|---|---|")
+    for on in (True, False):
+        print(
+            f"| {'on' if on else 'off'} | {reports[on]} | {rate[on]:,.0f} reports/s | "
+            f"{1000 * pct(lat[on], 50):.1f} / {1000 * pct(lat[on], 95):.1f} ms |"
+        )
+    print(
+        f"| throughput with metrics on vs off | {100 * (rate[True] / rate[False] - 1):+.1f} % | "
+        "target >= -5 % | |"
+    )
+    print(f"| errors | {len(errors)} {errors[:3]} | 0 | |")
 
 
 if __name__ == "__main__":
