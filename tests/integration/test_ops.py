@@ -51,6 +51,12 @@ def test_promtool_accepts_the_scrape_config_and_the_alert_rules():
     }
 
 
+def test_each_alert_fires_on_the_series_that_mean_it_and_not_on_healthy_ones():
+    tested = _promtool("test", "rules", str(OPS / "alerts_test.yml"))
+    assert tested.returncode == 0, tested.stdout + tested.stderr
+    assert "SUCCESS" in tested.stdout
+
+
 def _test_config(tmp: Path, api: str, worker: str) -> Path:
     """ops/prometheus/prometheus.yml with the test's targets and a 1 s scrape interval, in ``tmp``."""
     conf = yaml.safe_load((OPS / "prometheus.yml").read_text())
