@@ -84,6 +84,26 @@ def fill(url: str, operations: int, queued: int) -> None:
         conn.execute("ANALYZE operations")
 
 
+def instrumentation_cost_us(n: int = 20_000) -> float:
+    """Microseconds of the metrics one POST /operations records (in-process, no I/O): the HTTP
+    histogram, the lock's wait and hold, the plan's seconds and expansions, a view sync, and the
+    use case found from the caller's frame."""
+    from app.adapters.metrics import PrometheusMetrics
+    from app.api.observe import HTTP_SECONDS
+    from app.services.context import caller_use_case
+
+    m = PrometheusMetrics()
+    t = time.perf_counter()
+    for _ in range(n):
+        use_case = caller_use_case(0)
+        m.lock_waited(use_case, 0.001)
+        m.view_synced("changes", 0.001)
+        m.planned(0.05, 1200, True)
+        m.lock_held(use_case, 0.06)
+        HTTP_SECONDS.labels("POST", "/operations", "202").observe(0.07)
+    return (time.perf_counter() - t) / n * 1e6
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--operations", type=int, default=10_000)
@@ -162,6 +182,7 @@ def main() -> int:
         f"{len(text):,} bytes; load average {load0[0]:.2f} -> {os.getloadavg()[0]:.2f} "
         "(a shared 2-core machine)"
     )
+    print(f"instrumentation of one POST /operations, in-process: {instrumentation_cost_us():.1f} us")
     print()
     print("| GET /metrics, table state | requests | p50 / p95 / max | target |")
     print("|---|---|---|---|")

@@ -211,6 +211,29 @@ class PoolCollector(Collector):
         return [in_use, size]
 
 
+class MemoryLimitCollector(Collector):
+    """The cgroup memory limit of this process (v2 ``memory.max`` or v1), beside prometheus-client's
+    ``process_resident_memory_bytes``: how close the process is to being killed. Absent when unlimited."""
+
+    FILES = (Path("/sys/fs/cgroup/memory.max"), Path("/sys/fs/cgroup/memory/memory.limit_in_bytes"))
+
+    def describe(self) -> list[Metric]:
+        return []
+
+    def collect(self) -> list[Metric]:
+        for path in self.FILES:
+            try:
+                raw = path.read_text().strip()
+            except OSError:
+                continue
+            if raw.isdigit() and int(raw) < 1 << 60:  # "max" / a huge v1 value: no limit
+                limit = GaugeMetricFamily("uam_process_memory_limit_bytes", "cgroup memory limit")
+                limit.add_metric([], float(raw))
+                return [limit]
+            return []
+        return []
+
+
 class _Switch(Collector):
     """A collector whose target the latest container sets (tests build many in one process)."""
 
@@ -228,6 +251,7 @@ _POOL = _Switch()
 _DATABASE = _Switch()
 REGISTRY.register(_POOL)
 REGISTRY.register(_DATABASE)
+REGISTRY.register(MemoryLimitCollector())
 
 
 def _version() -> str:

@@ -114,3 +114,25 @@ def test_json_and_text_log_lines_carry_the_bound_ids():
     assert line["time"].endswith("+00:00")
     assert "[request=r-1 operation=op-9 job=7]: hello world" in TextFormatter().format(record)
     assert context.request_id.get() is None and context.job_id.get() is None  # unbound after the block
+
+
+def test_an_unexpected_error_is_a_problem_500_with_the_request_id_and_counted(container):
+    from app.api.app import create_app
+
+    app = create_app(container=container)
+
+    @app.get("/boom-for-test")
+    def boom() -> None:
+        raise RuntimeError("a bug")
+
+    with TestClient(app, raise_server_exceptions=False) as c:
+        r = c.get("/boom-for-test", headers={"X-Request-ID": "req-500"})
+        assert r.status_code == 500
+        assert r.headers["content-type"] == "application/problem+json"
+        assert r.headers["x-request-id"] == "req-500"
+        assert r.json()["title"] == "Internal error"
+        samples = _samples(c.get("/metrics").text)
+    assert any(
+        s.labels == {"method": "GET", "route": "/boom-for-test", "status": "500"} and s.value >= 1
+        for s in samples["uam_http_request_duration_seconds_count"]
+    )
