@@ -10,5 +10,5 @@ RUN pip install --no-cache-dir -e .
 COPY alembic.ini ./
 COPY migrations ./migrations
 COPY scenarios ./scenarios
-EXPOSE 8000
+EXPOSE 8000 9101
 CMD ["python", "-m", "app", "serve", "--host", "0.0.0.0", "--port", "8000"]

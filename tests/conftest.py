@@ -146,7 +146,12 @@ class Processes:
 
     def worker(self, **env: str) -> subprocess.Popen:
         log = open(self.tmp / f"worker-{len(self.procs)}.log", "w")  # noqa: SIM115
-        settings = {"WORKER_HEARTBEAT_S": "1", "WORKER_JANITOR_INTERVAL_S": "1", **env}
+        settings = {
+            "WORKER_HEARTBEAT_S": "1",
+            "WORKER_JANITOR_INTERVAL_S": "1",
+            "WORKER_METRICS_PORT": "0",
+            **env,
+        }
         p = subprocess.Popen(
             [sys.executable, "-m", "app", "worker"],
             env=self._env(**settings),

@@ -275,8 +275,17 @@ def install(engine: Engine, role: str, queue: str = "contracts", alive_s: float 
 
 def serve(host: str, port: int, sd_dir: Path | None = None) -> tuple[int, Path | None]:
     """Serve ``/metrics`` on ``host:port`` (0: a free port) in a daemon thread. With ``sd_dir``, write a
-    Prometheus file_sd target file there (``<host>-<pid>.json``). Returns (port, that file)."""
-    server, _thread = start_http_server(port, addr=host)
+    Prometheus file_sd target file there (``<host>-<pid>.json``). Returns (port, that file).
+
+    A port already taken (another worker on the host) is no reason to stop deciding contracts: the
+    worker serves on a free port instead and says so (a warning; its configured target is down)."""
+    try:
+        server, _thread = start_http_server(port, addr=host)
+    except OSError as exc:
+        if port == 0:
+            raise
+        log.warning("metrics port %d unavailable (%s): serving on a free port instead", port, exc.strerror)
+        server, _thread = start_http_server(0, addr=host)
     bound = int(server.server_port)
     target_file = None
     if sd_dir is not None:
