@@ -40,6 +40,10 @@ class Container:
     def close(self) -> None:
         if self.events is not None:
             self.events.close()
+        if self.settings.observability.metrics_enabled:
+            from app.adapters.metrics import close as close_metrics
+
+            close_metrics()
         self.engine.dispose()
 
 
@@ -52,7 +56,9 @@ def build(settings: Settings | None = None, role: str = "api") -> Container:
     if settings.observability.metrics_enabled:
         from app.adapters.metrics import install
 
-        metrics = install(engine, role, settings.worker.queue, settings.api.worker_alive_s)
+        metrics = install(
+            engine, role, settings.database.url, settings.worker.queue, settings.api.worker_alive_s
+        )
     ctx = ServiceContext(
         uow=partial(UnitOfWork, engine),
         view=AirspaceView(settings.planning, metrics),

@@ -104,6 +104,26 @@ def instrumentation_cost_us(n: int = 20_000) -> float:
     return (time.perf_counter() - t) / n * 1e6
 
 
+def in_process_ms(url: str, n: int) -> list[float]:
+    """Milliseconds of rendering the registry with the database figures in this process (no HTTP)."""
+    from prometheus_client import REGISTRY, generate_latest
+
+    from app.bootstrap import build
+    from app.settings import DatabaseSettings, Settings
+
+    container = build(Settings(database=DatabaseSettings(url=url)), role="api")
+    out = []
+    try:
+        generate_latest(REGISTRY)
+        for _ in range(n):
+            t = time.perf_counter()
+            generate_latest(REGISTRY)
+            out.append((time.perf_counter() - t) * 1000)
+    finally:
+        container.close()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--operations", type=int, default=10_000)
@@ -183,6 +203,7 @@ def main() -> int:
         "(a shared 2-core machine)"
     )
     print(f"instrumentation of one POST /operations, in-process: {instrumentation_cost_us():.1f} us")
+    lat["the same rendered in-process (no HTTP)"] = in_process_ms(url, args.scrapes)
     print()
     print("| GET /metrics, table state | requests | p50 / p95 / max | target |")
     print("|---|---|---|---|")

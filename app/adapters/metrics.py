@@ -15,13 +15,15 @@ import os
 import platform
 import re
 import socket
+import threading
 from importlib import metadata
 from pathlib import Path
 
+import psycopg
 from prometheus_client import REGISTRY, Counter, Histogram, Info, start_http_server
 from prometheus_client.core import GaugeMetricFamily, Metric
 from prometheus_client.registry import Collector
-from sqlalchemy import Engine, text
+from sqlalchemy import Engine
 
 log = logging.getLogger(__name__)
 
@@ -129,24 +131,25 @@ def outbox_round(delivered: int, retried: int, failed: int, latencies_s: list[fl
 # -------------------------------------------------------------------- read at scrape time
 
 # One round trip: operations by state (GROUP BY over operations_state_idx), the contract queue's depth
-# and its oldest job's age (procrastinate's tables), outbox items pending, workers heart-beating.
-_SCRAPE_SQL = text(
-    """
-    SELECT 'operations' AS k, state AS label, count(*)::float8 AS v FROM operations GROUP BY state
-    UNION ALL
-    SELECT 'queued', NULL, count(*)::float8 FROM procrastinate_jobs
-      WHERE status = 'todo' AND queue_name = :queue
-    UNION ALL
-    SELECT 'oldest', NULL, COALESCE(EXTRACT(EPOCH FROM now() - min(e.at)), 0)::float8
-      FROM procrastinate_jobs j JOIN procrastinate_events e ON e.job_id = j.id AND e.type = 'deferred'
-      WHERE j.status = 'todo' AND j.queue_name = :queue
-    UNION ALL
-    SELECT 'outbox', NULL, count(*)::float8 FROM uss_outbox WHERE delivered_at IS NULL AND failed_at IS NULL
-    UNION ALL
-    SELECT 'workers', NULL, count(*)::float8 FROM procrastinate_workers
-      WHERE last_heartbeat > now() - make_interval(secs => :alive_s)
-    """
-)
+# and its oldest job's age (procrastinate's tables: the lowest queued id, and when it was deferred),
+# outbox items pending (a partial index), workers heart-beating.
+_SCRAPE_SQL = """
+SELECT 'operations' AS k, state AS label, count(*)::float8 AS v FROM operations GROUP BY state
+UNION ALL
+SELECT 'queued', NULL, count(*)::float8 FROM procrastinate_jobs
+  WHERE status = 'todo' AND queue_name = %(queue)s
+UNION ALL
+SELECT 'oldest', NULL, COALESCE((
+  SELECT EXTRACT(EPOCH FROM now() - min(e.at)) FROM procrastinate_events e
+  WHERE e.type = 'deferred' AND e.job_id = (
+    SELECT min(id) FROM procrastinate_jobs WHERE status = 'todo' AND queue_name = %(queue)s)
+), 0)::float8
+UNION ALL
+SELECT 'outbox', NULL, count(*)::float8 FROM uss_outbox WHERE delivered_at IS NULL AND failed_at IS NULL
+UNION ALL
+SELECT 'workers', NULL, count(*)::float8 FROM procrastinate_workers
+  WHERE last_heartbeat > now() - make_interval(secs => %(alive_s)s)
+"""
 
 OPERATION_STATES = (
     "Planned", "Accepted", "Activated", "Nonconforming", "Contingent", "Ended", "Rejected", "Cancelled"
@@ -155,15 +158,44 @@ OPERATION_STATES = (
 
 class DatabaseCollector(Collector):
     """The figures kept in the database, read with one query at each scrape (the API serves them; every
-    API replica reports the same values, so aggregate them with ``max``)."""
+    API replica reports the same values, so aggregate them with ``max``).
 
-    def __init__(self, engine: Engine, queue: str, alive_s: float) -> None:
-        self.engine, self.queue, self.alive_s = engine, queue, alive_s
+    It keeps one connection of its own (autocommit, opened at the first scrape, opened again after a
+    failure): a scrape is one round trip, and never waits for the request pool."""
 
-    def describe(self) -> list[GaugeMetricFamily]:
+    def __init__(self, url: str, queue: str, alive_s: float, connect_timeout_s: float = 2.0) -> None:
+        self.url, self.queue, self.alive_s, self.timeout = url, queue, alive_s, connect_timeout_s
+        self._conn: psycopg.Connection | None = None
+        self._mutex = threading.Lock()
+
+    def describe(self) -> list[Metric]:
         return []  # read lazily: registering must not query the database
 
-    def collect(self) -> list[GaugeMetricFamily]:
+    def close(self) -> None:
+        with self._mutex:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None
+
+    def _rows(self) -> list[tuple[str, str | None, float]]:
+        with self._mutex:
+            for again in (False, True):
+                try:
+                    if self._conn is None or self._conn.closed:
+                        self._conn = psycopg.connect(
+                            self.url, autocommit=True, connect_timeout=max(1, int(self.timeout))
+                        )
+                    params = {"queue": self.queue, "alive_s": self.alive_s}
+                    return self._conn.execute(_SCRAPE_SQL, params).fetchall()
+                except psycopg.Error:
+                    if self._conn is not None:
+                        self._conn.close()
+                    self._conn = None
+                    if again:
+                        raise
+        raise AssertionError("unreachable")
+
+    def collect(self) -> list[Metric]:
         ops = GaugeMetricFamily("uam_operations", "Operations stored, by state", labels=["state"])
         queued = GaugeMetricFamily("uam_contract_queue_depth", "Contract jobs queued (not yet started)")
         oldest = GaugeMetricFamily(
@@ -173,20 +205,18 @@ class DatabaseCollector(Collector):
         workers = GaugeMetricFamily("uam_workers_alive", "Contract workers heart-beating")
         up = GaugeMetricFamily("uam_database_scrape_ok", "1 when the database figures could be read")
         try:
-            with self.engine.connect() as conn:
-                rows = conn.execute(_SCRAPE_SQL, {"queue": self.queue, "alive_s": self.alive_s}).all()
-        except Exception as exc:  # a scrape never fails for the database: the figures are left out
+            rows = self._rows()
+        except psycopg.Error as exc:  # a scrape never fails for the database: the figures are left out
             log.warning("metrics: database figures unavailable (%s)", type(exc).__name__)
             up.add_metric([], 0)
             return [up]
         counts = dict.fromkeys(OPERATION_STATES, 0.0)
+        singles = {"queued": queued, "oldest": oldest, "outbox": outbox, "workers": workers}
         for kind, label, value in rows:
             if kind == "operations":
-                counts[label] = value
+                counts[str(label)] = value
             else:
-                {"queued": queued, "oldest": oldest, "outbox": outbox, "workers": workers}[kind].add_metric(
-                    [], value
-                )
+                singles[kind].add_metric([], value)
         for state, n in counts.items():
             ops.add_metric([state], n)
         up.add_metric([], 1)
@@ -264,13 +294,23 @@ def _version() -> str:
 BUILD.info({"version": _version(), "python": platform.python_version(), "role": "unknown"})
 
 
-def install(engine: Engine, role: str, queue: str = "contracts", alive_s: float = 60.0) -> PrometheusMetrics:
-    """This process's metrics: the pool of ``engine``; for ``role`` "api" also the database figures."""
+def install(
+    engine: Engine, role: str, database_url: str, queue: str = "contracts", alive_s: float = 60.0
+) -> PrometheusMetrics:
+    """This process's metrics: the pool of ``engine``; for ``role`` "api" also the database figures
+    (read on a connection of their own to ``database_url``)."""
     BUILD.info({"version": _version(), "python": platform.python_version(), "role": role})
     _POOL.target = PoolCollector(engine)
     if role == "api":
-        _DATABASE.target = DatabaseCollector(engine, queue, alive_s)
+        close()
+        _DATABASE.target = DatabaseCollector(database_url, queue, alive_s)
     return PrometheusMetrics()
+
+
+def close() -> None:
+    """Close the database figures' connection (the container closes)."""
+    if isinstance(_DATABASE.target, DatabaseCollector):
+        _DATABASE.target.close()
 
 
 def serve(host: str, port: int, sd_dir: Path | None = None) -> tuple[int, Path | None]:
