@@ -12,7 +12,7 @@ from app.api import routes_uss
 from app.api.auth import AIRSPACE_ACCESS, OPERATOR_ACCESS, install_auth, start_auth
 from app.api.errors import install_error_handlers
 from app.api.limits import BodySizeLimitMiddleware
-from app.api.observe import RequestIdMiddleware
+from app.api.observe import RequestIdMiddleware, bind_path_ids
 from app.api.observe import router as metrics_router
 from app.api.routes import airspace, flight_planning, health, map, operations
 from app.api.routes import events as event_routes
@@ -47,7 +47,11 @@ def create_app(settings: Settings | None = None, container: Container | None = N
                 app.state.container.close()
 
     app = FastAPI(
-        title="UAM strategic deconfliction", version="0.1.0", description=DESCRIPTION, lifespan=lifespan
+        title="UAM strategic deconfliction",
+        version="0.1.0",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        dependencies=[Depends(bind_path_ids)],  # {operation_id} on the request's log lines
     )
     install_error_handlers(app)
     # Bearer-token auth (issue 5): every endpoint but health and the static map page needs a token.

@@ -13,7 +13,7 @@ import json
 import logging
 import time
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.responses import Response
 from prometheus_client import CONTENT_TYPE_LATEST, REGISTRY, Histogram, generate_latest
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -39,6 +39,13 @@ router = APIRouter()
 def metrics() -> Response:
     """The Prometheus text format (a sync route: the database figures are read in the thread pool)."""
     return Response(generate_latest(REGISTRY), media_type=CONTENT_TYPE_LATEST)
+
+
+async def bind_path_ids(request: Request) -> None:
+    """An app-wide dependency: a route's ``{operation_id}`` names the operation in its log lines."""
+    operation = request.path_params.get("operation_id")
+    if operation is not None:
+        context.operation_id.set(str(operation))
 
 
 class RequestIdMiddleware:

@@ -116,23 +116,27 @@ def test_json_and_text_log_lines_carry_the_bound_ids():
     assert context.request_id.get() is None and context.job_id.get() is None  # unbound after the block
 
 
-def test_an_unexpected_error_is_a_problem_500_with_the_request_id_and_counted(container):
+def test_an_unexpected_error_is_a_problem_500_with_the_request_id_and_counted(container, caplog):
     from app.api.app import create_app
 
     app = create_app(container=container)
 
-    @app.get("/boom-for-test")
-    def boom() -> None:
+    @app.get("/boom-for-test/{operation_id}")
+    def boom(operation_id: str) -> None:
         raise RuntimeError("a bug")
 
+    caplog.handler.addFilter(ContextFilter())
     with TestClient(app, raise_server_exceptions=False) as c:
-        r = c.get("/boom-for-test", headers={"X-Request-ID": "req-500"})
+        r = c.get("/boom-for-test/op-7", headers={"X-Request-ID": "req-500"})
         assert r.status_code == 500
         assert r.headers["content-type"] == "application/problem+json"
         assert r.headers["x-request-id"] == "req-500"
         assert r.json()["title"] == "Internal error"
         samples = _samples(c.get("/metrics").text)
     assert any(
-        s.labels == {"method": "GET", "route": "/boom-for-test", "status": "500"} and s.value >= 1
+        s.labels == {"method": "GET", "route": "/boom-for-test/{operation_id}", "status": "500"}
+        and s.value >= 1
         for s in samples["uam_http_request_duration_seconds_count"]
     )
+    [line] = [rec for rec in caplog.records if rec.getMessage().startswith("unexpected error on")]
+    assert (line.request_id, line.operation_id) == ("req-500", "op-7")  # the path's {operation_id}
