@@ -84,6 +84,19 @@ def fill(url: str, operations: int, queued: int) -> None:
         conn.execute("ANALYZE operations")
 
 
+def batch_instrumentation_cost_us(n: int = 20_000) -> float:
+    """Microseconds of the metrics one telemetry batch records (the HTTP histogram, the reports)."""
+    from app.adapters.metrics import PrometheusMetrics
+    from app.api.observe import HTTP_SECONDS
+
+    m = PrometheusMetrics()
+    t = time.perf_counter()
+    for _ in range(n):
+        m.telemetry_ingested(100)
+        HTTP_SECONDS.labels("POST", "/operations/{operation_id}/telemetry", "200").observe(0.01)
+    return (time.perf_counter() - t) / n * 1e6
+
+
 def instrumentation_cost_us(n: int = 20_000) -> float:
     """Microseconds of the metrics one POST /operations records (in-process, no I/O): the HTTP
     histogram, the lock's wait and hold, the plan's seconds and expansions, a view sync, and the
@@ -202,7 +215,10 @@ def main() -> int:
         f"{len(text):,} bytes; load average {load0[0]:.2f} -> {os.getloadavg()[0]:.2f} "
         "(a shared 2-core machine)"
     )
-    print(f"instrumentation of one POST /operations, in-process: {instrumentation_cost_us():.1f} us")
+    print(
+        f"instrumentation, in-process: {instrumentation_cost_us():.1f} us a POST /operations, "
+        f"{batch_instrumentation_cost_us():.1f} us a telemetry batch"
+    )
     lat["the same rendered in-process (no HTTP)"] = in_process_ms(url, args.scrapes)
     print()
     print("| GET /metrics, table state | requests | p50 / p95 / max | target |")

@@ -386,6 +386,7 @@ def overhead(url: str, batches: list[tuple[str, dict]], args: argparse.Namespace
     lat: dict[bool, list[float]] = {True: [], False: []}
     wall = {True: 0.0, False: 0.0}
     reports = {True: 0, False: 0}
+    turns: dict[bool, list[float]] = {True: [], False: []}  # each turn's reports/s: the noise
     errors: list[str] = []
     load0 = os.getloadavg()
     try:
@@ -398,7 +399,9 @@ def overhead(url: str, batches: list[tuple[str, dict]], args: argparse.Namespace
             t_lat, _, t_err, t_wall = post_all(bases[on], part, args.clients)
             lat[on] += t_lat
             wall[on] += t_wall
-            reports[on] += sum(len(b[1]["reports"]) for b in part)
+            n = sum(len(b[1]["reports"]) for b in part)
+            reports[on] += n
+            turns[on].append(n / t_wall)
             errors += t_err
     finally:
         for s in servers.values():
@@ -424,6 +427,8 @@ def overhead(url: str, batches: list[tuple[str, dict]], args: argparse.Namespace
         "target >= -5 % | |"
     )
     print(f"| errors | {len(errors)} {errors[:3]} | 0 | |")
+    for on in (True, False):
+        print(f"turns, metrics {'on' if on else 'off'}: " + ", ".join(f"{r:,.0f}" for r in turns[on]))
 
 
 if __name__ == "__main__":
