@@ -7,6 +7,8 @@ through it alone (import-linter contract), and the worker's task and loops are c
 from __future__ import annotations
 
 import asyncio
+import logging
+import time
 from dataclasses import dataclass
 from functools import partial
 from uuid import UUID
@@ -19,9 +21,12 @@ from app.adapters.db.notify import wait_until
 from app.adapters.db.uow import UnitOfWork
 from app.domain.contracts.simulation import Simulator
 from app.services.airspace_view import AirspaceView
-from app.services.context import ServiceContext
+from app.services.context import NoMetrics, ServiceContext
 from app.services.flight_planning.notices import on_foreign_intent
+from app.services.ports import Metrics
 from app.settings import Settings, load_settings
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -36,19 +41,32 @@ class Container:
     def close(self) -> None:
         if self.events is not None:
             self.events.close()
+        if self.settings.observability.metrics_enabled:
+            from app.adapters.metrics import close as close_metrics
+
+            close_metrics()
         self.engine.dispose()
 
 
-def build(settings: Settings | None = None) -> Container:
-    """The container: engine, unit-of-work factory, airspace view, decision waiter."""
+def build(settings: Settings | None = None, role: str = "api") -> Container:
+    """The container: engine, unit-of-work factory, airspace view, decision waiter, and (unless
+    ``METRICS_ENABLED=false``) the Prometheus metrics of a process of ``role`` ("api", "worker", "cli")."""
     settings = settings or load_settings()
     engine = make_engine(settings.database)
+    metrics: Metrics = NoMetrics()
+    if settings.observability.metrics_enabled:
+        from app.adapters.metrics import install
+
+        metrics = install(
+            engine, role, settings.database.url, settings.worker.queue, settings.api.worker_alive_s
+        )
     ctx = ServiceContext(
         uow=partial(UnitOfWork, engine),
-        view=AirspaceView(settings.planning),
+        view=AirspaceView(settings.planning, metrics),
         settings=settings,
         wait_decided=partial(wait_until, settings.database),
         foreign_intent_observers=(on_foreign_intent,),
+        metrics=metrics,
     )
     return Container(settings=settings, engine=engine, ctx=ctx, events=EventListener(settings.database))
 
@@ -60,6 +78,7 @@ def run_worker(settings: Settings | None = None) -> None:
     the procrastinate task calling :func:`app.services.operations.contract_job.generate_contract`, the janitor
     calling :func:`app.services.operations.janitor.reject_stuck`, and the F3548 outbox loop."""
     from app.adapters import jobs
+    from app.adapters import metrics as prometheus
     from app.adapters.batching import BatchingSimulator
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
@@ -67,8 +86,14 @@ def run_worker(settings: Settings | None = None) -> None:
     from app.services.operations.contract_job import generate_contract
     from app.services.operations.janitor import reject_stuck
 
-    container = build(settings)
+    container = build(settings, role="worker")
     conf, ctx = container.settings, container.ctx
+    obs = conf.observability
+    target_file = None
+    if obs.metrics_enabled:  # WORKER_METRICS_PORT (0: a free one, logged, and in METRICS_SD_DIR)
+        _, target_file = prometheus.serve(
+            obs.worker_metrics_host, obs.worker_metrics_port, obs.metrics_sd_dir
+        )
     try:
         with BlueSkySimulator(processes=conf.worker.bluesky_processes) as bluesky:
             simulator: Simulator = bluesky
@@ -76,7 +101,13 @@ def run_worker(settings: Settings | None = None) -> None:
                 simulator = BatchingSimulator(bluesky, conf.worker.batch_size, conf.worker.batch_window_s)
 
             def decide(operation_id: UUID, attempt: int) -> str | None:
-                state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                t0, outcome = time.perf_counter(), "error"
+                try:
+                    state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                    outcome = "none" if state is None else state.value
+                finally:
+                    prometheus.job_done(time.perf_counter() - t0, outcome)
+                log.info("contract job done: %s", outcome)
                 return None if state is None else state.value
 
             app = jobs.make_app(conf, decide)
@@ -95,3 +126,5 @@ def run_worker(settings: Settings | None = None) -> None:
                     simulator.close()  # the run in flight ends before BlueSky does
     finally:
         container.close()
+        if target_file is not None:
+            target_file.unlink(missing_ok=True)

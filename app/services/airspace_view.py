@@ -12,6 +12,7 @@ operation's slots change only in a transaction that stamps it with the sequence.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 from uuid import UUID
 
@@ -22,7 +23,7 @@ from app.domain.pads import PadBook, PadSpec
 from app.domain.planning import Planner, PlannerParams
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
-from app.services.ports import UnitOfWork
+from app.services.ports import Metrics, UnitOfWork
 from app.services.records.airspace import AirspaceState, ConstraintRecord
 from app.settings import PlanningSettings
 
@@ -37,8 +38,9 @@ class _Loaded:
 class AirspaceView:
     """Airspace + constraints + occupancy index + planner of one process (thread-safe)."""
 
-    def __init__(self, settings: PlanningSettings) -> None:
+    def __init__(self, settings: PlanningSettings, metrics: Metrics | None = None) -> None:
         self.settings = settings
+        self.metrics = metrics  # told each rebuild's and sync's seconds
         self.mutex = threading.RLock()
         self._loaded: _Loaded | None = None
         self._constraints: dict[UUID, ConstraintRecord] = {}
@@ -64,10 +66,17 @@ class AirspaceView:
         if state.airspace_id is None:
             raise NoAirspace()
         with self.mutex:
+            t0 = time.perf_counter()
             if self._loaded is None or self._loaded.version != state.airspace_version:
                 self._rebuild(uow, state)
+                kind = "rebuild"
             elif state.seq != self._seq:
                 self._apply_changes(uow, state)
+                kind = "changes"
+            else:
+                return
+            if self.metrics is not None:
+                self.metrics.view_synced(kind, time.perf_counter() - t0)
 
     def _rebuild(self, uow: UnitOfWork, state: AirspaceState) -> None:
         assert state.airspace_id is not None

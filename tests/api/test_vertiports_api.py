@@ -104,6 +104,6 @@ def test_vertiports_list_their_pads_and_slots_show_owners_their_own(env, dc_doc)
     problem(client.get("/vertiports/nope/slots", params=q, headers=hdr(auth, "alice")), 404)
     bad = {"time_start": iso(T0), "time_end": iso(T0 - 1)}
     problem(client.get("/vertiports/0/slots", params=bad, headers=hdr(auth, "alice")), 422)
-    naive = {"time_start": "2030-01-01T00:00:00", "time_end": iso(T0)}
+    naive = {"time_start": iso(T0 + 60).removesuffix("Z"), "time_end": iso(T0)}
     problem(client.get("/vertiports/0/slots", params=naive, headers=hdr(auth, "alice")), 422)
     problem(client.get("/vertiports/0/slots", headers=hdr(auth, "alice")), 422)
