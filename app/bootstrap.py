@@ -7,6 +7,7 @@ through it alone (import-linter contract), and the worker's task and loops are c
 from __future__ import annotations
 
 import asyncio
+import time
 from dataclasses import dataclass
 from functools import partial
 from uuid import UUID
@@ -16,6 +17,7 @@ from sqlalchemy import Engine
 from app.adapters.db.engine import make_engine
 from app.adapters.db.event_listener import EventListener
 from app.adapters.db.notify import wait_until
+from app.adapters.db.partitions import Maintenance, maintain
 from app.adapters.db.uow import UnitOfWork
 from app.services.airspace_view import AirspaceView
 from app.services.context import ServiceContext
@@ -52,14 +54,34 @@ def build(settings: Settings | None = None) -> Container:
     return Container(settings=settings, engine=engine, ctx=ctx, events=EventListener(settings.database))
 
 
+def maintain_partitions(engine: Engine, settings: Settings, now: float | None = None) -> Maintenance:
+    """The time partitions made ahead and those past ``RETENTION_DAYS`` dropped
+    (:func:`app.adapters.db.partitions.maintain`); volumes get partitions over the whole plan horizon."""
+    r = settings.retention
+    day = 86400.0
+    return maintain(
+        engine,
+        time.time() if now is None else now,
+        length_s=r.partition_s,
+        ahead_s=r.ahead_days * day,
+        keep_s=r.days * day,
+        volumes_ahead_s=max(r.ahead_days, settings.limits.max_plan_horizon_days + 1) * day,
+        lock_timeout_s=r.lock_timeout_s,
+    )
+
+
 def run_worker(settings: Settings | None = None) -> None:
     """One contract worker process until SIGINT/SIGTERM: one BlueSky simulator reused for every job,
     the procrastinate task calling :func:`app.services.operations.contract_job.generate_contract`, the janitor
-    calling :func:`app.services.operations.janitor.reject_stuck`, and the F3548 outbox loop."""
+    (:func:`app.services.operations.janitor.reject_stuck`, operations past their end
+    :func:`app.services.flight.past_end.end_past_their_end`, the gap monitor, and every
+    ``RETENTION_INTERVAL_S`` the time partitions, :func:`maintain_partitions`), and the F3548 outbox
+    loop."""
     from app.adapters import jobs
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
     from app.services.flight.gap_monitor import check_silent
+    from app.services.flight.past_end import end_past_their_end
     from app.services.operations.contract_job import generate_contract
     from app.services.operations.janitor import reject_stuck
 
@@ -75,11 +97,20 @@ def run_worker(settings: Settings | None = None) -> None:
             app = jobs.make_app(conf, decide)
             outbox = partial(run_outbox, container.engine, conf.uss, conf.auth)
 
-            def janitor() -> dict[str, int]:  # stuck contract jobs, and flights that stopped reporting
-                return {
-                    "stuck operation(s) rejected": reject_stuck(ctx),
-                    "silent flight(s) changed": check_silent(ctx),
-                }
+            maintained = [0.0]  # when the partitions were last maintained (POSIX s)
+
+            def janitor() -> dict[str, int]:  # stuck jobs, operations past their end, silent flights
+                done = {"stuck operation(s) rejected": reject_stuck(ctx)}
+                ended = end_past_their_end(ctx)
+                done["operation(s) expired"] = ended["expired"]
+                done["silent flight(s) ended after their contract"] = ended["silent_ended"]
+                done["silent flight(s) changed"] = check_silent(ctx)
+                if time.time() - maintained[0] >= conf.retention.interval_s:
+                    maintained[0] = time.time()
+                    kept = maintain_partitions(container.engine, conf)
+                    done["partition(s) created"] = len(kept.created)
+                    done["partition(s) dropped"] = len(kept.dropped)
+                return done
 
             asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
     finally:

@@ -201,6 +201,39 @@ class ConformanceSettings(BaseSettings):
     events_recheck_s: float = Field(
         5.0, gt=0, description="GET /events also re-reads the table this often (NOTIFY wakes it at once)"
     )
+    end_silent_after_s: float = Field(
+        120.0, gt=0, description="a flight past its contract's end and silent this long is Ended"
+    )
+
+
+class OperationsSettings(BaseSettings):
+    """How operations end on their own (the janitor)."""
+
+    model_config = SettingsConfigDict(env_prefix="OPERATIONS_")
+
+    expire_after_s: float = Field(
+        300.0, ge=0, description="a Planned or Accepted operation is Ended this long after its last volume"
+    )
+    expire_batch: int = Field(500, ge=1, description="most operations one janitor round ends")
+
+
+class RetentionSettings(BaseSettings):
+    """Time-partitioned storage (volumes, telemetry, operator events, the outbox) and its retention."""
+
+    model_config = SettingsConfigDict(env_prefix="RETENTION_")
+
+    days: float = Field(7.0, gt=0, description="rows of ended operations are kept this long, days")
+    partition_s: int = Field(86400, ge=3600, description="partition length, seconds (divides a day)")
+    ahead_days: float = Field(2.0, gt=0, description="partitions made this far ahead (volumes: plan horizon)")
+    interval_s: float = Field(3600.0, gt=0, description="the janitor maintains the partitions this often")
+    lock_timeout_s: float = Field(2.0, gt=0, description="a partition DDL waits this long for its lock")
+
+    @field_validator("partition_s")
+    @classmethod
+    def _divides_a_day(cls, value: int) -> int:
+        if 86400 % value != 0:
+            raise ValueError("RETENTION_PARTITION_S must divide a day (86400 s)")
+        return value
 
 
 @dataclass(frozen=True)
@@ -216,6 +249,8 @@ class Settings:
     limits: LimitSettings = field(default_factory=LimitSettings)
     uss: UssSettings = field(default_factory=UssSettings)
     conformance: ConformanceSettings = field(default_factory=ConformanceSettings)
+    operations: OperationsSettings = field(default_factory=OperationsSettings)
+    retention: RetentionSettings = field(default_factory=RetentionSettings)
 
 
 def load_settings() -> Settings:
@@ -230,4 +265,6 @@ def load_settings() -> Settings:
         limits=LimitSettings(),
         uss=UssSettings(),
         conformance=ConformanceSettings(),
+        operations=OperationsSettings(),
+        retention=RetentionSettings(),
     )

@@ -4,12 +4,14 @@ Every change planning must see is written under the airspace lock and stamped wi
 ``airspace_state.seq``; so sequence numbers grow in commit order. Holding the lock, a process reads the
 current ``seq`` and applies exactly the rows changed since the ``seq`` it has seen (operations whose
 volumes changed, constraints added or deleted). A new airspace version (``PUT /airspace``) rebuilds the
-view from scratch. Several API replicas and workers therefore plan against the same picture.
+view from scratch. Several API replicas and workers therefore plan against the same picture. A
+rebuild reads the live operations' volumes that end after now (the partitions of the past stay unread).
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 from uuid import UUID
 
@@ -73,7 +75,9 @@ class AirspaceView:
         self._constraints = {c.id: c for c in uow.constraints.active()}
         index = self._index = OccupancyIndex(bin_s=self.settings.bin_s)
         live = uow.operations.live_ids()
-        for op_id, records in uow.volumes.for_operations(live).items():
+        # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
+        # past are not read, so a rebuild's time does not grow with the history stored
+        for op_id, records in uow.volumes.for_operations(live, ending_after=time.time()).items():
             index.add(str(op_id), obstacles(str(op_id), records, base.frame))
         self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
         self._planner = None

@@ -1,7 +1,8 @@
 """SQLAlchemy Core tables of flight conformance, mirroring migration 0102 (on the shared metadata).
 
 ``telemetry``: append-only position reports, primary key (operation_id, time); ``operator_events``:
-the operators' event streams. Positions WGS84 lon/lat (SRID 4326), altitudes metres W84.
+the operators' event streams; both partitioned by time (migration 0105). Positions WGS84 lon/lat
+(SRID 4326), altitudes metres W84.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 from sqlalchemy import Boolean, Column, DateTime, Float, ForeignKey, Index, Table, Text, text
 from sqlalchemy.dialects.postgresql import JSONB, UUID
 
-from app.adapters.db.tables import metadata, now_column, serial_table, wgs84
+from app.adapters.db.tables import metadata, now_column, partitioned_serial_table, wgs84
 
 telemetry = Table(
     "telemetry",
@@ -25,15 +26,16 @@ telemetry = Table(
     Column("conforming", Boolean, nullable=False),
     now_column("received_at"),
     Index("telemetry_position_gist", "position", postgresql_using="gist"),
+    postgresql_partition_by="RANGE (time)",  # migration 0105
 )
 
-operator_events = serial_table(
+operator_events = partitioned_serial_table(
     "operator_events",
+    "time",
     Column("owner", Text, nullable=False),
     Column("operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE")),
     Column("kind", Text, nullable=False),
     Column("payload", JSONB, nullable=False, server_default=text("'{}'::jsonb")),
-    now_column("time"),
     Index("operator_events_owner_idx", "owner", "id"),
     Index("operator_events_operation_idx", "operation_id", "id"),
 )

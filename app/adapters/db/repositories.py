@@ -18,6 +18,7 @@ from sqlalchemy import (
     func,
     insert,
     literal,
+    or_,
     select,
     text,
     update,
@@ -223,6 +224,40 @@ class OperationRepository(KeyedRepository[OperationRecord]):
             self.conn.execute(select(t.operations.c.id).where(t.operations.c.state.in_(states))).scalars()
         )
 
+    def past_end(
+        self,
+        now: float,
+        expire_before: float,
+        silent_before: float,
+        limit: int,
+        among: Sequence[UUID] | None = None,
+    ) -> list[tuple[UUID, OperationState]]:
+        """Live operations to end, oldest end first, in one query on ``operations_ending_idx``
+        (live operations by ``ends_at``, the end of their last nominal volume; POSIX s): Planned or
+        Accepted ones whose last volume ended before ``expire_before``, and flights past their end
+        (before ``now``) whose last report (or activation) is older than ``silent_before``. ``among``:
+        only these operations."""
+        o = t.operations.c
+        waiting = [OperationState.PLANNED.value, OperationState.ACCEPTED.value]
+        flying = [s.value for s in OperationState if s.in_flight]
+        silent_since = func.coalesce(o.last_report_at, o.activated_at, o.ends_at)
+        q = select(o.id, o.state)
+        if among is not None:
+            q = q.where(o.id.in_(list(among)))
+        rows = self.conn.execute(
+            q.where(
+                o.state.in_([s.value for s in OperationState if s.live]),
+                o.ends_at < to_dt(now),
+                or_(
+                    and_(o.state.in_(waiting), o.ends_at < to_dt(expire_before)),
+                    and_(o.state.in_(flying), silent_since < to_dt(silent_before)),
+                ),
+            )
+            .order_by(o.ends_at)
+            .limit(limit)
+        )
+        return [(r.id, OperationState(r.state)) for r in rows]
+
     def overdue(self, now: float) -> list[UUID]:
         rows = self.conn.execute(
             select(t.operations.c.id).where(
@@ -284,9 +319,13 @@ def _operation(row: Row) -> OperationRecord:
 
 def volume_conditions(extent: Extent4D) -> list[ColumnElement[bool]]:
     """A stored volume meets ``extent``: footprint intersects its area, time ranges and altitude bands
-    overlap (an open side of the band is unbounded), in the form the GiST index serves."""
+    overlap (an open side of the band is unbounded), in the form the GiST index serves; and it ends
+    after the extent starts (``ends_at``, the partition key: the partitions that ended before are
+    not read)."""
     v = t.volumes.c
     conds = list(meets(v.footprint, v.during, extent.area, extent.time_start, extent.time_end))
+    if extent.time_start > 0:
+        conds.append(v.ends_at > to_dt(extent.time_start))
     if extent.altitude_upper_m is not None:
         conds.append(v.altitude_lower_m < literal(float(extent.altitude_upper_m), Float))
     if extent.altitude_lower_m is not None:
@@ -303,9 +342,35 @@ def query_4d_statement(query: VolumeQuery, exclude_operation: UUID | None = None
 
 
 class VolumeRepository(Repository):
+    """Volumes (table ``volumes``, partitioned by ``ends_at``). Writes keep the operation's
+    ``ends_at``, the end of its last nominal volume (contract or reservation), which the janitor's
+    expiry query reads (:meth:`OperationRepository.past_end`)."""
+
     def replace(self, operation_id: UUID, volumes: Sequence[VolumeRecord], seq: int) -> None:
         """Delete the operation's volumes and store these instead."""
         self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
+        if volumes:
+            self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
+        self._set_end(operation_id)
+
+    def _set_end(self, operation_id: UUID) -> None:
+        """``operations.ends_at`` = the end of the operation's last stored nominal volume (kept when it
+        has none any more: the operation ended, its row keeps when it did)."""
+        v = t.volumes.c
+        last = (
+            select(func.max(v.ends_at))
+            .where(v.operation_id == operation_id, v.kind != VolumeKind.OFF_NOMINAL.value)
+            .scalar_subquery()
+        )
+        self.conn.execute(
+            update(t.operations)
+            .where(t.operations.c.id == operation_id)
+            .values(ends_at=func.coalesce(last, t.operations.c.ends_at))
+        )
+
+    def add_many(self, volumes: Sequence[VolumeRecord], seq: int) -> None:
+        """Insert volumes of many operations in one statement (bulk loads: the benchmark); the
+        operations' ``ends_at`` is the caller's."""
         if volumes:
             self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
 
@@ -319,18 +384,25 @@ class VolumeRepository(Repository):
         )
         if volumes:
             self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
+        if kind is not VolumeKind.OFF_NOMINAL:
+            self._set_end(operation_id)
 
     def delete_for(self, operation_id: UUID) -> None:
         self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
 
-    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]:
+    def for_operations(
+        self, operation_ids: Iterable[UUID], ending_after: float | None = None
+    ) -> dict[UUID, list[VolumeRecord]]:
+        """The operations' volumes by operation; ``ending_after`` (POSIX s): only those that end after
+        it (the partitions that ended before are not read)."""
         ids = list(operation_ids)
         out: dict[UUID, list[VolumeRecord]] = {i: [] for i in ids}
         if not ids:
             return out
-        rows = self.conn.execute(
-            select(t.volumes).where(t.volumes.c.operation_id.in_(ids)).order_by(t.volumes.c.ordinal)
-        )
+        q = select(t.volumes).where(t.volumes.c.operation_id.in_(ids))
+        if ending_after is not None:
+            q = q.where(t.volumes.c.ends_at > to_dt(ending_after))
+        rows = self.conn.execute(q.order_by(t.volumes.c.ordinal))
         for r in rows:
             out[r.operation_id].append(volume_record(r))
         return out
@@ -350,7 +422,7 @@ class VolumeRepository(Repository):
 
 
 def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
-    values = row_values(v, t.volumes, seq=seq)
+    values = row_values(v, t.volumes, seq=seq, ends_at=to_dt(v.time_end))
     values.pop("id", None)  # the database numbers them
     return values
 

@@ -64,6 +64,19 @@ def serial_table(name: str, *items: SchemaItem) -> Table:
     return Table(name, metadata, Column("id", BigInteger, primary_key=True, autoincrement=True), *items)
 
 
+def partitioned_serial_table(name: str, key: str, *items: SchemaItem) -> Table:
+    """A table range-partitioned by the ``timestamptz`` column ``key`` (migration 0105), keyed by
+    (``id`` from a sequence, ``key``): a partitioned table's primary key holds its partition key."""
+    return Table(
+        name,
+        metadata,
+        Column("id", BigInteger, primary_key=True, autoincrement=True),
+        Column(key, DateTime(timezone=True), primary_key=True, nullable=False, server_default=text("now()")),
+        *items,
+        postgresql_partition_by=f"RANGE ({key})",
+    )
+
+
 #: One row (id = 1): the airspace lock (``SELECT ... FOR UPDATE``) and the change sequence. Every
 #: change that planning must see (operations, volumes, constraints) is written under this row lock and
 #: stamps its rows with ``seq + 1``, so sequence numbers grow in commit order.
@@ -176,14 +189,24 @@ operations = uuid_table(
     Column("flagged_reason", Text),
     Column("flagged_at", DateTime(timezone=True)),
     Column("flagged_constraint_id", UUID(as_uuid=True)),
+    # retention (migration 0105): the end of the last nominal volume, for the janitor's expiry query
+    Column("ends_at", DateTime(timezone=True)),
     Index("operations_seq_idx", "seq"),
     Index("operations_state_idx", "state"),
     Index("operations_job_idx", "job_id"),
+    Index(
+        "operations_ending_idx",
+        "ends_at",
+        postgresql_where=text("state IN ('Planned', 'Accepted', 'Activated', 'Nonconforming', 'Contingent')"),
+    ),
 )
 
-#: Published OVs (kind ``contract``) and provisional corridors (kind ``reservation``).
-volumes = serial_table(
+#: Published OVs (kind ``contract``), provisional corridors (kind ``reservation``) and off-nominal
+#: volumes; partitioned by ``ends_at`` (= upper(during), migration 0105), daily.
+volumes = Table(
     "volumes",
+    metadata,
+    Column("id", BigInteger, primary_key=True, autoincrement=True),
     Column(
         "operation_id", UUID(as_uuid=True), ForeignKey("operations.id", ondelete="CASCADE"), nullable=False
     ),
@@ -194,8 +217,11 @@ volumes = serial_table(
     *altitude_band(),
     Column("ellipses", JSONB, nullable=False, server_default=text("'[]'::jsonb")),
     Column("seq", BigInteger, nullable=False),
-    CheckConstraint("kind IN ('contract', 'reservation')", name="volumes_kind"),
+    Column("ends_at", DateTime(timezone=True), primary_key=True, nullable=False),
+    CheckConstraint("kind IN ('contract', 'reservation', 'off_nominal')", name="volumes_kind"),
     CheckConstraint("altitude_lower_m < altitude_upper_m", name="volumes_altitudes"),
+    CheckConstraint("ends_at = upper(during)", name="volumes_ends_at"),
     Index("volumes_4d_gist", "footprint", "during", "kind", postgresql_using="gist"),
     Index("volumes_operation_idx", "operation_id"),
+    postgresql_partition_by="RANGE (ends_at)",
 )

@@ -14,7 +14,14 @@ from sqlalchemy import (
 )
 from sqlalchemy.dialects.postgresql import JSONB, TSTZRANGE, UUID
 
-from app.adapters.db.tables import altitude_band, created_updated, now_column, serial_table, uuid_table, wgs84
+from app.adapters.db.tables import (
+    altitude_band,
+    created_updated,
+    now_column,
+    partitioned_serial_table,
+    uuid_table,
+    wgs84,
+)
 
 foreign_intents = uuid_table(
     "foreign_intents",
@@ -50,13 +57,13 @@ uss_subscriptions = uuid_table(
     Index("uss_subscriptions_4d_gist", "area", "during", postgresql_using="gist"),
 )
 
-uss_outbox = serial_table(
+uss_outbox = partitioned_serial_table(  # partitioned by created_at (migration 0105)
     "uss_outbox",
+    "created_at",
     Column("subscription_id", UUID(as_uuid=True)),
     Column("peer_base_url", Text, nullable=False),
     Column("operational_intent_id", UUID(as_uuid=True), nullable=False),
     Column("payload", JSONB, nullable=False),
-    now_column("created_at"),
     Column("attempts", Integer, nullable=False, server_default=text("0")),
     now_column("next_attempt_at"),
     Column("delivered_at", DateTime(timezone=True)),
