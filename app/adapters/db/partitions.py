@@ -167,7 +167,7 @@ def maintain_table(
         if not any(p.lo < hi and lo < p.hi for p in have):
             done.created.append(create_partition(conn, table, lo, hi, length_s))
     cutoff = now - keep_s
-    for p in have:
+    for p in partitions(conn, table) if done.created else have:
         if p.hi > cutoff:
             continue
         if still_needed(conn, table, p.name):
