@@ -57,6 +57,18 @@ LON, LAT = (-77.12, -76.95), (38.81, 38.95)  # WGS84, inside the DC airspace
 STEP_DEG = 0.0015  # a volume's footprint: about 130 m x 170 m
 
 
+def connect(url: str) -> psycopg.Connection:
+    """An autocommit connection, waiting up to 5 minutes for a free slot (the server is shared)."""
+    deadline = time.monotonic() + 300
+    while True:
+        try:
+            return psycopg.connect(url, autocommit=True)
+        except psycopg.OperationalError as exc:
+            if "too many clients" not in str(exc) or time.monotonic() > deadline:
+                raise
+            time.sleep(2.0)
+
+
 def dt(t: float) -> datetime:
     return datetime.fromtimestamp(t, UTC)
 
@@ -68,7 +80,7 @@ def fresh_database(admin_url: str, name: str) -> str:
     from app.services.airspace.importing import import_airspace
 
     base = admin_url.rpartition("/")[0]
-    with psycopg.connect(f"{base}/postgres", autocommit=True) as conn:
+    with connect(f"{base}/postgres") as conn:
         conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
         conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(name)))
     url = f"{base}/{name}"
@@ -305,11 +317,11 @@ def run(args: argparse.Namespace) -> None:
     # 1. empty history: the live flights only
     url = fresh_database(admin, args.database)
     c = build(settings(url))
-    with psycopg.connect(url, autocommit=True) as conn:
+    with connect(url) as conn:
         rows = write_flights(conn, fleet, fleet.departures(first_live, end), now)
     store_live_volumes(c, fleet, rows)
     expire_due(c.engine, now, args.expire_after_s)
-    with psycopg.connect(url, autocommit=True) as conn:
+    with connect(url) as conn:
         conn.execute("VACUUM ANALYZE")
         empty_live = live_count(conn)
     empty_rebuild, empty_owners = measure_rebuild(c)
@@ -326,7 +338,7 @@ def run(args: argparse.Namespace) -> None:
     query_s: list[float] = []
     stored = 0
     h = start
-    with psycopg.connect(url, autocommit=True) as conn:
+    with connect(url) as conn:
         while h < end:
             h1 = min(h + HOUR, end)
             sim_now = min(h1, now)
@@ -344,7 +356,7 @@ def run(args: argparse.Namespace) -> None:
             h = h1
         conn.execute("VACUUM ANALYZE")
     write_s = time.perf_counter() - t_write
-    with psycopg.connect(url, autocommit=True) as conn:
+    with connect(url) as conn:
         week_live = live_count(conn)
         total_ops = int(conn.execute("SELECT count(*) FROM operations").fetchone()[0])
         hot = sizes(conn, now)
@@ -353,7 +365,7 @@ def run(args: argparse.Namespace) -> None:
     week_p50, week_p95 = measure_volumes(c, now, args.queries)
 
     # 3. retention: drop the oldest day
-    with psycopg.connect(url, autocommit=True) as conn:
+    with connect(url) as conn:
         oldest = min(
             float(conn.execute("SELECT extract(epoch FROM min(time)) FROM telemetry").fetchone()[0]),
             float(conn.execute("SELECT extract(epoch FROM min(created_at)) FROM uss_outbox").fetchone()[0]),
@@ -363,7 +375,7 @@ def run(args: argparse.Namespace) -> None:
     t = time.perf_counter()
     dropped = maintain_partitions(c.engine, drop_settings, now=now)
     drop_s = time.perf_counter() - t
-    with psycopg.connect(url, autocommit=True) as conn:
+    with connect(url) as conn:
         after = table_bytes(conn)
         still_live = live_count(conn)
     c.close()

@@ -322,3 +322,22 @@ def test_a_rebuild_loads_only_volumes_that_end_after_now(svc):
         read = " ".join(plan)
     yesterday = partition_name("volumes", int(now // DAY) * DAY - DAY, 86400)
     assert yesterday not in read and partition_name("volumes", int(now // DAY) * DAY + DAY, 86400) in read
+
+
+@pytest.mark.bluesky
+def test_a_worker_ends_an_accepted_operation_within_the_expiry_and_30_s(svc, processes):
+    """The target, end to end: a real worker's janitor (OPERATIONS_EXPIRE_AFTER_S = 2)."""
+    from app.api.app import create_app
+
+    processes.worker(OPERATIONS_EXPIRE_AFTER_S="2")
+    op = accepted(svc, -60.0, 5.0, relative=True)
+    with svc.ctx.uow() as uow:
+        end = max(v.time_end for v in uow.volumes.of(op.id))
+    deadline = end + 2.0 + 30.0
+    while state_of(svc, op.id).state is not OperationState.ENDED:
+        assert time.time() < deadline, "not Ended within OPERATIONS_EXPIRE_AFTER_S + 30 s"
+        time.sleep(0.5)
+    assert state_of(svc, op.id).rejection_reason == "expired"
+    with TestClient(create_app(container=svc)) as client:
+        assert str(op.id) not in volumes_ids(client)
+        assert client.get(f"/uss/v1/operational_intents/{op.id}").status_code == 404
