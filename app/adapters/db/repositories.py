@@ -7,6 +7,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 from uuid import UUID
 
+import shapely
 from shapely.geometry import LineString, Point
 from sqlalchemy import (
     ColumnElement,
@@ -402,21 +403,20 @@ class VolumeRepository(Repository):
         q = select(t.volumes).where(t.volumes.c.operation_id.in_(ids))
         if ending_after is not None:
             q = q.where(t.volumes.c.ends_at > to_dt(ending_after))
-        rows = self.conn.execute(q.order_by(t.volumes.c.ordinal))
-        for r in rows:
-            out[r.operation_id].append(volume_record(r))
+        for rec in volume_records(self.conn.execute(q.order_by(t.volumes.c.ordinal)).all()):
+            out[rec.operation_id].append(rec)
         return out
 
     def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]:
         q = select(t.volumes).where(t.volumes.c.operation_id == operation_id).order_by(t.volumes.c.ordinal)
         if kind is not None:
             q = q.where(t.volumes.c.kind == kind.value)
-        return [volume_record(r) for r in self.conn.execute(q)]
+        return volume_records(self.conn.execute(q).all())
 
     def query_4d(self, query: VolumeQuery, exclude_operation: UUID | None = None) -> list[VolumeRecord]:
         """The volumes the 4D query (:func:`query_4d_statement`) finds, in id order."""
         q = query_4d_statement(query, exclude_operation)
-        return [volume_record(r) for r in self.conn.execute(q)]
+        return volume_records(self.conn.execute(q).all())
 
     query_4d_statement = staticmethod(query_4d_statement)  # (the statement itself, for EXPLAIN)
 
@@ -429,6 +429,34 @@ def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
 
 def volume_record(row: Row) -> VolumeRecord:
     return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
+
+
+def _wkb(data: Any) -> bytes | str:
+    """WKB as the driver gives it (hex text or bytes), for :func:`shapely.from_wkb`."""
+    return data if isinstance(data, str | bytes) else bytes(data)
+
+
+def volume_records(rows: Sequence[Row]) -> list[VolumeRecord]:
+    """:func:`volume_record` of many rows of ``volumes`` at once: the footprints parsed in one vectorised
+    WKB call, the fields read directly (a start-up rebuild reads tens of thousands)."""
+    if not rows:
+        return []
+    footprints = shapely.from_wkb([_wkb(r.footprint.data) for r in rows])
+    return [
+        VolumeRecord(
+            operation_id=r.operation_id,
+            kind=VolumeKind(r.kind),
+            ordinal=r.ordinal,
+            footprint=g,
+            time_start=r.during.lower.timestamp(),
+            time_end=r.during.upper.timestamp(),
+            altitude_lower_m=r.altitude_lower_m,
+            altitude_upper_m=r.altitude_upper_m,
+            ellipses=list(r.ellipses or []),
+            id=r.id,
+        )
+        for r, g in zip(rows, footprints, strict=True)
+    ]
 
 
 class JobRepository(Repository):
