@@ -223,13 +223,14 @@ def store_live_volumes(container: Any, fleet: Fleet, rows: list[Any]) -> int:
     return len(vols)
 
 
-def measure_rebuild(container: Any, runs: int = 3) -> tuple[float, int]:
-    """Median seconds of a fresh view's sync (a process's start-up rebuild), and the owners indexed."""
+def measure_rebuild(container: Any, now: float, runs: int = 3) -> tuple[float, int]:
+    """Median seconds of a fresh view's sync (a process's start-up rebuild at the simulated ``now``),
+    and the owners indexed."""
     from app.services.airspace_view import AirspaceView
 
     times, owners = [], 0
     for _ in range(runs):
-        view = AirspaceView(container.settings.planning)
+        view = AirspaceView(container.settings.planning, clock=lambda: now)
         t = time.perf_counter()
         with container.ctx.uow() as uow:
             view.sync(uow, uow.state.peek())
@@ -314,8 +315,18 @@ def run(args: argparse.Namespace) -> None:
             auth=AuthSettings(mode="none"),  # loopback, in process
         )
 
+    if args.reuse_week:  # the week stored by an earlier run: its simulated now, from its departures
+        with connect(f"{admin.rpartition('/')[0]}/{args.database}") as conn:
+            last = float(
+                conn.execute("SELECT extract(epoch FROM max(departure)) FROM operations").fetchone()[0]
+            )
+        now = last + HOUR / args.flights_per_hour / 2 - args.plan_ahead_s
+        fleet = Fleet(args, now)
+        start, end = now - args.days * DAY, now + args.plan_ahead_s
+        first_live = now - args.flight_s - args.expire_after_s
+
     # 1. empty history: the live flights only
-    url = fresh_database(admin, args.database)
+    url = fresh_database(admin, args.database + "_empty")
     c = build(settings(url))
     with connect(url) as conn:
         rows = write_flights(conn, fleet, fleet.departures(first_live, end), now)
@@ -324,13 +335,17 @@ def run(args: argparse.Namespace) -> None:
     with connect(url) as conn:
         conn.execute("VACUUM ANALYZE")
         empty_live = live_count(conn)
-    empty_rebuild, empty_owners = measure_rebuild(c)
+    empty_rebuild, empty_owners = measure_rebuild(c, now)
     empty_p50, empty_p95 = measure_volumes(c, now, args.queries)
     c.close()
     print(f"empty history: {empty_live} live, rebuild {empty_rebuild:.2f} s", flush=True)
 
     # 2. the week, one simulated hour at a time
-    url = fresh_database(admin, args.database)
+    url = (
+        f"{admin.rpartition('/')[0]}/{args.database}"
+        if args.reuse_week
+        else fresh_database(admin, args.database)
+    )
     c = build(settings(url))
     fleet = Fleet(args, now)
     t_write = time.perf_counter()
@@ -339,7 +354,7 @@ def run(args: argparse.Namespace) -> None:
     stored = 0
     h = start
     with connect(url) as conn:
-        while h < end:
+        while h < end and not args.reuse_week:
             h1 = min(h + HOUR, end)
             sim_now = min(h1, now)
             if h == start or int((h - start) // DAY) != int((h - HOUR - start) // DAY):
@@ -351,17 +366,20 @@ def run(args: argparse.Namespace) -> None:
             _, spent = expire_due(c.engine, sim_now, args.expire_after_s)
             query_s.append(spent)
             if int((h1 - start) // DAY) != int((h - start) // DAY) or h1 >= end:
-                daily_live.append(live_count(conn))
+                daily_live.append(live_count(conn))  # (flights are stored up to this simulated hour)
                 print(f"  day {len(daily_live)}: {stored} stored, {daily_live[-1]} live", flush=True)
             h = h1
-        conn.execute("VACUUM ANALYZE")
+        if not args.reuse_week:
+            conn.execute("VACUUM ANALYZE")
     write_s = time.perf_counter() - t_write
+    for _ in range(8 - len(query_s)):  # (more than psycopg's prepare threshold: generic plans too)
+        query_s.append(expire_due(c.engine, now, args.expire_after_s)[1])
     with connect(url) as conn:
         week_live = live_count(conn)
         total_ops = int(conn.execute("SELECT count(*) FROM operations").fetchone()[0])
         hot = sizes(conn, now)
         before = table_bytes(conn)
-    week_rebuild, week_owners = measure_rebuild(c)
+    week_rebuild, week_owners = measure_rebuild(c, now)
     week_p50, week_p95 = measure_volumes(c, now, args.queries)
 
     # 3. retention: drop the oldest day
@@ -396,7 +414,8 @@ def run(args: argparse.Namespace) -> None:
     print()
     rows_out = [
         ("operations stored (the week's total)", f"{total_ops:,}", ""),
-        ("live operations, end of each simulated day", ", ".join(f"{n:,}" for n in daily_live), "steady"),
+        ("live operations, end of each simulated day",
+         ", ".join(f"{n:,}" for n in daily_live) or "(the earlier run's)", "steady"),
         ("live operations now: empty history / week", f"{empty_live:,} / {week_live:,}", "equal"),
         ("janitor's expiry query per round, median / max", f"{statistics.median(query_s) * 1e3:.1f} / "
          f"{max(query_s) * 1e3:.1f} ms", "indexed"),
@@ -438,6 +457,11 @@ def main() -> None:
     p.add_argument("--volumes-per-flight", type=int, default=4)
     p.add_argument("--reports-per-flight", type=int, default=3)
     p.add_argument("--queries", type=int, default=200)
+    p.add_argument(
+        "--reuse-week",
+        action="store_true",
+        help="measure the week an earlier run stored in --database (step 2 skipped; its now is derived)",
+    )
     run(p.parse_args())
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from uuid import UUID
 
@@ -36,8 +37,9 @@ class _Loaded:
 class AirspaceView:
     """Airspace + constraints + occupancy index + planner of one process (thread-safe)."""
 
-    def __init__(self, settings: PlanningSettings) -> None:
+    def __init__(self, settings: PlanningSettings, clock: Callable[[], float] = time.time) -> None:
         self.settings = settings
+        self.clock = clock  # POSIX s: "now" for the rebuild (a benchmark simulates it)
         self.mutex = threading.RLock()
         self._loaded: _Loaded | None = None
         self._constraints: dict[UUID, ConstraintRecord] = {}
@@ -77,7 +79,7 @@ class AirspaceView:
         live = uow.operations.live_ids()
         # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
         # past are not read, so a rebuild's time does not grow with the history stored
-        for op_id, records in uow.volumes.for_operations(live, ending_after=time.time()).items():
+        for op_id, records in uow.volumes.for_operations(live, ending_after=self.clock()).items():
             index.add(str(op_id), obstacles(str(op_id), records, base.frame))
         self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
         self._planner = None

@@ -10,10 +10,8 @@ from uuid import UUID
 from shapely.geometry import LineString, Point
 from sqlalchemy import (
     Row,
-    and_,
     func,
     insert,
-    or_,
     select,
     text,
     update,
@@ -38,6 +36,15 @@ from app.services.records.operations import (
     OperationState,
     RouteRecord,
 )
+
+
+def _sql_list(states: list[OperationState]) -> str:
+    return ", ".join(f"'{s.value}'" for s in states)
+
+
+_LIVE_SQL = _sql_list([s for s in OperationState if s.live])
+_WAITING_SQL = _sql_list([OperationState.PLANNED, OperationState.ACCEPTED])
+_FLYING_SQL = _sql_list([s for s in OperationState if s.in_flight])
 
 
 class StateRepository(Repository):
@@ -231,29 +238,32 @@ class OperationRepository(KeyedRepository[OperationRecord]):
         limit: int,
         among: Sequence[UUID] | None = None,
     ) -> list[tuple[UUID, OperationState]]:
-        """Live operations to end, oldest end first, in one query on ``operations_ending_idx``
-        (live operations by ``ends_at``, the end of their last nominal volume; POSIX s): Planned or
+        """Live operations to end, oldest end first, in one query served by an index of the live
+        operations (``operations_ending_idx`` on ``ends_at``, the end of their last nominal volume, or
+        ``operations_state_idx``, as the planner picks; never a scan of the table; POSIX s): Planned or
         Accepted ones whose last volume ended before ``expire_before``, and flights past their end
         (before ``now``) whose last report (or activation) is older than ``silent_before``. ``among``:
         only these operations."""
-        o = t.operations.c
-        waiting = [OperationState.PLANNED.value, OperationState.ACCEPTED.value]
-        flying = [s.value for s in OperationState if s.in_flight]
-        silent_since = func.coalesce(o.last_report_at, o.activated_at, o.ends_at)
-        q = select(o.id, o.state)
-        if among is not None:
-            q = q.where(o.id.in_(list(among)))
+        # The states are SQL literals, never parameters: under a generic plan (psycopg prepares a
+        # statement run 5 times) parameters would hide the partial index's predicate from the planner,
+        # which then scans the whole table (2.5 s with a week of history, benchmarks/retention.py).
         rows = self.conn.execute(
-            q.where(
-                o.state.in_([s.value for s in OperationState if s.live]),
-                o.ends_at < to_dt(now),
-                or_(
-                    and_(o.state.in_(waiting), o.ends_at < to_dt(expire_before)),
-                    and_(o.state.in_(flying), silent_since < to_dt(silent_before)),
-                ),
-            )
-            .order_by(o.ends_at)
-            .limit(limit)
+            text(
+                f"SELECT id, state FROM operations WHERE state IN ({_LIVE_SQL}) "
+                "AND ends_at < :now AND ("
+                f"(state IN ({_WAITING_SQL}) AND ends_at < :expire_before) OR "
+                f"(state IN ({_FLYING_SQL}) "
+                "AND coalesce(last_report_at, activated_at, ends_at) < :silent_before)) "
+                + ("AND id = ANY(CAST(:among AS uuid[])) " if among is not None else "")
+                + "ORDER BY ends_at LIMIT :limit"
+            ),
+            {
+                "now": to_dt(now),
+                "expire_before": to_dt(expire_before),
+                "silent_before": to_dt(silent_before),
+                "limit": limit,
+                "among": None if among is None else [str(i) for i in among],
+            },
         )
         return [(r.id, OperationState(r.state)) for r in rows]
 
