@@ -408,7 +408,12 @@ def run(args: argparse.Namespace) -> None:
         f"planned {args.plan_ahead_s:g} s ahead, OPERATIONS_EXPIRE_AFTER_S {args.expire_after_s:g}); "
         f"per flight {args.volumes_per_flight} volumes (live flights only: the service deletes an ended "
         "flight's), "
-        f"{args.reports_per_flight} reports, 2 events, 1 outbox row. Written in {write_s:.0f} s."
+        f"{args.reports_per_flight} reports, 2 events, 1 outbox row. "
+        + (
+            "The week: stored by an earlier run (--reuse-week)."
+            if args.reuse_week
+            else f"Written in {write_s:.0f} s."
+        )
     )
     print(f"Load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (2 cores, shared with other work).")
     print()
