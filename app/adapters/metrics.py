@@ -1,4 +1,4 @@
-"""Prometheus metrics (prometheus-client): the :class:`app.services.ports.Metrics` the use cases call,
+"""Prometheus metrics (prometheus-client): the :class:`app.services.process_ports.Metrics` the use cases call,
 the outbox's counters, the figures read from the database at scrape time, and a worker's HTTP server.
 
 Every metric is prefixed ``uam_``, in base units (``_seconds``, ``_total`` for counters); labels come
@@ -82,7 +82,7 @@ _SNAKE = re.compile(r"(?<!^)(?=[A-Z])")
 
 
 class PrometheusMetrics:
-    """The :class:`app.services.ports.Metrics` port on the process's Prometheus registry."""
+    """The :class:`app.services.process_ports.Metrics` port on the process's Prometheus registry."""
 
     def lock_waited(self, use_case: str, seconds: float) -> None:
         LOCK_WAIT.labels(use_case).observe(seconds)

@@ -4,15 +4,17 @@ Every change planning must see is written under the airspace lock and stamped wi
 ``airspace_state.seq``; so sequence numbers grow in commit order. Holding the lock, a process reads the
 current ``seq`` and applies exactly the rows changed since the ``seq`` it has seen (operations whose
 volumes changed, constraints added or deleted). A new airspace version (``PUT /airspace``) rebuilds the
-view from scratch. Several API replicas and workers therefore plan against the same picture. The
-vertiports' booked pad slots (:class:`~app.domain.pads.PadBook`) follow the operations the same way: an
-operation's slots change only in a transaction that stamps it with the sequence.
+view from scratch. Several API replicas and workers therefore plan against the same picture. A
+rebuild reads the live operations' volumes that end after now (the partitions of the past stay unread).
+The vertiports' booked pad slots (:class:`~app.domain.pads.PadBook`) follow the operations the same way:
+an operation's slots change only in a transaction that stamps it with the sequence.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from uuid import UUID
 
@@ -23,7 +25,8 @@ from app.domain.pads import PadBook, PadSpec
 from app.domain.planning import Planner, PlannerParams
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
 from app.services.errors import NoAirspace
-from app.services.ports import Metrics, UnitOfWork
+from app.services.ports import UnitOfWork
+from app.services.process_ports import Metrics
 from app.services.records.airspace import AirspaceState, ConstraintRecord
 from app.settings import PlanningSettings
 
@@ -38,9 +41,15 @@ class _Loaded:
 class AirspaceView:
     """Airspace + constraints + occupancy index + planner of one process (thread-safe)."""
 
-    def __init__(self, settings: PlanningSettings, metrics: Metrics | None = None) -> None:
+    def __init__(
+        self,
+        settings: PlanningSettings,
+        metrics: Metrics | None = None,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
         self.settings = settings
         self.metrics = metrics  # told each rebuild's and sync's seconds
+        self.clock = clock  # POSIX s: "now" for the rebuild (a benchmark simulates it)
         self.mutex = threading.RLock()
         self._loaded: _Loaded | None = None
         self._constraints: dict[UUID, ConstraintRecord] = {}
@@ -87,7 +96,9 @@ class AirspaceView:
         self._constraints = {c.id: c for c in uow.constraints.active()}
         index = self._index = OccupancyIndex(bin_s=self.settings.bin_s)
         live = uow.operations.live_ids()
-        for op_id, records in uow.volumes.for_operations(live).items():
+        # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
+        # past are not read, so a rebuild's time does not grow with the history stored
+        for op_id, records in uow.volumes.for_operations(live, ending_after=self.clock()).items():
             index.add(str(op_id), obstacles(str(op_id), records, base.frame))
         book = self._pads = PadBook(self.pad_specs(base))
         for slots in uow.pads.for_operations(live).values():

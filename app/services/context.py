@@ -10,18 +10,14 @@ from dataclasses import dataclass, field
 
 from app.services.airspace_view import AirspaceView
 from app.services.errors import ServiceError
-from app.services.ports import (
-    DecisionWaiter,
-    ForeignIntentObserver,
-    Metrics,
-    UnitOfWork,
-    UnitOfWorkFactory,
-)
+from app.services.ports import UnitOfWork, UnitOfWorkFactory
+from app.services.process_ports import DecisionWaiter, ForeignIntentObserver, Metrics
 from app.settings import Settings
 
 
 class NoMetrics:
-    """The :class:`~app.services.ports.Metrics` of a process that measures nothing (METRICS_ENABLED=false)."""
+    """The :class:`~app.services.process_ports.Metrics` of a process that measures nothing
+    (METRICS_ENABLED=false)."""
 
     def lock_waited(self, use_case: str, seconds: float) -> None:
         pass

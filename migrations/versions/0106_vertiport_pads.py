@@ -8,13 +8,13 @@
   ranges (``btree_gist``). One operation's own reservation and contract may overlap.
 
 Revision ID: 0106
-Revises: 0104
+Revises: 0105
 """
 
 from alembic import op
 
 revision = "0106"
-down_revision = "0104"
+down_revision = "0105"
 branch_labels = None
 depends_on = None
 

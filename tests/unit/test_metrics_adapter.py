@@ -10,7 +10,7 @@ from prometheus_client import REGISTRY
 
 from app.adapters.metrics import PrometheusMetrics, serve
 from app.services.context import NoMetrics, caller_use_case
-from app.services.ports import Metrics
+from app.services.process_ports import Metrics
 
 
 def _value(name: str, **labels: str) -> float:

@@ -3,42 +3,49 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 from uuid import UUID
 
 from shapely.geometry import LineString, Point
 from sqlalchemy import (
-    ColumnElement,
-    Float,
     Row,
-    Select,
-    and_,
-    delete,
     func,
     insert,
-    literal,
     select,
     text,
     update,
 )
 
 from app.adapters.db import tables as t
-from app.adapters.db.convert import from_dt, geom, meets, shape, to_dt, trange
+from app.adapters.db.convert import from_dt, geom, shape, to_dt, trange
 from app.adapters.db.keyed import KeyedRepository, Repository, get_row
 from app.adapters.db.rows import record, row_values
+from app.adapters.db.volume_repository import (  # noqa: F401 (re-exported: the volumes' door)
+    VolumeRepository,
+    query_4d_statement,
+    volume_conditions,
+    volume_record,
+    volume_records,
+)
 from app.observability import context as log_context
-from app.services.records.airspace import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
+from app.services.records.airspace import AirspaceState, ConstraintRecord, StoredAirspace
 from app.services.records.operations import (
     JobStage,
     JobStatus,
     OperationRecord,
     OperationState,
     RouteRecord,
-    VolumeKind,
-    VolumeQuery,
-    VolumeRecord,
 )
+
+
+def _sql_list(states: list[OperationState]) -> str:
+    return ", ".join(f"'{s.value}'" for s in states)
+
+
+_LIVE_SQL = _sql_list([s for s in OperationState if s.live])
+_WAITING_SQL = _sql_list([OperationState.PLANNED, OperationState.ACCEPTED])
+_FLYING_SQL = _sql_list([s for s in OperationState if s.in_flight])
 
 
 class StateRepository(Repository):
@@ -224,6 +231,43 @@ class OperationRepository(KeyedRepository[OperationRecord]):
             self.conn.execute(select(t.operations.c.id).where(t.operations.c.state.in_(states))).scalars()
         )
 
+    def past_end(
+        self,
+        now: float,
+        expire_before: float,
+        silent_before: float,
+        limit: int,
+        among: Sequence[UUID] | None = None,
+    ) -> list[tuple[UUID, OperationState]]:
+        """Live operations to end, oldest end first, in one query served by an index of the live
+        operations (``operations_ending_idx`` on ``ends_at``, the end of their last nominal volume, or
+        ``operations_state_idx``, as the planner picks; never a scan of the table; POSIX s): Planned or
+        Accepted ones whose last volume ended before ``expire_before``, and flights past their end
+        (before ``now``) whose last report (or activation) is older than ``silent_before``. ``among``:
+        only these operations."""
+        # The states are SQL literals, never parameters: under a generic plan (psycopg prepares a
+        # statement run 5 times) parameters would hide the partial index's predicate from the planner,
+        # which then scans the whole table (2.5 s with a week of history, benchmarks/retention.py).
+        rows = self.conn.execute(
+            text(
+                f"SELECT id, state FROM operations WHERE state IN ({_LIVE_SQL}) "
+                "AND ends_at < :now AND ("
+                f"(state IN ({_WAITING_SQL}) AND ends_at < :expire_before) OR "
+                f"(state IN ({_FLYING_SQL}) "
+                "AND coalesce(last_report_at, activated_at, ends_at) < :silent_before)) "
+                + ("AND id = ANY(CAST(:among AS uuid[])) " if among is not None else "")
+                + "ORDER BY ends_at LIMIT :limit"
+            ),
+            {
+                "now": to_dt(now),
+                "expire_before": to_dt(expire_before),
+                "silent_before": to_dt(silent_before),
+                "limit": limit,
+                "among": None if among is None else [str(i) for i in among],
+            },
+        )
+        return [(r.id, OperationState(r.state)) for r in rows]
+
     def overdue(self, now: float) -> list[UUID]:
         rows = self.conn.execute(
             select(t.operations.c.id).where(
@@ -281,83 +325,6 @@ def _operation(row: Row) -> OperationRecord:
         origin_lonlat=(origin.x, origin.y),
         destination_lonlat=(dest.x, dest.y),
     )
-
-
-def volume_conditions(extent: Extent4D) -> list[ColumnElement[bool]]:
-    """A stored volume meets ``extent``: footprint intersects its area, time ranges and altitude bands
-    overlap (an open side of the band is unbounded), in the form the GiST index serves."""
-    v = t.volumes.c
-    conds = list(meets(v.footprint, v.during, extent.area, extent.time_start, extent.time_end))
-    if extent.altitude_upper_m is not None:
-        conds.append(v.altitude_lower_m < literal(float(extent.altitude_upper_m), Float))
-    if extent.altitude_lower_m is not None:
-        conds.append(v.altitude_upper_m > literal(float(extent.altitude_lower_m), Float))
-    return conds
-
-
-def query_4d_statement(query: VolumeQuery, exclude_operation: UUID | None = None) -> Select:
-    """The 4D query: volumes of the query's kinds meeting its extent (:func:`volume_conditions`)."""
-    conds = [*volume_conditions(query.extent), t.volumes.c.kind.in_([k.value for k in query.kinds])]
-    if exclude_operation is not None:
-        conds.append(t.volumes.c.operation_id != exclude_operation)
-    return select(t.volumes).where(and_(*conds)).order_by(t.volumes.c.id).limit(query.limit)
-
-
-class VolumeRepository(Repository):
-    def replace(self, operation_id: UUID, volumes: Sequence[VolumeRecord], seq: int) -> None:
-        """Delete the operation's volumes and store these instead."""
-        self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
-        if volumes:
-            self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
-
-    def replace_kind(
-        self, operation_id: UUID, kind: VolumeKind, volumes: Sequence[VolumeRecord], seq: int
-    ) -> None:
-        """Delete the operation's volumes of one kind and store these (all of that kind) instead."""
-        assert all(v.kind is kind for v in volumes)
-        self.conn.execute(
-            delete(t.volumes).where(t.volumes.c.operation_id == operation_id, t.volumes.c.kind == kind.value)
-        )
-        if volumes:
-            self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
-
-    def delete_for(self, operation_id: UUID) -> None:
-        self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
-
-    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]:
-        ids = list(operation_ids)
-        out: dict[UUID, list[VolumeRecord]] = {i: [] for i in ids}
-        if not ids:
-            return out
-        rows = self.conn.execute(
-            select(t.volumes).where(t.volumes.c.operation_id.in_(ids)).order_by(t.volumes.c.ordinal)
-        )
-        for r in rows:
-            out[r.operation_id].append(volume_record(r))
-        return out
-
-    def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]:
-        q = select(t.volumes).where(t.volumes.c.operation_id == operation_id).order_by(t.volumes.c.ordinal)
-        if kind is not None:
-            q = q.where(t.volumes.c.kind == kind.value)
-        return [volume_record(r) for r in self.conn.execute(q)]
-
-    def query_4d(self, query: VolumeQuery, exclude_operation: UUID | None = None) -> list[VolumeRecord]:
-        """The volumes the 4D query (:func:`query_4d_statement`) finds, in id order."""
-        q = query_4d_statement(query, exclude_operation)
-        return [volume_record(r) for r in self.conn.execute(q)]
-
-    query_4d_statement = staticmethod(query_4d_statement)  # (the statement itself, for EXPLAIN)
-
-
-def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:
-    values = row_values(v, t.volumes, seq=seq)
-    values.pop("id", None)  # the database numbers them
-    return values
-
-
-def volume_record(row: Row) -> VolumeRecord:
-    return record(VolumeRecord, row, ellipses=list(row.ellipses or []))
 
 
 class JobRepository(Repository):
