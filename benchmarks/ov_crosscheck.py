@@ -67,7 +67,7 @@ def main() -> int:
     for name in ROUTES:
         a, b = name.split("-")
         routes.append(planner.plan(airspace.vertiport(a).xy, airspace.vertiport(b).xy, departure, 15.0))
-    plane = vf._Plane(frame.lon0, frame.lat0)
+    plane = vf.Plane(frame.lon0, frame.lat0)
     modes = {"sound": sound_mode(seed=args.seed), "service": service_mode_from_settings(args.seed)}
     contracts = {}
     with BlueSkySimulator(processes=1) as sim:

@@ -3,7 +3,8 @@
 The flying client (``python -m app fly``) asks :class:`LiveFlight` to advance the simulation to a time
 and gets the 1-Hz position reports flown up to it, so it can post them in real time or scaled time.
 BlueSky runs headless in a spawned process (initialised once, stdout silenced), as in
-:mod:`app.verification.flights`, whose along-route projection and equal-area plane are reused here.
+:mod:`app.verification.fleet`, whose along-route projection and equal-area plane
+(:mod:`app.verification.plane`) are reused here.
 
 The fleet model (:func:`live_fleet`: the verification fleet's
 :class:`app.verification.flights.FlightModel` with its uniform spread), per aircraft:
@@ -38,7 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from app.verification.flights import FlightModel, _Plane, _progress_m
+from app.verification.model import FlightModel
+from app.verification.plane import Plane, progress_m
 
 
 class LiveFlightError(RuntimeError):
@@ -225,7 +227,7 @@ class _Sim:
         t0 = plan["t0"]
         for j, a in enumerate(plan["aircraft"]):
             wp = np.asarray(a["waypoints"], dtype=float)
-            plane = _Plane(float(wp[0, 0]), float(wp[0, 1]))
+            plane = Plane(float(wp[0, 0]), float(wp[0, 1]))
             rx, ry = plane.xy(wp[:, 0], wp[:, 1])
             radius = a["initial_radius_m"] if a.get("initial_radius_m") is not None else m["initial_radius_m"]
             r = radius * math.sqrt(rng.uniform())
@@ -357,7 +359,7 @@ class _Sim:
         px, py = f["plane"].xy(bs.traf.lon[i], bs.traf.lat[i])
         route_xy = f["route_xy"]
         leg = int(bs.traf.ap.route[i].iactwp) if bs.traf.swlnav[i] else self._leg_at(f, float(px), float(py))
-        s_m = _progress_m(route_xy, leg, float(px), float(py))
+        s_m = progress_m(route_xy, leg, float(px), float(py))
         v = a["cruise_mps"] + f["bias"]
         if not (active and dev["kind"] == "speed"):
             behind = a["cruise_mps"] * since - s_m

@@ -12,13 +12,13 @@ from app.verification.flights import (
     ContractFlight,
     Samples,
     Snapshot,
-    _plane_for,
-    _progress_m,
     contract_volumes,
     first_contract_share,
     min_horizontal_separation,
     nfz_incursions,
     one_shot,
+    plane_for,
+    progress_m,
     samples_outside_own_ov,
 )
 
@@ -96,7 +96,7 @@ def samples(rows: list[tuple[int, float, float, float, float]]) -> Samples:
 
 @pytest.fixture
 def plane():
-    return _plane_for(AIRSPACE)
+    return plane_for(AIRSPACE)
 
 
 def test_conformance_counts_time_altitude_and_footprint_misses(plane):
@@ -187,14 +187,14 @@ def test_first_contract_share_counts_contract_stage_rejections_only():
 
 def test_schedule_progress_is_the_true_position_on_the_flying_leg() -> None:
     route = np.array([[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]])
-    assert _progress_m(route, 0, 400.0, 3.0) == pytest.approx(400.0)
-    assert _progress_m(route, 0, -20.0, 0.0) == pytest.approx(-20.0)  # behind the origin: negative
+    assert progress_m(route, 0, 400.0, 3.0) == pytest.approx(400.0)
+    assert progress_m(route, 0, -20.0, 0.0) == pytest.approx(-20.0)  # behind the origin: negative
     # cutting the first corner (already flying leg 1): the nearer of legs 0 and 1 counts
-    assert _progress_m(route, 1, 995.0, 2.0) == pytest.approx(995.0)
-    assert _progress_m(route, 1, 998.0, 30.0) == pytest.approx(1030.0)
+    assert progress_m(route, 1, 995.0, 2.0) == pytest.approx(995.0)
+    assert progress_m(route, 1, 998.0, 30.0) == pytest.approx(1030.0)
     # the last leg is not clipped beyond the destination; a far leg is never used
-    assert _progress_m(route, 2, -10.0, 1000.0) == pytest.approx(3010.0)
-    assert _progress_m(route, 2, 500.0, 1001.0) == pytest.approx(2500.0)
+    assert progress_m(route, 2, -10.0, 1000.0) == pytest.approx(3010.0)
+    assert progress_m(route, 2, 500.0, 1001.0) == pytest.approx(2500.0)
 
 
 def test_uniform_spread_fleet_draws_the_monte_carlos_spread() -> None:
@@ -202,12 +202,12 @@ def test_uniform_spread_fleet_draws_the_monte_carlos_spread() -> None:
 
     import numpy as np
 
-    from app.verification.flights import ContractFlight, FlightModel, VerificationError, _plan
+    from app.verification.flights import ContractFlight, FlightModel, VerificationError, fleet_plan
 
     wp = np.array([[-77.03, 38.88], [-77.0, 38.88]])
     flight = ContractFlight("op", wp, 1.8e9, 15.0, 100.0, [])
     model = FlightModel(aircraft_per_contract=400, spread="uniform", speed_spread_mps=1.0, seed=3)
-    plan = _plan([flight], model)
+    plan = fleet_plan([flight], model)
     speeds = np.array([a["speeds"] for a in plan["aircraft"]])
     assert np.all(speeds == speeds[:, :1])  # one speed per aircraft for the whole flight
     assert 14.0 <= speeds.min() < 14.05 and 15.95 < speeds.max() <= 16.0
