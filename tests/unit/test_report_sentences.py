@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict
 
 from app.verification.flights import FlightModel
-from benchmarks import report
+from benchmarks import report_sections as report
 
 
 def test_fleet_sentences_follow_the_recorded_parameters() -> None:
