@@ -1,11 +1,11 @@
-# Two commands: `make run` (local service with demo airspace) and `make test` (the whole suite).
+# `make run` (local service with demo airspace), `make test` (the whole suite) and `make check` (the fast tier).
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 HOST ?= 127.0.0.1
 PORT ?= 8000
 AIRSPACE ?= scenarios/demo-city.geojson
 export DATABASE_URL ?= postgresql://postgres@127.0.0.1:5432/uam
 
-.PHONY: run test lint openapi db deps sysdeps migrate report clean
+.PHONY: run test check lint openapi db deps sysdeps migrate report clean
 
 sysdeps:  ## Debian packages the suite needs (PostGIS, Chromium + ChromeDriver, ...), when missing
 	@bash scripts/install_system_packages.sh >/dev/null
@@ -34,6 +34,9 @@ lint: deps
 
 test: sysdeps lint db  ## Debian packages, ruff, import contracts, mypy, then pytest against a real PostGIS (throwaway database)
 	$(PYTHON) -m pytest
+
+check: lint  ## the fast tier: ruff, import contracts, mypy, then the tests that need neither PostGIS nor BlueSky
+	$(PYTHON) -m pytest -m "not db and not bluesky"
 
 openapi: deps  ## regenerate openapi/openapi.json from the app
 	$(PYTHON) -m app openapi --output openapi/openapi.json

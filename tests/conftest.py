@@ -2,11 +2,20 @@
 containers on it, the DC scenario, and helpers that run real API / worker processes.
 
 The database server comes from ``DATABASE_URL`` (default postgresql://postgres@127.0.0.1:5432/uam); the
-session creates ``uam_test_<pid>`` next to it and drops it at the end.
+session creates ``uam_test_<pid>`` next to it and drops it at the end. Test databases are copied
+(``CREATE DATABASE ... TEMPLATE``) from ``uam_test_template_<key>``, migrated to head once and kept on
+the server: ``<key>`` is a digest of the migration scripts and procrastinate's version, so a changed
+migration makes a new template (old ones may be dropped at any time; they are rebuilt when needed).
+
+Tests that use the database (these fixtures, directly or through others) are marked ``db`` at
+collection, so ``pytest -m "not db and not bluesky"`` (``make check``) runs exactly the tests that need
+neither PostGIS nor a BlueSky start.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.metadata
 import json
 import os
 import socket
@@ -44,22 +53,87 @@ def _with_db(url: str, name: str) -> str:
     return f"{base}/{name}"
 
 
-@pytest.fixture(scope="session")
-def database_url() -> Iterator[str]:
-    """A fresh database with every migration applied; dropped after the session."""
+DB_FIXTURES = frozenset({"database_url", "fresh_db", "container", "processes"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark ``db`` every test that reaches the database through the fixtures above (even indirectly)."""
+    for item in items:
+        if DB_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.db)
+
+
+def _schema_key() -> str:
+    """What the migrated schema depends on: the migration scripts and procrastinate's version (its SQL)."""
+    h = hashlib.sha256(importlib.metadata.version("procrastinate").encode())
+    root = REPO / "migrations"
+    for path in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".mako", ".ini")):
+        h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def migrated_template() -> str:
+    """The name of a database migrated to head, built on first use and kept on the server (see above).
+
+    Built under a temporary name and renamed when the migrations succeeded, under an advisory lock, so
+    concurrent test sessions (pytest-xdist workers, other checkouts) build it once and never copy a
+    half-migrated one.
+    """
     from app.adapters.db.migrate import upgrade_to_head
     from app.settings import DatabaseSettings
 
+    name = f"uam_test_template_{_schema_key()}"
+    with psycopg.connect(_with_db(_admin_url(), "postgres"), autocommit=True) as conn:
+        conn.execute("SELECT pg_advisory_lock(hashtext(%s))", (name,))
+        try:
+            if conn.execute("SELECT 1 FROM pg_database WHERE datname = %s", (name,)).fetchone() is None:
+                building = f"{name}_building_{os.getpid()}"
+                _drop(conn, building)
+                conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(building)))
+                try:
+                    upgrade_to_head(DatabaseSettings(url=_with_db(_admin_url(), building)).sqlalchemy_url)
+                    conn.execute(
+                        sql.SQL("ALTER DATABASE {} RENAME TO {}").format(
+                            sql.Identifier(building), sql.Identifier(name)
+                        )
+                    )
+                finally:
+                    _drop(conn, building)
+        finally:
+            conn.execute("SELECT pg_advisory_unlock(hashtext(%s))", (name,))
+    return name
+
+
+def create_database(name: str) -> str:
+    """A new database ``name`` next to ``DATABASE_URL``, migrated to head (a copy of the template); its URL.
+
+    An existing database of that name is dropped first. Drop it with :func:`drop_database`.
+    """
+    template = migrated_template()
+    with psycopg.connect(_with_db(_admin_url(), "postgres"), autocommit=True) as conn:
+        _drop(conn, name)
+        conn.execute(
+            sql.SQL("CREATE DATABASE {} TEMPLATE {}").format(sql.Identifier(name), sql.Identifier(template))
+        )
+    return _with_db(_admin_url(), name)
+
+
+def drop_database(name: str) -> None:
+    with psycopg.connect(_with_db(_admin_url(), "postgres"), autocommit=True) as conn:
+        _drop(conn, name)
+
+
+def _drop(conn: psycopg.Connection, name: str) -> None:
+    conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
+
+
+@pytest.fixture(scope="session")
+def database_url() -> Iterator[str]:
+    """A fresh database with every migration applied; dropped after the session."""
     name = f"uam_test_{os.getpid()}"
-    admin = _with_db(_admin_url(), "postgres")
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
-        conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(name)))
-    url = _with_db(_admin_url(), name)
-    upgrade_to_head(DatabaseSettings(url=url).sqlalchemy_url)
+    url = create_database(name)
     yield url
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
+    drop_database(name)
 
 
 @pytest.fixture(scope="session")
@@ -78,8 +152,16 @@ def reset_database(url: str, dc_doc: dict) -> None:
     from app.bootstrap import build
     from app.services.airspace.importing import import_airspace
 
+    tables = [t.strip() for t in SERVICE_TABLES.split(",")]
     with psycopg.connect(url, autocommit=True) as conn:
-        conn.execute(f"TRUNCATE {SERVICE_TABLES} CASCADE")
+        # only the tables that hold rows, by DELETE with the foreign-key triggers off (every referencing
+        # table is in the list): the same empty tables as TRUNCATE ... CASCADE, several times faster
+        probe = " UNION ALL ".join(f"(SELECT '{t}' FROM {t} LIMIT 1)" for t in tables)
+        full = [row[0] for row in conn.execute(probe)]
+        with conn.transaction():
+            conn.execute("SET LOCAL session_replication_role = replica")
+            for table in full:
+                conn.execute(f"DELETE FROM {table}")
     c = build(make_settings(url))
     try:
         import_airspace(c.ctx, dc_doc)

@@ -17,12 +17,11 @@ import httpx
 import psycopg
 import pytest
 from implicitdict import ImplicitDict
-from psycopg import sql
 from uas_standards.astm.f3548.v21 import api as f3548
 
 from app.api.auth import SCOPE_STRATEGIC_COORDINATION, AuthSettings, mint_dev_token
 from app.domain.volume4d import Volume4D, f3548_time
-from tests.conftest import Processes, _admin_url, _with_db, free_port, reset_database
+from tests.conftest import Processes, create_database, drop_database, free_port, reset_database
 
 pytestmark = [pytest.mark.db, pytest.mark.bluesky]
 
@@ -38,21 +37,13 @@ def iso(t: float) -> str:
 @pytest.fixture
 def second_db(dc_doc):
     """USS B's own database, migrated, with the DC airspace; dropped afterwards."""
-    from app.adapters.db.migrate import upgrade_to_head
-    from app.settings import DatabaseSettings
-
     name = f"uam_test_b_{uuid.uuid4().hex[:8]}"
-    admin = _with_db(_admin_url(), "postgres")
-    with psycopg.connect(admin, autocommit=True) as conn:
-        conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(name)))
-    url = _with_db(_admin_url(), name)
+    url = create_database(name)
     try:
-        upgrade_to_head(DatabaseSettings(url=url).sqlalchemy_url)
         reset_database(url, dc_doc)
         yield url
     finally:
-        with psycopg.connect(admin, autocommit=True) as conn:
-            conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
+        drop_database(name)
 
 
 def whole_airspace(t0: float, t1: float) -> dict:
