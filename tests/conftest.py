@@ -5,7 +5,8 @@ The database server comes from ``DATABASE_URL`` (default postgresql://postgres@1
 session creates ``uam_test_<pid>`` next to it and drops it at the end. Test databases are copied
 (``CREATE DATABASE ... TEMPLATE``) from ``uam_test_template_<key>``, migrated to head once and kept on
 the server: ``<key>`` is a digest of the migration scripts and procrastinate's version, so a changed
-migration makes a new template (old ones may be dropped at any time; they are rebuilt when needed).
+migration makes a new template (old ones may be dropped at any time, after ``ALTER DATABASE ... WITH
+IS_TEMPLATE false``; they are rebuilt when needed).
 
 Tests that use the database (these fixtures, directly or through others) are marked ``db`` at
 collection, so ``pytest -m "not db and not bluesky"`` (``make check``) runs exactly the tests that need
@@ -92,10 +93,17 @@ def migrated_template() -> str:
                 conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(building)))
                 try:
                     upgrade_to_head(DatabaseSettings(url=_with_db(_admin_url(), building)).sqlalchemy_url)
+                    # no connections (so autovacuum leaves it alone and copies never find it in use)
                     conn.execute(
+                        sql.SQL("ALTER DATABASE {} WITH IS_TEMPLATE true ALLOW_CONNECTIONS false").format(
+                            sql.Identifier(building)
+                        )
+                    )
+                    _in_use_retried(
+                        conn,
                         sql.SQL("ALTER DATABASE {} RENAME TO {}").format(
                             sql.Identifier(building), sql.Identifier(name)
-                        )
+                        ),
                     )
                 finally:
                     _drop(conn, building)
@@ -112,10 +120,24 @@ def create_database(name: str) -> str:
     template = migrated_template()
     with psycopg.connect(_with_db(_admin_url(), "postgres"), autocommit=True) as conn:
         _drop(conn, name)
-        conn.execute(
-            sql.SQL("CREATE DATABASE {} TEMPLATE {}").format(sql.Identifier(name), sql.Identifier(template))
+        _in_use_retried(
+            conn,
+            sql.SQL("CREATE DATABASE {} TEMPLATE {}").format(sql.Identifier(name), sql.Identifier(template)),
         )
     return _with_db(_admin_url(), name)
+
+
+def _in_use_retried(conn: psycopg.Connection, statement: sql.Composed, tries: int = 10) -> None:
+    """Run ``statement``, again while the server says its source database is in use (a connection
+    still closing or an autovacuum worker slow to stop, on a loaded machine)."""
+    for k in range(tries):
+        try:
+            conn.execute(statement)
+            return
+        except psycopg.errors.ObjectInUse:
+            if k == tries - 1:
+                raise
+            time.sleep(1.0)
 
 
 def drop_database(name: str) -> None:
@@ -124,6 +146,10 @@ def drop_database(name: str) -> None:
 
 
 def _drop(conn: psycopg.Connection, name: str) -> None:
+    """Drop database ``name`` if it exists (a template too)."""
+    row = conn.execute("SELECT datistemplate FROM pg_database WHERE datname = %s", (name,)).fetchone()
+    if row is not None and row[0]:
+        conn.execute(sql.SQL("ALTER DATABASE {} WITH IS_TEMPLATE false").format(sql.Identifier(name)))
     conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(name)))
 
 
