@@ -242,7 +242,7 @@ class Processes:
         )
         self.procs.append(p)
         base = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # a start-up bound (imports), generous for a loaded machine
         while time.monotonic() < deadline:
             assert p.poll() is None, f"API exited: {(self.tmp / f'api-{port}.log').read_text()[-2000:]}"
             try:
