@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import Point, Polygon, box
+from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,7 +138,8 @@ def nfzs() -> list[tuple[str, str, Polygon]]:
         ("stadium-3", "Ballpark", octagon(12_000.0, 9_000.0, 330.0, 330.0)),
         ("prison-1", "State Penitentiary (L)", l_shape(-15_000.0, -9_000.0, 1_400.0, 450.0, 15.0)),
         ("prison-2", "County Jail (U)", u_shape(1_500.0, -9_500.0, 1_300.0, 1_100.0, 350.0, -10.0)),
-        ("prison-3", "Federal Detention Centre (H)", h_shape(14_000.0, 13_500.0, 1_200.0, 1_000.0, 300.0, 0.0)),
+        ("prison-3", "Federal Detention Centre (H)",
+         h_shape(14_000.0, 13_500.0, 1_200.0, 1_000.0, 300.0, 0.0)),
         ("power-plant", "Power Station (T)", t_shape(-14_500.0, 4_000.0, 1_500.0, 1_300.0, 400.0, 30.0)),
         ("harbour", "Harbour (C)", c_shape(10_200.0, 300.0, 1_600.0, 1_000.0, 80.0, 0.0)),
         ("park", "Hill Park (C)", c_shape(-3_000.0, 8_500.0, 1_200.0, 700.0, 100.0, 250.0)),
@@ -160,7 +161,9 @@ def nfzs() -> list[tuple[str, str, Polygon]]:
     return out
 
 
-def vertiports(bounds: Polygon, zones: list[Polygon], rng: np.random.Generator) -> list[tuple[str, str, Point]]:
+def vertiports(
+    bounds: Polygon, zones: list[Polygon], rng: np.random.Generator
+) -> list[tuple[str, str, Point]]:
     """60 vertiports: six on downtown street crossings, the rest sampled over the metro."""
     pitch = 700.0
     picked: list[tuple[str, str, Point]] = []
