@@ -10,7 +10,7 @@ import pytest
 
 from app.domain.airspace import load_scenario
 from app.domain.planning import Planner, PlannerParams
-from app.domain.planning.astar import REFUSED, CellMerge, Nodes, RadiusMerge
+from app.domain.planning.astar_graph import REFUSED, CellMerge, Nodes, RadiusMerge
 from tests.unit.planner_helpers import DC_PATH, check_route
 
 PAIRS = [("0", "2"), ("4", "5"), ("0", "9")]  # three of the paper's Table I routes

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from app.domain.planning.astar import angle_diff
+from app.domain.planning.astar_successors import angle_diff
 from app.domain.planning.timing import FlightTiming
 from app.domain.planning.visibility import StaticGeometry
 
