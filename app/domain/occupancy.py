@@ -4,8 +4,10 @@ An :class:`Obstacle4D` is a footprint polygon with a time range and an altitude 
 Gaussian of the aircraft position (for the probabilistic term of the paper's equations 4-5). Sources:
 committed contracts (one obstacle per OV), provisional reservations of planned routes, temporary
 constraints and foreign intents. The :class:`OccupancyIndex` files each obstacle under every time bin
-of length ``bin_s`` (the paper's t_d) its time range touches, and builds per bin, lazily, numpy arrays of
-the obstacles (bounds, times, altitudes, Gaussians) and an STRtree.
+of length ``bin_s`` (the paper's t_d) its time range touches (with an STRtree per bin, built lazily, for
+:meth:`OccupancyIndex.query_geometry`), and in a :class:`~app.domain.occupancy_grid.SpaceTimeGrid` of
+column arrays (bounds, times, altitudes, Gaussians), which the planner's time checks query: their cost
+follows the obstacles near a leg, not the size of the index.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import substring
 
+from app.domain.occupancy_grid import SpaceTimeGrid
 from app.domain.volumes import Contract
 
 if TYPE_CHECKING:  # (the planner imports this module: no import at run time)
@@ -142,7 +145,7 @@ _ARRAY_COLUMNS = tuple(f.name for f in fields(ObstacleArrays) if f.name != "obst
 class OccupancyIndex:
     """Time-binned index of :class:`Obstacle4D` grouped by owner. Not thread-safe."""
 
-    def __init__(self, bin_s: float = 60.0) -> None:
+    def __init__(self, bin_s: float = 60.0, cell_m: float = 500.0) -> None:
         if not bin_s > 0:
             raise ValueError("bin_s must be > 0")
         self.bin_s = float(bin_s)
@@ -151,8 +154,9 @@ class OccupancyIndex:
         self._bins: dict[int, set[int]] = {}
         self._long: set[int] = set()
         self._next = 0
-        self._arrays: dict[int, tuple[list[int], ObstacleArrays]] = {}
         self._trees: dict[int, tuple[list[int], shapely.STRtree]] = {}
+        self.grid = SpaceTimeGrid(self.bin_s, cell_m)  # the binned obstacles, for the planner's checks
+        self._rows: dict[str, list[int]] = {}  # owner -> its rows in the grid
         self.version = 0
 
     # ------------------------------------------------------------------ mutation
@@ -169,6 +173,7 @@ class OccupancyIndex:
         new = list(obstacles)
         self.remove(owner)
         ids = []
+        binned = []
         for o in new:
             oid = self._next
             self._next += 1
@@ -177,15 +182,16 @@ class OccupancyIndex:
             rng = self._bin_range(o.time_start, o.time_end)
             if rng is None:
                 self._long.add(oid)
-                self._arrays.clear()
                 self._trees.clear()
                 continue
+            binned.append(o)
             for b in rng:
                 self._bins.setdefault(b, set()).add(oid)
-                self._arrays.pop(b, None)
                 self._trees.pop(b, None)
         if ids:
             self._by_owner[owner] = ids
+        if binned:
+            self._rows[owner] = self.grid.insert(ObstacleArrays.build(binned))
         self.version += 1
 
     def remove(self, owner: str) -> None:
@@ -193,11 +199,11 @@ class OccupancyIndex:
         ids = self._by_owner.pop(owner, None)
         if not ids:
             return
+        self.grid.delete(self._rows.pop(owner, []))
         for oid in ids:
             o = self._obs.pop(oid)
             if oid in self._long:
                 self._long.discard(oid)
-                self._arrays.clear()
                 self._trees.clear()
                 continue
             for b in self._bin_range(o.time_start, o.time_end) or ():
@@ -206,7 +212,6 @@ class OccupancyIndex:
                     members.discard(oid)
                     if not members:
                         del self._bins[b]
-                self._arrays.pop(b, None)
                 self._trees.pop(b, None)
         self.version += 1
 
@@ -287,15 +292,6 @@ class OccupancyIndex:
             ids = sorted(self._bins[b])
             cached = (ids, shapely.STRtree([self._obs[i].footprint for i in ids]))
             self._trees[b] = cached
-        return cached
-
-    def bin_entries(self, b: int) -> tuple[list[int], ObstacleArrays]:
-        """(obstacle ids, column arrays) of time bin ``b``; ids identify obstacles across bins."""
-        cached = self._arrays.get(b)
-        if cached is None:
-            ids = sorted(self._bins.get(b, ()))
-            cached = (ids, ObstacleArrays.build([self._obs[i] for i in ids]))
-            self._arrays[b] = cached
         return cached
 
     def bins_of(self, t0: float, t1: float) -> list[int]:

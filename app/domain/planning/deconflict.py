@@ -16,13 +16,14 @@ scale depends on the covariance's determinant) makes beta independent of the vol
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import shapely
 
 from app.domain.airspace import NoFlyZone
 from app.domain.occupancy import Obstacle4D, ObstacleArrays, OccupancyIndex
+from app.domain.occupancy_grid import SpaceTimeGrid
 
 
 class TimeChecker:
@@ -47,30 +48,14 @@ class TimeChecker:
             fixed.append((ObstacleArrays.build(nfz_obstacles), self.clear))
         if self.occupancy is not None and self.occupancy.long_obstacles():
             fixed.append((ObstacleArrays.build(self.occupancy.long_obstacles()), self.sep))
-        self._fixed = [(arr.take(np.nonzero(self._alt_ok(arr))[0]), d) for arr, d in fixed]
-        self._windows: dict[tuple[int, ...], ObstacleArrays] = {}
+        self._fixed = []  # (columns, required distance, owners by row)
+        for arr, d in fixed:
+            kept = arr.take(np.nonzero(self._alt_ok(arr))[0])
+            self._fixed.append((kept, d, np.array([o.owner for o in kept.obstacles], dtype=object)))
 
     @property
     def empty(self) -> bool:
         return self.occupancy is None and not self._fixed
-
-    def _sets(self, t0: float, t1: float) -> Iterator[tuple[ObstacleArrays, float]]:
-        yield from self._fixed
-        if self.occupancy is not None:
-            bins = tuple(self.occupancy.bins_of(t0, t1))
-            if not bins:
-                return
-            arr = self._windows.get(bins)
-            if arr is None:  # the bins' obstacles, de-duplicated and altitude-filtered, once per bin range
-                entries = [self.occupancy.bin_entries(b) for b in bins]
-                ids = np.concatenate([np.asarray(e[0], dtype=np.int64) for e in entries])
-                both = ObstacleArrays.concat([e[1] for e in entries])
-                _, first = np.unique(ids, return_index=True)
-                keep = np.sort(first)
-                keep = keep[self._alt_ok(both)[keep]]
-                arr = both.take(keep)
-                self._windows[bins] = arr
-            yield arr, self.sep
 
     def _alt_ok(self, arr: ObstacleArrays) -> np.ndarray:
         if self.alt is None:
@@ -82,7 +67,9 @@ class TimeChecker:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(valid (m,), delta (m,)) for connections p[i] -> q[i] flown within [w0[i], w1[i]].
 
-        With ``owners`` a list, the owners of blocking obstacles are appended to it.
+        With ``owners`` a list, the owners of blocking obstacles are appended to it. The few fixed
+        obstacles (time-windowed NFZs, unbinned ones) are screened against every connection; the binned
+        occupancy only in the pairs its space-time grid returns (the same screens, fewer candidates).
         """
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         q = np.asarray(q, dtype=float).reshape(-1, 2)
@@ -95,45 +82,77 @@ class TimeChecker:
             return valid, delta
         lo = np.minimum(p, q)
         hi = np.maximum(p, q)
-        lines = None
-        for arr, req in self._sets(float(w0.min()), float(w1.max())):
+        lines = shapely.linestrings(np.stack([p, q], axis=1))
+        for arr, req, who in self._fixed:
             if not len(arr):
                 continue
-            timeok = (arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None])
-            if not timeok.any():
-                continue
-            b = arr.bounds
-            near = (
-                timeok
-                & (lo[:, None, 0] - req <= b[None, :, 2])
-                & (hi[:, None, 0] + req >= b[None, :, 0])
-                & (lo[:, None, 1] - req <= b[None, :, 3])
-                & (hi[:, None, 1] + req >= b[None, :, 1])
-            )
-            ii, jj = np.nonzero(near)
-            if len(ii):
-                if lines is None:
-                    lines = shapely.linestrings(np.stack([p, q], axis=1))
-                d = shapely.distance(lines[ii], arr.geoms[jj])
-                bad = (d < req) | (d <= 0.0)
-                if bad.any():
-                    valid[ii[bad]] = False
-                    if owners is not None:
-                        owners.extend(arr.obstacles[j].owner for j in jj[bad])
-            if self.with_delta and arr.gauss.any():
-                g = timeok & arr.gauss[None]
-                r = arr.reach
-                g &= (
-                    (lo[:, None, 0] - r[None] <= arr.mean[None, :, 0])
-                    & (hi[:, None, 0] + r[None] >= arr.mean[None, :, 0])
-                    & (lo[:, None, 1] - r[None] <= arr.mean[None, :, 1])
-                    & (hi[:, None, 1] + r[None] >= arr.mean[None, :, 1])
-                )
-                ii, jj = np.nonzero(g)
-                if len(ii):
-                    dens = peak_normalised_density(p[ii], q[ii], arr.mean[jj], arr.icov[jj])
-                    np.maximum.at(delta, ii, dens)
+            ii, jj = np.nonzero((arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]))
+            _screen(p, q, lo, hi, lines, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
+        if self.occupancy is not None and len(self.occupancy.grid):
+            grid = self.occupancy.grid
+            ii, rr = grid.pairs(lo, hi, w0, w1, self.sep)
+            keep = (grid.t0[rr] <= w1[ii]) & (w0[ii] <= grid.t1[rr])
+            if self.alt is not None:
+                keep &= (grid.alt_lo[rr] <= self.alt[1]) & (self.alt[0] <= grid.alt_hi[rr])
+            ii, rr = ii[keep], rr[keep]
+            sep = self.sep
+            wd = self.with_delta
+            _screen(p, q, lo, hi, lines, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
         return valid, delta
+
+
+def _screen(
+    p: np.ndarray,
+    q: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lines: np.ndarray,
+    ii: np.ndarray,
+    jj: np.ndarray,
+    cols: ObstacleArrays | SpaceTimeGrid,
+    who: np.ndarray,
+    req: float,
+    valid: np.ndarray,
+    delta: np.ndarray,
+    owners: list | None,
+    with_delta: bool,
+) -> None:
+    """Screen the (connection ii[k], obstacle jj[k]) pairs that overlap in time and altitude: a
+    connection is invalid when it passes within ``req`` metres of the footprint (bounding boxes first,
+    then the exact distance); ``delta`` is raised to the peak-normalised density of the Gaussians within
+    their 6-sigma reach. ``cols``: the obstacles' columns, ``who`` their owners (by row)."""
+    if not len(ii):
+        return
+    b = cols.bounds[jj]
+    near = (
+        (lo[ii, 0] - req <= b[:, 2])
+        & (hi[ii, 0] + req >= b[:, 0])
+        & (lo[ii, 1] - req <= b[:, 3])
+        & (hi[ii, 1] + req >= b[:, 1])
+    )
+    ni, nj = ii[near], jj[near]
+    if len(ni):
+        d = shapely.distance(lines[ni], cols.geoms[nj])
+        bad = (d < req) | (d <= 0.0)
+        if bad.any():
+            valid[ni[bad]] = False
+            if owners is not None:
+                owners.extend(who[nj[bad]].tolist())
+    if with_delta:
+        g = cols.gauss[jj]
+        if g.any():
+            gi, gj = ii[g], jj[g]
+            r, mu = cols.reach[gj], cols.mean[gj]
+            g2 = (
+                (lo[gi, 0] - r <= mu[:, 0])
+                & (hi[gi, 0] + r >= mu[:, 0])
+                & (lo[gi, 1] - r <= mu[:, 1])
+                & (hi[gi, 1] + r >= mu[:, 1])
+            )
+            gi, gj = gi[g2], gj[g2]
+            if len(gi):
+                dens = peak_normalised_density(p[gi], q[gi], cols.mean[gj], cols.icov[gj])
+                np.maximum.at(delta, gi, dens)
 
 
 def peak_normalised_density(p: np.ndarray, q: np.ndarray, mean: np.ndarray, icov: np.ndarray) -> np.ndarray:
