@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 import uuid
 from dataclasses import asdict, dataclass, replace
@@ -28,6 +29,8 @@ from app.services.records.operations import (
 )
 
 Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
+
+log = logging.getLogger(__name__)
 
 
 def resolve_endpoint(airspace: Airspace, ep: Endpoint, which: str) -> Resolved:
@@ -122,11 +125,20 @@ def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
 
 
 def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
-    """The planned route, or the NoRoute saying why there is none."""
+    """The planned route, or the NoRoute saying why there is none. Logs the planning time (INFO
+    ``plan_ms=``, read by ``benchmarks/metro_day.py``)."""
+    t0 = time.perf_counter()
     try:
-        return plan(ctx, req)
+        found: Route | NoRoute = plan(ctx, req)
     except NoRoute as exc:
-        return exc
+        found = exc
+    log.info(
+        "plan_ms=%.1f live=%d %s",
+        1000.0 * (time.perf_counter() - t0),
+        len(ctx.view.index.owners()),
+        "planned" if isinstance(found, Route) else "no route",
+    )
+    return found
 
 
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:

@@ -1,0 +1,214 @@
+"""Plan time against a filling metro airspace: 0 / 300 / 1000 / 3000 live flights (in process, no service).
+
+Run: ``python benchmarks/metro_load.py [--checkpoints 0,300,1000,3000] [--probes 40] [--rate 2.78]``
+
+Traffic as in ``benchmarks/metro_day.py``, on a simulated clock: intents arrive at ``--rate`` a second
+between random vertiport pairs of ``scenarios/metro.geojson`` more than 3 km apart, departures 3-12
+minutes ahead in a 5-minute window, cruise 18-30 m/s, the service's planner settings (10-s corridor
+windows, 54-m corridor half-width). Each is scheduled (``schedule()``, as ``POST /operations`` does)
+against the index and, if planned, holds its provisional corridor (one obstacle per 10-s window, as the
+service stores it), with a Gaussian at each piece's centre (sigma 15 m, standing in for the accepted
+contracts' ellipses) until it has landed. A flight is *live* from its planning to its latest arrival.
+
+At each checkpoint (that many live flights) the same ``--probes`` requests (fixed pairs, speeds and
+departure offsets from the simulated now) are scheduled and not committed; the table gives their
+schedule() time p50 / p95 / max and how many found a route.
+
+``--save DIR`` writes each checkpoint's state (obstacles, clock) to DIR; ``--states DIR`` probes saved
+states instead of loading traffic (so that two checkouts probe identical airspaces: run it with
+``--code OTHER_CHECKOUT`` to import ``app`` from there). ``--profile N`` prints the cProfile top N of
+the probes at the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import math
+import os
+import pickle
+import pstats
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+METRO = ROOT / "scenarios" / "metro.geojson"
+T0 = 1_767_261_600.0  # 2026-01-01T10:00:00Z, a simulated clock (the planner never reads the wall clock)
+BAND = (60.0, 120.0)
+
+
+def pct(xs: list[float], q: float) -> float:
+    return float(np.percentile(xs, q)) if xs else float("nan")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoints", default="0,300,1000,3000")
+    ap.add_argument("--probes", type=int, default=40)
+    ap.add_argument("--rate", type=float, default=2.78, help="intents a second (simulated)")
+    ap.add_argument("--seed", type=int, default=22)
+    ap.add_argument("--save", help="write each checkpoint's state to this directory")
+    ap.add_argument("--states", help="probe the states saved in this directory (no traffic)")
+    ap.add_argument("--code", help="import app from this checkout instead of this one")
+    ap.add_argument("--profile", type=int, default=0, help="cProfile top N at the last checkpoint")
+    args = ap.parse_args()
+    sys.path.insert(0, str(Path(args.code).resolve() if args.code else ROOT))
+
+    from app.domain.airspace import load_scenario
+    from app.domain.occupancy import Obstacle4D, OccupancyIndex
+    from app.domain.planning import NoRoute, Planner, PlannerParams, schedule
+
+    airspace = load_scenario(METRO)
+    params = PlannerParams(
+        separation_m=54.0,
+        along_track_tolerance_m=30.0,
+        window_s=10.0,
+        window_margin_s=2.0,
+        arrival_tail_s=5.0,
+    )
+    planner = Planner(airspace, params)
+    vp = airspace.vertiports
+    ids = sorted(vp)
+    far = [(a, b) for a in ids for b in ids if a != b and math.dist(vp[a].xy, vp[b].xy) > 3000.0]
+    rng = np.random.default_rng(args.seed)
+
+    def request(r: np.random.Generator) -> tuple[str, str, float, float]:
+        a, b = far[int(r.integers(len(far)))]
+        return a, b, float(r.uniform(180.0, 720.0)), float(r.uniform(18.0, 30.0))
+
+    prng = np.random.default_rng(args.seed + 1)
+    probes = [request(prng) for _ in range(args.probes)]
+    checkpoints = sorted(int(c) for c in args.checkpoints.split(","))
+
+    def with_gauss(obs: list[Obstacle4D]) -> list[Obstacle4D]:
+        out = []
+        for o in obs:
+            c = o.footprint.centroid
+            out.append(
+                Obstacle4D(
+                    o.owner, o.footprint, o.time_start, o.time_end, o.altitude_lower_m,
+                    o.altitude_upper_m, (c.x, c.y), ((225.0, 0.0), (0.0, 225.0)),
+                )
+            )  # fmt: skip
+        return out
+
+    def run_probes(index: OccupancyIndex, now: float) -> dict:
+        times, found = [], 0
+        for a, b, lead, v in probes:
+            dep = now + lead
+            t = time.perf_counter()
+            try:
+                schedule(
+                    planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
+                )
+                found += 1
+            except NoRoute:
+                pass
+            times.append(time.perf_counter() - t)
+        return {"p50": pct(times, 50), "p95": pct(times, 95), "max": max(times), "found": found}
+
+    for a, b, _, _ in probes:  # warm the per-goal tables, so that every checkpoint compares like with like
+        planner.plan(vp[a].xy, vp[b].xy, T0, 20.0)
+
+    results: dict[int, dict] = {}
+    load_stats = {"intents": 0, "planned": 0, "sched_s": []}
+
+    def checkpoint(n: int, index: OccupancyIndex, now: float, live: int) -> None:
+        prof = cProfile.Profile() if args.profile and n == checkpoints[-1] else None
+        if prof:
+            prof.enable()
+        r = run_probes(index, now)
+        if prof:
+            prof.disable()
+        r.update(live=live, obstacles=len(index))
+        results[n] = r
+        print(
+            f"  {live:5d} live, {len(index):7d} obstacles: p50 {r['p50'] * 1e3:7.1f} ms, "
+            f"p95 {r['p95'] * 1e3:7.1f} ms, {r['found']}/{len(probes)} found",
+            flush=True,
+        )
+        if prof:
+            pstats.Stats(prof).sort_stats("cumulative").print_stats(args.profile)
+        if args.save:
+            Path(args.save).mkdir(parents=True, exist_ok=True)
+            with open(Path(args.save) / f"state-{n}.pkl", "wb") as f:
+                pickle.dump({"now": now, "live": live, "obstacles": index.obstacles()}, f)
+
+    if args.states:
+        for n in checkpoints:
+            with open(Path(args.states) / f"state-{n}.pkl", "rb") as f:
+                st = pickle.load(f)
+            index = OccupancyIndex(bin_s=60.0)
+            by_owner: dict[str, list] = {}
+            for o in st["obstacles"]:
+                by_owner.setdefault(o.owner, []).append(o)
+            for owner, obs in by_owner.items():
+                index.add(owner, obs)
+            checkpoint(n, index, st["now"], st["live"])
+    else:
+        index = OccupancyIndex(bin_s=60.0)
+        ends: dict[str, float] = {}
+        now = T0
+        k = 0
+        pending = list(checkpoints)
+        wall = time.perf_counter()
+        while pending:
+            for owner in [o for o, e in ends.items() if e < now]:
+                index.remove(owner)
+                del ends[owner]
+            while pending and len(ends) >= pending[0]:
+                checkpoint(pending.pop(0), index, now, len(ends))
+            if not pending:
+                break
+            a, b, lead, v = request(rng)
+            dep = now + lead
+            load_stats["intents"] += 1
+            t = time.perf_counter()
+            try:
+                route = schedule(
+                    planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
+                )
+                owner = f"op-{k}"
+                k += 1
+                index.add(owner, with_gauss(planner.corridor(owner, route, BAND)))
+                ends[owner] = float(route.eta_late[-1]) + params.arrival_tail_s
+                load_stats["planned"] += 1
+            except NoRoute:
+                pass
+            load_stats["sched_s"].append(time.perf_counter() - t)
+            now += 1.0 / args.rate
+            if load_stats["intents"] % 500 == 0:
+                s = load_stats["sched_s"][-500:]
+                print(
+                    f"    loading: {load_stats['intents']} intents, {len(ends)} live, last 500 p50 "
+                    f"{pct(s, 50) * 1e3:.0f} ms p95 {pct(s, 95) * 1e3:.0f} ms, "
+                    f"{time.perf_counter() - wall:.0f} s wall",
+                    flush=True,
+                )
+
+    print()
+    print(
+        f"Metro plan load ({airspace.name}: {len(vp)} vertiports, {len(airspace.nfzs)} NFZs), code "
+        f"{args.code or ROOT}, load average {os.getloadavg()[0]:.2f} (shared machine)"
+    )
+    if not args.states:
+        s = load_stats["sched_s"]
+        print(
+            f"loading: {load_stats['intents']} intents, {load_stats['planned']} planned, schedule() p50 "
+            f"{pct(s, 50) * 1e3:.1f} ms p95 {pct(s, 95) * 1e3:.1f} ms"
+        )
+    print(f"{'live':>6} {'obstacles':>9} {'p50 ms':>8} {'p95 ms':>8} {'max ms':>8} {'found':>7}")
+    for n in sorted(results):
+        r = results[n]
+        print(
+            f"{r['live']:6d} {r['obstacles']:9d} {r['p50'] * 1e3:8.1f} {r['p95'] * 1e3:8.1f} "
+            f"{r['max'] * 1e3:8.1f} {r['found']:3d}/{len(probes)}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
