@@ -25,6 +25,7 @@ if TYPE_CHECKING:  # (occupancy imports this module)
 
 _COORD = 2048  # cell coordinates are clamped to [-_COORD, _COORD) (at 500 m cells: +-1,024 km)
 _SHIFT = 4096
+_UNION_KEYS = 12  # a query whose boxes' union covers at most this many keys pairs every box with it
 #: the column arrays (name, per-row shape, dtype)
 _COLUMNS: tuple[tuple[str, tuple[int, ...], type], ...] = (
     ("bounds", (4,), float),
@@ -164,6 +165,9 @@ class SpaceTimeGrid:
         with every box."""
         m = len(lo)
         c, bs = self.cell_m, self.bin_s
+        fast = self._pairs_in_union(lo, hi, w0, w1, pad)
+        if fast is not None:
+            return fast
         x0 = np.clip(np.floor((lo[:, 0] - pad) / c), -_COORD, _COORD - 1).astype(np.int64)
         y0 = np.clip(np.floor((lo[:, 1] - pad) / c), -_COORD, _COORD - 1).astype(np.int64)
         x1 = np.clip(np.floor((hi[:, 0] + pad) / c), -_COORD, _COORD - 1).astype(np.int64)
@@ -202,6 +206,35 @@ class SpaceTimeGrid:
         bi, ri = np.concatenate(parts_box), np.concatenate(parts_row)
         code = np.unique(bi * len(self.t0) + ri)
         return code // len(self.t0), code % len(self.t0)
+
+    def _pairs_in_union(
+        self, lo: np.ndarray, hi: np.ndarray, w0: np.ndarray, w1: np.ndarray, pad: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The pairs of every box with every row filed under the cells of the boxes' union, when that
+        union is a few cells (the legs of one A* expansion, all near one node); else None."""
+        c, bs = self.cell_m, self.bin_s
+        x0 = _clamp(math.floor((float(lo[:, 0].min()) - pad) / c))
+        y0 = _clamp(math.floor((float(lo[:, 1].min()) - pad) / c))
+        x1 = _clamp(math.floor((float(hi[:, 0].max()) + pad) / c))
+        y1 = _clamp(math.floor((float(hi[:, 1].max()) + pad) / c))
+        b0, b1 = math.floor(float(w0.min()) / bs), math.floor(float(w1.max()) / bs)
+        if (x1 - x0 + 1) * (y1 - y0 + 1) * (b1 - b0 + 1) > _UNION_KEYS:
+            return None
+        found = []
+        for b in range(b0, b1 + 1):
+            for cx in range(x0, x1 + 1):
+                for cy in range(y0, y1 + 1):
+                    rows = self._members((b * _SHIFT + cx + _COORD) * _SHIFT + cy + _COORD)
+                    if rows is not None:
+                        found.append(rows)
+        if len(self._wide_rows):
+            found.append(self._wide_rows)
+        m = len(lo)
+        if not found:
+            empty = np.zeros(0, dtype=np.int64)
+            return empty, empty
+        rows = np.unique(np.concatenate(found)) if len(found) > 1 else found[0]
+        return np.repeat(np.arange(m), len(rows)), np.tile(rows, m)
 
 
 def reach_boxes(bounds: np.ndarray, gauss: np.ndarray, mean: np.ndarray, reach: np.ndarray) -> np.ndarray:

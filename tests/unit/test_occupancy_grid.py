@@ -104,6 +104,19 @@ def test_grid_checks_match_brute_force_through_adds_and_removes():
     assert set(owners) == ref_blockers
     assert (delta > 0).any()
 
+    # the legs of one expansion (all near one node): the union fast path
+    for _ in range(40):
+        node = rng.uniform(-3000, 3000, size=2)
+        ang = rng.uniform(0, 2 * math.pi, size=8)
+        pn = np.repeat(node[None], 8, axis=0)
+        qn = pn + 300.0 * np.column_stack([np.cos(ang), np.sin(ang)])
+        t = float(rng.uniform(0, 1000))
+        w0n, w1n = np.full(8, t), np.full(8, t + 14.0)
+        got = checker.check(pn, qn, w0n, w1n)
+        ref = _brute(live, pn, qn, w0n, w1n, band)
+        np.testing.assert_array_equal(got[0], ref[0])
+        np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-12)
+
 
 def test_wide_obstacles_pair_with_every_query():
     index = OccupancyIndex(bin_s=60.0, cell_m=500.0)

@@ -82,12 +82,11 @@ class TimeChecker:
             return valid, delta
         lo = np.minimum(p, q)
         hi = np.maximum(p, q)
-        lines = shapely.linestrings(np.stack([p, q], axis=1))
         for arr, req, who in self._fixed:
             if not len(arr):
                 continue
             ii, jj = np.nonzero((arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]))
-            _screen(p, q, lo, hi, lines, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
+            _screen(p, q, lo, hi, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
         if self.occupancy is not None and len(self.occupancy.grid):
             grid = self.occupancy.grid
             ii, rr = grid.pairs(lo, hi, w0, w1, self.sep)
@@ -97,7 +96,7 @@ class TimeChecker:
             ii, rr = ii[keep], rr[keep]
             sep = self.sep
             wd = self.with_delta
-            _screen(p, q, lo, hi, lines, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
+            _screen(p, q, lo, hi, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
         return valid, delta
 
 
@@ -106,7 +105,6 @@ def _screen(
     q: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
-    lines: np.ndarray,
     ii: np.ndarray,
     jj: np.ndarray,
     cols: ObstacleArrays | SpaceTimeGrid,
@@ -132,7 +130,7 @@ def _screen(
     )
     ni, nj = ii[near], jj[near]
     if len(ni):
-        d = shapely.distance(lines[ni], cols.geoms[nj])
+        d = shapely.distance(shapely.linestrings(np.stack([p[ni], q[ni]], axis=1)), cols.geoms[nj])
         bad = (d < req) | (d <= 0.0)
         if bad.any():
             valid[ni[bad]] = False
