@@ -54,6 +54,7 @@ def main() -> int:
     ap.add_argument("--states", help="probe the states saved in this directory (no traffic)")
     ap.add_argument("--code", help="import app from this checkout instead of this one")
     ap.add_argument("--profile", type=int, default=0, help="cProfile top N at the last checkpoint")
+    ap.add_argument("--routes", action="store_true", help="print each probe's departure and length")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(args.code).resolve() if args.code else ROOT))
 
@@ -96,18 +97,21 @@ def main() -> int:
         return out
 
     def run_probes(index: OccupancyIndex, now: float) -> dict:
-        times, found = [], 0
+        times, found, routes = [], 0, []
         for a, b, lead, v in probes:
             dep = now + lead
             t = time.perf_counter()
             try:
-                schedule(
+                r = schedule(
                     planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
                 )
                 found += 1
+                routes.append(f"{r.departure - now:.0f}s/{r.length_m:.1f}m")
             except NoRoute:
-                pass
+                routes.append("none")
             times.append(time.perf_counter() - t)
+        if args.routes:
+            print("    routes (departure after now / length):", " ".join(routes))
         return {"p50": pct(times, 50), "p95": pct(times, 95), "max": max(times), "found": found}
 
     for a, b, _, _ in probes:  # warm the per-goal tables, so that every checkpoint compares like with like

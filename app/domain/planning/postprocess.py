@@ -66,6 +66,13 @@ def rope_pull(
             js = np.arange(n - 1, i + 1, -1)
             if len(js):
                 vis = geom.segments_clear(np.repeat(pts[i : i + 1], len(js), axis=0), pts[js])
+                first_ok = None  # the shortcut legs i -> j alone, all checked in one call
+                if timing is not None and vis.any():
+                    cand = js[vis]
+                    reach = dist_i + np.hypot(pts[cand, 0] - pts[i, 0], pts[cand, 1] - pts[i, 1])
+                    src = np.repeat(pts[i : i + 1], len(cand), axis=0)
+                    ok, _ = timing.check_legs(src, pts[cand], np.full(len(cand), dist_i), reach)
+                    first_ok = dict(zip(cand.tolist(), ok.tolist(), strict=True))
                 for j in js[vis]:
                     ang = math.atan2(pts[j, 1] - pts[i, 1], pts[j, 0] - pts[i, 0])
                     if heading_in is not None and abs(angle_diff(ang, heading_in)) > tol:
@@ -74,8 +81,13 @@ def rope_pull(
                         nxt = math.atan2(pts[j + 1, 1] - pts[j, 1], pts[j + 1, 0] - pts[j, 0])
                         if abs(angle_diff(nxt, ang)) > tol:
                             continue
-                    if timing is not None and not legs_ok(
-                        np.vstack([pts[i : i + 1], pts[j:]]), dist_i, timing
+                    if (
+                        timing is not None
+                        and not (
+                            first_ok is not None
+                            and first_ok[int(j)]  # the shortcut leg alone first: cheap, and necessary
+                            and legs_ok(np.vstack([pts[i : i + 1], pts[j:]]), dist_i, timing)
+                        )
                     ):
                         continue
                     if weighted is not None:
