@@ -97,9 +97,10 @@ def main() -> int:
         return out
 
     def run_probes(index: OccupancyIndex, now: float) -> dict:
-        times, found, routes = [], 0, []
+        times, cpu, found, routes = [], [], 0, []
         for a, b, lead, v in probes:
             dep = now + lead
+            c = time.process_time()
             t = time.perf_counter()
             try:
                 r = schedule(
@@ -110,9 +111,17 @@ def main() -> int:
             except NoRoute:
                 routes.append("none")
             times.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
         if args.routes:
             print("    routes (departure after now / length):", " ".join(routes))
-        return {"p50": pct(times, 50), "p95": pct(times, 95), "max": max(times), "found": found}
+        return {
+            "p50": pct(times, 50),
+            "p95": pct(times, 95),
+            "max": max(times),
+            "cpu50": pct(cpu, 50),
+            "cpu95": pct(cpu, 95),
+            "found": found,
+        }
 
     for a, b, _, _ in probes:  # warm the per-goal tables, so that every checkpoint compares like with like
         planner.plan(vp[a].xy, vp[b].xy, T0, 20.0)
@@ -131,7 +140,8 @@ def main() -> int:
         results[n] = r
         print(
             f"  {live:5d} live, {len(index):7d} obstacles: p50 {r['p50'] * 1e3:7.1f} ms, "
-            f"p95 {r['p95'] * 1e3:7.1f} ms, {r['found']}/{len(probes)} found",
+            f"p95 {r['p95'] * 1e3:7.1f} ms (CPU p50 {r['cpu50'] * 1e3:.1f}, p95 {r['cpu95'] * 1e3:.1f} ms), "
+            f"{r['found']}/{len(probes)} found",
             flush=True,
         )
         if prof:
@@ -204,13 +214,18 @@ def main() -> int:
             f"loading: {load_stats['intents']} intents, {load_stats['planned']} planned, schedule() p50 "
             f"{pct(s, 50) * 1e3:.1f} ms p95 {pct(s, 95) * 1e3:.1f} ms"
         )
-    print(f"{'live':>6} {'obstacles':>9} {'p50 ms':>8} {'p95 ms':>8} {'max ms':>8} {'found':>7}")
+    print(
+        f"{'live':>6} {'obstacles':>9} {'p50 ms':>8} {'p95 ms':>8} {'max ms':>8} {'CPU p50':>8} "
+        f"{'CPU p95':>8} {'found':>7}"
+    )
     for n in sorted(results):
         r = results[n]
         print(
             f"{r['live']:6d} {r['obstacles']:9d} {r['p50'] * 1e3:8.1f} {r['p95'] * 1e3:8.1f} "
-            f"{r['max'] * 1e3:8.1f} {r['found']:3d}/{len(probes)}"
+            f"{r['max'] * 1e3:8.1f} {r['cpu50'] * 1e3:8.1f} {r['cpu95'] * 1e3:8.1f} "
+            f"{r['found']:3d}/{len(probes)}"
         )
+    print("(schedule() per probe: wall ms, and CPU ms of this process; the scheduler's budget is wall time)")
     return 0
 
 
