@@ -300,6 +300,17 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
     print(head, flush=True)
     k = 0
     done_offering = False
+    stop = threading.Event()
+
+    def poller() -> None:  # its own thread: a slow API must not delay the offers
+        with httpx.Client(base_url=svc.base, timeout=120) as h:
+            while not stop.is_set():
+                with contextlib.suppress(httpx.HTTPError, ValueError):
+                    poll(h, run)
+                stop.wait(3.0)
+
+    polling = threading.Thread(target=poller, daemon=True)
+    polling.start()
     while True:
         now = time.monotonic()
         while k < n and start + k / args.rate <= now:
@@ -321,8 +332,6 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
         if now >= next_row or (k >= n and not done_offering):
             if k >= n:
                 done_offering = True
-            with contextlib.suppress(httpx.HTTPError, ValueError):
-                poll(http, run)
             plans, log_off = plan_times(svc, log_off)
             row_no += 1
             print(row(run, svc, stats, plans, last_row_t, now, start), flush=True)
@@ -334,11 +343,14 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
     pool.shutdown(wait=True)
     deadline = time.monotonic() + args.drain_s
     while time.monotonic() < deadline:
-        with contextlib.suppress(httpx.HTTPError, ValueError):
-            poll(http, run)
-        if not any(r.get("state") == "Planned" for r in run.ops.values()):
-            break
+        with run.lock:
+            if not any(r.get("state") == "Planned" for r in run.ops.values()):
+                break
         time.sleep(2.0)
+    stop.set()
+    polling.join(timeout=130)
+    with contextlib.suppress(httpx.HTTPError, ValueError):
+        poll(http, run)
     plans, log_off = plan_times(svc, log_off)
     print(row(run, svc, stats, plans, last_row_t, time.monotonic(), start) + "  (drain)", flush=True)
     return summary(args, http, run, scenario, plane, fault_log)
