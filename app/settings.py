@@ -187,6 +187,9 @@ class ConformanceSettings(BaseSettings):
     activate_before_s: float = Field(600.0, ge=0, description="activation opens this long before departure")
     activate_after_s: float = Field(300.0, ge=0, description="... and closes this long after it")
     max_gap_s: float = Field(10.0, gt=0, description="an Activated flight silent this long is Nonconforming")
+    departure_grace_s: float = Field(
+        10.0, ge=0, description="in the take-off disc this long after the departure: then not departed"
+    )
     contingent_after_s: float = Field(60.0, gt=0, description="continuous non-conformance -> Contingent")
     lateral_slack_m: float = Field(5.0, ge=0, description="least horizontal slack (or the report's accuracy)")
     vertical_slack_m: float = Field(5.0, ge=0, description="least vertical slack (or the report's accuracy)")

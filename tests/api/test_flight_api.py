@@ -142,7 +142,8 @@ def test_a_deviation_is_nonconforming_with_off_nominal_volumes_then_back_to_acti
     op = activate(client, auth, accepted(client, auth, c))
     dep = parse(op["departure"])
     assert post(client, auth, op, [nominal(op, dep + k) for k in range(10)]).json()["state"] == "Activated"
-    r = post(client, auth, op, [nominal(op, dep + 10, north_m=150.0)]).json()
+    # 150 m south: the route heads south, so north would put it back on its pad (in the grace)
+    r = post(client, auth, op, [nominal(op, dep + 10, north_m=-150.0)]).json()
     assert r["state"] == "Nonconforming"
     assert {v["kind"] for v in r["violations"]} & {"outside_volume", "schedule"}
     # published to peers with its off-nominal volume around the aircraft
@@ -156,7 +157,7 @@ def test_a_deviation_is_nonconforming_with_off_nominal_volumes_then_back_to_acti
 
     off = oi.details.off_nominal_volumes[0]
     ring = Polygon([(v.lng, v.lat) for v in off.volume.outline_polygon.vertices])
-    p = nominal(op, dep + 10, north_m=150.0)
+    p = nominal(op, dep + 10, north_m=-150.0)
     assert ring.contains(Point(p["lon"], p["lat"]))
     # the planner sees it at once: an obstacle of this operation in the airspace view
     with c.ctx.uow() as uow:
@@ -277,6 +278,64 @@ def test_a_silent_flight_becomes_nonconforming_then_contingent(env):
     with c.ctx.uow() as uow:
         after = uow.volumes.of(uuid.UUID(op["id"]), VolumeKind.OFF_NOMINAL)
     assert after[0].time_end > before[0].time_end and after[0].footprint.area > before[0].footprint.area
+
+
+def _on_pad(op: dict, t: float) -> dict:
+    """A report of the aircraft waiting at its origin at time t."""
+    return {**nominal(op, parse(op["departure"])), "time": iso(t), "ground_speed_mps": 0.0}
+
+
+def test_a_silent_flight_on_the_pad_is_nonconforming_at_departure_plus_max_gap_not_before(env):
+    client, auth, c = env
+    from app.services.flight.gap_monitor import check_silent
+
+    op = activate(client, auth, accepted(client, auth, c))  # departs in about 120 s
+    dep = parse(op["departure"])
+    for now in (dep - 60.0, dep, dep + 10.0):  # 60 s, 120 s, 130 s after the activation: on the pad
+        assert check_silent(c.ctx, now=now) == 0
+    assert client.get(f"/operations/{op['id']}", headers=hdr(auth, "alice")).json()["state"] == "Activated"
+    assert check_silent(c.ctx, now=dep + 11.0) == 1  # CONFORMANCE_MAX_GAP_S = 10 after the departure
+    events = client.get(f"/operations/{op['id']}/events", headers=hdr(auth, "alice")).json()["events"]
+    change = [e["payload"] for e in events if e["kind"] == "state"][-1]
+    assert change["to"] == "Nonconforming" and "since the departure" in change["reason"]
+    [gap] = [v for e in events if e["kind"] == "conformance" for v in e["payload"]["violations"]]
+    assert gap["kind"] == "gap" and gap["phase"] == "pad"
+
+
+def test_pad_reports_conform_and_a_flight_that_never_takes_off_is_not_departed(env):
+    client, auth, c = env
+    op = activate(client, auth, accepted(client, auth, c))
+    dep = parse(op["departure"])
+    r = post(client, auth, op, [_on_pad(op, dep - 20.0 + k) for k in range(20)]).json()
+    assert r["state"] == "Activated" and r["violations"] == []  # before any OV is valid
+    r = post(client, auth, op, [_on_pad(op, dep + k) for k in range(11)]).json()
+    assert r["state"] == "Activated"  # in the take-off disc within CONFORMANCE_DEPARTURE_GRACE_S
+    r = post(client, auth, op, [_on_pad(op, dep + 11.0)]).json()
+    assert r["state"] == "Nonconforming"
+    assert [v["kind"] for v in r["violations"]] == ["not_departed"]
+    events = client.get(f"/operations/{op['id']}/events", headers=hdr(auth, "alice")).json()["events"]
+    change = [e["payload"] for e in events if e["kind"] == "state"][-1]
+    assert change["to"] == "Nonconforming" and change["reason"].startswith("not departed")
+    got = client.get(f"/operations/{op['id']}", headers=hdr(auth, "alice")).json()
+    assert got["state"] == "Nonconforming"
+
+
+def test_contingent_cannot_be_brought_back_and_says_so(env):
+    client, auth, c = env
+    op = activate(client, auth, accepted(client, auth, c))
+    dep = parse(op["departure"])
+    r = post(client, auth, op, [nominal(op, dep + k, north_m=200.0) for k in range(0, 25)]).json()
+    assert r["state"] == "Contingent"
+    events = client.get(f"/operations/{op['id']}/events", headers=hdr(auth, "alice")).json()["events"]
+    change = [e["payload"] for e in events if e["kind"] == "state"][-1]
+    assert change["to"] == "Contingent" and "Contingent is final" in change["reason"]
+    assert "/end" in change["reason"]
+    back = client.put(
+        f"/operations/{op['id']}/f3548_state",
+        json={"state": "Activated", "ovn": r["ovn"]},
+        headers=hdr(auth, "alice"),
+    )
+    assert back.status_code == 409 and "Contingent is final" in back.json()["detail"], back.text
 
 
 def test_events_stream_is_the_callers_and_resumes_after_last_event_id(env):

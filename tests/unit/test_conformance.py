@@ -15,17 +15,14 @@ from shapely.geometry import Point, box
 
 from app.domain.flight.conformance import (
     ConformanceSettings,
-    FlightState,
     Reports,
     Schedule,
     ViolationKind,
     check_reports,
     gap_violation,
-    needs_new_off_nominal,
-    next_state,
-    off_nominal_volume,
-    run_batch,
 )
+from app.domain.flight.off_nominal import needs_new_off_nominal, off_nominal_volume
+from app.domain.flight.states import FlightState, next_state, run_batch
 from app.domain.flight.model import FlightModel
 from app.domain.volumes import OperationalVolume
 
@@ -102,9 +99,9 @@ def test_altitude_out_of_band():
     assert check_reports(nominal([DEP + 5.0], alt=113.0), OVS, SCHEDULE, model(), SETTINGS).all() == []
 
 
-def test_no_valid_volume_before_departure_or_after_the_contract():
+def test_no_valid_volume_after_the_contract_and_off_the_pad_before_the_departure():
     check = check_reports(nominal([DEP - 30.0, DEP + 150.0]), OVS, SCHEDULE, model(), SETTINGS)
-    assert [ViolationKind.NO_VALID_VOLUME in k for k in kinds(check)] == [True, True]
+    assert kinds(check)[0] == {ViolationKind.OFF_PAD} and ViolationKind.NO_VALID_VOLUME in kinds(check)[1]
 
 
 def test_along_track_error_beyond_tolerance_is_a_schedule_violation_both_ways():
@@ -133,10 +130,12 @@ def test_no_schedule_check_without_schedule_keeping():
 
 
 def test_take_off_scatter_within_the_initial_radius_is_not_a_schedule_violation():
-    # initial radius 40 m > tolerance 30 m: 38 m behind at departure is within the promise
+    # initial radius 40 m > tolerance 30 m: 38 m behind after take-off is within the promise (at
+    # DEP + 11 s, past the pad's grace and 72 m from the origin: judged by the contract)
     check = check_reports(
-        nominal([DEP + 1.0], dx=-38.0), OVS, SCHEDULE, model(tol=30.0, radius=40.0), SETTINGS
+        nominal([DEP + 11.0], dx=-38.0), OVS, SCHEDULE, model(tol=30.0, radius=40.0), SETTINGS
     )
+    assert check.all() == []
     assert ViolationKind.SCHEDULE not in {v.kind for v in check.all()}
 
 

@@ -218,11 +218,12 @@ class FlightStatusRepository:
         )
 
     def silent(self, states: list[str], before: float) -> list[UUID]:
-        """Operations in one of ``states`` whose last report (or activation) is older than ``before``."""
+        """Operations in one of ``states`` whose last report (or activation), and departure, are older than
+        ``before`` (on the pad silence is no gap)."""
         rows = self.conn.execute(
             text(
                 "SELECT id FROM operations WHERE state = ANY(CAST(:states AS text[])) "
-                "AND coalesce(last_report_at, activated_at) < :before ORDER BY id"
+                "AND greatest(coalesce(last_report_at, activated_at), departure) < :before ORDER BY id"
             ),
             {"states": states, "before": to_dt(before)},
         )

@@ -13,25 +13,21 @@ keeps to its 4D schedule. A position report conforms when all of these hold:
   point projected on the route minus the nominal progress (the route's cruise ETAs interpolated at t),
   is at most ``max(along_track_tolerance_m, initial_radius_m)`` plus the slack in absolute value;
 * **gap**: while Activated, no two consecutive reports (or the last report and now) are more than
-  ``max_gap_s`` apart.
+  ``max_gap_s`` apart, the silence counted from the departure at the earliest.
+
+**On the pad** (before the schedule's departure D) the contract's volumes and schedule do not apply
+yet: a report conforms when it lies in the take-off disc (``initial_radius_m`` plus the slack around
+the route's origin, not above the contract's highest altitude); silence is no gap, so a silent flight
+on the pad is Nonconforming at ``D + max_gap_s``, not before. Until ``D + departure_grace_s`` a report
+still in the disc conforms; after it, a report in the disc that breaks the contract is ``not_departed``
+(the reason: the aircraft has not taken off). Each violation says its ``phase``: "pad" (before the
+departure, or not departed) or "air".
 
 The slack is the reported horizontal accuracy when given, at least ``lateral_slack_m`` (position noise
-must not raise alarms). :func:`next_state` is the state machine: Activated -> Nonconforming on a
-violation; Nonconforming -> Activated on a conforming report; Nonconforming -> Contingent after
-``contingent_after_s`` of continuous non-conformance (or when the operator says so).
+must not raise alarms). The state machine is
+:mod:`app.domain.flight.states`.
 
-**Off-nominal volume rule** (:func:`off_nominal_volume`): when a flight is Nonconforming or Contingent
-we no longer trust its schedule, only where it is and how fast it can go. From the latest report at
-time t, position p, ground speed v (the larger of the reported ground speed and the cruise speed),
-horizontal accuracy a_h and vertical accuracy a_v, over a stated horizon H, the volume is
-
-* footprint: the disc of radius ``r = v * H + a_h + margin_m`` around p,
-* time range: ``[t, t + H]``,
-* altitude band: ``[alt - a_v - vertical_margin_m, alt + a_v + vertical_margin_m]``.
-
-Everything the aircraft can reach in H seconds at that speed lies inside. It is refreshed
-(:func:`needs_new_off_nominal`) once half the horizon has passed or the aircraft has moved more than
-half the radius from the disc's centre, so a published volume always covers at least H/2 ahead.
+The off-nominal volumes of a Nonconforming or Contingent flight: :mod:`app.domain.flight.off_nominal`.
 """
 
 from __future__ import annotations
@@ -70,6 +66,7 @@ class ConformanceSettings:
     lateral_slack_m: float = 5.0  # least horizontal slack (position noise); the reported accuracy if larger
     vertical_slack_m: float = 5.0
     max_gap_s: float = 10.0
+    departure_grace_s: float = 10.0  # on the pad in the take-off disc this long after the departure
     contingent_after_s: float = 60.0
     off_nominal_horizon_s: float = 60.0
     off_nominal_margin_m: float = 20.0
@@ -82,6 +79,11 @@ class ViolationKind(StrEnum):
     ALTITUDE = "altitude"  # valid OVs cover the point, none has the altitude
     SCHEDULE = "schedule"  # along-track error beyond the tolerance
     GAP = "gap"  # no report for longer than max_gap_s
+    OFF_PAD = "off_pad"  # before the departure, outside the take-off disc (or above the band)
+    NOT_DEPARTED = "not_departed"  # still in the take-off disc after the departure's grace
+
+
+PAD, AIR = "pad", "air"  # the phase of a violation: before the take-off, or in flight
 
 
 @dataclass(frozen=True)
@@ -93,9 +95,15 @@ class Violation:
     detail: str
     metres: float | None = None
     seconds: float | None = None
+    phase: str = AIR  # PAD or AIR
 
     def to_dict(self) -> dict[str, object]:
-        out: dict[str, object] = {"kind": self.kind.value, "time": self.time, "detail": self.detail}
+        out: dict[str, object] = {
+            "kind": self.kind.value,
+            "time": self.time,
+            "detail": self.detail,
+            "phase": self.phase,
+        }
         if self.metres is not None:
             out["metres"] = round(self.metres, 2)
         if self.seconds is not None:
@@ -246,15 +254,16 @@ def check_reports(
     check_gaps: bool = True,
 ) -> Check:
     """Check each report against the promise (module docstring). ``previous_time``: the last stored
-    report before this batch (the gap check starts from it; None: the first report has no gap)."""
+    report before this batch, or the activation (the gap check starts from it, or from the departure
+    when that is later; None: the first report has no gap)."""
     n = len(reports)
-    out: list[list[Violation]] = [[] for _ in range(n)]
     if n == 0:
         return Check(())
+    air: list[list[Violation]] = [[] for _ in range(n)]
     t, x, y, alt = reports.t, reports.x, reports.y, reports.alt
     slack_h = np.fmax(np.nan_to_num(reports.accuracy_h_m, nan=0.0), settings.lateral_slack_m)
     slack_v = np.fmax(np.nan_to_num(reports.accuracy_v_m, nan=0.0), settings.vertical_slack_m)
-    _check_volumes(t, x, y, alt, slack_h, slack_v, volumes, out)
+    _check_volumes(t, x, y, alt, slack_h, slack_v, volumes, air)
     if promise.along_track_tolerance_m is not None:
         tol = max(float(promise.along_track_tolerance_m), float(promise.initial_radius_m))
         nominal = schedule.nominal_progress(t)
@@ -263,7 +272,7 @@ def check_reports(
         for i in np.flatnonzero(np.abs(err) > tol + slack_h):
             e = float(err[i])
             word = "ahead of" if e > 0 else "behind"
-            out[i].append(
+            air[i].append(
                 Violation(
                     ViolationKind.SCHEDULE,
                     float(t[i]),
@@ -271,19 +280,66 @@ def check_reports(
                     metres=abs(e),
                 )
             )
+    out = _pad_phase(reports, slack_h, slack_v, volumes, schedule, promise, settings, air)
     if check_gaps:
+        dep = schedule.departure
         prev = np.concatenate([[previous_time if previous_time is not None else t[0]], t[:-1]])
-        for i in np.flatnonzero(t - prev > settings.max_gap_s):
-            g = float(t[i] - prev[i])
+        ref = np.maximum(prev, dep)  # on the pad silence is no gap: it counts from the departure
+        for i in np.flatnonzero(t - ref > settings.max_gap_s):
+            g = float(t[i] - ref[i])
+            since = " since the departure" if prev[i] < dep else ""
             out[i].append(
                 Violation(
                     ViolationKind.GAP,
                     float(t[i]),
-                    f"no report for {g:.1f} s (at most {settings.max_gap_s:g} s)",
+                    f"no report for {g:.1f} s{since} (at most {settings.max_gap_s:g} s)",
                     seconds=g,
+                    phase=PAD if prev[i] < dep else AIR,
                 )
             )
     return Check(tuple(tuple(v) for v in out))
+
+
+def _pad_phase(
+    reports: Reports,
+    slack_h: np.ndarray,
+    slack_v: np.ndarray,
+    volumes: Sequence[OperationalVolume],
+    schedule: Schedule,
+    promise: Promise,
+    settings: ConformanceSettings,
+    air: list[list[Violation]],
+) -> list[list[Violation]]:
+    """Each report's violations with the pad phase applied (module docstring): before the departure
+    the take-off disc rule instead of ``air`` (the contract's violations), in the grace none for a
+    report in the disc, after it ``not_departed`` for a report in the disc that breaks the contract."""
+    t, alt = reports.t, reports.alt
+    dep, grace = schedule.departure, settings.departure_grace_s
+    ox, oy = schedule.waypoints[0]
+    radius = float(promise.initial_radius_m)
+    top = max((ov.altitude_upper_m for ov in volumes), default=math.inf)
+    off_m = np.hypot(reports.x - ox, reports.y - oy) - radius
+    in_disc = (off_m <= slack_h) & (alt <= top + slack_v)
+    out: list[list[Violation]] = []
+    for i in range(len(t)):
+        ti = float(t[i])
+        if ti < dep:
+            if in_disc[i]:
+                out.append([])
+            elif off_m[i] > slack_h[i]:
+                detail = f"{off_m[i]:.1f} m outside the take-off disc (radius {radius:g} m) before departure"
+                out.append([Violation(ViolationKind.OFF_PAD, ti, detail, metres=float(off_m[i]), phase=PAD)])
+            else:
+                detail = f"altitude {alt[i]:.1f} m above the contract's band before the departure"
+                out.append([Violation(ViolationKind.OFF_PAD, ti, detail, phase=PAD)])
+        elif in_disc[i] and ti <= dep + grace:
+            out.append([])
+        elif in_disc[i] and air[i]:
+            detail = f"not departed: on the pad {ti - dep:.1f} s after the departure (grace {grace:g} s)"
+            out.append([Violation(ViolationKind.NOT_DEPARTED, ti, detail, seconds=ti - dep, phase=PAD)])
+        else:
+            out.append(air[i])
+    return out
 
 
 def _check_volumes(
@@ -338,127 +394,24 @@ def _check_volumes(
             )
 
 
-def gap_violation(last_report: float | None, since: float, now: float, max_gap_s: float) -> Violation | None:
+def gap_violation(
+    last_report: float | None, since: float, now: float, max_gap_s: float, departure: float | None = None
+) -> Violation | None:
     """The gap violation of an Activated flight at ``now``: no report since ``last_report`` (or since
-    ``since``, the activation, when none came yet) for longer than ``max_gap_s``."""
+    ``since``, the activation, when none came yet), nor since the ``departure`` when that is later
+    (on the pad silence is no gap), for longer than ``max_gap_s``."""
     ref = last_report if last_report is not None else since
+    on_pad = departure is not None and (last_report is None or last_report < departure)
+    if departure is not None:
+        ref = max(ref, departure)
     g = now - ref
     if g <= max_gap_s:
         return None
-    return Violation(ViolationKind.GAP, now, f"no report for {g:.1f} s (at most {max_gap_s:g} s)", seconds=g)
-
-
-# -------------------------------------------------------------------- the state machine
-
-
-class FlightState(StrEnum):
-    """The in-flight states the monitor moves between (F3548 names)."""
-
-    ACTIVATED = "Activated"
-    NONCONFORMING = "Nonconforming"
-    CONTINGENT = "Contingent"
-
-
-@dataclass(frozen=True)
-class Transition:
-    """The monitor's decision at ``time``: the state and when continuous non-conformance began."""
-
-    state: FlightState
-    nonconforming_since: float | None
-    changed: bool
-    time: float
-
-
-def next_state(
-    state: FlightState,
-    nonconforming_since: float | None,
-    conforming: bool,
-    t: float,
-    contingent_after_s: float,
-    operator_contingent: bool = False,
-) -> Transition:
-    """One step of the monitor at time t (one report, or the janitor's gap check).
-
-    Activated + violation -> Nonconforming (since t). Nonconforming + conforming -> Activated.
-    Nonconforming for ``contingent_after_s`` or more (or ``operator_contingent``) -> Contingent.
-    Contingent stays Contingent (only ending the operation leaves it).
-    """
-    if state is FlightState.CONTINGENT:
-        return Transition(state, nonconforming_since, False, t)
-    if operator_contingent:
-        return Transition(
-            FlightState.CONTINGENT, nonconforming_since if nonconforming_since is not None else t, True, t
-        )
-    if state is FlightState.ACTIVATED:
-        if conforming:
-            return Transition(state, None, False, t)
-        return Transition(FlightState.NONCONFORMING, t, True, t)
-    # Nonconforming
-    if conforming:
-        return Transition(FlightState.ACTIVATED, None, True, t)
-    since = nonconforming_since if nonconforming_since is not None else t
-    if t - since >= contingent_after_s:
-        return Transition(FlightState.CONTINGENT, since, True, t)
-    return Transition(state, since, False, t)
-
-
-def run_batch(
-    state: FlightState,
-    nonconforming_since: float | None,
-    check: Check,
-    times: np.ndarray,
-    contingent_after_s: float,
-) -> list[Transition]:
-    """Apply :func:`next_state` report by report; returns the transitions that changed the state."""
-    out = []
-    for vs, t in zip(check.violations, times, strict=True):
-        tr = next_state(state, nonconforming_since, not vs, float(t), contingent_after_s)
-        state, nonconforming_since = tr.state, tr.nonconforming_since
-        if tr.changed:
-            out.append(tr)
-    return out
-
-
-# -------------------------------------------------------------------- off-nominal volumes
-
-
-def off_nominal_volume(
-    t: float,
-    x: float,
-    y: float,
-    altitude_m: float,
-    speed_mps: float,
-    settings: ConformanceSettings,
-    accuracy_h_m: float = 0.0,
-    accuracy_v_m: float = 0.0,
-    segments: int = 32,
-) -> OperationalVolume:
-    """The off-nominal volume from the latest report (rule in the module docstring; local metres)."""
-    if not all(math.isfinite(v) for v in (t, x, y, altitude_m, speed_mps)) or speed_mps < 0:
-        raise ValueError("off-nominal volume needs a finite position, time and speed >= 0")
-    h = settings.off_nominal_horizon_s
-    r = speed_mps * h + max(accuracy_h_m, 0.0) + settings.off_nominal_margin_m
-    # a regular polygon whose edges lie outside the circle (vertices pushed out by 1/cos(pi/n))
-    big = r / math.cos(math.pi / segments)
-    ang = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
-    footprint = shapely.Polygon(np.column_stack([x + big * np.cos(ang), y + big * np.sin(ang)]))
-    dz = max(accuracy_v_m, 0.0) + settings.off_nominal_vertical_margin_m
-    return OperationalVolume(
-        time_start=t,
-        time_end=t + h,
-        footprint=footprint,
-        altitude_lower_m=altitude_m - dz,
-        altitude_upper_m=altitude_m + dz,
+    since_txt = " since the departure: not seen taking off" if on_pad and ref == departure else ""
+    return Violation(
+        ViolationKind.GAP,
+        now,
+        f"no report for {g:.1f} s{since_txt} (at most {max_gap_s:g} s)",
+        seconds=g,
+        phase=PAD if on_pad else AIR,
     )
-
-
-def needs_new_off_nominal(current: OperationalVolume | None, t: float, x: float, y: float) -> bool:
-    """True when the published off-nominal volume no longer covers half a horizon ahead of (x, y, t)."""
-    if current is None:
-        return True
-    half = (current.time_end - current.time_start) / 2.0
-    if t >= current.time_end - half or t < current.time_start:
-        return True
-    c = current.footprint.centroid
-    radius = math.sqrt(current.footprint.area / math.pi)
-    return math.hypot(x - c.x, y - c.y) > radius / 2.0

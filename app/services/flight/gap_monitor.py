@@ -1,7 +1,8 @@
 """The janitor's gap monitor: flights that stopped reporting.
 
 An Activated flight with no report for ``CONFORMANCE_MAX_GAP_S`` (counted from its activation when it
-never reported) becomes Nonconforming; a Nonconforming one still silent becomes Contingent after
+never reported, and never from before its departure: on the pad silence is no gap) becomes
+Nonconforming; a Nonconforming one still silent becomes Contingent after
 ``CONFORMANCE_CONTINGENT_AFTER_S``; while it stays silent, its off-nominal volume is renewed before
 it runs out. The off-nominal volume starts now at the last reported position
 (or the nominal one when there is none), grown by the distance flown at speed during the silence.
@@ -13,7 +14,8 @@ import time
 
 import numpy as np
 
-from app.domain.flight.conformance import FlightState, Schedule, gap_violation, next_state
+from app.domain.flight.conformance import Schedule, gap_violation
+from app.domain.flight.states import FlightState, next_state, reason_for
 from app.services.context import ServiceContext
 from app.services.flight import off_nominal
 from app.services.flight.promise import operation_frame
@@ -32,7 +34,7 @@ def check_silent(ctx: ServiceContext, now: float | None = None) -> int:
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
     with ctx.uow() as uow:
-        ids = uow.flight.silent([s.value for s in SILENT_STATES], now - settings.max_gap_s)
+        ids = uow.flight.silent([s.value for s in SILENT_STATES], now - settings.max_gap_s)  # pad: dep
     changed = 0
     for op_id in ids:
         with ctx.locked() as uow:
@@ -41,7 +43,9 @@ def check_silent(ctx: ServiceContext, now: float | None = None) -> int:
                 continue
             status = uow.flight.get(op_id)
             assert status is not None
-            v = gap_violation(status.last_report_at, status.activated_at or now, now, settings.max_gap_s)
+            v = gap_violation(
+                status.last_report_at, status.activated_at or now, now, settings.max_gap_s, op.departure
+            )
             if v is None:
                 continue
             tr = next_state(
@@ -56,7 +60,7 @@ def check_silent(ctx: ServiceContext, now: float | None = None) -> int:
                 uow,
                 op,
                 tr.state,
-                reason=v.detail,
+                reason=reason_for(tr, [v], mon.contingent_after_s) if tr.changed else v.detail,
                 violations=[v],
                 last=last,
                 settings=mon,

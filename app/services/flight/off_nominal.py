@@ -1,7 +1,7 @@
 """The conformance monitor's decisions applied: Activated, Nonconforming or Contingent, and the
 off-nominal volumes that go with them (F3548).
 
-Off-nominal volume rule (:func:`app.domain.flight.conformance.off_nominal_volume`): from the newest report at
+Off-nominal volume rule (:func:`app.domain.flight.off_nominal.off_nominal_volume`): from the newest report at
 time t, position p, speed v = max(reported ground speed, cruise speed), accuracies a_h / a_v, over the
 horizon H = ``CONFORMANCE_OFF_NOMINAL_HORIZON_S``: the disc of radius v H + a_h +
 ``CONFORMANCE_OFF_NOMINAL_MARGIN_M`` around p, for [t, t + H], altitudes alt +- (a_v +
@@ -17,13 +17,9 @@ import math
 from dataclasses import replace
 
 from app.domain.flight.conformance import ConformanceSettings as MonitorSettings
-from app.domain.flight.conformance import (
-    FlightState,
-    Reports,
-    Violation,
-    needs_new_off_nominal,
-    off_nominal_volume,
-)
+from app.domain.flight.conformance import Reports, Violation
+from app.domain.flight.off_nominal import needs_new_off_nominal, off_nominal_volume
+from app.domain.flight.states import FlightState
 from app.domain.volumes import OperationalVolume
 from app.services.flight.promise import operation_frame
 from app.services.operations.events import record_event

@@ -20,15 +20,9 @@ from uuid import UUID
 
 import numpy as np
 
-from app.domain.flight.conformance import (
-    Check,
-    FlightState,
-    Reports,
-    Violation,
-    check_reports,
-    run_batch,
-)
+from app.domain.flight.conformance import Check, Reports, Violation, check_reports
 from app.domain.flight.conformance import ConformanceSettings as MonitorSettings
+from app.domain.flight.states import FlightState, reason_for, run_batch
 from app.domain.geo import LocalFrame
 from app.services.context import ServiceContext
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
@@ -177,7 +171,10 @@ def _ingest(
         _check_life(op, reports, life_of(op, promise, settings, status.activated_at))
         local = _reports_local(promise.frame, reports)
         last = status.last_report_at
-        previous = last if last is not None and last < local.t[0] else None
+        # the gap check starts from the newest stored report, or from the activation (or, on the
+        # pad, from the departure: check_reports)
+        start = last if last is not None else status.activated_at
+        previous = start if start is not None and start < local.t[0] else None
         check = check_reports(
             local,
             promise.volumes,
@@ -213,7 +210,7 @@ def _ingest(
                 uow,
                 op,
                 new_state,
-                reason=_reason(violations),
+                reason=reason_for(final, violations, mon.contingent_after_s),
                 violations=violations,
                 last=_last_report(local),
                 settings=mon,
@@ -221,10 +218,6 @@ def _ingest(
                 nonconforming_since=final.nonconforming_since if final else since,
             )
         return IngestResult(op, len(reports), stored, violations[:MAX_VIOLATIONS_OUT])
-
-
-def _reason(violations: list[Violation]) -> str | None:
-    return violations[0].detail if violations else None
 
 
 def _last_report(local: Reports) -> dict[str, float]:

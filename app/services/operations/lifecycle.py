@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from uuid import UUID
 
+from app.domain.flight.states import CONTINGENT_IS_FINAL
 from app.services.context import ServiceContext
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
 from app.services.operations.events import record_event
@@ -40,6 +41,7 @@ from app.services.uss import publishing
 from app.settings import ConformanceSettings, UssSettings
 
 # F3548 lifecycle: Accepted -> Activated; Activated <-> Nonconforming; either -> Contingent; ended by delete.
+# Contingent is final: F3548 has it transition to Ended only (app.domain.flight.states).
 TRANSITIONS: dict[str, frozenset[str]] = {
     "Accepted": frozenset({"Activated"}),
     "Activated": frozenset({"Nonconforming", "Contingent"}),
@@ -152,7 +154,8 @@ def change_state(
             raise Conflict(f"operation {operation_id}: OVN {ovn!r} is stale (it changed since)")
         current = op.state.value
         if new_state not in TRANSITIONS[current]:
-            raise Conflict(f"F3548 does not allow {current} -> {new_state} (end an intent with DELETE)")
+            final = f". {CONTINGENT_IS_FINAL}" if current == "Contingent" else " (end an intent with DELETE)"
+            raise Conflict(f"F3548 does not allow {current} -> {new_state}{final}")
         state = OperationState(new_state)
         status = uow.flight.get(operation_id) or FlightStatus()
         now = time.time()
@@ -167,7 +170,10 @@ def change_state(
                 conformance_reason=None if state is OperationState.ACTIVATED else "declared by the operator",
             ),
         )
-        changed = publish_flight_state(uow, op, state, ctx.settings.uss, "declared by the operator")
+        reason = "declared by the operator"
+        if state is OperationState.CONTINGENT:
+            reason += f". {CONTINGENT_IS_FINAL}"
+        changed = publish_flight_state(uow, op, state, ctx.settings.uss, reason)
         return changed, new_state
 
 
