@@ -12,8 +12,16 @@ scaled time (``--speedup``; the server then allows reports ahead of its clock an
 early). ``--lateral`` of them are steered ``--by`` metres off their route for 30 s, ``--speed`` of them
 fly cruise + ``--fault`` m/s without schedule keeping for 40 s (beyond twice the along-track tolerance).
 
-Targets (issue 12), printed:
-* 0 false Nonconforming over >= 100 contracts flown nominally;
+Every flight flies with the client's defaults (its activation lead: each flight is Activated and
+reports from its pad that long before its departure). False alarms are counted from each operation's
+event history (``GET /operations/{id}/events``, which holds the janitor's state changes too), from
+the activation on, not from the telemetry answers, and printed by phase: on the pad (before the
+departure, or not departed) and in the air. The janitor watches wall-clock silence while the reports
+run ``--speedup`` times faster, so the service's ``CONFORMANCE_MAX_GAP_S`` is its default divided by
+the speedup: a flight silent on its pad for the lead is as late, in wall seconds, as in real time.
+
+Targets (issues 12 and 26), printed:
+* 0 false Nonconforming over >= 100 contracts flown nominally, from their activation;
 * 100 % of the injected deviations detected;
 * p95 <= 1 s from posting the batch to the answer with the state change (committed with its outbox
   notifications); the notifications the peer received are counted too.
@@ -53,15 +61,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def setup_db(admin_url: str) -> str:
+def setup_db(admin_url: str, db: str = DB) -> str:
     from app.adapters.db.migrate import upgrade_to_head
     from app.settings import DatabaseSettings
 
     base = admin_url.rpartition("/")[0]
     with psycopg.connect(f"{base}/postgres", autocommit=True) as conn:
-        conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(DB)))
-        conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(DB)))
-    url = f"{base}/{DB}"
+        conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(db)))
+        conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(db)))
+    url = f"{base}/{db}"
     upgrade_to_head(DatabaseSettings(url=url).sqlalchemy_url)
     return url
 
@@ -102,6 +110,7 @@ def main() -> int:
     ap.add_argument("--lead-s", type=float, default=1500.0, help="first departure this long after now")
     ap.add_argument("--spread-s", type=float, default=300.0, help="departures spread over this long")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--db", default=DB, help="the throwaway database's name (dropped and re-created)")
     ap.add_argument(
         "--aircraft", type=int, default=None, help="Monte-Carlo fleet per contract (service default)"
     )
@@ -114,8 +123,10 @@ def main() -> int:
     args = ap.parse_args()
 
     from app.domain.volume4d import Volume4D, f3548_time
+    from app.settings import ConformanceSettings
 
-    url = setup_db(os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam"))
+    load_at_start = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    url = setup_db(os.environ.get("DATABASE_URL", "postgresql://postgres@127.0.0.1:5432/uam"), args.db)
     port = free_port()
     base = f"http://127.0.0.1:{port}"
     peer = Peer()
@@ -128,6 +139,8 @@ def main() -> int:
         "USS_NOTIFY_BASE_DELAY_S": "0.2",
         "CONFORMANCE_MAX_FUTURE_S": "86400",
         "CONFORMANCE_ACTIVATE_BEFORE_S": "86400",
+        # the janitor's clock is the wall's, the reports' the simulation's (speedup x faster)
+        "CONFORMANCE_MAX_GAP_S": str(ConformanceSettings().max_gap_s / args.speedup),
         "WORKER_CONTRACT_TIMEOUT_S": "7200",  # one worker fits all the contracts in turn
     }
     procs = [
@@ -210,9 +223,13 @@ def main() -> int:
         peer.server.shutdown()
 
     lat_run, spd_run = results
+    defaults = fly_defaults()
     print(
         f"contracts: {len(ops)} submitted, {len(accepted)} accepted in {contract_s:.0f} s; "
-        f"flown at {args.speedup:g}x with schedule keeping (cruise +- 1 m/s, 30-m take-off disc)"
+        f"flown at {args.speedup:g}x with schedule keeping (cruise +- 1 m/s, 30-m take-off disc), "
+        f"activated {defaults.activate_lead_s:g} s before departure (the client's default); "
+        f"load average {load_at_start} at the start, {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+        "at the end (2 shared cores)"
     )
     print()
     print("| measure | lateral run | speed-fault run | target |")
@@ -226,7 +243,20 @@ def main() -> int:
             "",
         ),
         ("nominal flights in all", nominal_flights, "", ">= 100"),
-        ("false Nonconforming", lat_run["false_alarms"], spd_run["false_alarms"], "0"),
+        (
+            "false Nonconforming from activation (events)",
+            lat_run["false_alarms"],
+            spd_run["false_alarms"],
+            "0",
+        ),
+        ("... on the pad", lat_run["false_alarms_pad"], spd_run["false_alarms_pad"], "0"),
+        ("... in the air", lat_run["false_alarms_air"], spd_run["false_alarms_air"], "0"),
+        (
+            "Nonconforming events of nominal flights",
+            lat_run["nonconforming_events_nominal"],
+            spd_run["nonconforming_events_nominal"],
+            "0",
+        ),
         (
             "deviations detected",
             f"{lat_run['detected']}/{lat_run['deviated']}",
@@ -246,9 +276,9 @@ def main() -> int:
             "p95 <= 1000",
         ),
         (
-            "reports posted (batches rejected)",
-            f"{lat_run['reports_posted']} ({lat_run['rejected_batches']})",
-            f"{spd_run['reports_posted']} ({spd_run['rejected_batches']})",
+            "reports posted, on the pad (batches rejected)",
+            f"{lat_run['reports_posted']}, {lat_run['pad_reports_posted']} ({lat_run['rejected_batches']})",
+            f"{spd_run['reports_posted']}, {spd_run['pad_reports_posted']} ({spd_run['rejected_batches']})",
             "",
         ),
         ("batch post p95 (ms)", lat_run["post_p95_ms"], spd_run["post_p95_ms"], ""),
@@ -262,9 +292,20 @@ def main() -> int:
         states[s or "deleted"] = states.get(s or "deleted", 0) + 1
     print(f"outbox: {outbox[0]} notifications enqueued, {outbox[1]} delivered; the peer received {states}")
     for run in results:
+        for r in run.get("false_alarm_reasons", []):
+            print(f"false alarm: {r}")
         for e in run["errors"]:
             print(f"error: {e}")
     return 0
+
+
+def fly_defaults() -> Namespace:
+    """The flying client's defaults, as ``python -m app fly`` parses them."""
+    from app.cli.fly import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    return parser.parse_args(["fly"])
 
 
 def fly_sessions(base: str, args: argparse.Namespace, sessions: list) -> list[dict]:
@@ -274,20 +315,16 @@ def fly_sessions(base: str, args: argparse.Namespace, sessions: list) -> list[di
     out: list[dict] = [{} for _ in sessions]
 
     def run(k: int, ops: list, kind: str, n: int) -> None:
-        a = Namespace(
-            deviate=n,
-            by=args.by,
-            speed_fault=args.fault if kind == "speed" else None,
-            deviate_at=40.0,
-            deviate_for=30.0 if kind == "lateral" else 40.0,
-            activate_lead_s=20.0,
-            speedup=args.speedup,
-            batch_s=max(1, int(round(args.speedup))),
-            threads=8,
-            seed=args.seed + k,
-            no_end=False,
-            quiet=k > 0,
-        )
+        a = fly_defaults()  # the client's defaults (its activation lead among them), then the run's own
+        a.deviate = n
+        a.by = args.by
+        a.speed_fault = args.fault if kind == "speed" else None
+        a.deviate_at = 40.0
+        a.deviate_for = 30.0 if kind == "lateral" else 40.0
+        a.speedup = args.speedup
+        a.batch_s = max(1, int(round(args.speedup)))
+        a.seed = args.seed + k
+        a.quiet = k > 0
         # fly picks the n deviated ones at random among the session's operations
         out[k] = fly(Client(base, None, 8), ops, a).to_dict()
 
@@ -296,7 +333,8 @@ def fly_sessions(base: str, args: argparse.Namespace, sessions: list) -> list[di
         th.start()
     for th in threads:
         th.join()
-    return [o or {"flights": 0, "deviated": 0, "false_alarms": 0, "detected": 0, "errors": []} for o in out]
+    empty = {"flights": 0, "deviated": 0, "false_alarms": 0, "false_alarms_pad": 0, "false_alarms_air": 0}
+    return [o or {**empty, "nonconforming_events_nominal": 0, "detected": 0, "errors": []} for o in out]
 
 
 if __name__ == "__main__":

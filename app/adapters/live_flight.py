@@ -14,7 +14,9 @@ The fleet model (:func:`live_fleet`: the verification fleet's
 * schedule keeping every ``speed_redraw_s`` (1 s): the speed command is cruise + its error + the
   along-track error (true position projected on the route, against cruise x time since departure) over
   ``schedule_tau_s``, within ``+- schedule_max_mps``;
-* LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps.
+* LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps;
+* on the pad: ``pad_s`` seconds before its departure it reports, once a second like in flight, its
+  take-off point (at its flight altitude: the model has no climb) with ground speed 0.
 
 Deviations (:class:`Deviation`) are injected on chosen aircraft ``start_s`` after departure for
 ``duration_s`` (None: to the end): ``lateral`` steers off the route in heading mode until ``metres``
@@ -112,6 +114,7 @@ class LiveFlight:
         model: FlightModel | None = None,
         deviations: Mapping[str, Deviation] | None = None,
         workdir: Path | None = None,
+        pad_s: float = 0.0,
     ) -> None:
         if not aircraft:
             raise ValueError("nothing to fly")
@@ -120,7 +123,11 @@ class LiveFlight:
             raise ValueError("the live fleet flies the uniform spread with schedule keeping")
         self.aircraft = list(aircraft)
         self.deviations = dict(deviations or {})
-        self.t0 = float(math.floor(min(a.departure for a in self.aircraft)))
+        if pad_s < 0:
+            raise ValueError("pad_s must be >= 0")
+        self.pad_s = float(pad_s)
+        # the simulated clock starts when the first aircraft is on its pad
+        self.t0 = float(math.floor(min(a.departure for a in self.aircraft) - self.pad_s))
         self.workdir = workdir or Path(
             os.environ.get("UAM_CACHE_DIR", Path.home() / ".cache" / "uam-bluesky")
         )
@@ -133,6 +140,7 @@ class LiveFlight:
         self._conn, child = ctx.Pipe()
         plan = {
             "t0": self.t0,
+            "pad_s": self.pad_s,
             "model": asdict(self.model),
             "aircraft": [asdict(a) for a in self.aircraft],
             "deviations": {k: asdict(d) for k, d in self.deviations.items()},
@@ -223,6 +231,7 @@ class _Sim:
         rng = np.random.default_rng(m["seed"])
         self.fleet = []
         t0 = plan["t0"]
+        pad_s = float(plan.get("pad_s", 0.0))
         for j, a in enumerate(plan["aircraft"]):
             wp = np.asarray(a["waypoints"], dtype=float)
             plane = _Plane(float(wp[0, 0]), float(wp[0, 1]))
@@ -232,6 +241,9 @@ class _Sim:
             ang = rng.uniform(0.0, 2 * math.pi)
             depart_s = math.ceil((a["departure"] - t0) / self.simdt - 1e-9) * self.simdt
             coslat = math.cos(math.radians(wp[0, 1]))
+            lon = wp[0, 0] + r * math.cos(ang) / (111_320.0 * coslat)
+            lat = wp[0, 1] + r * math.sin(ang) / 111_320.0
+            east, north = (wp[1, 0] - lon) * 111_320.0 * coslat, (wp[1, 1] - lat) * 111_320.0
             self.fleet.append(
                 {
                     "j": j,
@@ -239,8 +251,10 @@ class _Sim:
                     "a": a,
                     "dep_rel": a["departure"] - t0,
                     "depart_s": depart_s,
-                    "lon": wp[0, 0] + r * math.cos(ang) / (111_320.0 * coslat),
-                    "lat": wp[0, 1] + r * math.sin(ang) / 111_320.0,
+                    "pad_from_s": a["departure"] - t0 - pad_s,  # reports on its pad from then
+                    "pad_track_deg": math.degrees(math.atan2(east, north)) % 360.0,
+                    "lon": lon,
+                    "lat": lat,
                     "bias": rng.uniform(-m["speed_spread_mps"], m["speed_spread_mps"]),
                     "plane": plane,
                     "route_xy": np.column_stack([rx, ry]),
@@ -267,6 +281,9 @@ class _Sim:
                     self._create(f)
             if self.step % self.sample_steps == 0:
                 for f in self.fleet:
+                    if f["state"] == "waiting" and t >= f["pad_from_s"] - 1e-9:
+                        alt = f["a"]["altitude_m"]
+                        samples.append((f["j"], t, f["lon"], f["lat"], alt, 0.0, f["pad_track_deg"]))
                     if f["state"] != "flying":
                         continue
                     i = f["i"]

@@ -4,16 +4,19 @@ Takes operations (ids, or every Accepted one of the caller with ``--all``), acti
 (``POST /operations/{id}/activate?ovn=…``) when the activation window around its departure opens,
 flies them in BlueSky (:mod:`app.adapters.live_flight`: 30-m take-off disc, cruise +- 1 m/s, schedule
 keeping), posts their position reports (``POST /operations/{id}/telemetry``) in real time, or in
-scaled time with ``--speedup``, and ends each one on arrival (``POST /operations/{id}/end``).
+scaled time with ``--speedup``, and ends each one on arrival (``POST /operations/{id}/end``). Like an
+aircraft, a flight reports from its activation on: on its pad (its take-off point, ground speed 0)
+until the departure, at the same cadence as in flight.
 
 ``--deviate K --by METRES`` steers K of them (chosen with ``--seed``) METRES off their route
 ``--deviate-at`` seconds after departure for ``--deviate-for`` seconds; ``--speed-fault MPS`` makes
 the K fly cruise + MPS without schedule keeping instead. It prints: detections (a deviation is
 detected when the service answers Nonconforming or Contingent for it after the deviation began), the
 delay from the deviation's start to the first report the service flagged (simulated seconds), false
-alarms (Nonconforming on a flight not deviated, or before its deviation), the ingest throughput and
-latency, and the latency from posting the batch to the state-change answer (the state change and its
-outbox notifications are committed with the batch).
+alarms by phase (pad, air: Nonconforming on a flight not deviated, or before its deviation, counted
+from each operation's event history after the flight, :mod:`app.cli.fly_summary`), the ingest
+throughput and latency, and the latency from posting the batch to the state-change answer (the state
+change and its outbox notifications are committed with the batch).
 
 In scaled time the simulated clock starts at the first activation (even when that is still ahead) and
 the reports carry the simulated times, ahead of the wall clock: the service must allow them
@@ -27,16 +30,14 @@ import base64
 import json
 import os
 import random
-import sys
-import threading
 import time
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
 from app.cli import CliError
+from app.cli.fly_summary import Flight, Summary, Traffic, alarms_of, print_summary
 
 IN_FLIGHT = ("Activated", "Nonconforming", "Contingent")
 
@@ -79,96 +80,6 @@ def _subject(token: str | None) -> str | None:
         return json.loads(base64.urlsafe_b64decode(part + "=" * (-len(part) % 4))).get("sub")
     except ValueError:
         return None
-
-
-def _pct(xs: list[float], q: float) -> float | None:
-    if not xs:
-        return None
-    s = sorted(xs)
-    return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
-
-
-@dataclass
-class Flight:
-    """What the client knows and saw of one operation."""
-
-    id: str
-    ovn: str
-    departure: float
-    state: str
-    deviation: Any = None
-    activated: bool = False
-    ended: bool = False
-    states: list[tuple[float, str]] = field(default_factory=list)  # (sim time of the batch end, state)
-    first_flagged: float | None = None  # first report the service flagged after the deviation began
-    detected_at: float | None = None
-    false_alarm: bool = False
-    change_latency_s: list[float] = field(default_factory=list)
-
-
-@dataclass
-class Traffic:
-    """What the client's HTTP posts measured, collected by the posting threads under ``lock``."""
-
-    reports_posted: int = 0
-    batches: int = 0
-    rejected_batches: int = 0
-    post_latency_s: list[float] = field(default_factory=list)
-    errors: list[str] = field(default_factory=list)
-    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-
-
-@dataclass
-class Summary:
-    """One run of the client: every flight as the client saw it, the traffic, and the wall time (s).
-    The outcome figures (detections, false alarms, delays) are derived from the flights."""
-
-    flights: list[Flight]
-    traffic: Traffic
-    wall_s: float = 0.0
-
-    @property
-    def errors(self) -> list[str]:
-        return self.traffic.errors
-
-    def to_dict(self) -> dict[str, Any]:
-        def ms(x: float | None) -> float | None:
-            return None if x is None else round(1000 * x, 1)
-
-        deviated = [f for f in self.flights if f.deviation is not None]
-        detected = [f for f in deviated if f.detected_at is not None]
-        delays = [
-            f.first_flagged - (f.departure + f.deviation.start_s)
-            for f in detected
-            if f.first_flagged is not None
-        ]
-        changes = [dt for f in self.flights for dt in f.change_latency_s]
-        t = self.traffic
-        return {
-            "flights": len(self.flights),
-            "deviated": len(deviated),
-            "detected": len(detected),
-            "detected_share": (len(detected) / len(deviated)) if deviated else None,
-            "false_alarms": sum(f.false_alarm for f in self.flights),
-            "ended": sum(f.ended for f in self.flights),
-            "reports_posted": t.reports_posted,
-            "batches": t.batches,
-            "rejected_batches": t.rejected_batches,
-            "wall_s": round(self.wall_s, 1),
-            "ingest_reports_per_s": round(t.reports_posted / self.wall_s, 1) if self.wall_s else None,
-            "post_p50_ms": ms(_pct(t.post_latency_s, 50)),
-            "post_p95_ms": ms(_pct(t.post_latency_s, 95)),
-            "detection_delay_p50_s": _round(_pct(delays, 50)),
-            "detection_delay_p95_s": _round(_pct(delays, 95)),
-            "detection_delay_max_s": _round(max(delays) if delays else None),
-            "state_change_p95_ms": ms(_pct(changes, 95)),
-            "state_change_max_ms": ms(max(changes) if changes else None),
-            "errors": t.errors[:10],
-        }
-
-
-def _round(x: float | None) -> float | None:
-    return None if x is None else round(x, 1)
 
 
 class Client:
@@ -240,39 +151,6 @@ def run(args: argparse.Namespace) -> int:
     return 0 if not summary.errors else 1
 
 
-def print_summary(out: dict[str, Any]) -> None:
-    rows = [
-        ("flights", out["flights"]),
-        ("ended on arrival", out["ended"]),
-        ("deviations injected", out["deviated"]),
-        ("deviations detected", f"{out['detected']} ({_share(out['detected_share'])})"),
-        ("false Nonconforming", out["false_alarms"]),
-        ("detection delay p50 / p95 / max (sim s)", _triple(out, "detection_delay")),
-        (
-            "post -> state change p95 / max (ms)",
-            f"{out['state_change_p95_ms']} / {out['state_change_max_ms']}",
-        ),
-        ("reports posted", out["reports_posted"]),
-        ("batches (rejected)", f"{out['batches']} ({out['rejected_batches']})"),
-        ("ingest (reports/s over the run)", out["ingest_reports_per_s"]),
-        ("batch post p50 / p95 (ms)", f"{out['post_p50_ms']} / {out['post_p95_ms']}"),
-        ("wall time (s)", out["wall_s"]),
-    ]
-    width = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"{k:<{width}}  {v}")
-    for e in out["errors"]:
-        print(f"error: {e}", file=sys.stderr)
-
-
-def _share(x: float | None) -> str:
-    return "-" if x is None else f"{100 * x:.1f} %"
-
-
-def _triple(out: dict[str, Any], key: str) -> str:
-    return " / ".join(str(out[f"{key}_{q}_s"]) for q in ("p50", "p95", "max"))
-
-
 def _deviations(ops: list[dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
     from app.adapters.live_flight import Deviation
 
@@ -313,15 +191,33 @@ def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> 
         for o in ops
     }
     traffic = Traffic()
-    live = LiveFlight(aircraft, live_fleet(seed=args.seed), deviations)
+    # each aircraft reports on its pad from its activation on (activate_lead_s before its departure)
+    live = LiveFlight(aircraft, live_fleet(seed=args.seed), deviations, pad_s=args.activate_lead_s)
     live.start()
     pool = ThreadPoolExecutor(args.threads)
     try:
         wall_s = _loop(client, live, flights, args, traffic, pool)
+        for f in flights.values():  # the alarms as the service recorded them, the janitor's too
+            if f.activated:
+                f.alarms = alarms_of(_events(client, f, traffic), f.departure)
     finally:
         pool.shutdown(wait=True)
         live.close()
     return Summary(list(flights.values()), traffic, wall_s)
+
+
+def _events(client: Client, f: Flight, traffic: Traffic) -> list[dict[str, Any]]:
+    """The operation's whole event history (``GET /operations/{id}/events``, oldest first)."""
+    out: list[dict[str, Any]] = []
+    while True:
+        try:
+            page = client.get(f"/operations/{f.id}/events", after=out[-1]["id"] if out else 0)["events"]
+        except CliError as exc:
+            traffic.errors.append(str(exc))
+            return out
+        out.extend(page)
+        if len(page) < 1000:
+            return out
 
 
 def _loop(
@@ -334,7 +230,7 @@ def _loop(
 ) -> float:
     """Fly until every flight is done; returns the wall seconds from the simulated clock's start."""
     wall0 = time.time()
-    sim0 = max(wall0, live.t0 - args.activate_lead_s)  # the simulated clock starts here
+    sim0 = max(wall0, live.t0)  # the simulated clock starts at the first activation (or now)
     if sim0 > wall0 and args.speedup == 1.0:
         time.sleep(sim0 - wall0)  # real time: nothing departs before the first activation, wait
         wall0 = time.time()
@@ -439,6 +335,7 @@ def _post(client: Client, f: Flight, batch: list[Any], traffic: Traffic) -> None
             traffic.errors.append(f"telemetry {f.id}: {code} {data.get('detail')}")
             return
         traffic.reports_posted += len(batch)
+        traffic.pad_reports_posted += sum(s.time < f.departure for s in batch)
     before, after = f.state, data["state"]
     f.state, f.ovn = after, data.get("ovn", f.ovn)
     t_end = batch[-1].time
@@ -446,12 +343,11 @@ def _post(client: Client, f: Flight, batch: list[Any], traffic: Traffic) -> None
     if after != before:
         f.change_latency_s.append(dt)
     if after in ("Nonconforming", "Contingent") and before == "Activated":
-        dev_start = None if f.deviation is None else f.departure + f.deviation.start_s
+        # a detection; false alarms are counted from the event history after the flight
+        dev_start = f.deviation_start
         flagged = [_parse(v["time"]) for v in data.get("violations", [])]
         first = min(flagged) if flagged else t_end
-        if dev_start is None or first < dev_start:
-            f.false_alarm = True
-        elif f.detected_at is None:
+        if dev_start is not None and first >= dev_start and f.detected_at is None:
             f.detected_at, f.first_flagged = t_end, first
 
 

@@ -21,9 +21,9 @@ from app.domain.flight.conformance import (
     check_reports,
     gap_violation,
 )
+from app.domain.flight.model import FlightModel
 from app.domain.flight.off_nominal import needs_new_off_nominal, off_nominal_volume
 from app.domain.flight.states import FlightState, next_state, run_batch
-from app.domain.flight.model import FlightModel
 from app.domain.volumes import OperationalVolume
 
 DEP, V = 1000.0, 10.0
