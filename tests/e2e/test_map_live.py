@@ -2,7 +2,8 @@
 
 An operation (contract fitted from the scripted fleet) is activated and reports a position 200 m off
 its route through the API; the page must draw it in the live layer, at that position's state
-(Nonconforming), and after a conforming report, Activated.
+(Nonconforming), and after a conforming report, Activated. With a flight live, the time slider opens
+at now (not at the first departure) and follows now until it is moved; the "now" button follows again.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ def test_the_map_shows_live_positions_and_states(processes, fresh_db, browser): 
     browser.get(f"{base}/map")
     sel = f'#layer-live g.live[data-op="{op_id}"]'
     node = WebDriverWait(browser, 30).until(lambda d: d.find_elements(By.CSS_SELECTOR, sel))[0]
+    _slider_follows_now(browser)
     assert node.get_attribute("data-state") == "Nonconforming"
     assert "Nonconforming" in browser.find_element(By.ID, "live-counts").text
     # the drawn position is the reported one (the page's own projection of lon/lat)
@@ -85,3 +87,27 @@ def test_the_map_shows_live_positions_and_states(processes, fresh_db, browser): 
     WebDriverWait(browser, 30).until(
         lambda d: d.find_elements(By.CSS_SELECTOR, f'{sel}[data-state="Activated"]')
     )
+
+
+def _slider_follows_now(driver) -> None:
+    """A flight is live: the slider is at now (the driver's clock) and moves with it until moved."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    def offset(d) -> float:  # the slider's time minus the driver's now, seconds
+        return d.execute_script("return +document.getElementById('map').dataset.time - Date.now() / 1000;")
+
+    svg = driver.find_element("id", "map")
+    assert svg.get_attribute("data-follow") == "true"
+    assert abs(offset(driver)) < 3.0  # at now, not at the departure (about 120 s ahead)
+    first = float(svg.get_attribute("data-time"))
+    WebDriverWait(driver, 10).until(lambda d: float(svg.get_attribute("data-time")) > first)  # it follows
+    later = float(svg.get_attribute("data-time"))
+    driver.execute_script(
+        "const s = document.getElementById('slider'); s.value = 0; s.dispatchEvent(new Event('input'));"
+    )
+    moved = float(svg.get_attribute("data-time"))
+    assert svg.get_attribute("data-follow") == "false" and moved < later
+    time.sleep(1.5)  # a follow tick has passed: the moved slider stays where the user put it
+    assert float(svg.get_attribute("data-time")) == moved
+    driver.find_element("id", "now").click()
+    assert svg.get_attribute("data-follow") == "true" and abs(offset(driver)) < 3.0

@@ -13,8 +13,10 @@
   const state = {
     airspace: null, constraints: [], operations: [], volumes: [],
     opsById: new Map(), lon0: 0, lat0: 0, kx: 1, view: null, t: 0, tMin: 0, tMax: 1,
-    playing: null, selected: null,
+    playing: null, selected: null, follow: false,
   };
+  const IN_FLIGHT = new Set(["Activated", "Nonconforming", "Contingent"]);
+  const nowS = () => Date.now() / 1000;
   window.uamMap = state; // for debugging and the end-to-end test
 
   // ------------------------------------------------------------------ token and fetch
@@ -241,12 +243,16 @@
       if (Number.isFinite(d)) lo = Math.min(lo, d);
       if (Number.isFinite(a)) hi = Math.max(hi, a);
     }
-    if (!Number.isFinite(lo)) { lo = Date.now() / 1000; hi = lo + 3600; }
+    if (!Number.isFinite(lo)) { lo = nowS(); hi = lo + 3600; }
+    // a flight is live: the slider opens at now (inside its range) and follows it until moved
+    const live = state.operations.some((op) => IN_FLIGHT.has(op.state));
+    if (live) { lo = Math.min(lo, nowS()); hi = Math.max(hi, nowS() + 60); }
     state.tMin = Math.floor(lo); state.tMax = Math.ceil(Math.max(hi, lo + 1));
     const slider = $("slider");
     slider.min = 0; slider.max = state.tMax - state.tMin;
     const fromHash = parseT(new URLSearchParams(location.hash.replace(/^#/, "")).get("t"));
-    const t = Number.isFinite(fromHash) ? fromHash : state.tMin;
+    state.follow = live && !Number.isFinite(fromHash);
+    const t = Number.isFinite(fromHash) ? fromHash : (state.follow ? nowS() : state.tMin);
     slider.value = Math.round(Math.min(Math.max(t, state.tMin), state.tMax) - state.tMin);
     setTime(state.tMin + Number(slider.value));
   }
@@ -271,6 +277,7 @@
     }
     $("time-label").textContent = `${fmtT(t)}  (+${Math.round(t - state.tMin)} s)`;
     $("map").dataset.time = String(t);
+    $("map").dataset.follow = String(state.follow);
     $("map").dataset.visibleVolumes = String(shown);
     updateCounts(shown, flying);
   }
@@ -295,6 +302,24 @@
       <tr><td>volumes at t</td><td id="count-visible">${shown}</td></tr>
       <tr><td>aircraft at t</td><td id="count-flying">${flying}</td></tr></table>`;
   }
+
+  // following now: once a second the slider moves to now (its range grows with it)
+  function followNow() {
+    if (!state.follow || !state.view) return;
+    const t = nowS();
+    if (t > state.tMax) { state.tMax = Math.ceil(t + 60); $("slider").max = state.tMax - state.tMin; }
+    $("slider").value = Math.round(t - state.tMin);
+    setTime(t);
+  }
+
+  function startFollowing() {
+    if (!state.view) return;
+    state.follow = true;
+    if (nowS() < state.tMin) { state.tMin = Math.floor(nowS()); $("slider").max = state.tMax - state.tMin; }
+    followNow();
+  }
+
+  function stopFollowing() { state.follow = false; }
 
   function togglePlay() {
     if (state.playing) { clearInterval(state.playing); state.playing = null; $("play").innerHTML = "&#9654;"; return; }
@@ -433,10 +458,11 @@
   // ------------------------------------------------------------------ start
 
   function setupControls() {
-    $("slider").addEventListener("input", () => setTime(state.tMin + Number($("slider").value)));
-    $("play").addEventListener("click", togglePlay);
-    $("prev").addEventListener("click", () => jump(-1));
-    $("next").addEventListener("click", () => jump(+1));
+    $("slider").addEventListener("input", () => { stopFollowing(); setTime(state.tMin + Number($("slider").value)); });
+    $("play").addEventListener("click", () => { stopFollowing(); togglePlay(); });
+    $("prev").addEventListener("click", () => { stopFollowing(); jump(-1); });
+    $("next").addEventListener("click", () => { stopFollowing(); jump(+1); });
+    $("now").addEventListener("click", startFollowing);
     $("reload").addEventListener("click", loadAll);
     $("show-all-routes").addEventListener("change", (ev) => document.body.classList.toggle("hide-dead", !ev.target.checked));
     $("token-btn").addEventListener("click", () => {
@@ -490,4 +516,5 @@
   setupPanZoom();
   loadAll();
   setInterval(refreshLive, LIVE_S * 1000);
+  setInterval(followNow, 1000);
 })();
