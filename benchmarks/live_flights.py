@@ -111,6 +111,7 @@ def main() -> int:
     ap.add_argument("--spread-s", type=float, default=300.0, help="departures spread over this long")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--db", default=DB, help="the throwaway database's name (dropped and re-created)")
+    ap.add_argument("--workers", type=int, default=1, help="worker processes fitting the contracts")
     ap.add_argument(
         "--aircraft", type=int, default=None, help="Monte-Carlo fleet per contract (service default)"
     )
@@ -149,12 +150,14 @@ def main() -> int:
             env=env,
             cwd=REPO,
         ),
-        subprocess.Popen([sys.executable, "-m", "app", "worker"], env=env, cwd=REPO),
+    ] + [
+        subprocess.Popen([sys.executable, "-m", "app", "worker"], env=env, cwd=REPO)
+        for _ in range(args.workers)
     ]
     total = args.nominal + args.lateral + args.speed
     try:
         client = httpx.Client(base_url=base, timeout=60)
-        for _ in range(300):
+        for _ in range(1500):  # up to 5 min: the API starts slowly on a loaded machine
             try:
                 client.get("/healthz")
                 break
@@ -225,7 +228,8 @@ def main() -> int:
     lat_run, spd_run = results
     defaults = fly_defaults()
     print(
-        f"contracts: {len(ops)} submitted, {len(accepted)} accepted in {contract_s:.0f} s; "
+        f"contracts: {len(ops)} submitted, {len(accepted)} accepted in {contract_s:.0f} s by {args.workers} "
+        f"worker(s), Monte-Carlo fleet {args.aircraft or 'default'}; "
         f"flown at {args.speedup:g}x with schedule keeping (cruise +- 1 m/s, 30-m take-off disc), "
         f"activated {defaults.activate_lead_s:g} s before departure (the client's default); "
         f"load average {load_at_start} at the start, {' '.join(f'{x:.2f}' for x in os.getloadavg())} "

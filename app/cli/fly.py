@@ -250,9 +250,12 @@ def _loop(
         wall_due = wall0 + (target - sim0) / args.speedup
         if (delay := wall_due - time.time()) > 0:
             time.sleep(delay)
+        # activations go out with the flight's posts (first), so a slow answer does not hold the clock
+        activate = set()
         for f in flights.values():
             if not f.activated and f.state == "Accepted" and target >= f.departure - args.activate_lead_s:
-                _activate(client, f, traffic)
+                activate.add(f.id)
+                f.activated = True
             elif f.state in IN_FLIGHT:
                 f.activated = True
         adv = live.advance(target)  # BlueSky flies this interval while the last one's posts go out
@@ -264,7 +267,7 @@ def _loop(
         arrived = set(adv.arrived) if not args.no_end else set()
         # each flight posts at its own phase of the interval (aircraft report on their own clocks,
         # not all at one instant); a phase already past posts at once
-        keys = sorted(set(by_key) | arrived)
+        keys = sorted(set(by_key) | arrived | activate)
         start = wall_due
         pending = [
             pool.submit(
@@ -275,6 +278,7 @@ def _loop(
                 traffic,
                 start + interval * i / len(keys),
                 k in arrived,
+                k in activate,
             )
             for i, k in enumerate(keys)
         ]
@@ -290,11 +294,16 @@ def _loop(
 
 
 def _post_then_end(
-    client: Client, f: Flight, batch: list[Any], traffic: Traffic, due: float, end: bool
+    client: Client, f: Flight, batch: list[Any], traffic: Traffic, due: float, end: bool, activate: bool
 ) -> None:
-    """At wall time ``due``: post the flight's batch (if any), then end it when it has arrived."""
+    """At wall time ``due``: activate the flight (when due), post its batch (if any), then end it when
+    it has arrived. How late the post goes out is recorded (the client's lag behind its clock)."""
     if (delay := due - time.time()) > 0:
         time.sleep(delay)
+    with traffic.lock:
+        traffic.lag_s.append(max(time.time() - due, 0.0))
+    if activate:
+        _activate(client, f, traffic)
     if batch:
         _post(client, f, batch, traffic)
     if end:
@@ -304,7 +313,7 @@ def _post_then_end(
 def _activate(client: Client, f: Flight, traffic: Traffic) -> None:
     code, data, _ = client.post(f"/operations/{f.id}/activate", ovn=f.ovn)
     if code == 200:
-        f.activated, f.state, f.ovn = True, data["state"], data["ovn"]
+        f.state, f.ovn = data["state"], data["ovn"]
     else:
         traffic.errors.append(f"activate {f.id}: {code} {data.get('detail')}")
         f.state = "activation failed"

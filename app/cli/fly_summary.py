@@ -99,6 +99,7 @@ class Traffic:
     batches: int = 0
     rejected_batches: int = 0
     post_latency_s: list[float] = field(default_factory=list)
+    lag_s: list[float] = field(default_factory=list)  # how late each post went out, wall s
     errors: list[str] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -149,6 +150,8 @@ class Summary:
             "ingest_reports_per_s": round(t.reports_posted / self.wall_s, 1) if self.wall_s else None,
             "post_p50_ms": ms(_pct(t.post_latency_s, 50)),
             "post_p95_ms": ms(_pct(t.post_latency_s, 95)),
+            "lag_p95_s": _round(_pct(t.lag_s, 95)),
+            "lag_max_s": _round(max(t.lag_s) if t.lag_s else None),
             "detection_delay_p50_s": _round(_pct(delays, 50)),
             "detection_delay_p95_s": _round(_pct(delays, 95)),
             "detection_delay_max_s": _round(max(delays) if delays else None),
@@ -181,6 +184,7 @@ def print_summary(out: dict[str, Any]) -> None:
         ("batches (rejected)", f"{out['batches']} ({out['rejected_batches']})"),
         ("ingest (reports/s over the run)", out["ingest_reports_per_s"]),
         ("batch post p50 / p95 (ms)", f"{out['post_p50_ms']} / {out['post_p95_ms']}"),
+        ("post late behind the clock p95 / max (s)", f"{out['lag_p95_s']} / {out['lag_max_s']}"),
         ("wall time (s)", out["wall_s"]),
     ]
     width = max(len(k) for k, _ in rows)

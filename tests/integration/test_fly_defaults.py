@@ -1,11 +1,12 @@
 """``python -m app fly`` with its defaults raises no alarm: 20 nominal DC flights, real PostGIS and BlueSky.
 
-One API and one worker (the service's defaults: CONFORMANCE_MAX_GAP_S 10 s, the janitor every second,
-Monte-Carlo contracts of 100 aircraft) serve all 20. The flying client runs as a user runs it:
+One API and two workers (the service's conformance defaults: CONFORMANCE_MAX_GAP_S 10 s; the janitor
+every second) serve all 20. The flying client runs as a user runs it:
 ``python -m app fly --all --url …``, real time, its default activation lead (20 s before each
 departure), so every flight spends 20 wall seconds Activated on its pad, twice the gap, while the
 janitor watches. What is cheap here and does not change that proof: the flights are 400-m hops from
-20 points spread over the city (about 30 s in the air), all departing within 20 s of each other.
+20 points spread over the city (about 30 s in the air), all departing within 20 s of each other, with
+Monte-Carlo contracts of 40 aircraft (the service's default is 100) fitted by two workers.
 
 Checked from the service's own records: no operation ever left Activated before it ended (its event
 history, which holds the janitor's changes too), and each reported on its pad before its departure,
@@ -62,8 +63,11 @@ def hops(dc_doc: dict, n: int) -> list[tuple[tuple[float, float], tuple[float, f
 def test_fly_with_its_defaults_raises_no_alarm_on_20_nominal_flights(processes, dc_doc):
     base = processes.api()
     processes.worker()
+    processes.worker()
     client = httpx.Client(base_url=base, timeout=60)
-    dep0 = math.floor(time.time() + 120)  # the contracts are decided well before the first activation
+    # 20 contracts take 30-70 s on the shared 2-core machine: they are decided before the first
+    # activation, 20 s before the first departure
+    dep0 = math.floor(time.time() + 180)
     ids = []
     for k, (o, d) in enumerate(hops(dc_doc, FLIGHTS)):
         r = client.post(
@@ -74,6 +78,7 @@ def test_fly_with_its_defaults_raises_no_alarm_on_20_nominal_flights(processes, 
                 "earliest_departure": f3548_time(dep0 + k)["value"],
                 "latest_departure": f3548_time(dep0 + k + 60)["value"],
                 "cruise_speed_mps": 15,
+                "monte_carlo": {"aircraft": 40},
             },
         )
         assert r.status_code == 202, r.text
@@ -86,7 +91,7 @@ def test_fly_with_its_defaults_raises_no_alarm_on_20_nominal_flights(processes, 
         time.sleep(2)
     assert [o["state"] for o in ops] == ["Accepted"] * FLIGHTS, [o.get("rejection_reason") for o in ops]
     first = min(datetime_s(o["departure"]) for o in ops)
-    assert time.time() < first - 25, "the contracts took too long: the first flight would start late"
+    assert time.time() < first - 21, "the contracts took too long: the first flight would start late"
 
     run = subprocess.run(
         [sys.executable, "-m", "app", "fly", "--all", "--url", base, "--json", "--quiet"],
@@ -95,7 +100,7 @@ def test_fly_with_its_defaults_raises_no_alarm_on_20_nominal_flights(processes, 
         text=True,
         timeout=900,
     )
-    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     summary = json.loads(run.stdout)
     assert summary["flights"] == FLIGHTS and summary["ended"] == FLIGHTS, summary
     assert summary["errors"] == [] and summary["rejected_batches"] == 0, summary
