@@ -74,7 +74,6 @@ def test_the_map_shows_live_positions_and_states(processes, fresh_db, browser): 
     browser.get(f"{base}/map")
     sel = f'#layer-live g.live[data-op="{op_id}"]'
     node = WebDriverWait(browser, 30).until(lambda d: d.find_elements(By.CSS_SELECTOR, sel))[0]
-    _slider_follows_now(browser)
     assert node.get_attribute("data-state") == "Nonconforming"
     assert "Nonconforming" in browser.find_element(By.ID, "live-counts").text
     # the drawn position is the reported one (the page's own projection of lon/lat)
@@ -87,6 +86,7 @@ def test_the_map_shows_live_positions_and_states(processes, fresh_db, browser): 
     WebDriverWait(browser, 30).until(
         lambda d: d.find_elements(By.CSS_SELECTOR, f'{sel}[data-state="Activated"]')
     )
+    _slider_follows_now(browser)
 
 
 def _slider_follows_now(driver) -> None:
