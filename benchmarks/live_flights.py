@@ -143,6 +143,7 @@ def main() -> int:
         # the janitor's clock is the wall's, the reports' the simulation's (speedup x faster)
         "CONFORMANCE_MAX_GAP_S": str(ConformanceSettings().max_gap_s / args.speedup),
         "WORKER_CONTRACT_TIMEOUT_S": "7200",  # one worker fits all the contracts in turn
+        "DATABASE_POOL_SIZE": os.environ.get("DATABASE_POOL_SIZE", "6"),  # the server is shared
     }
     procs = [
         subprocess.Popen(
@@ -163,7 +164,11 @@ def main() -> int:
                 break
             except httpx.HTTPError:
                 time.sleep(0.2)
-        r = client.put("/airspace", json=json.loads(DC.read_text()))
+        for _ in range(60):  # the shared database may be out of connections for a while (503)
+            r = client.put("/airspace", json=json.loads(DC.read_text()))
+            if r.status_code != 503:
+                break
+            time.sleep(5)
         assert r.status_code in (200, 201), r.text
         ids = [str(k) for k in range(10)]  # the DC scenario's vertiports
         t0 = time.time() + args.lead_s
