@@ -226,7 +226,7 @@ def test_bad_batches_are_refused_whole(env):
         ),
         404,
     )
-    idle = accepted(client, auth, c)
+    idle = accepted(client, auth, c, departs_in_s=600.0)  # a later departure: the pad at "0" is busy
     problem(post(client, auth, idle, [nominal(idle, parse(idle["departure"]))]), 409)  # not activated
     got = client.get(f"/operations/{op['id']}/telemetry", headers=hdr(auth, "alice")).json()
     assert got["reports"] == []

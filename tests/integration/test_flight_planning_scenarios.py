@@ -429,8 +429,8 @@ def test_scopes_and_cli_minted_tokens(processes, tmp_path):
     assert httpx.put(url, json=body, headers=director).status_code == 403  # PUT needs the plan scope
     r = httpx.put(url, json=body, headers=plan)
     assert r.status_code == 200 and r.json()["planning_result"] == "Completed"
-    assert httpx.delete(url, headers=plan).status_code == 403  # DELETE is the test director's
-    assert httpx.delete(url, headers=director).status_code == 200
+    # DELETE takes either scope: plan (what InterUSS's client sends) or the test director's
+    assert httpx.delete(url, headers=plan).status_code == 200
     assert httpx.delete(url, headers=director).status_code == 404
 
 

@@ -65,9 +65,16 @@ def test_fly_with_its_defaults_raises_no_alarm_on_20_nominal_flights(processes, 
     processes.worker()
     processes.worker()
     client = httpx.Client(base_url=base, timeout=60)
-    # 20 contracts take 30-70 s on the shared 2-core machine: they are decided before the first
-    # activation, 20 s before the first departure
-    dep0 = math.floor(time.time() + 180)
+    # both workers heart-beat once their BlueSky is up; from then on the 20 small contracts take a few
+    # seconds on an idle 2-core machine (30-70 s on a shared one): they are decided before the first
+    # activation, 20 s before the first departure (checked below, so a slow machine fails, never lies)
+    wait_s = time.monotonic() + 300
+    while time.monotonic() < wait_s:
+        checks = client.get("/readyz").json()["checks"]
+        if isinstance(checks.get("workers"), int) and checks["workers"] >= 2:
+            break
+        time.sleep(0.5)
+    dep0 = math.floor(time.time() + 100)
     ids = []
     for k, (o, d) in enumerate(hops(dc_doc, FLIGHTS)):
         r = client.post(
