@@ -86,3 +86,27 @@ def test_declared_model_follows_the_monte_carlo_settings() -> None:
     )
     assert (svc.speed_min_mps, svc.speed_max_mps, svc.nominal_speed_mps) == (11.0, 13.0, 12.0)
     assert svc.schedule_keeping and svc.along_track_tolerance_m == 25.0 and svc.initial_radius_m == 30.0
+
+
+def test_the_turn_radius_is_part_of_the_promise_and_older_models_keep_the_25_degree_bank() -> None:
+    arcs = _model(turn_radius_m=45.0)
+    assert FlightModel.from_json(json.dumps(arcs.to_json())) == arcs
+    assert "no wider than 45 m" in arcs.describe()
+    older = {k: v for k, v in _model().to_json().items() if k != "turn_radius_m"}  # stored before the field
+    assert FlightModel.from_json(older).turn_radius_m is None
+    assert "25-deg bank" in FlightModel.from_json(older).describe()
+    with pytest.raises(FlightModelError, match="turn_radius_m"):
+        _model(turn_radius_m=0.0)
+    fs = FitSettings()
+    stated = declared_model(MonteCarloSettings(speed_mode="cruise", turn_radius_m=45.0), 30.0, 10.0, fs)
+    assert stated.turn_radius_m == 45.0
+    assert declared_model(MonteCarloSettings(speed_mode="cruise"), 30.0, 10.0, fs).turn_radius_m is None
+
+
+def test_the_accuracy_fleet_turns_as_the_model_states() -> None:
+    from app.domain.contracts.accuracy import continuous_settings
+
+    mc = MonteCarloSettings(speed_mode="cruise", turn_radius_m=None, seed=3)
+    assert continuous_settings(_model(turn_radius_m=45.0), mc).turn_radius_m == 45.0
+    mc45 = MonteCarloSettings(speed_mode="cruise", turn_radius_m=45.0, seed=3)
+    assert continuous_settings(_model(), mc45).turn_radius_m is None

@@ -54,7 +54,8 @@ def continuous_settings(
     Each aircraft takes off uniformly (plain draws) in the model's take-off disc, flies one speed drawn
     uniformly (plain draws) from the model's range for the whole flight, with no re-injection and no
     teleport; with schedule keeping only if the model assumes it (a proportional keeper of time
-    constant ``schedule_tau_s``, see :func:`~app.domain.contracts.simulation.schedule_speeds`). The seed
+    constant ``schedule_tau_s``, see :func:`~app.domain.contracts.simulation.schedule_speeds`), turning
+    no wider than the model's ``turn_radius_m`` (BlueSky's 25-deg bank when None). The seed
     defaults
     to one derived from the contract's (a different stream); altitude: the middle of the model's band.
     Sampling, step and chunk grid (which only groups jobs into runs) are the contract's.
@@ -72,4 +73,5 @@ def continuous_settings(
         speed_noise_mps=0.0,
         schedule_anchor=False,
         schedule_keeping_tau_s=schedule_tau_s if model.schedule_keeping else None,
+        turn_radius_m=model.turn_radius_m,
     )

@@ -64,7 +64,7 @@ def declared_model(
     Speeds: the settings' range for this cruise speed; take-off disc: ``initial_radius_m``; schedule
     keeping when the re-injections are anchored on the schedule (``settings.anchored``), with
     ``along_track_tolerance_m`` (default :data:`DEFAULT_ALONG_TRACK_TOLERANCE_M`); altitude band: the
-    flown altitude +- the fit's altitude margin (metres W84).
+    flown altitude +- the fit's altitude margin (metres W84); turns: the settings' ``turn_radius_m``.
     """
     lo, hi = settings.speed_bounds(cruise_speed_mps)
     keep = settings.anchored
@@ -82,6 +82,7 @@ def declared_model(
         altitude_upper_m=float(settings.altitude_m + fit_settings.altitude_margin_m),
         inclusion=float(fit_settings.inclusion),
         window_s=float(window_s),
+        turn_radius_m=settings.turn_radius_m,
     )
 
 

@@ -27,6 +27,11 @@ Fields
     x: the share of the aircraft's positions, while flying, that the OVs promise to contain.
 ``window_s``
     the OV window length (the paper's t_d for the OVs).
+``turn_radius_m``
+    turns no wider than this: the aircraft banks as much as a turn of this radius needs at its speed
+    (``max(25 deg, atan(v^2 / (g r)))``), so it flies the route's corner arcs; None: BlueSky's 25-deg
+    bank (turn radius v^2 / (g tan 25 deg): 197 m at 30 m/s). Models stored before this field existed
+    have no key and mean None.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ class FlightModel:
     altitude_upper_m: float
     inclusion: float
     window_s: float
+    turn_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         problems = []
@@ -76,6 +82,8 @@ class FlightModel:
         ]
         if self.along_track_tolerance_m is not None:
             nums.append("along_track_tolerance_m")
+        if self.turn_radius_m is not None:
+            nums.append("turn_radius_m")
         bad = [n for n in nums if not math.isfinite(float(getattr(self, n)))]
         if bad:
             problems.append(f"not finite: {', '.join(bad)}")
@@ -92,6 +100,8 @@ class FlightModel:
                 problems.append("inclusion must be in [0.5, 1)")
             if not self.window_s > 0.0:
                 problems.append("window_s must be > 0")
+            if self.turn_radius_m is not None and not self.turn_radius_m > 0.0:
+                problems.append("turn_radius_m must be > 0")
         tol = self.along_track_tolerance_m
         if self.schedule_keeping and (tol is None or tol <= 0):
             problems.append("schedule keeping needs an along_track_tolerance_m > 0")
@@ -117,12 +127,17 @@ class FlightModel:
             if self.schedule_keeping
             else "in free flight (no schedule keeping)"
         )
+        turns = (
+            "BlueSky's 25-deg bank"
+            if self.turn_radius_m is None
+            else f"turns no wider than {self.turn_radius_m:g} m"
+        )
         return (
             f"{self.name}: one speed per aircraft uniform in "
             f"{self.speed_min_mps:g}-{self.speed_max_mps:g} m/s, "
             f"take-off uniform in a {self.initial_radius_m:g}-m disc, {keep}, altitude "
             f"{self.altitude_lower_m:g}-{self.altitude_upper_m:g} m W84, inclusion x = {self.inclusion:g}, "
-            f"{self.window_s:g}-s OVs"
+            f"{self.window_s:g}-s OVs, {turns}"
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -131,8 +146,10 @@ class FlightModel:
 
     @classmethod
     def from_json(cls, data: dict[str, Any] | str) -> FlightModel:
-        """The inverse of :meth:`to_json` (also accepts the JSON text). Unknown keys are an error."""
+        """The inverse of :meth:`to_json` (also accepts the JSON text). Unknown keys are an error; a
+        missing ``turn_radius_m`` (models stored before it existed) is None."""
         d = json.loads(data) if isinstance(data, str) else dict(data)
+        d.setdefault("turn_radius_m", None)
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)
         missing = sorted(names - set(d))
@@ -154,6 +171,7 @@ class FlightModel:
                 altitude_upper_m=float(d["altitude_upper_m"]),
                 inclusion=float(d["inclusion"]),
                 window_s=float(d["window_s"]),
+                turn_radius_m=None if d["turn_radius_m"] is None else float(d["turn_radius_m"]),
             )
         except (TypeError, ValueError) as exc:
             if isinstance(exc, FlightModelError):
