@@ -28,6 +28,7 @@ mean area <= 3x the paper's 0.043 km2 = 0.129 km2.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -241,7 +242,8 @@ def main() -> int:
             f"not re-run): {secs} s -> {secs / r.seconds['total']:.0f}x "
             f"({secs} s / our {r.seconds['total']:.2f} s)"
         )
-    print(f"total wall time {time.perf_counter() - t_start:.0f} s")
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"total wall time {time.perf_counter() - t_start:.0f} s; load average {load} (shared machine)")
     return 0
 
 

@@ -14,7 +14,8 @@ The fleet model (:func:`live_fleet`: the verification fleet's
 * schedule keeping every ``speed_redraw_s`` (1 s): the speed command is cruise + its error + the
   along-track error (true position projected on the route, against cruise x time since departure) over
   ``schedule_tau_s``, within ``+- schedule_max_mps``;
-* LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps.
+* LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps,
+  turning no wider than the contract's stated ``turn_radius_m`` (BlueSky's 25-deg bank when none).
 
 Deviations (:class:`Deviation`) are injected on chosen aircraft ``start_s`` after departure for
 ``duration_s`` (None: to the end): ``lateral`` steers off the route in heading mode until ``metres``
@@ -38,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from app.verification.flights import FlightModel, _Plane, _progress_m
+from app.verification.flights import FlightModel, _Plane, _progress_m, bank_rad
 
 
 class LiveFlightError(RuntimeError):
@@ -78,6 +79,7 @@ class LiveAircraft:
     cruise_mps: float
     altitude_m: float
     initial_radius_m: float | None = None  # the take-off disc (default: the fleet model's)
+    turn_radius_m: float | None = None  # the contract's stated turns (None: BlueSky's 25-deg bank)
 
 
 @dataclass(frozen=True)
@@ -317,6 +319,7 @@ class _Sim:
                 acid, self.m["aircraft_type"], f["lat"], f["lon"], float(hdg) % 360.0, a["altitude_m"], 15.0
             )
             i = bs.traf.id.index(acid)
+            bs.traf.ap.bankdef[i] = bank_rad(v + self.m["schedule_max_mps"], a.get("turn_radius_m"))
             route = bs.traf.ap.route[i]
             for k, (x, y) in enumerate(a["waypoints"][1:]):
                 route.addwpt(i, f"{acid}W{k}", Route.wplatlon, float(y), float(x), -999.0, -999.0)

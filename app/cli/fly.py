@@ -305,6 +305,7 @@ def fly(client: Client, ops: list[dict[str, Any]], args: argparse.Namespace) -> 
             cruise_mps=float(o["cruise_speed_mps"]),
             altitude_m=(float(o["altitude_lower_m"]) + float(o["altitude_upper_m"])) / 2.0,
             initial_radius_m=_take_off_radius(o),
+            turn_radius_m=(o.get("flight_model") or {}).get("turn_radius_m"),
         )
         for o in ops
     ]

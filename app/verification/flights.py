@@ -20,6 +20,11 @@ are chains of ~10-m legs, and at 19-20 m/s a 0.5-s step is one such leg, so Blue
 (at most one per step) makes an aircraft swing wide of the arc by a step-phase dependent amount, up to
 16 m off the route (measured): a numerical artefact of the integration, not a behaviour of an aircraft
 flying the arc, which the finer step removes. The uncertainty model above is not changed by it.
+Turns: an aircraft of a contract whose flight model states a ``turn_radius_m`` banks
+``max(25 deg, atan(v^2 / (g r)))`` for its own fastest commanded speed v (its speed, plus the schedule
+keeper's ``schedule_max_mps``), so it turns no tighter than the promise allows, and no wider: at 30 m/s
+BlueSky's 25-deg bank turns 197 m wide and cuts the planner's 50-m corner arcs. A contract that states
+none (older contracts) is flown with the 25-deg bank.
 It checks:
 
 * samples outside every valid OV of their own contract (valid: ``time_start <= t <= time_end``;
@@ -147,6 +152,7 @@ class ContractFlight:
     cruise_speed_mps: float
     altitude_m: float
     volumes: list[dict[str, Any]]  # published F3548 Volume4D dicts
+    turn_radius_m: float | None = None  # the stated flight model's (module docstring); None: 25-deg bank
 
 
 @dataclass(frozen=True)
@@ -279,6 +285,7 @@ def flights_of(snapshot: Snapshot) -> list[ContractFlight]:
                 cruise_speed_mps=float(op["cruise_speed_mps"]),
                 altitude_m=(float(op["altitude_lower_m"]) + float(op["altitude_upper_m"])) / 2.0,
                 volumes=snapshot.volumes[op["id"]],
+                turn_radius_m=(op.get("flight_model") or {}).get("turn_radius_m"),
             )
         )
     return out
@@ -325,6 +332,7 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
                 if r > model.initial_radius_m > 0:
                     off *= model.initial_radius_m / r
                 speeds = f.cruise_speed_mps + rng.normal(0.0, model.speed_sigma_mps, n_draws)
+            fastest = float(speeds.max()) + (model.schedule_max_mps if model.schedule_tau_s else 0.0)
             # BlueSky creates aircraft on its time grid: the first grid time at or after the departure,
             # already flown the fraction of a step along the first leg.
             depart_s = math.ceil((f.departure - t0) / model.simdt_s - 1e-9) * model.simdt_s
@@ -347,9 +355,20 @@ def _plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[str, An
                     "plane": [float(lon0), float(lat0)],
                     "route_xy": np.column_stack([rx, ry]).tolist(),  # origin included, plane metres
                     "speeds": np.maximum(speeds, 0.5).tolist(),
+                    "bank_rad": bank_rad(fastest, f.turn_radius_m),
                 }
             )
     return {"t0": t0, "aircraft": aircraft, "model": asdict(model)}
+
+
+def bank_rad(speed_mps: float, turn_radius_m: float | None) -> float:
+    """The bank angle (radians) that turns no wider than ``turn_radius_m`` at ``speed_mps``: at least
+    BlueSky's 25 degrees, at most 80; 25 degrees when no radius is stated."""
+    default = math.radians(25.0)
+    if turn_radius_m is None:
+        return default
+    need = math.atan(speed_mps * speed_mps / (9.80665 * float(turn_radius_m)))
+    return max(default, min(math.radians(80.0), need))
 
 
 def _progress_m(route_xy: np.ndarray, leg: int, x: float, y: float) -> float:
@@ -428,6 +447,7 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
             with contextlib.redirect_stdout(io.StringIO()):
                 bs.traf.cre(acid, model["aircraft_type"], lat, lon, float(hdg) % 360.0, alt, 15.0)
                 i = bs.traf.id.index(acid)
+                bs.traf.ap.bankdef[i] = a["bank_rad"]  # before Route.direct, which sizes the turns
                 route = bs.traf.ap.route[i]
                 for k, (x, y) in enumerate(a["waypoints"]):
                     route.addwpt(i, f"{acid}W{k}", Route.wplatlon, float(y), float(x), -999.0, -999.0)
