@@ -221,3 +221,34 @@ def test_uniform_spread_fleet_draws_the_monte_carlos_spread() -> None:
     assert "without schedule keeping" in free.describe()
     with pytest.raises(VerificationError):
         FlightModel(spread="triangular")
+
+
+def test_each_verification_aircraft_banks_for_its_contracts_stated_turn_radius() -> None:
+    from app.verification.flights import FlightModel, _plan, bank_rad, flights_of
+
+    assert bank_rad(30.0, None) == pytest.approx(math.radians(25.0))  # no radius stated: BlueSky's bank
+    assert bank_rad(10.0, 45.0) == pytest.approx(math.radians(25.0))  # slow: 25 deg already turns tighter
+    fast = bank_rad(33.0, 45.0)
+    assert 33.0**2 / (9.80665 * math.tan(fast)) == pytest.approx(45.0)  # exactly the stated radius
+    wp = np.array([[-77.03, 38.88], [-77.0, 38.88]])
+    arcs = ContractFlight("arcs", wp, 1.8e9, 30.0, 100.0, [], turn_radius_m=45.0)
+    older = ContractFlight("older", wp, 1.8e9, 30.0, 100.0, [])
+    model = FlightModel(aircraft_per_contract=50, spread="uniform", speed_spread_mps=1.0, seed=3)
+    plan = _plan([arcs, older], model)
+    for a in plan["aircraft"]:
+        v = a["speeds"][0] + model.schedule_max_mps  # its fastest commanded speed
+        radius = v * v / (9.80665 * math.tan(a["bank_rad"]))
+        assert radius == pytest.approx(45.0) if a["contract"] == 0 else radius > 150.0
+    op = {
+        "id": "a",
+        "state": "Accepted",
+        "route": {"type": "LineString", "coordinates": wp.tolist()},
+        "departure": iso(T0),
+        "cruise_speed_mps": 30.0,
+        "altitude_lower_m": 80.0,
+        "altitude_upper_m": 100.0,
+        "flight_model": {"turn_radius_m": 45.0},
+    }
+    old = {**op, "id": "b", "flight_model": {"window_s": 10.0}}  # stored before turn_radius_m existed
+    snap = Snapshot(airspace={}, constraints=[], operations=[op, old], volumes={"a": [], "b": []})
+    assert [f.turn_radius_m for f in flights_of(snap)] == [45.0, None]
