@@ -7,6 +7,8 @@ through it alone (import-linter contract), and the worker's task and loops are c
 from __future__ import annotations
 
 import asyncio
+import logging
+import time
 from dataclasses import dataclass
 from functools import partial
 from uuid import UUID
@@ -16,12 +18,16 @@ from sqlalchemy import Engine
 from app.adapters.db.engine import make_engine
 from app.adapters.db.event_listener import EventListener
 from app.adapters.db.notify import wait_until
+from app.adapters.db.partitions import Maintenance, maintain
 from app.adapters.db.uow import UnitOfWork
 from app.domain.contracts.simulation import Simulator
 from app.services.airspace_view import AirspaceView
-from app.services.context import ServiceContext
+from app.services.context import NoMetrics, ServiceContext
 from app.services.flight_planning.notices import on_foreign_intent
+from app.services.process_ports import Metrics
 from app.settings import Settings, load_settings
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -36,21 +42,50 @@ class Container:
     def close(self) -> None:
         if self.events is not None:
             self.events.close()
+        if self.settings.observability.metrics_enabled:
+            from app.adapters.metrics import close as close_metrics
+
+            close_metrics()
         self.engine.dispose()
 
 
-def build(settings: Settings | None = None) -> Container:
-    """The container: engine, unit-of-work factory, airspace view, decision waiter."""
+def build(settings: Settings | None = None, role: str = "api") -> Container:
+    """The container: engine, unit-of-work factory, airspace view, decision waiter, and (unless
+    ``METRICS_ENABLED=false``) the Prometheus metrics of a process of ``role`` ("api", "worker", "cli")."""
     settings = settings or load_settings()
     engine = make_engine(settings.database)
+    metrics: Metrics = NoMetrics()
+    if settings.observability.metrics_enabled:
+        from app.adapters.metrics import install
+
+        metrics = install(
+            engine, role, settings.database.url, settings.worker.queue, settings.api.worker_alive_s
+        )
     ctx = ServiceContext(
         uow=partial(UnitOfWork, engine),
-        view=AirspaceView(settings.planning),
+        view=AirspaceView(settings.planning, metrics),
         settings=settings,
         wait_decided=partial(wait_until, settings.database),
         foreign_intent_observers=(on_foreign_intent,),
+        metrics=metrics,
     )
     return Container(settings=settings, engine=engine, ctx=ctx, events=EventListener(settings.database))
+
+
+def maintain_partitions(engine: Engine, settings: Settings, now: float | None = None) -> Maintenance:
+    """The time partitions made ahead and those past ``RETENTION_DAYS`` dropped
+    (:func:`app.adapters.db.partitions.maintain`); volumes get partitions over the whole plan horizon."""
+    r = settings.retention
+    day = 86400.0
+    return maintain(
+        engine,
+        time.time() if now is None else now,
+        length_s=r.partition_s,
+        ahead_s=r.ahead_days * day,
+        keep_s=r.days * day,
+        volumes_ahead_s=max(r.ahead_days, settings.limits.max_plan_horizon_days + 1) * day,
+        lock_timeout_s=r.lock_timeout_s,
+    )
 
 
 def run_worker(settings: Settings | None = None) -> None:
@@ -58,17 +93,28 @@ def run_worker(settings: Settings | None = None) -> None:
     (shared by ``WORKER_BATCH_SIZE`` concurrent jobs per run through a
     :class:`~app.adapters.batching.BatchingSimulator`),
     the procrastinate task calling :func:`app.services.operations.contract_job.generate_contract`, the janitor
-    calling :func:`app.services.operations.janitor.reject_stuck`, and the F3548 outbox loop."""
+    (:func:`app.services.operations.janitor.reject_stuck`, operations past their end
+    :func:`app.services.flight.past_end.end_past_their_end`, the gap monitor, and every
+    ``RETENTION_INTERVAL_S`` the time partitions, :func:`maintain_partitions`), and the F3548 outbox
+    loop."""
     from app.adapters import jobs
+    from app.adapters import metrics as prometheus
     from app.adapters.batching import BatchingSimulator
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
     from app.services.flight.gap_monitor import check_silent
+    from app.services.flight.past_end import end_past_their_end
     from app.services.operations.contract_job import generate_contract
     from app.services.operations.janitor import reject_stuck
 
-    container = build(settings)
+    container = build(settings, role="worker")
     conf, ctx = container.settings, container.ctx
+    obs = conf.observability
+    target_file = None
+    if obs.metrics_enabled:  # WORKER_METRICS_PORT (0: a free one, logged, and in METRICS_SD_DIR)
+        _, target_file = prometheus.serve(
+            obs.worker_metrics_host, obs.worker_metrics_port, obs.metrics_sd_dir
+        )
     try:
         with BlueSkySimulator(processes=conf.worker.bluesky_processes) as bluesky:
             simulator: Simulator = bluesky
@@ -76,17 +122,32 @@ def run_worker(settings: Settings | None = None) -> None:
                 simulator = BatchingSimulator(bluesky, conf.worker.batch_size, conf.worker.batch_window_s)
 
             def decide(operation_id: UUID, attempt: int) -> str | None:
-                state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                t0, outcome = time.perf_counter(), "error"
+                try:
+                    state = generate_contract(ctx, simulator, operation_id, attempt=attempt)
+                    outcome = "none" if state is None else state.value
+                finally:
+                    prometheus.job_done(time.perf_counter() - t0, outcome)
+                log.info("contract job done: %s", outcome)
                 return None if state is None else state.value
 
             app = jobs.make_app(conf, decide)
             outbox = partial(run_outbox, container.engine, conf.uss, conf.auth)
 
-            def janitor() -> dict[str, int]:  # stuck contract jobs, and flights that stopped reporting
-                return {
-                    "stuck operation(s) rejected": reject_stuck(ctx),
-                    "silent flight(s) changed": check_silent(ctx),
-                }
+            maintained = [0.0]  # when the partitions were last maintained (POSIX s)
+
+            def janitor() -> dict[str, int]:  # stuck jobs, operations past their end, silent flights
+                done = {"stuck operation(s) rejected": reject_stuck(ctx)}
+                ended = end_past_their_end(ctx)
+                done["operation(s) expired"] = ended["expired"]
+                done["silent flight(s) ended after their contract"] = ended["silent_ended"]
+                done["silent flight(s) changed"] = check_silent(ctx)
+                if time.time() - maintained[0] >= conf.retention.interval_s:
+                    maintained[0] = time.time()
+                    kept = maintain_partitions(container.engine, conf)
+                    done["partition(s) created"] = len(kept.created)
+                    done["partition(s) dropped"] = len(kept.dropped)
+                return done
 
             try:
                 asyncio.run(jobs.run_worker(app, conf.worker, janitor, [outbox]))
@@ -95,3 +156,5 @@ def run_worker(settings: Settings | None = None) -> None:
                     simulator.close()  # the run in flight ends before BlueSky does
     finally:
         container.close()
+        if target_file is not None:
+            target_file.unlink(missing_ok=True)

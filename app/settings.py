@@ -89,6 +89,12 @@ class PlanningSettings(BaseSettings):
     altitude_lower_m: float = Field(60.0, description="default altitude band, metres W84")
     altitude_upper_m: float = Field(120.0)
     max_replans: int = Field(3, ge=0, description="re-plans of one operation after contract conflicts")
+    pads: bool = Field(
+        True, description="schedule vertiport pads (take-off and landing slots); false: airspace alone"
+    )
+    pad_movement_s: float = Field(
+        90.0, gt=0, le=3600, description="seconds one take-off or landing holds a pad (a vertiport's default)"
+    )
 
 
 class WorkerSettings(BaseSettings):
@@ -200,6 +206,9 @@ class ConformanceSettings(BaseSettings):
     activate_before_s: float = Field(600.0, ge=0, description="activation opens this long before departure")
     activate_after_s: float = Field(300.0, ge=0, description="... and closes this long after it")
     max_gap_s: float = Field(10.0, gt=0, description="an Activated flight silent this long is Nonconforming")
+    departure_grace_s: float = Field(
+        10.0, ge=0, description="in the take-off disc this long after the departure: then not departed"
+    )
     contingent_after_s: float = Field(60.0, gt=0, description="continuous non-conformance -> Contingent")
     lateral_slack_m: float = Field(5.0, ge=0, description="least horizontal slack (or the report's accuracy)")
     vertical_slack_m: float = Field(5.0, ge=0, description="least vertical slack (or the report's accuracy)")
@@ -214,6 +223,58 @@ class ConformanceSettings(BaseSettings):
     events_recheck_s: float = Field(
         5.0, gt=0, description="GET /events also re-reads the table this often (NOTIFY wakes it at once)"
     )
+    end_silent_after_s: float = Field(
+        120.0, gt=0, description="a flight past its contract's end and silent this long is Ended"
+    )
+
+
+class OperationsSettings(BaseSettings):
+    """How operations end on their own (the janitor)."""
+
+    model_config = SettingsConfigDict(env_prefix="OPERATIONS_")
+
+    expire_after_s: float = Field(
+        300.0, ge=0, description="a Planned or Accepted operation is Ended this long after its last volume"
+    )
+    expire_batch: int = Field(500, ge=1, description="most operations one janitor round ends")
+
+
+class RetentionSettings(BaseSettings):
+    """Time-partitioned storage (volumes, telemetry, operator events, the outbox) and its retention."""
+
+    model_config = SettingsConfigDict(env_prefix="RETENTION_")
+
+    days: float = Field(7.0, gt=0, description="rows of ended operations are kept this long, days")
+    partition_s: int = Field(86400, ge=3600, description="partition length, seconds (divides a day)")
+    ahead_days: float = Field(2.0, gt=0, description="partitions made this far ahead (volumes: plan horizon)")
+    interval_s: float = Field(3600.0, gt=0, description="the janitor maintains the partitions this often")
+    lock_timeout_s: float = Field(2.0, gt=0, description="a partition DDL waits this long for its lock")
+
+    @field_validator("partition_s")
+    @classmethod
+    def _divides_a_day(cls, value: int) -> int:
+        if 86400 % value != 0:
+            raise ValueError("RETENTION_PARTITION_S must divide a day (86400 s)")
+        return value
+
+
+class ObservabilitySettings(BaseSettings):
+    """Metrics (Prometheus) and logs (``METRICS_*``, ``LOG_*`` are read by their own names)."""
+
+    model_config = SettingsConfigDict(env_prefix="")
+
+    metrics_enabled: bool = Field(
+        True, description="METRICS_ENABLED: GET /metrics on the API's port, workers on WORKER_METRICS_PORT"
+    )
+    worker_metrics_port: int = Field(
+        9101, ge=0, le=65535, description="WORKER_METRICS_PORT: a worker's metrics port (0: any free port)"
+    )
+    worker_metrics_host: str = Field("127.0.0.1", description="WORKER_METRICS_HOST: its bind address")
+    metrics_sd_dir: Path | None = Field(
+        None, description="METRICS_SD_DIR: each worker writes its target here (Prometheus file_sd)"
+    )
+    log_format: Literal["json", "text"] = Field("json", description="LOG_FORMAT: json lines, or text")
+    log_level: str = Field("INFO", description="LOG_LEVEL")
 
 
 @dataclass(frozen=True)
@@ -229,6 +290,9 @@ class Settings:
     limits: LimitSettings = field(default_factory=LimitSettings)
     uss: UssSettings = field(default_factory=UssSettings)
     conformance: ConformanceSettings = field(default_factory=ConformanceSettings)
+    observability: ObservabilitySettings = field(default_factory=ObservabilitySettings)
+    operations: OperationsSettings = field(default_factory=OperationsSettings)
+    retention: RetentionSettings = field(default_factory=RetentionSettings)
 
 
 def load_settings() -> Settings:
@@ -243,4 +307,7 @@ def load_settings() -> Settings:
         limits=LimitSettings(),
         uss=UssSettings(),
         conformance=ConformanceSettings(),
+        observability=ObservabilitySettings(),
+        operations=OperationsSettings(),
+        retention=RetentionSettings(),
     )

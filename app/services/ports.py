@@ -3,8 +3,8 @@
 The unit of work is one database transaction with its repositories; the use cases only ever reach
 storage through it. Geometry WGS84 lon/lat (shapely, degrees), times POSIX seconds, altitudes metres
 W84, as in :mod:`app.services.records.operations`. The adapters may import this module and the records
-(and nothing
-else of ``app.services``).
+(and nothing else of ``app.services``). The process's other ports (the decision waiter, observers,
+metrics) are in :mod:`app.services.process_ports`.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from uuid import UUID
 from shapely.geometry import Polygon
 
 from app.domain.airspace import Airspace
+from app.domain.pads import PadSlot
 from app.services.records.airspace import AirspaceState, ConstraintRecord, Extent4D, StoredAirspace
 from app.services.records.flight import (
     FlightStatus,
@@ -36,6 +37,7 @@ from app.services.records.operations import (
     VolumeQuery,
     VolumeRecord,
 )
+from app.services.records.pads import BookedSlot, SlotKind
 
 JsonDict = dict[str, Any]
 
@@ -70,6 +72,14 @@ class OperationRepository(Protocol):
     ) -> list[OperationRecord]: ...
     def changed_since(self, seq: int) -> list[tuple[UUID, OperationState]]: ...
     def live_ids(self) -> list[UUID]: ...
+    def past_end(
+        self,
+        now: float,
+        expire_before: float,
+        silent_before: float,
+        limit: int,
+        among: Sequence[UUID] | None = None,
+    ) -> list[tuple[UUID, OperationState]]: ...
     def overdue(self, now: float) -> list[UUID]: ...
     def with_dead_jobs(self) -> list[tuple[UUID, str]]: ...
 
@@ -80,9 +90,27 @@ class VolumeRepository(Protocol):
         self, operation_id: UUID, kind: VolumeKind, volumes: Sequence[VolumeRecord], seq: int
     ) -> None: ...
     def delete_for(self, operation_id: UUID) -> None: ...
-    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[VolumeRecord]]: ...
+    def for_operations(
+        self, operation_ids: Iterable[UUID], ending_after: float | None = None
+    ) -> dict[UUID, list[VolumeRecord]]: ...
+    def add_many(self, volumes: Sequence[VolumeRecord], seq: int) -> None: ...
     def of(self, operation_id: UUID, kind: VolumeKind | None = None) -> list[VolumeRecord]: ...
     def query_4d(self, query: VolumeQuery, exclude_operation: UUID | None = None) -> list[VolumeRecord]: ...
+
+
+class PadSlotRepository(Protocol):
+    """Vertiport pad slots (migration 0106); the database refuses two operations on one pad at once."""
+
+    def replace(self, operation_id: UUID, slots: Sequence[PadSlot], kind: SlotKind, seq: int) -> None: ...
+    def promote(self, operation_id: UUID, seq: int) -> None: ...
+    def delete_for(self, operation_id: UUID) -> None: ...
+    def of(self, operation_id: UUID, kind: SlotKind | None = None) -> list[PadSlot]: ...
+    def for_operations(self, operation_ids: Iterable[UUID]) -> dict[UUID, list[PadSlot]]: ...
+    def between(self, vertiport_id: str, time_start: float, time_end: float) -> list[BookedSlot]: ...
+    def clashes(self, operation_id: UUID) -> list[PadSlot]: ...
+    def at_vertiport(self, vertiport_id: str) -> list[tuple[int, PadSlot]]: ...
+    def vertiports(self) -> list[str]: ...
+    def move(self, slot_id: int, pad: int, seq: int) -> None: ...
 
 
 class JobRepository(Protocol):
@@ -204,6 +232,7 @@ class UnitOfWork(Protocol):
     constraints: ConstraintRepository
     operations: OperationRepository
     volumes: VolumeRepository
+    pads: PadSlotRepository  # vertiport take-off and landing slots (issue 24)
     jobs: JobRepository
     foreign_intents: ForeignIntentRepository
     subscriptions: SubscriptionRepository
@@ -243,18 +272,3 @@ class UnitOfWork(Protocol):
 
 
 UnitOfWorkFactory = Callable[[], UnitOfWork]
-
-
-class DecisionWaiter(Protocol):
-    """Blocks until ``decided()`` is true (re-checked on each decision notice) or ``timeout_s`` passes."""
-
-    def __call__(self, operation_id: str, decided: Callable[[], bool], timeout_s: float) -> bool: ...
-
-
-class ForeignIntentObserver(Protocol):
-    """Told of each peer intent stored (created or updated), inside the storing transaction.
-
-    The composition root wires the flight_planning interface's user notifications here (SCD0095), so
-    the F3548 side does not import the interface that is its client."""
-
-    def __call__(self, uow: UnitOfWork, intent: ForeignIntentRecord, /) -> object: ...

@@ -108,7 +108,7 @@ def test_a_30_mps_contract_holds_its_verification_fleet_only_with_the_stated_tur
     samples = vf.fly(flights, fleet)
     assert samples.unfinished == 0
     _, by, _ = vf.samples_outside_own_ov(
-        samples, flights, vf._Plane(airspace.frame.lon0, airspace.frame.lat0)
+        samples, flights, vf.Plane(airspace.frame.lon0, airspace.frame.lat0)
     )
     share = {}
     for c, f in enumerate(flights):

@@ -19,7 +19,8 @@ MAX_LINES = 300
 REPO = SERVICES.parents[1]
 MAX_MODULE_LINES = 500  # issue 21: no module in app/ or benchmarks/ over 500 lines
 LONG_ON_PURPOSE = "spec-defined table"  # the marker a longer generated or spec-defined module carries
-KERNEL = {"__init__.py", "context.py", "ports.py", "errors.py", "conversions.py", "airspace_view.py"}
+KERNEL = {"__init__.py", "context.py", "ports.py", "process_ports.py", "errors.py", "conversions.py"}
+KERNEL |= {"airspace_view.py"}
 
 
 def test_no_module_in_app_services_is_over_300_lines():

@@ -13,8 +13,10 @@
   const state = {
     airspace: null, constraints: [], operations: [], volumes: [],
     opsById: new Map(), lon0: 0, lat0: 0, kx: 1, view: null, t: 0, tMin: 0, tMax: 1,
-    playing: null, selected: null,
+    playing: null, selected: null, follow: false,
   };
+  const IN_FLIGHT = new Set(["Activated", "Nonconforming", "Contingent"]);
+  const nowS = () => Date.now() / 1000;
   window.uamMap = state; // for debugging and the end-to-end test
 
   // ------------------------------------------------------------------ token and fetch
@@ -179,7 +181,7 @@
         label.textContent = `${p.id} ${p.name || ""}`;
         g.addEventListener("click", (ev) => {
           ev.stopPropagation();
-          showDetails("Vertiport", { id: p.id, name: p.name, lon: f.geometry.coordinates[0], lat: f.geometry.coordinates[1] });
+          showVertiport(p, f.geometry.coordinates);
         });
       }
     }
@@ -241,12 +243,16 @@
       if (Number.isFinite(d)) lo = Math.min(lo, d);
       if (Number.isFinite(a)) hi = Math.max(hi, a);
     }
-    if (!Number.isFinite(lo)) { lo = Date.now() / 1000; hi = lo + 3600; }
+    if (!Number.isFinite(lo)) { lo = nowS(); hi = lo + 3600; }
+    // a flight is live: the slider opens at now (inside its range) and follows it until moved
+    const live = state.operations.some((op) => IN_FLIGHT.has(op.state));
+    if (live) { lo = Math.min(lo, nowS()); hi = Math.max(hi, nowS() + 60); }
     state.tMin = Math.floor(lo); state.tMax = Math.ceil(Math.max(hi, lo + 1));
     const slider = $("slider");
     slider.min = 0; slider.max = state.tMax - state.tMin;
     const fromHash = parseT(new URLSearchParams(location.hash.replace(/^#/, "")).get("t"));
-    const t = Number.isFinite(fromHash) ? fromHash : state.tMin;
+    state.follow = live && !Number.isFinite(fromHash);
+    const t = Number.isFinite(fromHash) ? fromHash : (state.follow ? nowS() : state.tMin);
     slider.value = Math.round(Math.min(Math.max(t, state.tMin), state.tMax) - state.tMin);
     setTime(state.tMin + Number(slider.value));
   }
@@ -271,6 +277,7 @@
     }
     $("time-label").textContent = `${fmtT(t)}  (+${Math.round(t - state.tMin)} s)`;
     $("map").dataset.time = String(t);
+    $("map").dataset.follow = String(state.follow);
     $("map").dataset.visibleVolumes = String(shown);
     updateCounts(shown, flying);
   }
@@ -295,6 +302,24 @@
       <tr><td>volumes at t</td><td id="count-visible">${shown}</td></tr>
       <tr><td>aircraft at t</td><td id="count-flying">${flying}</td></tr></table>`;
   }
+
+  // following now: once a second the slider moves to now (its range grows with it)
+  function followNow() {
+    if (!state.follow || !state.view) return;
+    const t = nowS();
+    if (t > state.tMax) { state.tMax = Math.ceil(t + 60); $("slider").max = state.tMax - state.tMin; }
+    $("slider").value = Math.round(t - state.tMin);
+    setTime(t);
+  }
+
+  function startFollowing() {
+    if (!state.view) return;
+    state.follow = true;
+    if (nowS() < state.tMin) { state.tMin = Math.floor(nowS()); $("slider").max = state.tMax - state.tMin; }
+    followNow();
+  }
+
+  function stopFollowing() { state.follow = false; }
 
   function togglePlay() {
     if (state.playing) { clearInterval(state.playing); state.playing = null; $("play").innerHTML = "&#9654;"; return; }
@@ -328,6 +353,27 @@
       .filter(([, v]) => v !== null && v !== undefined && typeof v !== "object")
       .map(([k, v]) => `<tr><td>${escapeHtml(k)}</td><td>${escapeHtml(v)}</td></tr>`).join("");
     $("details").innerHTML = `<h3>${escapeHtml(title)}</h3><table>${rows}</table>${extraHtml || ""}`;
+  }
+
+  // A vertiport's popup: its pads, how many are busy at the slider's time, and the booked take-off and
+  // landing slots over the slider's span (GET /vertiports/{id}/slots; others' slots are anonymous).
+  async function showVertiport(p, coords) {
+    const info = { id: p.id, name: p.name, lon: coords[0], lat: coords[1], pads: p.pads ?? 1 };
+    showDetails("Vertiport", info, "<p>loading pad slots...</p>");
+    try {
+      const q = `time_start=${encodeURIComponent(fmtT(state.tMin))}&time_end=${encodeURIComponent(fmtT(state.tMax + 3600))}`;
+      const r = await api(`/vertiports/${encodeURIComponent(String(p.id))}/slots?${q}`);
+      const busy = r.slots.filter((s) => parseT(s.time_start) <= state.t && state.t < parseT(s.time_end));
+      const rows = r.slots.map((s) => `<tr class="pad-slot"><td>${escapeHtml(s.pad)}</td><td>${escapeHtml(s.movement)}</td>` +
+        `<td>${escapeHtml(fmtT(parseT(s.time_start)))}</td><td>${escapeHtml(fmtT(parseT(s.time_end)))}</td>` +
+        `<td>${escapeHtml(s.operation_id ? s.operation_id.slice(0, 8) : "busy")}</td></tr>`).join("");
+      showDetails("Vertiport", {
+        ...info, pads: r.pads, "movement (s)": r.movement_s,
+        "pads busy now": `${new Set(busy.map((s) => s.pad)).size} of ${r.pads}`, "slots booked": r.slots.length,
+      }, `<table class="pad-slots"><tr><th>pad</th><th>movement</th><th>from</th><th>to</th><th>operation</th></tr>${rows}</table>`);
+    } catch (e) {
+      showDetails("Vertiport", info, `<p>pad slots unavailable: ${escapeHtml(e.message)}</p>`);
+    }
   }
 
   async function selectOperation(id, extra) {
@@ -433,10 +479,11 @@
   // ------------------------------------------------------------------ start
 
   function setupControls() {
-    $("slider").addEventListener("input", () => setTime(state.tMin + Number($("slider").value)));
-    $("play").addEventListener("click", togglePlay);
-    $("prev").addEventListener("click", () => jump(-1));
-    $("next").addEventListener("click", () => jump(+1));
+    $("slider").addEventListener("input", () => { stopFollowing(); setTime(state.tMin + Number($("slider").value)); });
+    $("play").addEventListener("click", () => { stopFollowing(); togglePlay(); });
+    $("prev").addEventListener("click", () => { stopFollowing(); jump(-1); });
+    $("next").addEventListener("click", () => { stopFollowing(); jump(+1); });
+    $("now").addEventListener("click", startFollowing);
     $("reload").addEventListener("click", loadAll);
     $("show-all-routes").addEventListener("change", (ev) => document.body.classList.toggle("hide-dead", !ev.target.checked));
     $("token-btn").addEventListener("click", () => {
@@ -490,4 +537,5 @@
   setupPanZoom();
   loadAll();
   setInterval(refreshLive, LIVE_S * 1000);
+  setInterval(followNow, 1000);
 })();

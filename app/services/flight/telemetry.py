@@ -20,18 +20,12 @@ from uuid import UUID
 
 import numpy as np
 
-from app.domain.flight.conformance import (
-    Check,
-    FlightState,
-    Reports,
-    Violation,
-    check_reports,
-    run_batch,
-)
+from app.domain.flight.conformance import Check, Reports, Violation, check_reports
 from app.domain.flight.conformance import ConformanceSettings as MonitorSettings
+from app.domain.flight.states import FlightState, reason_for, run_batch
 from app.domain.geo import LocalFrame
 from app.services.context import ServiceContext
-from app.services.errors import Conflict, InvalidInput, NotFound, NotManager
+from app.services.errors import Conflict, InvalidInput, NotFound, NotManager, ServiceError
 from app.services.flight import off_nominal
 from app.services.flight.promise import PROMISES, Promise
 from app.services.records.flight import FlightStatus, PositionReport, TelemetryRecord
@@ -145,11 +139,16 @@ def ingest(
 ) -> IngestResult:
     """Store and check one batch (module docstring). ``owner`` None: no ownership check (auth off)."""
     settings = ctx.settings.conformance
-    validate(reports, settings, time.time())
-    result = _ingest(ctx, operation_id, owner, reports, locked=False)
-    if result is None:  # the batch changes the state: again under the airspace lock
-        result = _ingest(ctx, operation_id, owner, reports, locked=True)
+    try:
+        validate(reports, settings, time.time())
+        result = _ingest(ctx, operation_id, owner, reports, locked=False)
+        if result is None:  # the batch changes the state: again under the airspace lock
+            result = _ingest(ctx, operation_id, owner, reports, locked=True)
+    except ServiceError as exc:  # refused whole: counted by the error's kind (a bounded set)
+        ctx.metrics.telemetry_refused(len(reports), type(exc).__name__)
+        raise
     assert result is not None
+    ctx.metrics.telemetry_ingested(len(reports))
     return result
 
 
@@ -162,7 +161,9 @@ def _ingest(
         if locked:
             # the airspace lock first (then the row), like every writer; the planner's in-memory view
             # is not touched here: it picks the change up by its sequence number at its next sync
+            t0 = time.perf_counter()
             uow.lock()
+            ctx.metrics.lock_waited("flight.telemetry", time.perf_counter() - t0)
         locked_op = uow.telemetry.lock_operation(operation_id)
         if locked_op is None:
             raise NotFound(f"operation {operation_id} not found")
@@ -177,7 +178,10 @@ def _ingest(
         _check_life(op, reports, life_of(op, promise, settings, status.activated_at))
         local = _reports_local(promise.frame, reports)
         last = status.last_report_at
-        previous = last if last is not None and last < local.t[0] else None
+        # the gap check starts from the newest stored report, or from the activation (or, on the
+        # pad, from the departure: check_reports)
+        start = last if last is not None else status.activated_at
+        previous = start if start is not None and start < local.t[0] else None
         check = check_reports(
             local,
             promise.volumes,
@@ -209,11 +213,13 @@ def _ingest(
         stored = uow.telemetry.add_batch(op.id, by_time, check.conforming)
         violations = [v for i in idx for v in check.violations[i]]
         if final is not None or refresh:
+            if new_state.value != op.state.value:
+                ctx.metrics.conformance_transition(op.state.value, new_state.value)
             op = off_nominal.flight_state_change(
                 uow,
                 op,
                 new_state,
-                reason=_reason(violations),
+                reason=reason_for(final, violations, mon.contingent_after_s),
                 violations=violations,
                 last=_last_report(local),
                 settings=mon,
@@ -221,10 +227,6 @@ def _ingest(
                 nonconforming_since=final.nonconforming_since if final else since,
             )
         return IngestResult(op, len(reports), stored, violations[:MAX_VIOLATIONS_OUT])
-
-
-def _reason(violations: list[Violation]) -> str | None:
-    return violations[0].detail if violations else None
 
 
 def _last_report(local: Reports) -> dict[str, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 import uuid
 from dataclasses import asdict, dataclass, replace
@@ -11,9 +12,11 @@ from shapely.geometry import Point
 
 from app.domain.airspace import Airspace
 from app.domain.planning.route import NoRoute, Route
+from app.observability.context import bind_operation
 from app.services.context import ServiceContext
 from app.services.conversions import route_record
 from app.services.errors import InvalidInput
+from app.services.operations import pad_slots
 from app.services.operations.lifecycle import new_ovn
 from app.services.operations.monte_carlo import mc_defaults
 from app.services.operations.planning import PlanRequest, plan, reserve
@@ -28,6 +31,8 @@ from app.services.records.operations import (
 )
 
 Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
+
+log = logging.getLogger(__name__)
 
 
 def resolve_endpoint(airspace: Airspace, ep: Endpoint, which: str) -> Resolved:
@@ -117,16 +122,27 @@ def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
         latest_departure=intent.latest_departure,
         cruise_speed_mps=intent.cruise_speed_mps,
         altitude_band=band,
+        origin_ref=origin[0],
+        destination_ref=dest[0],
     )
     return _Flight(origin, dest, mc, str(aircraft_type), req)
 
 
 def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
-    """The planned route, or the NoRoute saying why there is none."""
+    """The planned route, or the NoRoute saying why there is none. Logs the planning time (INFO
+    ``plan_ms=``, read by ``benchmarks/metro_day.py``)."""
+    t0 = time.perf_counter()
     try:
-        return plan(ctx, req)
+        found: Route | NoRoute = plan(ctx, req)
     except NoRoute as exc:
-        return exc
+        found = exc
+    log.info(
+        "plan_ms=%.1f live=%d %s",
+        1000.0 * (time.perf_counter() - t0),
+        len(ctx.view.index.owners()),
+        "planned" if isinstance(found, Route) else "no route",
+    )
+    return found
 
 
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
@@ -141,7 +157,10 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
     now = time.time()
     with ctx.locked() as uow:
         flight = _resolve(ctx, intent)
-        return _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+        rec = _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+    bind_operation(rec.id)  # the rest of this request's log lines name it
+    log.info("operation %s %s (contract job %s)", rec.id, rec.state.value, rec.job_id)
+    return rec
 
 
 def _store(
@@ -186,6 +205,7 @@ def _store(
     if route is None:
         return rec
     uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
+    pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
     job_id = uow.jobs.defer(
         CONTRACT_TASK,
         ctx.settings.worker.queue,
