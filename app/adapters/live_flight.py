@@ -15,7 +15,8 @@ The fleet model (:func:`live_fleet`: the verification fleet's
 * schedule keeping every ``speed_redraw_s`` (1 s): the speed command is cruise + its error + the
   along-track error (true position projected on the route, against cruise x time since departure) over
   ``schedule_tau_s``, within ``+- schedule_max_mps``;
-* LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps;
+* LNAV along the route's waypoints at the operation's mid-band altitude, ``simdt_s`` = 0.25 s steps,
+  turning no wider than the contract's stated ``turn_radius_m`` (BlueSky's 25-deg bank when none);
 * on the pad: ``pad_s`` seconds before its departure it reports, once a second like in flight, its
   take-off point (at its flight altitude: the model has no climb) with ground speed 0.
 
@@ -41,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from app.verification.fleet import bank_rad
 from app.verification.model import FlightModel
 from app.verification.plane import Plane, progress_m
 
@@ -82,6 +84,7 @@ class LiveAircraft:
     cruise_mps: float
     altitude_m: float
     initial_radius_m: float | None = None  # the take-off disc (default: the fleet model's)
+    turn_radius_m: float | None = None  # the contract's stated turns (None: BlueSky's 25-deg bank)
 
 
 @dataclass(frozen=True)
@@ -336,6 +339,7 @@ class _Sim:
                 acid, self.m["aircraft_type"], f["lat"], f["lon"], float(hdg) % 360.0, a["altitude_m"], 15.0
             )
             i = bs.traf.id.index(acid)
+            bs.traf.ap.bankdef[i] = bank_rad(v + self.m["schedule_max_mps"], a.get("turn_radius_m"))
             route = bs.traf.ap.route[i]
             for k, (x, y) in enumerate(a["waypoints"][1:]):
                 route.addwpt(i, f"{acid}W{k}", Route.wplatlon, float(y), float(x), -999.0, -999.0)

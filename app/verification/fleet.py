@@ -46,6 +46,7 @@ def fleet_plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[st
                 if r > model.initial_radius_m > 0:
                     off *= model.initial_radius_m / r
                 speeds = f.cruise_speed_mps + rng.normal(0.0, model.speed_sigma_mps, n_draws)
+            fastest = float(speeds.max()) + (model.schedule_max_mps if model.schedule_tau_s else 0.0)
             # BlueSky creates aircraft on its time grid: the first grid time at or after the departure,
             # already flown the fraction of a step along the first leg.
             depart_s = math.ceil((f.departure - t0) / model.simdt_s - 1e-9) * model.simdt_s
@@ -68,9 +69,20 @@ def fleet_plan(flights: Sequence[ContractFlight], model: FlightModel) -> dict[st
                     "plane": [float(lon0), float(lat0)],
                     "route_xy": np.column_stack([rx, ry]).tolist(),  # origin included, plane metres
                     "speeds": np.maximum(speeds, 0.5).tolist(),
+                    "bank_rad": bank_rad(fastest, f.turn_radius_m),
                 }
             )
     return {"t0": t0, "aircraft": aircraft, "model": asdict(model)}
+
+
+def bank_rad(speed_mps: float, turn_radius_m: float | None) -> float:
+    """The bank angle (radians) that turns no wider than ``turn_radius_m`` at ``speed_mps``: at least
+    BlueSky's 25 degrees, at most 80; 25 degrees when no radius is stated."""
+    default = math.radians(25.0)
+    if turn_radius_m is None:
+        return default
+    need = math.atan(speed_mps * speed_mps / (9.80665 * float(turn_radius_m)))
+    return max(default, min(math.radians(80.0), need))
 
 
 def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
@@ -119,6 +131,7 @@ def _fly_in_bluesky(plan: dict[str, Any], workdir: str) -> dict[str, Any]:
             with contextlib.redirect_stdout(io.StringIO()):
                 bs.traf.cre(acid, model["aircraft_type"], lat, lon, float(hdg) % 360.0, alt, 15.0)
                 i = bs.traf.id.index(acid)
+                bs.traf.ap.bankdef[i] = a["bank_rad"]  # before Route.direct, which sizes the turns
                 route = bs.traf.ap.route[i]
                 for k, (x, y) in enumerate(a["waypoints"]):
                     route.addwpt(i, f"{acid}W{k}", Route.wplatlon, float(y), float(x), -999.0, -999.0)

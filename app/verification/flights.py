@@ -20,6 +20,11 @@ are chains of ~10-m legs, and at 19-20 m/s a 0.5-s step is one such leg, so Blue
 (at most one per step) makes an aircraft swing wide of the arc by a step-phase dependent amount, up to
 16 m off the route (measured): a numerical artefact of the integration, not a behaviour of an aircraft
 flying the arc, which the finer step removes. The uncertainty model above is not changed by it.
+Turns: an aircraft of a contract whose flight model states a ``turn_radius_m`` banks
+``max(25 deg, atan(v^2 / (g r)))`` for its own fastest commanded speed v (its speed, plus the schedule
+keeper's ``schedule_max_mps``), so it turns no tighter than the promise allows, and no wider: at 30 m/s
+BlueSky's 25-deg bank turns 197 m wide and cuts the planner's 50-m corner arcs. A contract that states
+none (older contracts) is flown with the 25-deg bank.
 It checks:
 
 * samples outside every valid OV of their own contract (valid: ``time_start <= t <= time_end``;
@@ -52,7 +57,7 @@ from app.verification.checks import (
     one_shot,
     samples_outside_own_ov,
 )
-from app.verification.fleet import fleet_plan, fly
+from app.verification.fleet import bank_rad, fleet_plan, fly
 from app.verification.model import (
     ContractFlight,
     FlightModel,
@@ -73,6 +78,7 @@ __all__ = [
     "Snapshot",
     "VerificationError",
     "VerificationReport",
+    "bank_rad",
     "contract_volumes",
     "fetch_snapshot",
     "first_contract_share",

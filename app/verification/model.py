@@ -90,6 +90,7 @@ class ContractFlight:
     cruise_speed_mps: float
     altitude_m: float
     volumes: list[dict[str, Any]]  # published F3548 Volume4D dicts
+    turn_radius_m: float | None = None  # the stated flight model's (module docstring); None: 25-deg bank
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,7 @@ def flights_of(snapshot: Snapshot) -> list[ContractFlight]:
                 cruise_speed_mps=float(op["cruise_speed_mps"]),
                 altitude_m=(float(op["altitude_lower_m"]) + float(op["altitude_upper_m"])) / 2.0,
                 volumes=snapshot.volumes[op["id"]],
+                turn_radius_m=(op.get("flight_model") or {}).get("turn_radius_m"),
             )
         )
     return out
