@@ -7,6 +7,7 @@ The server runs with real dev-key tokens (the fuzzer sends a token with every sc
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -43,7 +44,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(processes, t
         "--max-examples",
         "15",
         "--max-time",
-        "75",  # seconds: keeps the whole suite well under 15 minutes
+        "45",  # seconds: every operation is still reached (asserted below from the summary)
         "--seed",
         "1",
         "--request-timeout",
@@ -63,3 +64,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(processes, t
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     print(run.stdout[-20000:], run.stderr[-4000:])  # shown by pytest when the test fails
     assert run.returncode == 0, "schemathesis found failures (see the captured output)"
+    # the time budget still reaches every selected operation, in every phase but the examples
+    reached = re.search(r"Selected: (\d+)/\d+\s+Tested: (\d+)", run.stdout)
+    assert reached and reached.group(1) == reached.group(2), "not every operation was tested"
+    assert all(f"✅ {phase}" in run.stdout for phase in ("Coverage", "Fuzzing", "Stateful"))

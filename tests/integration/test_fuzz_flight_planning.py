@@ -6,6 +6,7 @@ The OpenAPI document is the one the running app serves (so this test does not de
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -37,7 +38,7 @@ def test_schemathesis_over_the_flight_planning_endpoints(processes, tmp_path):
         "--max-examples",
         "40",
         "--max-time",
-        "75",  # seconds: keeps the whole suite well under 15 minutes
+        "45",  # seconds: every operation is still reached (asserted below from the summary)
         "--seed",
         "1",
         "--request-timeout",
@@ -55,3 +56,7 @@ def test_schemathesis_over_the_flight_planning_endpoints(processes, tmp_path):
     # the filter selected the 6 new operations: 5 of flight_planning v1 and POST /uss/v1/reports
     assert "Selected: 6/" in run.stdout
     assert run.returncode == 0, "schemathesis found failures (see the captured output)"
+    # the time budget still reaches every selected operation, in every phase but the examples
+    reached = re.search(r"Selected: (\d+)/\d+\s+Tested: (\d+)", run.stdout)
+    assert reached and reached.group(1) == reached.group(2), "not every operation was tested"
+    assert all(f"✅ {phase}" in run.stdout for phase in ("Coverage", "Fuzzing", "Stateful"))
