@@ -113,6 +113,12 @@ def main() -> int:
     ap.add_argument("--db", default=DB, help="the throwaway database's name (dropped and re-created)")
     ap.add_argument("--workers", type=int, default=1, help="worker processes fitting the contracts")
     ap.add_argument(
+        "--pads",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="schedule vertiport pads (PLANNING_PADS); --no-pads measures conformance at more departures",
+    )
+    ap.add_argument(
         "--aircraft", type=int, default=None, help="Monte-Carlo fleet per contract (service default)"
     )
     ap.add_argument(
@@ -144,6 +150,7 @@ def main() -> int:
         "CONFORMANCE_MAX_GAP_S": str(ConformanceSettings().max_gap_s / args.speedup),
         "WORKER_CONTRACT_TIMEOUT_S": "7200",  # one worker fits all the contracts in turn
         "DATABASE_POOL_SIZE": os.environ.get("DATABASE_POOL_SIZE", "6"),  # the server is shared
+        "PLANNING_PADS": "true" if args.pads else "false",
     }
     procs = [
         subprocess.Popen(
@@ -237,6 +244,7 @@ def main() -> int:
         f"worker(s), Monte-Carlo fleet {args.aircraft or 'default'}; "
         f"flown at {args.speedup:g}x with schedule keeping (cruise +- 1 m/s, 30-m take-off disc), "
         f"activated {defaults.activate_lead_s:g} s before departure (the client's default); "
+        f"vertiport pads {'scheduled' if args.pads else 'not scheduled (--no-pads)'}; "
         f"load average {load_at_start} at the start, {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
         "at the end (2 shared cores)"
     )
