@@ -57,11 +57,27 @@ def _with_db(url: str, name: str) -> str:
 DB_FIXTURES = frozenset({"database_url", "fresh_db", "container", "processes"})
 
 
+MAX_XDIST_WORKERS = 4  # each runs its own API, worker and BlueSky processes and database pools
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: one test process per core, at most :data:`MAX_XDIST_WORKERS` (the server's
+    connections are shared)."""
+    return max(1, min(os.cpu_count() or 1, MAX_XDIST_WORKERS))
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark ``db`` every test that reaches the database through the fixtures above (even indirectly)."""
+    """Mark ``db`` every test that reaches the database through the fixtures above (even indirectly);
+    then order the files so that those starting BlueSky come first, then those on the database: with
+    ``--dist loadfile`` the long files start first and the short ones fill the gaps at the end."""
     for item in items:
         if DB_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.db)
+    weight: dict[str, int] = {}
+    for item in items:
+        w = 0 if item.get_closest_marker("bluesky") else 1 if item.get_closest_marker("db") else 2
+        weight[item.nodeid.split("::")[0]] = min(w, weight.get(item.nodeid.split("::")[0], 2))
+    items.sort(key=lambda item: weight[item.nodeid.split("::")[0]])  # stable: in-file order kept
 
 
 def _schema_key() -> str:
