@@ -87,6 +87,20 @@ def nominal(op: dict, t: float, north_m: float = 0.0) -> dict:
     return {"time": iso(t), "lon": lon, "lat": lat, "altitude_m": alt, "ground_speed_mps": 15.0}
 
 
+def lock_counts(client, use_case: str) -> tuple[float, float]:
+    """The airspace lock's wait and hold sample counts of ``use_case`` in ``GET /metrics``."""
+    from prometheus_client.parser import text_string_to_metric_families
+
+    counts = {
+        (s.name, s.labels.get("use_case")): s.value
+        for f in text_string_to_metric_families(client.get("/metrics").text)
+        for s in f.samples
+    }
+    return tuple(  # type: ignore[return-value]
+        counts.get((f"uam_airspace_lock_{k}_seconds_count", use_case), 0.0) for k in ("wait", "hold")
+    )
+
+
 def activate(client, auth, op: dict, owner: str = "alice") -> dict:
     r = client.post(f"/operations/{op['id']}/activate", params={"ovn": op["ovn"]}, headers=hdr(auth, owner))
     assert r.status_code == 200, r.text
@@ -142,6 +156,7 @@ def test_a_deviation_is_nonconforming_with_off_nominal_volumes_then_back_to_acti
     op = activate(client, auth, accepted(client, auth, c))
     dep = parse(op["departure"])
     assert post(client, auth, op, [nominal(op, dep + k) for k in range(10)]).json()["state"] == "Activated"
+    before = lock_counts(client, "flight.telemetry")
     # 150 m south: the route heads south, so north would put it back on its pad (in the grace)
     r = post(client, auth, op, [nominal(op, dep + 10, north_m=-150.0)]).json()
     assert r["state"] == "Nonconforming"
@@ -179,6 +194,9 @@ def test_a_deviation_is_nonconforming_with_off_nominal_volumes_then_back_to_acti
     states = [e["payload"]["to"] for e in events if e["kind"] == "state"]
     assert states == ["Activated", "Nonconforming", "Activated"]
     assert any(e["kind"] == "conformance" for e in events)
+    # the two state-changing batches took the airspace lock: its wait and its hold, by use case
+    after = lock_counts(client, "flight.telemetry")
+    assert after[0] - before[0] >= 2 and after[1] - before[1] >= 2, (before, after)
 
 
 def test_long_nonconformance_becomes_contingent(env):

@@ -13,8 +13,10 @@ The janitor's gap monitor is :mod:`app.services.flight.gap_monitor`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 from uuid import UUID
 
@@ -28,12 +30,14 @@ from app.services.context import ServiceContext
 from app.services.errors import Conflict, InvalidInput, NotFound, NotManager, ServiceError
 from app.services.flight import off_nominal
 from app.services.flight.promise import PROMISES, Promise
+from app.services.ports import UnitOfWork
 from app.services.records.flight import FlightStatus, PositionReport, TelemetryRecord
 from app.services.records.operations import OperationRecord, OperationState
 from app.settings import ConformanceSettings
 
 IN_FLIGHT = (OperationState.ACTIVATED, OperationState.NONCONFORMING, OperationState.CONTINGENT)
 MAX_VIOLATIONS_OUT = 20
+USE_CASE = "flight.telemetry"  # the lock metrics' label of this use case
 
 
 @dataclass(frozen=True)
@@ -152,18 +156,32 @@ def ingest(
     return result
 
 
+@contextlib.contextmanager
+def _unit_of_work(ctx: ServiceContext, locked: bool) -> Iterator[UnitOfWork]:
+    """A unit of work; ``locked``: it takes the airspace lock first (then the row), like every writer,
+    and tells the metrics the lock's wait and its hold until the commit or roll-back, in seconds. The
+    planner's in-memory view is not touched here: it picks the change up by its sequence number at its
+    next sync."""
+    held_from: float | None = None
+    try:
+        with ctx.uow() as uow:
+            if locked:
+                t0 = time.perf_counter()
+                uow.lock()
+                held_from = time.perf_counter()
+                ctx.metrics.lock_waited(USE_CASE, held_from - t0)
+            yield uow
+    finally:
+        if held_from is not None:
+            ctx.metrics.lock_held(USE_CASE, time.perf_counter() - held_from)
+
+
 def _ingest(
     ctx: ServiceContext, operation_id: UUID, owner: str | None, reports: list[PositionReport], locked: bool
 ) -> IngestResult | None:
     settings = ctx.settings.conformance
     mon = monitor_settings(settings)
-    with ctx.uow() as uow:
-        if locked:
-            # the airspace lock first (then the row), like every writer; the planner's in-memory view
-            # is not touched here: it picks the change up by its sequence number at its next sync
-            t0 = time.perf_counter()
-            uow.lock()
-            ctx.metrics.lock_waited("flight.telemetry", time.perf_counter() - t0)
+    with _unit_of_work(ctx, locked) as uow:
         locked_op = uow.telemetry.lock_operation(operation_id)
         if locked_op is None:
             raise NotFound(f"operation {operation_id} not found")
