@@ -182,6 +182,7 @@ class Run:
     def __init__(self) -> None:
         self.lock = threading.Lock()
         self.ops: dict[int, dict] = {}
+        self.plan_rows: list[tuple[float, list[float]]] = []  # (minute at the row's end, plan ms)
 
     def offer(self, http: httpx.Client, k: int, body: dict, due: float) -> None:
         rec = {"due": due, "sent": time.monotonic()}
@@ -333,6 +334,7 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
             if k >= n:
                 done_offering = True
             plans, log_off = plan_times(svc, log_off)
+            run.plan_rows.append(((now - start) / 60.0, plans))
             row_no += 1
             print(row(run, svc, stats, plans, last_row_t, now, start), flush=True)
             last_row_t = now
@@ -389,6 +391,22 @@ def row(
     )
 
 
+def plan_windows(rows: list[tuple[float, list[float]]], minutes: float) -> str:
+    """Plan-time p50 / p95 (ms) of the last 10 minutes of offering and of minutes 10-20, from the rows
+    (each row's plans counted at its end minute), and the ratio of the two p95s (target <= 1.2)."""
+    last = [p for m, ps in rows if minutes - 10.0 < m <= minutes + 0.05 for p in ps]
+    mid = [p for m, ps in rows if 10.0 < m <= 20.05 for p in ps]
+    if not last or not mid or minutes < 20.0:
+        head = "  plan time, last 10 min:"
+        return f"{head} p50 {pct(last, 50):.1f} ms, p95 {pct(last, 95):.1f} ms (n {len(last)})"
+    ratio = pct(last, 95) / pct(mid, 95)
+    return (
+        f"  plan time, last 10 min: p50 {pct(last, 50):.1f} ms, p95 {pct(last, 95):.1f} ms (n {len(last)}; "
+        f"targets 50 / 250 ms); minutes 10-20: p50 {pct(mid, 50):.1f}, p95 {pct(mid, 95):.1f} ms "
+        f"(n {len(mid)}); p95 last / 10-20: {ratio:.2f}x (target <= 1.2x)"
+    )
+
+
 def inject(svc: Service, what: str) -> str:
     """One fault; returns what happened and how long the service took to answer again."""
     t = time.monotonic()
@@ -442,6 +460,13 @@ def summary(
         f"decision p50 {pct(dec, 50):.1f} s, p95 {pct(dec, 95):.1f} s"
     )
     print(f"  rejected by reason: {dict(rejected)}")
+    decided = sum(n for st, n in states.items() if st not in (None, "Planned"))
+    corridor = rejected.get("outside its reservation corridor", 0)
+    print(
+        f"  corridor refusals {corridor} of {decided} decided ({100.0 * corridor / max(decided, 1):.2f} %, "
+        f"target <= 0.5 %); spent scheduler budgets {rejected.get('scheduler budget', 0)}"
+    )
+    print(plan_windows(run.plan_rows, args.minutes))
     print(
         f"  independent check: {sum(len(v) for v in contracts.values())} published volumes of "
         f"{len(contracts)} "
