@@ -4,16 +4,19 @@ BlueSky keeps its whole simulation in module-level singletons (``bs.traf``, ``bs
 ~5 s to initialise, so each worker *process* initialises it once (``bs.init(mode="sim",
 detached=True)``, working directory in the cache directory, stdout silenced) and then serves any number
 of runs, calling ``bs.sim.reset()`` between them. One run flies every job it is given at once (one
-fleet of ``aircraft`` per job): BlueSky's cost per step is nearly independent of the number of aircraft.
+fleet of ``aircraft`` per job). A step has a fixed cost (~1 ms) and a cost per aircraft (~1.5 us at
+1 000-6 000 aircraft, metro routes, 2 cores): a run of 8 contracts costs ~0.45 s of CPU per contract,
+one of 32 ~0.3 s, so bigger runs pay, up to the per-aircraft floor.
 
-Hot paths, measured (BlueSky 1.1, 2 cores): a step costs ~1.3-1.6 ms for 100-500 aircraft; routes
-are built once per job on a template aircraft with ``Route.addwpt`` (~0.17 ms per waypoint) and
-copied to the others; re-injected aircraft are teleported and re-targeted with a vectorised
-equivalent of ``Route.direct`` (lat/lon waypoints, no altitude/speed constraints, fly-by turns),
-instead of ~0.12 ms per aircraft per chunk; ``bs.sim.reset()`` skips the navigation-database reload
-(0.4 s) because our runs leave it untouched; the performance model's 1-s periodic update is slowed to
-60 s (identical traces, ~20 % less CPU) and the unused trail and conditional-command updates are
-switched off (identical traces).
+Hot paths, measured (BlueSky 1.1.1): routes are built once per job on a template aircraft with
+``Route.addwpt`` (~0.17 ms per waypoint) and copied to the others; every sample reads BlueSky's
+arrays once for all the jobs of the run and every chunk boundary teleports and re-targets the
+re-injected aircraft of all of them in one vectorised equivalent of ``Route.direct`` (lat/lon
+waypoints, no altitude/speed constraints, fly-by turns): :class:`~app.adapters.bluesky_fleet.Fleet`
+(per job, these cost ~0.1 s of CPU per contract in runs of 32: a third of the run);
+``bs.sim.reset()`` skips the navigation-database reload (0.4 s) because our runs leave it untouched;
+the performance model's 1-s periodic update is slowed to 60 s (identical traces, ~20 % less CPU) and
+the unused trail and conditional-command updates are switched off (identical traces).
 
 Jobs with ``reinjection="none"`` fly continuously (no teleport after take-off); with
 ``schedule_keeping_tau_s`` their speed commands are set every sample from their measured progress
@@ -31,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from app.adapters.bluesky_fleet import Fleet, build_routes
 from app.adapters.fast_local import FastLocal
 from app.domain.contracts.reinjection import initial_fleet, job_rng, reinject, schedule_speeds
 from app.domain.contracts.simulation import (
@@ -93,7 +97,6 @@ class Engine:
         self.simtime = simtime
         self._frames: dict[tuple[float, float], LocalFrame] = {}
         self._fast: dict[tuple[float, float], FastLocal] = {}
-        self._cohort = np.zeros(0, dtype=np.int64)
 
     def frame(self, lon0: float, lat0: float) -> LocalFrame:
         key = (lon0, lat0)
@@ -171,7 +174,8 @@ class Engine:
         types = [j.settings.aircraft_type for j, n in zip(jobs, sizes, strict=True) for _ in range(n)]
         with contextlib.redirect_stdout(io.StringIO()):
             bs.traf.cre(ids, types, lat0, lon0, np.zeros(ntot), alts, np.full(ntot, 15.0))
-        unknown = {t for t in types if t.upper() not in self._rotor_types()}
+        known = self._rotor_types()
+        unknown = {t for t in types if t.upper() not in known}
         if unknown:
             raise SimulatorError(f"unknown aircraft type(s) for BlueSky OpenAP: {sorted(unknown)}")
         bs.traf.swvnav[:] = False
@@ -181,13 +185,12 @@ class Engine:
                 bs.traf.ap.bankdef[offsets[j] : offsets[j + 1]] = job.bank_rad(DEFAULT_BANK_RAD)
 
         rngs = [job_rng(j.settings) for j in jobs]
-        legs = []
-        for j, job in enumerate(jobs):
-            legs.append(self._build_routes(job, int(offsets[j]), sizes[j]))
+        legs = [build_routes(self, job, int(offsets[j]), sizes[j]) for j, job in enumerate(jobs)]
+        fleet = Fleet(jobs, legs, sizes)
         states = [initial_fleet(job, rng) for job, rng in zip(jobs, rngs, strict=True)]
-        self._cohort = np.ones(ntot, dtype=np.int64)
-        for j, job in enumerate(jobs):
-            self._apply(job, legs[j], np.arange(offsets[j], offsets[j + 1]), states[j])
+        fleet.teleport(
+            self, [(job, j, np.arange(offsets[j], offsets[j + 1]), states[j]) for j, job in enumerate(jobs)]
+        )
         with contextlib.redirect_stdout(io.StringIO()):
             bs.sim.op()
             # The performance model's periodic update (flight phase, speed envelope, drag, fuel flow;
@@ -204,10 +207,8 @@ class Engine:
             for _ in jobs
         ]
         arrived = np.zeros(ntot, dtype=bool)
-        routes = bs.traf.ap.route
         # The t = 0 sample: the initial fleet.
-        self._legs = legs
-        self._record(jobs, rec, offsets, done, 0.0, arrived, routes, 0)
+        last = self._record(fleet, rec, offsets, done, 0.0, arrived, 0)
         own_speed = [st.speed.copy() for st in states]  # each aircraft's own (drawn) speed, m/s
         keepers = [j for j, job in enumerate(jobs) if job.settings.schedule_keeping_tau_s is not None]
         t = 0.0
@@ -220,7 +221,7 @@ class Engine:
                 if abs(bs.sim.simt - t) > 1e-6:
                     raise SimulatorError(f"BlueSky clock at {bs.sim.simt} s, expected {t} s")
                 arrived |= ~bs.traf.swlnav
-                self._record(jobs, rec, offsets, done, t, arrived, routes, chunk)
+                last = self._record(fleet, rec, offsets, done, t, arrived, chunk)
                 for j in keepers:
                     if not done[j]:
                         self._keep_schedule(
@@ -231,8 +232,11 @@ class Engine:
                     if not done[j] and arrived[offsets[j] : offsets[j + 1]].all():
                         done[j] = True
                         done_cb(j, self._traces(jobs[j], rec[j]))
+                        rec[j] = {}
                 if all(done):
                     break
+            moves = []
+            xy_all: dict[int, np.ndarray] = {}  # frame -> every aircraft's last sampled position, metres
             for j, job in enumerate(jobs):
                 if done[j]:
                     continue
@@ -240,18 +244,21 @@ class Engine:
                 if arrived[sl].all() or t >= limits[j]:
                     done[j] = True
                     done_cb(j, self._traces(job, rec[j]))
+                    rec[j] = {}
                     continue
                 if job.settings.reinjection == "none":  # continuous flight: no re-injection, no teleport
                     continue
-                last = rec[j]
-                xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][-1], last["lat"][-1]))
-                state = FleetState(xy, last["act"][-1].copy(), own_speed[j])
+                if id(job.frame) not in xy_all:
+                    xy_all[id(job.frame)] = np.column_stack(
+                        self.fast(job.frame).to_local(last["lon"], last["lat"])
+                    )
+                state = FleetState(xy_all[id(job.frame)][sl], last["act"][sl].copy(), own_speed[j])
                 new = reinject(job, state, rngs[j], time_s=t)
                 own_speed[j] = new.speed.copy()
-                idx = np.arange(offsets[j], offsets[j + 1])
                 arrived[sl] = new.active == ARRIVED
-                self._cohort[sl] = new.active
-                self._apply(job, legs[j], idx, new)
+                fleet.cohort[sl] = new.active
+                moves.append((job, j, np.arange(offsets[j], offsets[j + 1]), new))
+            fleet.teleport(self, moves)
             # The aircraft of jobs that finished leave the run: a step costs in proportion to the
             # aircraft flying, and the others' state is their own (identical traces).
             gone = [j for j in range(len(jobs)) if done[j] and sizes[j] > 0]
@@ -259,10 +266,9 @@ class Engine:
                 drop = np.concatenate([np.arange(offsets[j], offsets[j + 1]) for j in gone])
                 bs.traf.delete(drop.tolist())
                 arrived = np.delete(arrived, drop)
-                self._cohort = np.delete(self._cohort, drop)
+                fleet.drop(drop)
                 sizes = [0 if j in gone else n for j, n in enumerate(sizes)]
                 offsets = np.concatenate([[0], np.cumsum(sizes)])
-                routes = bs.traf.ap.route
             chunk += 1
 
     def _keep_schedule(
@@ -284,54 +290,29 @@ class Engine:
             k.upper() for k in getattr(coeff, "actypes_fixwing", [])
         }
 
-    def _active(self, j: int, sl: slice, routes: list) -> np.ndarray:
-        """Route index + 1 (= waypoint index) of each aircraft's active waypoint, vectorised.
-
-        The active waypoint's lat/lon in ``actwp`` are copies of the route's, so matching them finds
-        ``iactwp`` without a Python loop over the aircraft; the loop remains the fallback.
-        """
-        wl, wo = self._legs[j]["lat"], self._legs[j]["lon"]
-        eq = (self.bs.traf.actwp.lat[sl, None] == wl[None, :]) & (
-            self.bs.traf.actwp.lon[sl, None] == wo[None, :]
-        )
-        if eq.any(axis=1).all():
-            return np.argmax(eq, axis=1).astype(np.int64) + 1
-        return np.fromiter((r.iactwp for r in routes[sl]), dtype=np.int64) + 1
-
     def _record(
         self,
-        jobs: list[SimulationJob],
+        fleet: Fleet,
         rec: list[dict[str, list[Any]]],
         offsets: np.ndarray,
         done: list[bool],
         t: float,
         arrived: np.ndarray,
-        routes: list,
         chunk: int,
-    ) -> None:
-        """Append the sample at sim time ``t`` (s) of every unfinished job to its columns in ``rec``."""
-        bs = self.bs
-        for j, job in enumerate(jobs):
+    ) -> dict[str, np.ndarray]:
+        """Append the sample at sim time ``t`` (s) of every unfinished job to its columns in ``rec``;
+        returns the sample of every aircraft (:meth:`Fleet.sample`)."""
+        sample = fleet.sample(self.bs.traf, arrived, offsets)
+        for j in range(len(rec)):
             if done[j]:
                 continue
             sl = slice(offsets[j], offsets[j + 1])
-            act = np.full(sl.stop - sl.start, ARRIVED, dtype=np.int64)
-            fly = ~arrived[sl]
-            act[fly] = self._active(j, sl, routes)[fly]
-            lat = bs.traf.lat[sl].copy()
-            lon = bs.traf.lon[sl].copy()
-            a = act
-            parked = a == ARRIVED
-            lon[parked], lat[parked] = job.waypoints_lonlat[-1]
             r = rec[j]
             r["t"].append(t)
-            r["lat"].append(lat)
-            r["lon"].append(lon)
-            r["alt"].append(bs.traf.alt[sl].copy())
-            r["act"].append(a)
-            r["tas"].append(np.where(parked, 0.0, bs.traf.tas[sl]))
+            for key, col in sample.items():
+                r[key].append(col[sl].copy())
             r["chunk"].append(chunk)
-            r["cohort"].append(self._cohort[sl].copy())
+        return sample
 
     def _traces(self, job: SimulationJob, r: dict[str, list]) -> Traces:
         lat = np.array(r["lat"])
@@ -347,115 +328,3 @@ class Engine:
             chunk=np.array(r["chunk"], dtype=np.int64),
             cohort=np.array(r["cohort"], dtype=np.int64),
         )
-
-    # -- routes and teleporting --
-
-    def _build_routes(self, job: SimulationJob, first: int, n: int) -> dict[str, np.ndarray]:
-        """Route waypoints 1..n-1 of the job on every aircraft; returns per-leg guidance data."""
-        Route = self.Route
-        routes = self.bs.traf.ap.route
-        tmpl = routes[first]
-        name = self.bs.traf.id[first]
-        for lon, lat in job.waypoints_lonlat[1:]:
-            tmpl.addwpt(first, name, Route.wplatlon, float(lat), float(lon), -999.0, -999.0)
-        skip = {"acid"}
-        for i in range(first + 1, first + n):
-            r = routes[i]
-            for key, val in vars(tmpl).items():
-                if key in skip:
-                    continue
-                setattr(r, key, list(val) if isinstance(val, list) else val)
-        wlat = np.asarray(tmpl.wplat, dtype=float)
-        wlon = np.asarray(tmpl.wplon, dtype=float)
-        nwp = len(wlat)
-        next_qdr = np.full(nwp, -999.0)
-        if nwp > 1:
-            q, _ = self.geo.qdrdist(wlat[:-1], wlon[:-1], wlat[1:], wlon[1:])
-            next_qdr[:-1] = q
-        all_lon, all_lat = job.waypoints_lonlat[:, 0], job.waypoints_lonlat[:, 1]
-        leg_qdr, _ = self.geo.qdrdist(all_lat[:-1], all_lon[:-1], all_lat[1:], all_lon[1:])
-        return {
-            "leg_qdr": np.asarray(leg_qdr, dtype=float) % 360.0,
-            "lat": wlat,
-            "lon": wlon,
-            "next_qdr": next_qdr,
-            "xtoalt": np.asarray(tmpl.wpxtoalt, dtype=float),
-            "toalt": np.asarray(tmpl.wptoalt, dtype=float),
-            "torta": np.asarray(tmpl.wptorta, dtype=float),
-            "xtorta": np.asarray(tmpl.wpxtorta, dtype=float),
-        }
-
-    def _apply(
-        self, job: SimulationJob, legs: dict[str, np.ndarray], idx: np.ndarray, st: FleetState
-    ) -> None:
-        """Teleport aircraft ``idx`` to ``st`` and point each at its active waypoint (vectorised DIRECT)."""
-        bs, geo, aero = self.bs, self.geo, self.aero
-        traf, actwp, ap = bs.traf, bs.traf.actwp, bs.traf.ap
-        lonlat = job.to_lonlat(st.xy)
-        fly = st.active != ARRIVED
-        k = np.where(fly, st.active - 1, len(legs["lat"]) - 1)  # route index (route holds wp 1..n-1)
-        alt = np.full(len(idx), job.settings.altitude_m)
-        tas = np.where(fly, st.speed, 0.0)
-        lat, lon = lonlat[:, 1], lonlat[:, 0]
-        traf.lat[idx] = lat
-        traf.lon[idx] = lon
-        traf.coslat[idx] = np.cos(np.radians(lat))
-        _fill(idx, alt, traf.alt, traf.selalt)
-        cas = aero.vtas2cas(tas, alt)
-        _fill(idx, tas, traf.tas, traf.gs, traf.aptas, ap.tas, actwp.turnspd)
-        _fill(idx, cas, traf.cas, traf.selspd)
-        wlat, wlon = legs["lat"][k], legs["lon"][k]
-        qdr, dist_nm = geo.qdrdist(lat, lon, wlat, wlon)
-        qdr = np.asarray(qdr, dtype=float) % 360.0
-        # Re-injected aircraft were flying along their leg: start them on the leg's track (a bearing
-        # to the waypoint would make those spawned beside and close to it swerve by tens of metres).
-        _fill(idx, np.where(fly, legs["leg_qdr"][k], qdr), traf.hdg, traf.trk, ap.trk)
-        _fill(idx, qdr, ap.qdr2wp, actwp.curlegdir)
-        ap.dist2wp[idx] = np.asarray(dist_nm) * aero.nm
-        actwp.curleglen[idx] = ap.dist2wp[idx]
-        for i, kk in zip(idx.tolist(), k.tolist(), strict=True):
-            ap.route[i].iactwp = kk
-        actwp.lat[idx] = wlat
-        actwp.lon[idx] = wlon
-        actwp.flyby[idx] = 1.0
-        actwp.xtoalt[idx] = legs["xtoalt"][k]
-        actwp.nextaltco[idx] = legs["toalt"][k]
-        actwp.torta[idx] = legs["torta"][k]
-        actwp.xtorta[idx] = legs["xtorta"][k]
-        nq = legs["next_qdr"][k]
-        actwp.next_qdr[idx] = nq
-        actwp.swlastwp[idx] = k == len(legs["lat"]) - 1
-        # Fly-by turn distance with the default bank angle (Route.direct -> ActiveWaypoint.calcturn).
-        bank = ap.bankdef[idx]
-        turnrad = tas**2 / (aero.g0 * np.tan(bank))
-        local_next = np.where(nq < -900.0, qdr, nq)
-        dq = (local_next % 360.0 - qdr % 360.0 + 180.0) % 360.0 - 180.0
-        actwp.turndist[idx] = np.abs(turnrad * np.tan(np.radians(0.5 * np.abs(dq))))
-        actwp.turnrad[idx] = turnrad
-        ap.turnphi[idx] = bank
-        traf.swlnav[idx] = fly
-        _fill(idx, 0.0, traf.vs, actwp.nextturnlat, actwp.nextturnlon)
-        _fill(
-            idx, False, actwp.flyturn, actwp.turnfromlastwp, actwp.turntonextwp, traf.swvnav, traf.swvnavspd
-        )
-        _fill(  # BlueSky's "none"
-            idx,
-            -999.0,
-            ap.dist2vs,
-            actwp.turnbank,
-            actwp.turnhdgr,
-            actwp.nextturnspd,
-            actwp.nextturnrad,
-            actwp.nextturnhdgr,
-            actwp.nextturnidx,
-            actwp.nextspd,
-            actwp.spd,
-            actwp.spdcon,
-            actwp.oldturnspd,
-        )
-
-
-def _fill(idx: np.ndarray, value: Any, *arrays: np.ndarray) -> None:
-    """``array[idx] = value`` for each of ``arrays`` (BlueSky's per-aircraft state arrays)."""
-    for array in arrays:
-        array[idx] = value
