@@ -131,8 +131,9 @@ def clip_to_corridor(
         if not cover or not len(rows):
             ovs.append(ov)
             continue
-        if cover not in unions:
-            unions[cover] = shapely.union_all([corridor[i].footprint for i in cover])
+        if cover not in unions:  # one piece: itself (its union is the same polygon, vertex for vertex)
+            pieces = [corridor[i].footprint for i in cover]
+            unions[cover] = pieces[0] if len(pieces) == 1 else shapely.union_all(pieces)
             shapely.prepare(unions[cover])
         union = unions[cover]
         fly = flying[rows]

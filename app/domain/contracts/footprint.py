@@ -45,7 +45,7 @@ def group_hulls(groups: Sequence[GroupFit]) -> np.ndarray:
     """Convex hull of each group's ellipse polygon and its copy moved by the group's shift."""
     verts = ellipse_vertices([g.fit.ellipse for g in groups])
     moved = verts + np.array([g.shift for g in groups])[:, None, :]
-    return shapely.convex_hull(shapely.multipoints(np.concatenate([verts, moved], axis=1)))
+    return _hulls(np.concatenate([verts, moved], axis=1))
 
 
 def ellipse_vertices(ellipses: Sequence[Ellipse], n: int = POLYGON_VERTICES) -> np.ndarray:
@@ -67,9 +67,18 @@ def sweep_hulls(vertices: np.ndarray) -> np.ndarray:
     A sample's n vertices may hold several polygons (pieces): the hull is of all of them.
     """
     if len(vertices) == 1:
-        return np.array([shapely.convex_hull(shapely.multipoints(vertices[0]))])
-    pairs = np.concatenate([vertices[:-1], vertices[1:]], axis=1)  # (m-1, 2n, 2)
-    return shapely.convex_hull(shapely.multipoints(pairs))
+        return _hulls(vertices[:1])
+    return _hulls(np.concatenate([vertices[:-1], vertices[1:]], axis=1))  # (m-1, 2n, 2)
+
+
+def _hulls(points: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
+    """Convex hulls of point sets: (m, k, 2) coordinates, or (K, 2) grouped by ``indices``.
+
+    Each set goes to GEOS as one line string through its points (the hull of a geometry is that of
+    its coordinates: the same polygon as of a multipoint, vertex for vertex), ~50 times faster to build
+    than a multipoint of as many point geometries.
+    """
+    return shapely.convex_hull(shapely.linestrings(points, indices=indices))
 
 
 def _outline(hulls: Sequence[shapely.Geometry] | np.ndarray) -> shapely.Polygon:
@@ -116,6 +125,8 @@ def build_contract(
     t = traces.t
     ellipses = [f.ellipse for f in fits]
     verts = ellipse_vertices(ellipses)
+    flying = traces.flying
+    pair_hulls = None if groups is not None else _pair_hulls(verts, pieces)
     ovs = []
     end = float(t[-1])
     k = 0
@@ -130,6 +141,8 @@ def build_contract(
             mine = [g for g in groups if sel[0] <= g.k <= sel[-1]]
             hulls = [group_hulls(mine)] if mine else []
             extra = [g.fit.ellipse for g in mine]
+        elif pair_hulls is not None and len(sel) > 1:  # sel is a run of consecutive samples
+            hulls = [pair_hulls[sel[0] : sel[-1]]]
         else:
             hulls = [sweep_hulls(_sample_vertices(verts, sel, pieces))]
         for block in cohorts:
@@ -139,13 +152,14 @@ def build_contract(
                 extra += _sample_ellipses([f.ellipse for f in block.fits], rows, block.pieces)
                 cverts = ellipse_vertices([f.ellipse for f in block.fits])
                 hulls.append(sweep_hulls(_sample_vertices(cverts, rows, block.pieces)))
-        if arrival is not None and not traces.flying[sel].all():
+        if arrival is not None and not flying[sel].all():
             ax, ay, ar = arrival
             pad = Ellipse(t=float(t[sel[-1]]), mean=(ax, ay), cov=((ar * ar, 0.0), (0.0, ar * ar)), z=1.0)
             hulls.append(sweep_hulls(ellipse_vertices([pad])))
         footprint = _outline(np.concatenate(hulls))
         if footprint_margin_m > 0:  # 4 segments a quarter circle: >= 92 % of the margin everywhere
-            footprint = _outline([footprint.buffer(footprint_margin_m, quad_segs=4)])
+            grown = footprint.buffer(footprint_margin_m, quad_segs=4)
+            footprint = shapely.Polygon(grown.exterior) if grown.geom_type == "Polygon" else _outline([grown])
         alt_lo, alt_hi = altitude_band(traces.alt[sel], altitude_margin_m)
         ovs.append(
             OperationalVolume(
@@ -165,6 +179,26 @@ def build_contract(
         if hi >= end:
             break
     return Contract(tuple(ovs))
+
+
+def _pair_hulls(verts: np.ndarray, pieces: Mapping[int, Sequence[EllipseFit]] | None) -> np.ndarray:
+    """(T - 1,) convex hulls of the polygons of samples k and k + 1 (each sample's pieces, or its one
+    ellipse), every pair of the contract in one vectorised call; :func:`sweep_hulls` of a window is
+    the run of these pairs inside it (the same points, without the padding of repeated vertices)."""
+    if len(verts) < 2:
+        return np.empty(0, dtype=object)
+    if not pieces:
+        return sweep_hulls(verts)
+    keys = sorted(int(k) for k in pieces if 0 <= int(k) < len(verts))
+    per: list[np.ndarray] = list(verts)
+    if keys:
+        sizes = [len(pieces[k]) for k in keys]
+        flat = ellipse_vertices([f.ellipse for k in keys for f in pieces[k]])
+        for k, block in zip(keys, np.split(flat, np.cumsum(sizes)[:-1]), strict=True):
+            per[k] = block.reshape(-1, 2)
+    counts = np.array([len(v) for v in per])
+    coords = np.concatenate([np.concatenate([a, b]) for a, b in zip(per[:-1], per[1:], strict=True)])
+    return _hulls(coords, np.repeat(np.arange(len(per) - 1), counts[:-1] + counts[1:]))
 
 
 def _sample_vertices(
