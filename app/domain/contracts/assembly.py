@@ -137,7 +137,12 @@ def clip_to_corridor(
             shapely.prepare(unions[cover])
         union = unions[cover]
         fly = flying[rows]
-        inside = shapely.intersects_xy(union, traces.x[rows][fly], traces.y[rows][fly]).all()
+        x, y = traces.x[rows][fly], traces.y[rows][fly]
+        # Every point is inside when their convex hull is (one cheap test), else each point is tested.
+        hull = shapely.convex_hull(shapely.linestrings(np.column_stack([x, y]))) if len(x) > 1 else None
+        inside = (hull is not None and bool(shapely.covers(union, hull))) or bool(
+            shapely.intersects_xy(union, x, y).all()
+        )
         clipped = ov.footprint.intersection(union) if inside else ov.footprint
         ok = inside and clipped.geom_type == "Polygon" and not clipped.is_empty
         ovs.append(replace(ov, footprint=clipped) if ok and clipped.area < ov.footprint.area else ov)

@@ -77,7 +77,10 @@ def fit_pieces(
     rng = np.random.default_rng(np.random.SeedSequence([int(seed) % (2**63), 0xB3D5]))
     out: dict[int, tuple[EllipseFit, ...]] = {}
     flying = traces.flying
+    limit = settings.split_z_ratio * base_z(settings.inclusion)
     for k, f in enumerate(fits):
+        if f.ellipse.z <= limit:  # not bloated: _unbend's first test, before gathering the points
+            continue
         fly = flying[k]
         pieces = _unbend(f, np.column_stack([traces.x[k, fly], traces.y[k, fly]]), rng, settings)
         if pieces is not None:
