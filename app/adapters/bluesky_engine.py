@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from app.adapters.bluesky_fleet import Fleet, build_routes
+from app.adapters.bluesky_fleet import Fleet, Recorder, build_routes
 from app.adapters.fast_local import FastLocal
 from app.domain.contracts.reinjection import initial_fleet, job_rng, reinject, schedule_speeds
 from app.domain.contracts.simulation import (
@@ -151,6 +151,11 @@ class Engine:
         # every reset, which may rebuild these objects). Identical traces.
         for part in (bs.traf.trails, bs.traf.cond):
             part.update = _no_op_any
+        # ADS-B reports (copies of 8 state arrays every step) are read only by conflict detection, which
+        # is BlueSky's base class here (no detection, no resolution): skipped, identical traces. The
+        # ADS-B model is a replaceable entity: its proxy holds the method that traf.update() calls.
+        if bs.traf.cd._selected().__name__ == "ConflictDetection" and not bs.traf.adsb.transnoise:
+            bs.traf.adsb.__dict__["update"] = _no_op_any
         bs.sim.simdt = s0.simdt_s
         bs.sim.setseed(int(s0.seed) % (2**32))
         if s0.wind is not None:
@@ -202,13 +207,11 @@ class Engine:
         samples_per_chunk = round(s0.chunk_s / s0.sample_s)
         limits = [j.duration_limit_s() for j in jobs]
         done = [False] * len(jobs)
-        rec: list[dict[str, list[Any]]] = [  # per job: sample time (s) and per-aircraft columns
-            {"t": [], "lat": [], "lon": [], "alt": [], "act": [], "tas": [], "chunk": [], "cohort": []}
-            for _ in jobs
-        ]
+        rec = Recorder(len(jobs))
         arrived = np.zeros(ntot, dtype=bool)
         # The t = 0 sample: the initial fleet.
-        last = self._record(fleet, rec, offsets, done, 0.0, arrived, 0)
+        last = fleet.sample(bs.traf, arrived, offsets)
+        rec.add(0.0, 0, last)
         own_speed = [st.speed.copy() for st in states]  # each aircraft's own (drawn) speed, m/s
         keepers = [j for j, job in enumerate(jobs) if job.settings.schedule_keeping_tau_s is not None]
         t = 0.0
@@ -221,20 +224,27 @@ class Engine:
                 if abs(bs.sim.simt - t) > 1e-6:
                     raise SimulatorError(f"BlueSky clock at {bs.sim.simt} s, expected {t} s")
                 arrived |= ~bs.traf.swlnav
-                last = self._record(fleet, rec, offsets, done, t, arrived, chunk)
+                last = fleet.sample(bs.traf, arrived, offsets)
+                rec.add(t, chunk, last)
                 for j in keepers:
                     if not done[j]:
-                        self._keep_schedule(
-                            jobs[j], rec[j], own_speed[j], np.arange(offsets[j], offsets[j + 1]), t
-                        )
+                        sl = slice(offsets[j], offsets[j + 1])
+                        self._keep_schedule(jobs[j], last, sl, own_speed[j], t)
                 # A job ends with the sample at which its last aircraft passed the last waypoint.
-                for j in range(len(jobs)):
-                    if not done[j] and arrived[offsets[j] : offsets[j + 1]].all():
-                        done[j] = True
-                        done_cb(j, self._traces(jobs[j], rec[j]))
-                        rec[j] = {}
+                landed = np.concatenate([[0], np.cumsum(arrived)])
+                ended = [
+                    j
+                    for j in range(len(jobs))
+                    if not done[j] and landed[offsets[j + 1]] - landed[offsets[j]] == sizes[j]
+                ]
+                if ended:
+                    rec.flush(offsets, done)
+                for j in ended:
+                    done[j] = True
+                    done_cb(j, self._traces(jobs[j], rec.columns(j)))
                 if all(done):
                     break
+            rec.flush(offsets, done)
             moves = []
             xy_all: dict[int, np.ndarray] = {}  # frame -> every aircraft's last sampled position, metres
             for j, job in enumerate(jobs):
@@ -243,8 +253,7 @@ class Engine:
                 sl = slice(offsets[j], offsets[j + 1])
                 if arrived[sl].all() or t >= limits[j]:
                     done[j] = True
-                    done_cb(j, self._traces(job, rec[j]))
-                    rec[j] = {}
+                    done_cb(j, self._traces(job, rec.columns(j)))
                     continue
                 if job.settings.reinjection == "none":  # continuous flight: no re-injection, no teleport
                     continue
@@ -272,16 +281,17 @@ class Engine:
             chunk += 1
 
     def _keep_schedule(
-        self, job: SimulationJob, last: dict[str, list], speed: np.ndarray, idx: np.ndarray, t: float
+        self, job: SimulationJob, last: dict[str, np.ndarray], sl: slice, speed: np.ndarray, t: float
     ) -> None:
-        """Schedule keeping of a continuous fleet: new speed commands from the sample just recorded."""
-        act = last["act"][-1]
+        """Schedule keeping of a continuous fleet (aircraft ``sl``): new speed commands from the sample
+        just taken (:meth:`Fleet.sample`)."""
+        act = last["act"][sl]
         fly = act != ARRIVED
         if not fly.any():
             return
-        xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][-1], last["lat"][-1]))
+        xy = np.column_stack(self.fast(job.frame).to_local(last["lon"][sl], last["lat"][sl]))
         cmd = schedule_speeds(job, FleetState(xy[fly], act[fly], speed[fly]), t)
-        i = idx[fly]
+        i = np.arange(sl.start, sl.stop)[fly]
         self.bs.traf.selspd[i] = self.aero.vtas2cas(cmd, self.bs.traf.alt[i])
 
     def _rotor_types(self) -> set[str]:
@@ -290,41 +300,17 @@ class Engine:
             k.upper() for k in getattr(coeff, "actypes_fixwing", [])
         }
 
-    def _record(
-        self,
-        fleet: Fleet,
-        rec: list[dict[str, list[Any]]],
-        offsets: np.ndarray,
-        done: list[bool],
-        t: float,
-        arrived: np.ndarray,
-        chunk: int,
-    ) -> dict[str, np.ndarray]:
-        """Append the sample at sim time ``t`` (s) of every unfinished job to its columns in ``rec``;
-        returns the sample of every aircraft (:meth:`Fleet.sample`)."""
-        sample = fleet.sample(self.bs.traf, arrived, offsets)
-        for j in range(len(rec)):
-            if done[j]:
-                continue
-            sl = slice(offsets[j], offsets[j + 1])
-            r = rec[j]
-            r["t"].append(t)
-            for key, col in sample.items():
-                r[key].append(col[sl].copy())
-            r["chunk"].append(chunk)
-        return sample
-
-    def _traces(self, job: SimulationJob, r: dict[str, list]) -> Traces:
-        lat = np.array(r["lat"])
-        lon = np.array(r["lon"])
+    def _traces(self, job: SimulationJob, r: dict[str, np.ndarray]) -> Traces:
+        lat = r["lat"]
+        lon = r["lon"]
         x, y = self.fast(job.frame).to_local(lon.ravel(), lat.ravel())
         return Traces(
             t=np.array(r["t"], dtype=float),
             x=np.asarray(x).reshape(lat.shape),
             y=np.asarray(y).reshape(lat.shape),
-            alt=np.array(r["alt"]),
-            active=np.array(r["act"], dtype=np.int64),
-            tas=np.array(r["tas"]),
-            chunk=np.array(r["chunk"], dtype=np.int64),
-            cohort=np.array(r["cohort"], dtype=np.int64),
+            alt=r["alt"],
+            active=r["act"],
+            tas=r["tas"],
+            chunk=r["chunk"],
+            cohort=r["cohort"],
         )

@@ -203,8 +203,9 @@ class Fleet:
         _fill(idx, qdr, ap.qdr2wp, actwp.curlegdir)
         ap.dist2wp[idx] = np.asarray(dist_nm) * aero.nm
         actwp.curleglen[idx] = ap.dist2wp[idx]
+        routes = ap.route  # one look-up through BlueSky's entity proxy, not one per aircraft
         for i, kk in zip(idx.tolist(), k.tolist(), strict=True):
-            ap.route[i].iactwp = kk
+            routes[i].iactwp = kk
         actwp.lat[idx] = wlat
         actwp.lon[idx] = wlon
         actwp.flyby[idx] = 1.0
@@ -249,3 +250,49 @@ def _fill(idx: np.ndarray, value: Any, *arrays: np.ndarray) -> None:
     """``array[idx] = value`` for each of ``arrays`` (BlueSky's per-aircraft state arrays)."""
     for array in arrays:
         array[idx] = value
+
+
+class Recorder:
+    """Every job's samples of one run, buffered: :meth:`add` keeps each sample of every aircraft (one
+    :meth:`Fleet.sample`) and :meth:`flush` cuts the buffered samples into each unfinished job's columns
+    at once (per job and flush, not per job and sample: a run of 64 jobs samples 1 000+ times).
+    Flush before any job's ``done`` changes and before reading a job's :meth:`columns`."""
+
+    KEYS = ("lat", "lon", "alt", "act", "tas", "cohort")
+
+    def __init__(self, n_jobs: int) -> None:
+        self._blocks: list[dict[str, list[np.ndarray]]] = [{k: [] for k in self.KEYS} for _ in range(n_jobs)]
+        self._t: list[list[float]] = [[] for _ in range(n_jobs)]
+        self._chunk: list[list[int]] = [[] for _ in range(n_jobs)]
+        self._buf: list[tuple[float, int, dict[str, np.ndarray]]] = []
+
+    def add(self, t: float, chunk: int, sample: dict[str, np.ndarray]) -> None:
+        """Keep the sample at sim time ``t`` (s) of chunk ``chunk``."""
+        self._buf.append((t, chunk, sample))
+
+    def flush(self, offsets: np.ndarray, done: Sequence[bool]) -> None:
+        """Append the buffered samples to every job not ``done`` (aircraft ``offsets[j]:offsets[j + 1]``)."""
+        if not self._buf:
+            return
+        stacked = {k: np.stack([s[k] for _, _, s in self._buf]) for k in self.KEYS}
+        times = [t for t, _, _ in self._buf]
+        chunks = [c for _, c, _ in self._buf]
+        for j, finished in enumerate(done):
+            if finished:
+                continue
+            sl = slice(int(offsets[j]), int(offsets[j + 1]))
+            for k in self.KEYS:
+                self._blocks[j][k].append(stacked[k][:, sl].copy())
+            self._t[j] += times
+            self._chunk[j] += chunks
+        self._buf = []
+
+    def columns(self, j: int) -> dict[str, np.ndarray]:
+        """Job ``j``'s samples: ``t`` (T,) s, ``chunk`` (T,) and (T, n) columns of :data:`KEYS` (then
+        forgotten here)."""
+        out = {k: np.concatenate(self._blocks[j][k]) for k in self.KEYS}
+        out["t"] = np.array(self._t[j], dtype=float)
+        out["chunk"] = np.array(self._chunk[j], dtype=np.int64)
+        self._blocks[j] = {k: [] for k in self.KEYS}
+        self._t[j], self._chunk[j] = [], []
+        return out
