@@ -105,14 +105,18 @@ class WorkerSettings(BaseSettings):
     queue: str = "contracts"
     bluesky_processes: int = Field(1, ge=1)
     batch_size: int = Field(
-        4,
+        32,
         ge=1,
         le=64,
         description="most contracts flown in one BlueSky run; the worker runs twice as many jobs at once"
-        " (1: one job at a time, each flown alone)",
+        " (1: one job at a time, each flown alone). A run's BlueSky CPU per metro contract: ~0.5 s"
+        " at 8, ~0.3 s at 32 (benchmarks/results/batch_contracts.txt)",
     )
     batch_window_s: float = Field(
-        0.2, ge=0, le=5, description="how long a contract waits for others to share its BlueSky run"
+        0.2,
+        ge=0,
+        le=5,
+        description="a BlueSky run waits for more contracts until none came for this long (at most 10x)",
     )
     heartbeat_s: float = Field(5.0, gt=0)
     stalled_after_s: float = Field(20.0, gt=0, description="a worker silent this long is dead")

@@ -5,10 +5,13 @@ process, so a worker that decides several contracts at once should fly their fle
 :class:`BatchingSimulator` is the :class:`~app.domain.contracts.simulation.Simulator` port over another
 simulator (the BlueSky one): every thread that calls :meth:`~BatchingSimulator.simulate_iter` (each
 contract job, in its own procrastinate worker thread) hands in its jobs and waits; a flying thread
-collects the requests that arrive within ``window_s`` of the first one (at most ``max_batch``
-requests), flies all their jobs in one run of the inner simulator and streams each job's traces back
-to the thread that asked for it as soon as that job has finished. Requests arriving while a run flies
-are collected for the next run. A contract's traces are the same bit for bit as when it flies alone
+collects requests until none arrived for ``window_s`` (a burst of jobs taken from the queue at once
+shares a run however long the burst takes to reach the simulator; at most ``max_batch`` requests, and
+no longer than ``max_wait_s`` after the first), flies all their jobs in one run of the inner simulator
+and streams each job's traces back to the thread that asked for it as soon as that job has finished.
+Requests arriving while a run flies are collected for the next run. (A window counted from the first
+request split 32 metro contracts started together into runs of 19 and 13: 64 threads take longer than
+0.2 s to reach the simulator.) A contract's traces are the same bit for bit as when it flies alone
 (BlueSky's state is per aircraft; each job draws from its own seeded stream; measured and tested), so
 its fit and accuracy are too.
 
@@ -52,12 +55,15 @@ class _Request:
 class BatchingSimulator:
     """Simulator port: concurrent callers' jobs fly in shared runs of ``inner`` (module docstring).
 
-    ``max_batch``: most requests (contracts) in one run; ``window_s``: how long the first request of a
-    run waits for others (seconds). Thread-safe; one flying thread, started on first use. ``runs``
+    ``max_batch``: most requests (contracts) in one run; ``window_s``: a run waits for more requests
+    until none arrived for this long (seconds); ``max_wait_s``: but no longer than this after it began
+    waiting (default ``10 x window_s``). Thread-safe; one flying thread, started on first use. ``runs``
     counts the shared runs and ``sizes`` keeps each run's number of requests (for tests and logs).
     """
 
-    def __init__(self, inner: Simulator, max_batch: int, window_s: float = 0.2) -> None:
+    def __init__(
+        self, inner: Simulator, max_batch: int, window_s: float = 0.2, max_wait_s: float | None = None
+    ) -> None:
         if max_batch < 1:
             raise ValueError("max_batch must be >= 1")
         if window_s < 0:
@@ -65,6 +71,9 @@ class BatchingSimulator:
         self.inner = inner
         self.max_batch = int(max_batch)
         self.window_s = float(window_s)
+        self.max_wait_s = 10.0 * self.window_s if max_wait_s is None else float(max_wait_s)
+        if self.max_wait_s < self.window_s:
+            raise ValueError("max_wait_s must be >= window_s")
         self.sizes: list[int] = []
         self._pending: list[_Request] = []
         self._cv = threading.Condition()
@@ -119,12 +128,18 @@ class BatchingSimulator:
                 self._cv.wait()
             if not self._pending:
                 return None
-            deadline = time.monotonic() + self.window_s
+            now = time.monotonic()
+            cap = now + self.max_wait_s
+            deadline = min(now + self.window_s, cap)
+            seen = len(self._pending)
             while len(self._pending) < self.max_batch and not self._closed:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
                 self._cv.wait(left)
+                if len(self._pending) > seen:  # another request: wait a window for the next one
+                    seen = len(self._pending)
+                    deadline = min(time.monotonic() + self.window_s, cap)
             batch, self._pending = self._pending[: self.max_batch], self._pending[self.max_batch :]
             return batch
 

@@ -4,6 +4,7 @@ failing contract fails alone (a scripted inner simulator: no BlueSky)."""
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -96,6 +97,27 @@ def test_a_run_holds_at_most_max_batch_requests() -> None:
     assert all(isinstance(g, list) for g in got)
     assert sorted(sim.sizes, reverse=True)[:2] == [2, 2] and sum(sim.sizes) == 5
     assert max(sim.sizes) <= 2
+    sim.close()
+
+
+def test_requests_arriving_in_a_burst_longer_than_the_window_share_one_run() -> None:
+    """Each request comes 0.3 s after the previous one, the last 1.2 s after the first: a window of 1 s
+    counted from the first request would fly four and leave the fifth; waiting until none came for 1 s
+    flies all five together (and max_wait_s bounds the wait)."""
+    inner = Recording()
+    sim = BatchingSimulator(inner, max_batch=8, window_s=1.0)
+
+    def call(k: int) -> list[Traces]:
+        time.sleep(0.3 * k)
+        return sim.simulate([job(k)])
+
+    with ThreadPoolExecutor(5) as pool:
+        got = list(pool.map(call, range(5)))
+    assert sim.sizes == [5] and inner.runs == [5]
+    assert all(same(g[0], inner.scripted.traces(job(k))) for k, g in enumerate(got))
+    assert sim.max_wait_s == 10.0
+    with pytest.raises(ValueError, match="max_wait_s"):
+        BatchingSimulator(inner, max_batch=2, window_s=1.0, max_wait_s=0.5)
     sim.close()
 
 
