@@ -75,8 +75,8 @@ class SearchResult:
 class SearchProblem:
     """One A* query. ``consistent``: the heuristic is consistent (the visibility one): weighted f, lazy
     exact h and memoised static expansions; ``shortest_m``: the exact static shortest length (metres);
-    ``deadline``: a time.perf_counter() value; ``succ_memo``: static expansions shared by the searches to
-    one goal (see :class:`SuccessorMemo`)."""
+    ``deadline``: a time.thread_time() value (CPU seconds of the planning thread); ``succ_memo``:
+    static expansions shared by the searches to one goal (see :class:`SuccessorMemo`)."""
 
     geom: StaticGeometry
     evaluate: Evaluate
@@ -206,7 +206,7 @@ def search(problem: SearchProblem) -> SearchResult:
         pops += 1
         if expanded >= max_expansions:
             raise NoRoute(f"no route found within {max_expansions} expansions", expanded=expanded)
-        if pops % 16 == 0 and time.perf_counter() > problem.deadline:
+        if pops % 16 == 0 and time.thread_time() > problem.deadline:
             raise NoRoute(f"no route found within the time budget ({expanded} expansions)", expanded=expanded)
         nid = heapq.heappop(heap)[4]
         if not n.alive[nid] or n.closed[nid]:

@@ -31,7 +31,8 @@ class PlannerParams:
     * ``speed_uncertainty_mps``, ``along_track_tolerance_m``: the ETA band
       (:class:`~app.domain.planning.route.EtaBand`): the aircraft drifts ahead of or behind its nominal
       progress by up to u m/s x time, and by at most the tolerance (schedule keeping; inf: no bound).
-    * ``time_budget_s``: the search gives up (NoRoute) after this much wall time.
+    * ``time_budget_s``: the search gives up (NoRoute) after this much CPU time of the planning thread
+      (not wall time: on a shared machine a wall budget ends searches that were never given the CPU).
     * ``quad_segs``: polygon segments per quarter circle of the clearance buffer.
     * ``start_headings``: successors of the start node, spread over the full circle.
     * ``max_detour_ratio``: the search gives up (NoRoute) once every open path would be longer than
