@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # (occupancy imports this module)
 
 _COORD = 2048  # cell coordinates are clamped to [-_COORD, _COORD) (at 500 m cells: +-1,024 km)
 _SHIFT = 4096
-_UNION_KEYS = 64  # a query whose boxes' union covers at most this many keys pairs every box with it
+_UNION_KEYS = 12  # a query whose boxes' union covers at most this many keys pairs every box with it
 #: the column arrays (name, per-row shape, dtype)
 _COLUMNS: tuple[tuple[str, tuple[int, ...], type], ...] = (
     ("bounds", (4,), float),

@@ -144,11 +144,9 @@ class Expander:
         self.paper = paper
         self.memo = SuccessorMemo(succ_memo)
 
-    def static(
-        self, px: float, py: float, ph: float, target: Point | None
-    ) -> tuple[StaticExpansion, Point, bool, tuple]:
-        """The memoised static part of an expansion: (candidates, statically clear, steps, aimed index),
-        the target aimed at, whether the aimed successor reaches it, and the memo key."""
+    def __call__(
+        self, px: float, py: float, ph: float, target: Point | None, dist0: float
+    ) -> Expansion | None:
         arcs = self.arcs
         hkey = None if math.isnan(ph) else ph
         if self.paper:
@@ -162,14 +160,8 @@ class Expander:
         if static is None:
             extra = None if self.paper and dt > arcs.r else arcs.toward(px, py, ph, tx, ty, dt)
             static = self.memo.put(mkey, static_successors(self.geom, arcs, px, py, ph, extra))
-        return static, (tx, ty), dt <= arcs.r, mkey
-
-    def __call__(
-        self, px: float, py: float, ph: float, target: Point | None, dist0: float
-    ) -> Expansion | None:
-        static, tgt, reached, _ = self.static(px, py, ph, target)
         cand, static_ok, steps, aimed = static
         ok, delta = check_legs_in_time(self.timing, (px, py), cand, static_ok, steps, dist0)
         if not ok.any():
             return None
-        return Expansion(cand, steps, delta, np.nonzero(ok)[0], aimed, tgt, reached)
+        return Expansion(cand, steps, delta, np.nonzero(ok)[0], aimed, (tx, ty), dt <= arcs.r)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -75,33 +74,19 @@ class TimeChecker:
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         q = np.asarray(q, dtype=float).reshape(-1, 2)
         m = len(p)
+        w0 = np.broadcast_to(np.asarray(w0, dtype=float), (m,))
+        w1 = np.broadcast_to(np.asarray(w1, dtype=float), (m,))
         valid = np.ones(m, dtype=bool)
         delta = np.zeros(m)
         if m == 0:
             return valid, delta
-        w0 = np.broadcast_to(np.asarray(w0, dtype=float), (m,))
-        w1 = np.broadcast_to(np.asarray(w1, dtype=float), (m,))
-        for c in self.conflicts(p, q, w0, w1):
-            if len(c.bad_i):
-                valid[c.bad_i] = False
-                if owners is not None:
-                    owners.extend(c.who[c.bad_j].tolist())
-            if len(c.gauss_i):
-                np.maximum.at(delta, c.gauss_i, c.density)
-        return valid, delta
-
-    def conflicts(self, p: np.ndarray, q: np.ndarray, w0: np.ndarray, w1: np.ndarray) -> list[Conflicts]:
-        """The pairs (connection, obstacle) overlapping in time (closed intervals [w0[i], w1[i]], POSIX s)
-        and altitude that block (within the required distance) or carry a Gaussian within its reach, one
-        :class:`Conflicts` per obstacle source. ``p``, ``q`` (m, 2) local metres, ``w0``, ``w1`` (m,)."""
-        out = []
         lo = np.minimum(p, q)
         hi = np.maximum(p, q)
         for arr, req, who in self._fixed:
             if not len(arr):
                 continue
             ii, jj = np.nonzero((arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]))
-            out.append(_screen(p, q, lo, hi, ii, jj, arr, who, req, self.with_delta))
+            _screen(p, q, lo, hi, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
         if self.occupancy is not None and len(self.occupancy.grid):
             grid = self.occupancy.grid
             ii, rr = grid.pairs(lo, hi, w0, w1, self.sep)
@@ -109,27 +94,10 @@ class TimeChecker:
             if self.alt is not None:
                 keep &= (grid.alt_lo[rr] <= self.alt[1]) & (self.alt[0] <= grid.alt_hi[rr])
             ii, rr = ii[keep], rr[keep]
-            out.append(_screen(p, q, lo, hi, ii, rr, grid, grid.owners, self.sep, self.with_delta))
-        return out
-
-
-_EMPTY = np.zeros(0, dtype=np.int64)
-
-
-@dataclass(frozen=True, eq=False)
-class Conflicts:
-    """Screened pairs of one obstacle source: ``bad_i`` / ``bad_j`` the (connection, row) pairs within the
-    required distance; ``gauss_i`` / ``gauss_j`` the pairs with a Gaussian within its 6-sigma reach and
-    ``density`` their peak-normalised densities (see :func:`peak_normalised_density`). Rows index the
-    columns ``cols`` (``t0``, ``t1``: their time ranges, POSIX s); ``who`` the owners by row."""
-
-    cols: ObstacleArrays | SpaceTimeGrid
-    who: np.ndarray
-    bad_i: np.ndarray
-    bad_j: np.ndarray
-    gauss_i: np.ndarray
-    gauss_j: np.ndarray
-    density: np.ndarray
+            sep = self.sep
+            wd = self.with_delta
+            _screen(p, q, lo, hi, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
+        return valid, delta
 
 
 def _screen(
@@ -142,16 +110,17 @@ def _screen(
     cols: ObstacleArrays | SpaceTimeGrid,
     who: np.ndarray,
     req: float,
+    valid: np.ndarray,
+    delta: np.ndarray,
+    owners: list | None,
     with_delta: bool,
-) -> Conflicts:
-    """Screen the (connection ii[k], obstacle jj[k]) pairs that overlap in time and altitude: a pair
-    blocks when the connection passes within ``req`` metres of the footprint (bounding boxes first,
-    then the exact distance); a Gaussian within its 6-sigma reach adds its peak-normalised density.
-    ``cols``: the obstacles' columns, ``who`` their owners (by row)."""
-    bad_i = bad_j = gauss_i = gauss_j = _EMPTY
-    density = np.zeros(0)
+) -> None:
+    """Screen the (connection ii[k], obstacle jj[k]) pairs that overlap in time and altitude: a
+    connection is invalid when it passes within ``req`` metres of the footprint (bounding boxes first,
+    then the exact distance); ``delta`` is raised to the peak-normalised density of the Gaussians within
+    their 6-sigma reach. ``cols``: the obstacles' columns, ``who`` their owners (by row)."""
     if not len(ii):
-        return Conflicts(cols, who, bad_i, bad_j, gauss_i, gauss_j, density)
+        return
     b = cols.bounds[jj]
     near = (
         (lo[ii, 0] - req <= b[:, 2])
@@ -163,7 +132,10 @@ def _screen(
     if len(ni):
         d = shapely.distance(shapely.linestrings(np.stack([p[ni], q[ni]], axis=1)), cols.geoms[nj])
         bad = (d < req) | (d <= 0.0)
-        bad_i, bad_j = ni[bad], nj[bad]
+        if bad.any():
+            valid[ni[bad]] = False
+            if owners is not None:
+                owners.extend(who[nj[bad]].tolist())
     if with_delta:
         g = cols.gauss[jj]
         if g.any():
@@ -175,12 +147,10 @@ def _screen(
                 & (lo[gi, 1] - r <= mu[:, 1])
                 & (hi[gi, 1] + r >= mu[:, 1])
             )
-            gauss_i, gauss_j = gi[g2], gj[g2]
-            if len(gauss_i):
-                density = peak_normalised_density(
-                    p[gauss_i], q[gauss_i], cols.mean[gauss_j], cols.icov[gauss_j]
-                )
-    return Conflicts(cols, who, bad_i, bad_j, gauss_i, gauss_j, density)
+            gi, gj = gi[g2], gj[g2]
+            if len(gi):
+                dens = peak_normalised_density(p[gi], q[gi], cols.mean[gj], cols.icov[gj])
+                np.maximum.at(delta, gi, dens)
 
 
 def peak_normalised_density(p: np.ndarray, q: np.ndarray, mean: np.ndarray, icov: np.ndarray) -> np.ndarray:

@@ -22,7 +22,6 @@ from app.domain.planning.heuristics import ExtremeVertexHeuristic, VisibilityHeu
 from app.domain.planning.params import PlannerParams
 from app.domain.planning.postprocess import legs_ok, rope_pull, turn_angles
 from app.domain.planning.route import EtaBand, NoRoute, Route, eta_profile
-from app.domain.planning.shifts import ShiftedTiming
 from app.domain.planning.timing import FlightTiming
 from app.domain.planning.visibility import GoalTable, StaticGeometry
 
@@ -81,10 +80,6 @@ class Planner:
         self._tables.clear()
         self._memos.clear()
 
-    def memo_of(self, dest: tuple[float, float]) -> tuple[dict, dict]:
-        """The memos (heuristic values, static expansions) shared by the searches to ``dest``."""
-        return self._memo(dest)
-
     def _memo(self, dest: tuple[float, float]) -> tuple[dict, dict]:
         memo = self._memos.pop(dest, None)
         if memo is None:
@@ -135,44 +130,6 @@ class Planner:
         )
         return None if checker.empty else checker
 
-    def checks_in_time(
-        self, occupancy: OccupancyIndex | None, altitude_band: tuple[float, float] | None
-    ) -> bool:
-        """Whether a route must be checked in time here (occupancy, or NFZs with a time window or an
-        altitude band meeting ``altitude_band``)."""
-        return self._checker(occupancy, altitude_band) is not None
-
-    def _band(self, cruise_speed_mps: float) -> EtaBand:
-        p = self.params
-        return EtaBand(float(cruise_speed_mps), p.speed_uncertainty_mps, p.along_track_tolerance_m)
-
-    def _timing(
-        self, checker: TimeChecker, departure: float, band: EtaBand, dest: tuple[float, float]
-    ) -> FlightTiming:
-        p = self.params
-        return FlightTiming(
-            checker, float(departure), band, p.window_s, p.window_margin_s, dest, p.arrival_tail_s
-        )
-
-    def shifts(
-        self,
-        departures: Sequence[float],
-        dest_xy: Sequence[float],
-        cruise_speed_mps: float,
-        occupancy: OccupancyIndex | None = None,
-        altitude_band: tuple[float, float] | None = None,
-    ) -> ShiftedTiming | None:
-        """The time checks of one flight (destination, cruise m/s, altitude band) shared by the
-        departures ``departures`` (POSIX s, ascending), for :meth:`plan`'s ``shifts``; None when there
-        is nothing to check in time. Valid while ``occupancy`` does not change."""
-        checker = self._checker(occupancy, altitude_band)
-        if checker is None:
-            return None
-        d = _xy(dest_xy, "destination")
-        return ShiftedTiming(
-            self._timing(checker, departures[0], self._band(cruise_speed_mps), d), departures
-        )
-
     def plan(
         self,
         origin_xy: Sequence[float],
@@ -213,9 +170,21 @@ class Planner:
         self.check_endpoints(o, d)
         if deadline is None:
             deadline = time.thread_time() + p.time_budget_s
-        band = self._band(v)
         checker = self._checker(occupancy, altitude_band)
-        timing = self._timing(checker, float(departure), band, d) if checker is not None else None
+        band = EtaBand(v, p.speed_uncertainty_mps, p.along_track_tolerance_m)
+        timing = (
+            FlightTiming(
+                checker,
+                float(departure),
+                band,
+                p.window_s,
+                p.window_margin_s,
+                d,
+                p.arrival_tail_s,
+            )
+            if checker is not None
+            else None
+        )
         if o == d:
             path = np.array([o, d])
             expanded = 0
@@ -256,31 +225,24 @@ class Planner:
             path = res.path
             if p.variant != "paper":  # the paper has no rope pull
                 path = rope_pull(res.path, self.geom, p.max_turn_rad, timing, beta=p.beta)
-            if not self.valid(path, timing):  # never return an unchecked shortcut
+            if not self._valid(path, timing):  # never return an unchecked shortcut
                 path = res.path
-                if not self.valid(path, timing):
+                if not self._valid(path, timing):
                     raise NoRoute("internal check failed: the search produced an invalid route", expanded)
-        return self.route(path, float(departure), band, expanded, time.perf_counter() - t_start)
-
-    def route(
-        self, path: np.ndarray, departure: float, band: EtaBand, expanded: int, seconds: float
-    ) -> Route:
-        """The :class:`Route` flying ``path`` (n, 2 local metres) from ``departure`` (POSIX s) in ``band``."""
-        p = self.params
-        v = band.cruise_mps
         _, eta, early, late = eta_profile(
-            path, departure, v, p.speed_uncertainty_mps, p.along_track_tolerance_m
+            path, float(departure), v, p.speed_uncertainty_mps, p.along_track_tolerance_m
         )
+        length = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
         return Route(
             waypoints=path,
             eta=eta,
             eta_early=early,
             eta_late=late,
-            departure=departure,
+            departure=float(departure),
             cruise_speed_mps=v,
-            length_m=float(np.sum(np.hypot(*np.diff(path, axis=0).T))),
+            length_m=length,
             expanded=expanded,
-            seconds=seconds,
+            seconds=time.perf_counter() - t_start,
             band=band,
         )
 
@@ -303,20 +265,32 @@ class Planner:
         occupancy) passes the check :meth:`plan` ends with against this planner's airspace and
         ``occupancy``: endpoints in free airspace, static geometry, turn limit, and every leg clear in
         its ETA window of the occupancy and the time-windowed NFZs (local metres, POSIX s)."""
+        p = self.params
         path = np.asarray(route.waypoints, dtype=float)
         try:
             self.check_endpoints(_xy(path[0], "origin"), _xy(path[-1], "destination"))
         except NoRoute:
             return False
         checker = self._checker(occupancy, altitude_band)
-        band = route.band or self._band(route.cruise_speed_mps)
-        dest = _xy(path[-1], "destination")
-        timing = self._timing(checker, route.departure, band, dest) if checker is not None else None
-        return self.valid(path, timing)
+        band = route.band or EtaBand(
+            route.cruise_speed_mps, p.speed_uncertainty_mps, p.along_track_tolerance_m
+        )
+        timing = (
+            FlightTiming(
+                checker,
+                float(route.departure),
+                band,
+                p.window_s,
+                p.window_margin_s,
+                _xy(path[-1], "destination"),
+                p.arrival_tail_s,
+            )
+            if checker is not None
+            else None
+        )
+        return self._valid(path, timing)
 
-    def valid(self, path: np.ndarray, timing: FlightTiming | None) -> bool:
-        """The final check of a path (n, 2 local metres): static geometry, turn limit and, with a
-        timing, every leg clear in time."""
+    def _valid(self, path: np.ndarray, timing: FlightTiming | None) -> bool:
         if len(path) >= 2 and not self.geom.segments_clear(path[:-1], path[1:]).all():
             return False
         if len(turn_angles(path)) and turn_angles(path).max() > self.params.max_turn_rad + 1e-6:

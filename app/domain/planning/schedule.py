@@ -1,17 +1,9 @@
 """The departure scheduler (paper section VI-C): the earliest feasible departure in 30-s steps.
 
-The single entry for planning a flight: ``schedule(planner, ...)`` drives the planner; the planner knows
-nothing of it. Times are POSIX seconds; the slots are ``earliest + k * step_s`` up to ``latest``.
+The single entry for planning a flight: ``schedule(planner, ...)`` drives :meth:`Planner.plan` and
+:meth:`Planner.check_endpoints`; the planner knows nothing of it.
 
-With time checks to make (occupancy, or time-windowed NFZs) and the improved A* with the exact
-heuristic, the slots are searched together (:func:`~app.domain.planning.slot_planner.plan_slots`, in
-groups of :data:`SLOT_GROUP`): the paper's scheduler shifts time, not space, so one search carries the
-set of slots each path is clear at, instead of one search per slot that redoes the same spatial work.
-It returns the route of earliest *arrival* (a slot's delay counts as the distance flown at cruise in
-it, against the detours an earlier slot needs), up to ``max_detour_ratio`` times the shortest.
-
-Otherwise (no time checks, or the paper's variant / the extreme-vertex heuristic) each try is one A* at
-one slot, in two passes:
+Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest + k * step_s``.
 
 1. A first pass tries the slots in order with cheap searches: the tight detour limit
    ``quick_detour_ratio``, at most ``quick_expansions`` expansions and the coarser node merging
@@ -22,11 +14,11 @@ one slot, in two passes:
 
 The first route found wins. An optional ``gate`` (e.g. :class:`app.domain.pads.PadGate`) is asked
 per slot before its search (``gate(departure, None)``) and on the found route's ETA band at the
-destination (``gate(departure, (early, late))``); a reason from it closes the slot.
-A statically impossible request (endpoint in an NFZ, destination walled in) fails at once, since no
-shift can help. The whole call is bounded by ``budget_s`` seconds of CPU time of the planning thread
-(default three planner time budgets): on a shared machine a wall-time budget would end searches that
-were never given the CPU.
+destination (``gate(departure, (early, late))``); a reason from it closes the slot for both passes.
+A statically impossible request (endpoint in an NFZ, destination walled in)
+fails at once, since no shift can help. The whole call is bounded by ``budget_s`` seconds of CPU time of
+the planning thread (default three planner time budgets): on a shared machine a wall-time budget ends
+searches that were never given the CPU, and rejects "for a spent budget" while a slot was free.
 """
 
 from __future__ import annotations
@@ -38,9 +30,6 @@ from collections.abc import Callable, Sequence
 from app.domain.occupancy import OccupancyIndex
 from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
-from app.domain.planning.slot_planner import plan_slots, slot_search_applies
-
-SLOT_GROUP = 16  # departure slots searched together
 
 SlotGate = Callable[[float, tuple[float, float] | None], str | None]  # (departure, ETA band) -> reason
 
@@ -76,11 +65,9 @@ def schedule(
     params = planner.params
     total = 3.0 * params.time_budget_s if budget_s is None else float(budget_s)
     end = time.thread_time() + total
-    o = (float(origin_xy[0]), float(origin_xy[1]))
-    d = (float(dest_xy[0]), float(dest_xy[1]))
-    planner.check_endpoints(o, d)  # static impossibility: no shift helps
-    if o != d and slot_search_applies(planner) and planner.checks_in_time(occupancy, altitude_band):
-        return _together(planner, o, d, slots, cruise_speed_mps, occupancy, altitude_band, total, end, gate)
+    planner.check_endpoints(  # static impossibility: no shift helps
+        (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
+    )
     passes: list[tuple[float, int | None, float]] = [
         (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m),
         (params.max_detour_ratio, None, params.merge_radius_m),
@@ -128,52 +115,5 @@ def schedule(
         open_slots = still_open
     raise NoRoute(
         f"no feasible departure in the window ({len(slots)} slots every {step_s:g} s); last: {last_reason}",
-        seconds=time.perf_counter() - t0,
-    )
-
-
-def _together(
-    planner: Planner,
-    o: tuple[float, float],
-    d: tuple[float, float],
-    slots: list[float],
-    cruise_speed_mps: float,
-    occupancy: OccupancyIndex | None,
-    altitude_band: tuple[float, float] | None,
-    total: float,
-    end: float,
-    gate: SlotGate | None,
-) -> Route:
-    """The slots searched together, in groups of :data:`SLOT_GROUP` (see the module docstring)."""
-    t0 = time.perf_counter()
-    last_reason = ""
-    open_slots = []
-    for dep in slots:
-        closed = gate(dep, None) if gate is not None else None
-        if closed is None:
-            open_slots.append(dep)
-        else:
-            last_reason = closed
-
-    def accept(route: Route) -> str | None:
-        if gate is None:
-            return None
-        return gate(route.departure, (float(route.eta_early[-1]), float(route.eta_late[-1])))
-
-    for i in range(0, len(open_slots), SLOT_GROUP):
-        group = open_slots[i : i + SLOT_GROUP]
-        try:
-            return plan_slots(planner, o, d, group, cruise_speed_mps, occupancy, altitude_band, end, accept)
-        except NoRoute as exc:
-            last_reason = exc.reason
-            if time.thread_time() >= end:
-                raise NoRoute(
-                    f"scheduler budget of {total:g} s (CPU) used up after {i + len(group)} of "
-                    f"{len(slots)} departure slots (last: {last_reason})",
-                    expanded=exc.expanded,
-                    seconds=time.perf_counter() - t0,
-                ) from None
-    raise NoRoute(
-        f"no feasible departure in the window ({len(slots)} slots); last: {last_reason}",
         seconds=time.perf_counter() - t0,
     )

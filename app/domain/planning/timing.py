@@ -60,11 +60,7 @@ class FlightTiming:
             return self.checker.check(
                 p, q, self.departure + b.earliest(s0), self.departure + b.latest(s1), owners=owners
             )
-        w = float(self.window_s)
-        pp, qq, k, leg = self.pieces(p, q, s0, s1)
-        m = float(self.margin_s)
-        t0 = self.departure + k * w - m
-        t1 = self.departure + (k + 1) * w + m
+        pp, qq, t0, t1, leg = self._pieces(p, q, s0, s1, float(self.window_s))
         ok_piece, delta_piece = self.checker.check(pp, qq, t0, t1, owners=owners)
         valid = np.ones(n, dtype=bool)
         np.logical_and.at(valid, leg, ok_piece)
@@ -72,16 +68,11 @@ class FlightTiming:
         np.maximum.at(delta, leg, delta_piece)
         return valid, delta
 
-    def pieces(
-        self, p: np.ndarray, q: np.ndarray, d0: np.ndarray, d1: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Sub-legs per corridor window (windowed timings only): their points (local metres), window
-        numbers ``k`` (piece k spans departure + k window_s - margin_s to departure + (k + 1) window_s +
-        margin_s, POSIX s) and the index of the leg they belong to. Relative to the departure: the same
-        for every departure time."""
-        if self.window_s is None:
-            raise ValueError("pieces need a windowed timing (window_s)")
-        w = float(self.window_s)
+    def _pieces(
+        self, p: np.ndarray, q: np.ndarray, d0: np.ndarray, d1: np.ndarray, w: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Sub-legs per corridor window of ``w`` s: points, time ranges and the index of the leg they
+        belong to."""
         m = float(self.margin_s)
         band = self.band
         t_first, t_last = band.earliest(d0), band.latest(d1)  # s after departure
@@ -106,7 +97,9 @@ class FlightTiming:
         a, b = p[leg], q[leg]
         pp = a + f0 * (b - a)
         qq = a + f1 * (b - a)
-        return pp, qq, k, leg
+        t0 = self.departure + k * w - m
+        t1 = self.departure + (k + 1) * w + m
+        return pp, qq, t0, t1, leg
 
     def occupied_at_departure(self, start: tuple[float, float], owners: list | None = None) -> bool:
         """Whether the origin is held by someone else when this flight leaves it."""
