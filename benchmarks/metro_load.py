@@ -14,6 +14,11 @@ At each checkpoint (that many live flights) the same ``--probes`` requests (fixe
 departure offsets from the simulated now) are scheduled and not committed; the table gives their
 schedule() time p50 / p95 / max and how many found a route.
 
+``--static-load`` builds the load fast: each loading intent takes its static shortest route at its
+earliest departure (``Planner.plan`` without occupancy), so the loaded flights are not deconflicted
+among themselves: a denser, harder airspace than the service would accept, for probing at thousands
+of live flights in minutes instead of hours.
+
 ``--save DIR`` writes each checkpoint's state (obstacles, clock) to DIR; ``--states DIR`` probes saved
 states instead of loading traffic (so that two checkouts probe identical airspaces: run it with
 ``--code OTHER_CHECKOUT`` to import ``app`` from there). ``--profile N`` prints the cProfile top N of
@@ -55,6 +60,7 @@ def main() -> int:
     ap.add_argument("--code", help="import app from this checkout instead of this one")
     ap.add_argument("--profile", type=int, default=0, help="cProfile top N at the last checkpoint")
     ap.add_argument("--routes", action="store_true", help="print each probe's departure and length")
+    ap.add_argument("--static-load", action="store_true", help="load with static routes (not deconflicted)")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(args.code).resolve() if args.code else ROOT))
 
@@ -182,9 +188,12 @@ def main() -> int:
             load_stats["intents"] += 1
             t = time.perf_counter()
             try:
-                route = schedule(
-                    planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
-                )
+                if args.static_load:
+                    route = planner.plan(vp[a].xy, vp[b].xy, dep, v)
+                else:
+                    route = schedule(
+                        planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
+                    )
                 owner = f"op-{k}"
                 k += 1
                 index.add(owner, with_gauss(planner.corridor(owner, route, BAND)))
@@ -211,7 +220,8 @@ def main() -> int:
     if not args.states:
         s = load_stats["sched_s"]
         print(
-            f"loading: {load_stats['intents']} intents, {load_stats['planned']} planned, schedule() p50 "
+            f"loading{' (static routes, not deconflicted)' if args.static_load else ''}: "
+            f"{load_stats['intents']} intents, {load_stats['planned']} planned, schedule() p50 "
             f"{pct(s, 50) * 1e3:.1f} ms p95 {pct(s, 95) * 1e3:.1f} ms"
         )
     print(
@@ -225,7 +235,7 @@ def main() -> int:
             f"{r['max'] * 1e3:8.1f} {r['cpu50'] * 1e3:8.1f} {r['cpu95'] * 1e3:8.1f} "
             f"{r['found']:3d}/{len(probes)}"
         )
-    print("(schedule() per probe: wall ms, and CPU ms of this process; the scheduler's budget is wall time)")
+    print("(schedule() per probe: wall ms, and CPU ms of this process)")
     return 0
 
 
