@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -155,3 +156,53 @@ def test_planner_corridor_is_the_reservation_of_its_own_params():
     assert all(a.footprint.equals(b.footprint) for a, b in zip(mine, same, strict=True))
     with pytest.raises(ValueError):
         Planner(airspace).corridor("op-1", route, None)  # plain params hold no corridor
+
+
+class _Clocks:
+    """Stand-in for the scheduler's ``time`` module: CPU and wall clocks advanced by hand (seconds)."""
+
+    def __init__(self) -> None:
+        self.cpu = 0.0
+        self.wall = 0.0
+
+    def thread_time(self) -> float:
+        return self.cpu
+
+    def perf_counter(self) -> float:
+        return self.wall
+
+
+def _budget_request(clocks: _Clocks, cpu_step: float, wall_step: float):
+    """A schedule() call whose gate advances the clocks by the given steps per slot asked."""
+    schedule_module = importlib.import_module("app.domain.planning.schedule")
+    planner = Planner(simple_airspace(), WINDOWED)
+    occ = OccupancyIndex(bin_s=60.0)  # something to check in time: a volume far from the route
+    occ.add("far", [Obstacle4D("far", Point(0.0, 1800.0).buffer(20.0), 0.0, 10.0)])
+
+    def gate(dep: float, band: tuple[float, float] | None) -> str | None:
+        clocks.cpu += cpu_step
+        clocks.wall += wall_step
+        return "pad busy"  # every slot closed: the call runs until its budget ends it
+
+    return lambda: schedule_module.schedule(
+        planner, (-1500.0, 0.0), (1500.0, 0.0), 1000.0, 1300.0, SPEED, occupancy=occ, budget_s=1.0, gate=gate
+    )
+
+
+def test_the_scheduler_budget_is_cpu_time_not_wall_time(monkeypatch):
+    schedule_module = importlib.import_module("app.domain.planning.schedule")  # (not the function)
+    clocks = _Clocks()
+    monkeypatch.setattr(schedule_module, "time", clocks)
+    # 3 wall seconds per slot but no CPU: a wall budget of 1 s would stop after the first slot; the CPU
+    # budget lets every slot be asked (and the wall backstop, 5 x 1 s, after the second)
+    with pytest.raises(NoRoute) as exc:
+        _budget_request(clocks, cpu_step=0.0, wall_step=3.0)()
+    assert "5 s of wall time used up after 2 tries" in exc.value.reason
+    clocks.cpu = clocks.wall = 0.0
+    with pytest.raises(NoRoute) as exc:  # 0.4 CPU seconds per slot: the 1-s CPU budget ends at the third
+        _budget_request(clocks, cpu_step=0.4, wall_step=0.0)()
+    assert "1 s (CPU) used up after 3 tries" in exc.value.reason
+    clocks.cpu = clocks.wall = 0.0
+    with pytest.raises(NoRoute) as exc:  # within both budgets: every slot asked, each closed by the gate
+        _budget_request(clocks, cpu_step=0.01, wall_step=0.01)()
+    assert "no feasible departure" in exc.value.reason and "pad busy" in exc.value.reason

@@ -18,7 +18,9 @@ destination (``gate(departure, (early, late))``); a reason from it closes the sl
 A statically impossible request (endpoint in an NFZ, destination walled in)
 fails at once, since no shift can help. The whole call is bounded by ``budget_s`` seconds of CPU time of
 the planning thread (default three planner time budgets): on a shared machine a wall-time budget ends
-searches that were never given the CPU, and rejects "for a spent budget" while a slot was free.
+searches that were never given the CPU, and rejects "for a spent budget" while a slot was free. As a
+backstop for an overloaded machine (the caller may hold the airspace lock), the call also stops between
+tries once ``WALL_CAP`` times that budget of wall time has passed.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from app.domain.occupancy import OccupancyIndex
 from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
 
+WALL_CAP = 5.0  # the call also ends after this many times its CPU budget of wall time (between tries)
 SlotGate = Callable[[float, tuple[float, float] | None], str | None]  # (departure, ETA band) -> reason
 
 
@@ -65,6 +68,7 @@ def schedule(
     params = planner.params
     total = 3.0 * params.time_budget_s if budget_s is None else float(budget_s)
     end = time.thread_time() + total
+    wall_end = t0 + WALL_CAP * total  # an overloaded machine still ends the call (it may hold a lock)
     planner.check_endpoints(  # static impossibility: no shift helps
         (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
     )
@@ -79,9 +83,10 @@ def schedule(
         still_open = []
         for dep in open_slots:
             now = time.thread_time()
-            if now >= end:
+            if now >= end or time.perf_counter() >= wall_end:
+                what = f"{total:g} s (CPU)" if now >= end else f"{WALL_CAP * total:g} s of wall time"
                 raise NoRoute(
-                    f"scheduler budget of {total:g} s (CPU) used up after {tried} tries of {len(slots)} "
+                    f"scheduler budget of {what} used up after {tried} tries of {len(slots)} "
                     f"departure slots (last: {last_reason})",
                     seconds=time.perf_counter() - t0,
                 )
