@@ -145,7 +145,8 @@ class Planner:
     ) -> Route:
         """A conflict-free route departing at ``departure`` (POSIX s); raises NoRoute with the reason.
 
-        ``deadline`` (time.perf_counter() value) overrides the params' time budget, ``max_detour_ratio``
+        ``deadline`` (a time.thread_time() value: CPU seconds of the planning thread) overrides the
+        params' time budget, ``max_detour_ratio``
         the params' detour limit and ``merge_radius_m`` their node merging; ``max_expansions`` caps the A*
         expansions (NoRoute beyond).
         """
@@ -168,7 +169,7 @@ class Planner:
             raise ValueError("altitude_band must be (lower, upper) with lower <= upper")
         self.check_endpoints(o, d)
         if deadline is None:
-            deadline = t_start + p.time_budget_s
+            deadline = time.thread_time() + p.time_budget_s
         checker = self._checker(occupancy, altitude_band)
         band = EtaBand(v, p.speed_uncertainty_mps, p.along_track_tolerance_m)
         timing = (

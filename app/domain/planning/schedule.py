@@ -16,8 +16,11 @@ The first route found wins. An optional ``gate`` (e.g. :class:`app.domain.pads.P
 per slot before its search (``gate(departure, None)``) and on the found route's ETA band at the
 destination (``gate(departure, (early, late))``); a reason from it closes the slot for both passes.
 A statically impossible request (endpoint in an NFZ, destination walled in)
-fails at once, since no shift can help. The whole call is bounded by ``budget_s`` wall seconds (default
-three planner time budgets).
+fails at once, since no shift can help. The whole call is bounded by ``budget_s`` seconds of CPU time of
+the planning thread (default three planner time budgets): on a shared machine a wall-time budget ends
+searches that were never given the CPU, and rejects "for a spent budget" while a slot was free. As a
+backstop for an overloaded machine (the caller may hold the airspace lock), the call also stops between
+tries once ``WALL_CAP`` times that budget of wall time has passed.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from app.domain.occupancy import OccupancyIndex
 from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
 
+WALL_CAP = 5.0  # the call also ends after this many times its CPU budget of wall time (between tries)
 SlotGate = Callable[[float, tuple[float, float] | None], str | None]  # (departure, ETA band) -> reason
 
 
@@ -63,7 +67,8 @@ def schedule(
     slots = departure_slots(float(earliest), float(latest), float(step_s))
     params = planner.params
     total = 3.0 * params.time_budget_s if budget_s is None else float(budget_s)
-    end = t0 + total
+    end = time.thread_time() + total
+    wall_end = t0 + WALL_CAP * total  # an overloaded machine still ends the call (it may hold a lock)
     planner.check_endpoints(  # static impossibility: no shift helps
         (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
     )
@@ -77,12 +82,13 @@ def schedule(
     for ratio, expansions, merge in passes:
         still_open = []
         for dep in open_slots:
-            now = time.perf_counter()
-            if now >= end:
+            now = time.thread_time()
+            if now >= end or time.perf_counter() >= wall_end:
+                what = f"{total:g} s (CPU)" if now >= end else f"{WALL_CAP * total:g} s of wall time"
                 raise NoRoute(
-                    f"scheduler budget of {total:g} s used up after {tried} tries of {len(slots)} departure "
-                    f"slots (last: {last_reason})",
-                    seconds=now - t0,
+                    f"scheduler budget of {what} used up after {tried} tries of {len(slots)} "
+                    f"departure slots (last: {last_reason})",
+                    seconds=time.perf_counter() - t0,
                 )
             closed = gate(dep, None) if gate is not None else None
             if closed is not None:
