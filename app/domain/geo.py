@@ -63,6 +63,15 @@ class LocalFrame:
         """Any shapely geometry from lon/lat degrees to local metres."""
         return shapely.transform(geom, lambda c: np.column_stack(self.to_local(c[:, 0], c[:, 1])))
 
+    def geometries_to_local(self, geoms: Sequence[BaseGeometry]) -> list[BaseGeometry]:
+        """Many shapely geometries from lon/lat degrees to local metres, in one vectorised transform."""
+        if not geoms:
+            return []
+        arr = np.empty(len(geoms), dtype=object)
+        arr[:] = list(geoms)
+        out = shapely.transform(arr, lambda c: np.column_stack(self.to_local(c[:, 0], c[:, 1])))
+        return list(out)
+
     def geometry_to_wgs84(self, geom: BaseGeometry) -> BaseGeometry:
         """Any shapely geometry from local metres to lon/lat degrees."""
         return shapely.transform(geom, lambda c: np.column_stack(self.to_wgs84(c[:, 0], c[:, 1])))

@@ -102,10 +102,11 @@ class SpaceTimeGrid:
         b0, b1 = math.floor(t0 / self.bin_s), math.floor(t1 / self.bin_s)
         if (x1 - x0 + 1) * (y1 - y0 + 1) * (b1 - b0 + 1) > self.max_keys:
             return None
-        tb, cx, cy = np.meshgrid(
-            np.arange(b0, b1 + 1), np.arange(x0, x1 + 1), np.arange(y0, y1 + 1), indexing="ij"
-        )
-        return _encode(tb.ravel(), cx.ravel(), cy.ravel())
+        # every (bin, x, y) of the box by broadcasting (the order of an "ij" meshgrid, then _encode)
+        tb = np.arange(b0, b1 + 1, dtype=np.int64)[:, None, None] * _SHIFT
+        cx = np.arange(x0 + _COORD, x1 + 1 + _COORD, dtype=np.int64)[None, :, None]
+        cy = np.arange(y0 + _COORD, y1 + 1 + _COORD, dtype=np.int64)[None, None, :]
+        return ((tb + cx) * _SHIFT + cy).ravel()
 
     def insert(self, arr: ObstacleArrays) -> list[int]:
         """File the obstacles of ``arr`` (finite times); returns their rows."""

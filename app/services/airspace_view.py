@@ -23,7 +23,7 @@ from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
 from app.domain.pads import PadBook, PadSpec
 from app.domain.planning import Planner, PlannerParams
-from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles
+from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles_by_owner
 from app.services.errors import NoAirspace
 from app.services.ports import UnitOfWork
 from app.services.process_ports import Metrics
@@ -98,8 +98,9 @@ class AirspaceView:
         live = uow.operations.live_ids()
         # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
         # past are not read, so a rebuild's time does not grow with the history stored
-        for op_id, records in uow.volumes.for_operations(live, ending_after=self.clock()).items():
-            index.add(str(op_id), obstacles(str(op_id), records, base.frame))
+        volumes = uow.volumes.for_operations(live, ending_after=self.clock())
+        for owner, obs in obstacles_by_owner(volumes, base.frame):
+            index.add(owner, obs)
         book = self._pads = PadBook(self.pad_specs(base))
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)
@@ -122,8 +123,8 @@ class AirspaceView:
             book.remove(str(op_id))
             if not st.live:
                 index.remove(str(op_id))
-        for op_id, records in uow.volumes.for_operations(live).items():
-            index.add(str(op_id), obstacles(str(op_id), records, frame))
+        for owner, obs in obstacles_by_owner(uow.volumes.for_operations(live), frame):
+            index.add(owner, obs)
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)
         self._sync_foreign(uow, index, frame, self._seq)

@@ -6,11 +6,12 @@ so a later airspace with another local frame can still rebuild the ellipses.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 from uuid import UUID
 
 import numpy as np
+from shapely.geometry.base import BaseGeometry
 
 from app.domain.airspace import NoFlyZone
 from app.domain.geo import LocalFrame
@@ -118,11 +119,17 @@ def contract_records(operation_id: UUID, contract: Contract, frame: LocalFrame) 
     return volume_records(operation_id, VolumeKind.CONTRACT, contract.ovs, frame)
 
 
-def operational_volume(rec: VolumeRecord, frame: LocalFrame, with_ellipses: bool = True) -> OperationalVolume:
+def operational_volume(
+    rec: VolumeRecord,
+    frame: LocalFrame,
+    with_ellipses: bool = True,
+    local_footprint: BaseGeometry | None = None,
+) -> OperationalVolume:
+    """A stored volume as a local-frame OV (``local_footprint``: its footprint already in the frame)."""
     return OperationalVolume(
         time_start=rec.time_start,
         time_end=rec.time_end,
-        footprint=frame.geometry_to_local(rec.footprint),
+        footprint=frame.geometry_to_local(rec.footprint) if local_footprint is None else local_footprint,
         altitude_lower_m=rec.altitude_lower_m,
         altitude_upper_m=rec.altitude_upper_m,
         ellipses=ellipses_from_json(rec.ellipses, frame) if with_ellipses else (),
@@ -140,18 +147,24 @@ def reservation_records(
     return volume_records(operation_id, VolumeKind.RESERVATION, obstacles, frame)
 
 
-def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> list[Obstacle4D]:
-    """Occupancy obstacles (local frame) of one operation's stored volumes."""
-    contract = [r for r in records if r.kind is VolumeKind.CONTRACT]
+def obstacles(
+    owner: str, records: list[VolumeRecord], frame: LocalFrame, local: list[BaseGeometry] | None = None
+) -> list[Obstacle4D]:
+    """Occupancy obstacles (local frame) of one operation's stored volumes (``local``: their
+    footprints already in the frame, in the records' order)."""
+    feet = frame.geometries_to_local([r.footprint for r in records]) if local is None else local
+    contract = [(r, f) for r, f in zip(records, feet, strict=True) if r.kind is VolumeKind.CONTRACT]
     out: list[Obstacle4D] = []
     if contract:
-        out.extend(obstacles_from_contract(owner, contract_domain(contract, frame)))
-    for r in records:
+        contract.sort(key=lambda rf: rf[0].ordinal)
+        ovs = tuple(operational_volume(r, frame, local_footprint=f) for r, f in contract)
+        out.extend(obstacles_from_contract(owner, Contract(ovs)))
+    for r, foot in zip(records, feet, strict=True):
         if r.kind in (VolumeKind.RESERVATION, VolumeKind.OFF_NOMINAL):
             out.append(
                 Obstacle4D(
                     owner=owner,
-                    footprint=frame.geometry_to_local(r.footprint),
+                    footprint=foot,
                     time_start=r.time_start,
                     time_end=r.time_end,
                     altitude_lower_m=r.altitude_lower_m,
@@ -159,6 +172,16 @@ def obstacles(owner: str, records: list[VolumeRecord], frame: LocalFrame) -> lis
                 )
             )
     return out
+
+
+def obstacles_by_owner(
+    by_operation: Mapping[UUID, list[VolumeRecord]], frame: LocalFrame
+) -> Iterator[tuple[str, list[Obstacle4D]]]:
+    """:func:`obstacles` of many operations (owner = the operation id), every footprint converted to
+    the local frame in one vectorised call (a start-up rebuild reads tens of thousands)."""
+    feet = iter(frame.geometries_to_local([r.footprint for recs in by_operation.values() for r in recs]))
+    for op_id, records in by_operation.items():
+        yield str(op_id), obstacles(str(op_id), records, frame, [next(feet) for _ in records])
 
 
 def constraint_nfz(rec: ConstraintRecord, frame: LocalFrame) -> NoFlyZone:

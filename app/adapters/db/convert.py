@@ -8,8 +8,9 @@ from typing import Any
 from geoalchemy2 import WKBElement, WKTElement
 from geoalchemy2.shape import to_shape
 from shapely.geometry.base import BaseGeometry
-from sqlalchemy import ColumnElement, func, literal
-from sqlalchemy.dialects.postgresql import Range
+from sqlalchemy import ColumnElement, any_, func, literal
+from sqlalchemy.dialects.postgresql import ARRAY, Range
+from sqlalchemy.dialects.postgresql import UUID as PG_UUID
 
 
 def to_dt(t: float | None) -> datetime | None:
@@ -48,3 +49,9 @@ def range_bounds(r: Range | None) -> tuple[float | None, float | None]:
     if r is None:
         return None, None
     return from_dt(r.lower), from_dt(r.upper)
+
+
+def in_uuids(column: Any, ids: list[Any]) -> ColumnElement[bool]:
+    """``column = ANY(:ids)``: one array parameter, not a placeholder per id (a rebuild passes every
+    live operation's)."""
+    return column == any_(literal(ids, ARRAY(PG_UUID(as_uuid=True))))

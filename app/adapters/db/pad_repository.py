@@ -9,7 +9,7 @@ from uuid import UUID
 from sqlalchemy import Row, and_, delete, insert, select, update
 
 from app.adapters.db import tables as t
-from app.adapters.db.convert import range_bounds, trange
+from app.adapters.db.convert import in_uuids, range_bounds, trange
 from app.adapters.db.keyed import Repository
 from app.adapters.db.pad_tables import pad_slots
 from app.domain.pads import PadSlot
@@ -77,7 +77,7 @@ class PadSlotRepository(Repository):
         if not ids:
             return out
         c = pad_slots.c
-        for r in self.conn.execute(select(pad_slots).where(c.operation_id.in_(ids)).order_by(c.id)):
+        for r in self.conn.execute(select(pad_slots).where(in_uuids(c.operation_id, ids)).order_by(c.id)):
             out[r.operation_id].append(_slot(r))
         return out
 

@@ -8,10 +8,24 @@ from typing import Any
 from uuid import UUID
 
 import shapely
-from sqlalchemy import ColumnElement, Float, Row, Select, and_, delete, func, insert, literal, select, update
+from sqlalchemy import (
+    ColumnElement,
+    Float,
+    Row,
+    Select,
+    Text,
+    and_,
+    delete,
+    func,
+    insert,
+    literal,
+    select,
+    type_coerce,
+    update,
+)
 
 from app.adapters.db import tables as t
-from app.adapters.db.convert import meets, to_dt
+from app.adapters.db.convert import in_uuids, meets, to_dt
 from app.adapters.db.keyed import Repository
 from app.adapters.db.rows import record, row_values
 from app.services.records.airspace import Extent4D
@@ -100,10 +114,17 @@ class VolumeRepository(Repository):
         out: dict[UUID, list[VolumeRecord]] = {i: [] for i in ids}
         if not ids:
             return out
-        q = select(t.volumes).where(t.volumes.c.operation_id.in_(ids))
+        v = t.volumes.c
+        # the time range's bounds as epoch seconds (parsing tens of thousands of range texts is slow)
+        q = select(
+            *(c for c in t.volumes.c if c.name not in ("during", "footprint")),
+            type_coerce(v.footprint, Text).label("footprint"),  # hex EWKB, parsed in one call below
+            func.extract("epoch", func.lower(v.during)).label("start_s"),
+            func.extract("epoch", func.upper(v.during)).label("end_s"),
+        ).where(in_uuids(v.operation_id, ids))
         if ending_after is not None:
-            q = q.where(t.volumes.c.ends_at > to_dt(ending_after))
-        for rec in volume_records(self.conn.execute(q.order_by(t.volumes.c.ordinal)).all()):
+            q = q.where(v.ends_at > to_dt(ending_after))
+        for rec in volume_records(self.conn.execute(q.order_by(v.ordinal)).all()):
             out[rec.operation_id].append(rec)
         return out
 
@@ -141,15 +162,16 @@ def volume_records(rows: Sequence[Row]) -> list[VolumeRecord]:
     WKB call, the fields read directly (a start-up rebuild reads tens of thousands)."""
     if not rows:
         return []
-    footprints = shapely.from_wkb([_wkb(r.footprint.data) for r in rows])
+    footprints = shapely.from_wkb([_wkb(getattr(r.footprint, "data", r.footprint)) for r in rows])
+    epochs = "start_s" in rows[0]._fields  # (for_operations reads the bounds as epoch seconds)
     return [
         VolumeRecord(
             operation_id=r.operation_id,
             kind=VolumeKind(r.kind),
             ordinal=r.ordinal,
             footprint=g,
-            time_start=r.during.lower.timestamp(),
-            time_end=r.during.upper.timestamp(),
+            time_start=float(r.start_s) if epochs else r.during.lower.timestamp(),
+            time_end=float(r.end_s) if epochs else r.during.upper.timestamp(),
             altitude_lower_m=r.altitude_lower_m,
             altitude_upper_m=r.altitude_upper_m,
             ellipses=list(r.ellipses or []),
