@@ -305,7 +305,7 @@ def _client(server: subprocess.Popen, port: int) -> httpx.Client:
 
 
 def _vals(v) -> dict:
-    from app.adapters.db.repositories import _volume_values
+    from app.adapters.db.volume_repository import _volume_values
 
     d = _volume_values(v, 0)
     d.pop("seq")
