@@ -22,7 +22,8 @@ of live flights in minutes instead of hours.
 ``--save DIR`` writes each checkpoint's state (obstacles, clock) to DIR; ``--states DIR`` probes saved
 states instead of loading traffic (so that two checkouts probe identical airspaces: run it with
 ``--code OTHER_CHECKOUT`` to import ``app`` from there). ``--profile N`` prints the cProfile top N of
-the probes at the last checkpoint.
+the probes at the last checkpoint. ``--set FIELD=VALUE`` overrides a planner setting (e.g.
+``--set quick_weight=1.5``).
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ def main() -> int:
     ap.add_argument("--profile", type=int, default=0, help="cProfile top N at the last checkpoint")
     ap.add_argument("--routes", action="store_true", help="print each probe's departure and length")
     ap.add_argument("--static-load", action="store_true", help="load with static routes (not deconflicted)")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PlannerParams field"
+    )
     args = ap.parse_args()
     sys.path.insert(0, str(Path(args.code).resolve() if args.code else ROOT))
 
@@ -75,6 +79,7 @@ def main() -> int:
         window_s=10.0,
         window_margin_s=2.0,
         arrival_tail_s=5.0,
+        **{k: type(getattr(PlannerParams, k))(v) for k, v in (kv.split("=", 1) for kv in args.set)},
     )
     planner = Planner(airspace, params)
     vp = airspace.vertiports

@@ -212,6 +212,9 @@ def search(problem: SearchProblem) -> SearchResult:
         if not n.alive[nid] or n.closed[nid]:
             continue
         if n.g[nid] + n.h[nid] > f_limit:
+            if n.w > 1.0:  # weighted order: other open paths may still be within the limit
+                n.closed[nid] = True
+                continue
             raise NoRoute(
                 f"no conflict-free route shorter than {p.max_detour_ratio:g} x the shortest "
                 f"({f_limit / 1000:.1f} km) at this departure ({expanded} expansions)",

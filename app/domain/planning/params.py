@@ -70,6 +70,7 @@ class PlannerParams:
     quick_detour_ratio: float = 1.25
     quick_expansions: int = 200
     quick_merge_radius_m: float = 200.0
+    quick_weight: float = 1.0
     window_s: float | None = None
     window_margin_s: float = 2.0
     arrival_tail_s: float = 0.0
@@ -81,7 +82,7 @@ class PlannerParams:
             *at_least(self, 0, "beta", "speed_uncertainty_mps"),
             *above(self, 0, "step_m", "merge_radius_m", "quick_merge_radius_m", "time_budget_s"),
             *at_least(self, 1, "branches", "quick_expansions", "quad_segs"),  # counts
-            *at_least(self, 1, "omega", "weight", "max_detour_ratio"),  # factors
+            *at_least(self, 1, "omega", "weight", "quick_weight", "max_detour_ratio"),  # factors
             *at_least(self, 3, "start_headings"),
         ]
         if not 0 < self.arc_angle_deg <= 360:

@@ -142,13 +142,15 @@ class Planner:
         max_detour_ratio: float | None = None,
         max_expansions: int | None = None,
         merge_radius_m: float | None = None,
+        weight: float | None = None,
     ) -> Route:
         """A conflict-free route departing at ``departure`` (POSIX s); raises NoRoute with the reason.
 
         ``deadline`` (a time.thread_time() value: CPU seconds of the planning thread) overrides the
         params' time budget, ``max_detour_ratio``
-        the params' detour limit and ``merge_radius_m`` their node merging; ``max_expansions`` caps the A*
-        expansions (NoRoute beyond).
+        the params' detour limit, ``merge_radius_m`` their node merging and ``weight`` their weighted-A*
+        factor when there is something to check in time (occupancy or time-windowed NFZs; a static
+        search keeps the params' weight); ``max_expansions`` caps the A* expansions (NoRoute beyond).
         """
         t_start = time.perf_counter()
         p = self.params
@@ -185,6 +187,8 @@ class Planner:
             if checker is not None
             else None
         )
+        if weight is not None and weight != p.weight and timing is not None:  # static searches stay exact
+            p = replace(p, weight=float(weight))
         if o == d:
             path = np.array([o, d])
             expanded = 0

@@ -72,14 +72,15 @@ def schedule(
     planner.check_endpoints(  # static impossibility: no shift helps
         (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
     )
-    passes: list[tuple[float, int | None, float]] = [
-        (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m),
-        (params.max_detour_ratio, None, params.merge_radius_m),
+    quick = (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m)
+    passes: list[tuple[float, int | None, float, float]] = [
+        (*quick, params.quick_weight),
+        (params.max_detour_ratio, None, params.merge_radius_m, params.weight),
     ]
     open_slots = list(slots)
     last_reason = ""
     tried = 0
-    for ratio, expansions, merge in passes:
+    for ratio, expansions, merge, weight in passes:
         still_open = []
         for dep in open_slots:
             now = time.thread_time()
@@ -106,6 +107,7 @@ def schedule(
                     max_detour_ratio=ratio,
                     max_expansions=expansions,
                     merge_radius_m=merge,
+                    weight=weight,
                 )
             except NoRoute as exc:
                 tried += 1
