@@ -73,6 +73,13 @@ class PlanningSettings(BaseSettings):
         5.0, ge=0, description="the corridor runs on this long after the latest arrival"
     )
     step_s: float = Field(30.0, gt=0, description="departure shift step inside the window")
+    quick_weight: float = Field(
+        1.5,
+        ge=1,
+        le=5,
+        description="weighted A* of the scheduler's quick pass under traffic (routes at most this factor"
+        " longer than the slot's shortest; 1: exact); static searches stay exact",
+    )
     search_tries: int = Field(
         3,
         ge=0,

@@ -99,8 +99,11 @@ def main() -> int:
         if not st["first"] and ok.sum() > out.sum():
             st["first"] = c
         dg = math.dist(src, cur["d"])
-        if dg < st["best"][0]:
+        st["n"] += 1
+        if dg < st["best"][0] - 1.0:
             st["best"] = (dg, c)
+            st["gap"] = max(st["gap"], st["n"] - st["last"])
+            st["last"] = st["n"]
         return out, delta
 
     succ_mod.check_legs_in_time = traced_check
@@ -116,6 +119,9 @@ def main() -> int:
             "rejected": Counter(),
             "best": (math.inf, ""),
             "first": "",
+            "n": 0,
+            "last": 0,
+            "gap": 0,
         }
         try:
             res = orig_search(problem)
@@ -163,6 +169,7 @@ def main() -> int:
         first: Counter = Counter()
         cpu_by: dict = defaultdict(list)
         found_exp: dict = defaultdict(list)
+        stall: dict = defaultdict(list)
         progress: list[float] = []
         found = 0
         print(f"\n== {st['live']} live, {len(index)} obstacles")
@@ -192,6 +199,9 @@ def main() -> int:
                     cpu_by[k].append(s["cpu"])
                     if what == "found":
                         found_exp[k].append(s["expanded"])
+                        stall[k].append(s["gap"])
+                    else:
+                        stall[k].append(s["n"] - s["last"])
                 kinds[k] += 1
                 ends[k] += 1
                 if s is None:
@@ -227,6 +237,7 @@ def main() -> int:
             print(
                 f"  {k:42} n {len(xs):3d}  CPU sum {sum(xs):6.2f} s, mean {1e3 * sum(xs) / len(xs):6.0f} ms"
                 + (f"; expansions p50 {np.percentile(ex, 50):.0f} max {max(ex)}" if ex else "")
+                + f"; stall p50 {np.percentile(stall[k], 50):.0f} max {max(stall[k])}"
             )
         if progress:
             print(f"  failed searches' progress toward the goal: p50 {np.percentile(progress, 50):.2f}, "
@@ -234,7 +245,9 @@ def main() -> int:
     print(
         "(clear legs / rejected / rej %: statically clear candidate legs of failed searches' expansions "
         "and how many the time check rejected; fail-stop: class of the failed search's node closest to the "
-        "goal; 1st block: class of the node whose leg the time check rejected first in the failed search)"
+        "goal; 1st block: class of the node whose leg the time check rejected first in the failed search; "
+        "stall: expansions without a node closer to the goal (by 1 m): found searches their longest run, "
+        "failed ones their last)"
     )
     return 0
 

@@ -42,6 +42,13 @@ class PlannerParams:
       coarser node merging (cheap searches) before its second pass allows ``max_detour_ratio``, the time
       budget and ``merge_radius_m``: a 30-s delay costs less flight time than a
       long detour, and hopeless slots fail fast.
+    * ``quick_weight``: the quick pass's search is weighted A* (f = g + quick_weight * h) whenever there
+      is something to check in time (occupancy or time-windowed NFZs); a static search stays exact. Under
+      traffic an exact A* whose shortest path is blocked in time must expand every node cheaper than the
+      detour (the whole ellipse up to the time wall, thousands of nodes on a 30-km metro route) and hits
+      the quick cap; the weighted one dives past the wall. Its route is at most quick_weight times the
+      slot's shortest conflict-free one, and within ``quick_detour_ratio``; the second pass keeps
+      ``weight`` (exact at 1). Figures: benchmarks/results/metro_capacity.txt.
     * ``window_s``: None checks each connection over its ETA window (the paper). A number (the OV window
       t_d, seconds) checks exactly the provisional corridor the flight will hold, window by window (see
       :mod:`app.domain.planning.timing`), with ``window_margin_s`` (the OVs' time margin) and
@@ -70,7 +77,7 @@ class PlannerParams:
     quick_detour_ratio: float = 1.25
     quick_expansions: int = 200
     quick_merge_radius_m: float = 200.0
-    quick_weight: float = 1.0
+    quick_weight: float = 1.5
     window_s: float | None = None
     window_margin_s: float = 2.0
     arrival_tail_s: float = 0.0

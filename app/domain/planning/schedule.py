@@ -7,8 +7,9 @@ Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest +
 
 1. A first pass tries the slots in order with cheap searches: the tight detour limit
    ``quick_detour_ratio``, at most ``quick_expansions`` expansions and the coarser node merging
-   ``quick_merge_radius_m``. A 30-s delay costs less flight time than a long detour, and a slot that
-   needs a long search is usually one to skip.
+   ``quick_merge_radius_m``, weighted by ``quick_weight`` when there is traffic to check (bounded
+   suboptimal: at most that factor longer than the slot's shortest). A 30-s delay costs less flight time
+   than a long detour, and a slot that needs a long search is usually one to skip.
 2. A second pass tries the slots the first left open (not those whose origin was occupied) with
    ``max_detour_ratio``, the planner's merge radius and its time budget per try.
 
