@@ -80,6 +80,12 @@ class PlanningSettings(BaseSettings):
         description="weighted A* of the scheduler's quick pass under traffic (routes at most this factor"
         " longer than the slot's shortest; 1: exact); static searches stay exact",
     )
+    full_weight: float = Field(
+        1.5,
+        ge=1,
+        le=5,
+        description="the same for the scheduler's second pass (detours up to 2x); 1: exact",
+    )
     search_tries: int = Field(
         3,
         ge=0,

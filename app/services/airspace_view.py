@@ -203,6 +203,7 @@ class AirspaceView:
                 window_margin_s=st.window_margin_s,
                 arrival_tail_s=st.arrival_tail_s,
                 quick_weight=st.quick_weight,
+                full_weight=st.full_weight,
             )
             self._planner = Planner(self.airspace, params)
             self._planner_key = key

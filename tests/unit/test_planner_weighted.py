@@ -1,5 +1,5 @@
-"""The weighted search of the scheduler's quick pass (``PlannerParams.quick_weight``): bounded detours,
-conflict-free routes, and exact static searches."""
+"""The weighted searches of the scheduler's passes (``PlannerParams.quick_weight``, ``full_weight``):
+bounded detours, conflict-free routes, and exact static searches."""
 
 from __future__ import annotations
 
@@ -26,9 +26,13 @@ def walled():
     return airspace, occ, airspace.vertiports["W"].xy, airspace.vertiports["E"].xy
 
 
-def test_quick_weight_below_one_is_rejected():
-    with pytest.raises(ValueError, match="quick_weight"):
-        PlannerParams(quick_weight=0.9)
+EXACT = PlannerParams(quick_weight=1.0, full_weight=1.0)
+
+
+@pytest.mark.parametrize("field", ["quick_weight", "full_weight"])
+def test_weights_below_one_are_rejected(field):
+    with pytest.raises(ValueError, match=field):
+        PlannerParams(**{field: 0.9})
 
 
 def test_weighted_route_is_conflict_free_and_within_the_weight_of_the_exact_one(walled):
@@ -60,14 +64,34 @@ def test_static_searches_ignore_the_weight():
         o, d = airspace.vertiports[a].xy, airspace.vertiports[b].xy
         exact = planner.plan(o, d, 0.0, SPEED)
         assert np.array_equal(planner.plan(o, d, 0.0, SPEED, weight=3.0).waypoints, exact.waypoints)
-        sched = schedule(Planner(airspace, PlannerParams(quick_weight=3.0)), o, d, 0.0, 60.0, SPEED)
+        heavy = PlannerParams(quick_weight=3.0, full_weight=3.0)
+        sched = schedule(Planner(airspace, heavy), o, d, 0.0, 60.0, SPEED)
         assert np.array_equal(sched.waypoints, exact.waypoints)
 
 
 def test_scheduler_quick_pass_uses_the_weight(walled):
     airspace, occ, o, d = walled
-    exact = schedule(Planner(airspace), o, d, 0.0, 0.0, SPEED, occupancy=occ)
-    planner = Planner(airspace, PlannerParams(quick_weight=2.0))
+    exact = schedule(Planner(airspace, EXACT), o, d, 0.0, 0.0, SPEED, occupancy=occ)
+    planner = Planner(airspace, PlannerParams(quick_weight=2.0, full_weight=1.0))
     weighted = schedule(planner, o, d, 0.0, 0.0, SPEED, occupancy=occ)
     assert weighted.expanded < exact.expanded
     assert weighted.length_m <= PlannerParams().quick_detour_ratio * math.dist(o, d)
+
+
+def test_scheduler_second_pass_uses_the_full_weight(walled):
+    airspace, occ, o, d = walled
+    # one quick expansion: the quick pass fails, the second pass plans the detour
+    exact = schedule(
+        Planner(airspace, PlannerParams(quick_expansions=1, full_weight=1.0)),
+        o,
+        d,
+        0.0,
+        0.0,
+        SPEED,
+        occupancy=occ,
+    )
+    planner = Planner(airspace, PlannerParams(quick_expansions=1, full_weight=2.0))
+    weighted = schedule(planner, o, d, 0.0, 0.0, SPEED, occupancy=occ)
+    assert planner.still_clear(weighted, occ, None)
+    assert weighted.expanded < exact.expanded
+    assert weighted.length_m <= 2.0 * exact.length_m

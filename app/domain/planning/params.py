@@ -47,8 +47,9 @@ class PlannerParams:
       traffic an exact A* whose shortest path is blocked in time must expand every node cheaper than the
       detour (the whole ellipse up to the time wall, thousands of nodes on a 30-km metro route) and hits
       the quick cap; the weighted one dives past the wall. Its route is at most quick_weight times the
-      slot's shortest conflict-free one, and within ``quick_detour_ratio``; the second pass keeps
-      ``weight`` (exact at 1). Figures: benchmarks/results/metro_capacity.txt.
+      slot's shortest conflict-free one, and within ``quick_detour_ratio``. ``full_weight``: the same for
+      the second pass (within ``max_detour_ratio``); 1 keeps it exact. Without time checks both passes
+      use ``weight``. Figures: benchmarks/results/metro_capacity.txt.
     * ``window_s``: None checks each connection over its ETA window (the paper). A number (the OV window
       t_d, seconds) checks exactly the provisional corridor the flight will hold, window by window (see
       :mod:`app.domain.planning.timing`), with ``window_margin_s`` (the OVs' time margin) and
@@ -78,6 +79,7 @@ class PlannerParams:
     quick_expansions: int = 200
     quick_merge_radius_m: float = 200.0
     quick_weight: float = 1.5
+    full_weight: float = 1.5
     window_s: float | None = None
     window_margin_s: float = 2.0
     arrival_tail_s: float = 0.0
@@ -89,7 +91,7 @@ class PlannerParams:
             *at_least(self, 0, "beta", "speed_uncertainty_mps"),
             *above(self, 0, "step_m", "merge_radius_m", "quick_merge_radius_m", "time_budget_s"),
             *at_least(self, 1, "branches", "quick_expansions", "quad_segs"),  # counts
-            *at_least(self, 1, "omega", "weight", "quick_weight", "max_detour_ratio"),  # factors
+            *at_least(self, 1, "omega", "weight", "quick_weight", "full_weight", "max_detour_ratio"),
             *at_least(self, 3, "start_headings"),
         ]
         if not 0 < self.arc_angle_deg <= 360:

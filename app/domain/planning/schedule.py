@@ -11,7 +11,8 @@ Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest +
    suboptimal: at most that factor longer than the slot's shortest). A 30-s delay costs less flight time
    than a long detour, and a slot that needs a long search is usually one to skip.
 2. A second pass tries the slots the first left open (not those whose origin was occupied) with
-   ``max_detour_ratio``, the planner's merge radius and its time budget per try.
+   ``max_detour_ratio``, the planner's merge radius and its time budget per try, weighted by
+   ``full_weight`` when there is traffic to check (1: exact).
 
 The first route found wins. An optional ``gate`` (e.g. :class:`app.domain.pads.PadGate`) is asked
 per slot before its search (``gate(departure, None)``) and on the found route's ETA band at the
@@ -76,7 +77,7 @@ def schedule(
     quick = (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m)
     passes: list[tuple[float, int | None, float, float]] = [
         (*quick, params.quick_weight),
-        (params.max_detour_ratio, None, params.merge_radius_m, params.weight),
+        (params.max_detour_ratio, None, params.merge_radius_m, params.full_weight),
     ]
     open_slots = list(slots)
     last_reason = ""
