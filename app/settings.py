@@ -81,10 +81,11 @@ class PlanningSettings(BaseSettings):
         " longer than the slot's shortest; 1: exact); static searches stay exact",
     )
     full_weight: float = Field(
-        1.5,
+        1.0,
         ge=1,
         le=5,
-        description="the same for the scheduler's second pass (detours up to 2x); 1: exact",
+        description="the same for the scheduler's second pass (detours up to 2x); 1 (default): exact, so"
+        " a slot the quick pass missed gets the exact search",
     )
     search_tries: int = Field(
         3,

@@ -48,8 +48,9 @@ class PlannerParams:
       detour (the whole ellipse up to the time wall, thousands of nodes on a 30-km metro route) and hits
       the quick cap; the weighted one dives past the wall. Its route is at most quick_weight times the
       slot's shortest conflict-free one, and within ``quick_detour_ratio``. ``full_weight``: the same for
-      the second pass (within ``max_detour_ratio``); 1 keeps it exact. Without time checks both passes
-      use ``weight``. Figures: benchmarks/results/metro_capacity.txt.
+      the second pass (within ``max_detour_ratio``); 1 (the default) keeps it exact: the quick pass was
+      already the approximate one (coarser merging, capped), the second stays the paper's exact search.
+      Without time checks both passes use ``weight``. Figures: benchmarks/results/metro_capacity.txt.
     * ``window_s``: None checks each connection over its ETA window (the paper). A number (the OV window
       t_d, seconds) checks exactly the provisional corridor the flight will hold, window by window (see
       :mod:`app.domain.planning.timing`), with ``window_margin_s`` (the OVs' time margin) and
@@ -79,7 +80,7 @@ class PlannerParams:
     quick_expansions: int = 200
     quick_merge_radius_m: float = 200.0
     quick_weight: float = 1.5
-    full_weight: float = 1.5
+    full_weight: float = 1.0
     window_s: float | None = None
     window_margin_s: float = 2.0
     arrival_tail_s: float = 0.0
