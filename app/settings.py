@@ -73,6 +73,20 @@ class PlanningSettings(BaseSettings):
         5.0, ge=0, description="the corridor runs on this long after the latest arrival"
     )
     step_s: float = Field(30.0, gt=0, description="departure shift step inside the window")
+    quick_weight: float = Field(
+        1.5,
+        ge=1,
+        le=5,
+        description="weighted A* of the scheduler's quick pass under traffic (routes at most this factor"
+        " longer than the slot's shortest; 1: exact); static searches stay exact",
+    )
+    full_weight: float = Field(
+        1.0,
+        ge=1,
+        le=5,
+        description="the same for the scheduler's second pass (detours up to 2x); 1 (default): exact, so"
+        " a slot the quick pass missed gets the exact search",
+    )
     search_tries: int = Field(
         3,
         ge=0,

@@ -7,10 +7,12 @@ Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest +
 
 1. A first pass tries the slots in order with cheap searches: the tight detour limit
    ``quick_detour_ratio``, at most ``quick_expansions`` expansions and the coarser node merging
-   ``quick_merge_radius_m``. A 30-s delay costs less flight time than a long detour, and a slot that
-   needs a long search is usually one to skip.
+   ``quick_merge_radius_m``, weighted by ``quick_weight`` when there is traffic to check (bounded
+   suboptimal: at most that factor longer than the slot's shortest). A 30-s delay costs less flight time
+   than a long detour, and a slot that needs a long search is usually one to skip.
 2. A second pass tries the slots the first left open (not those whose origin was occupied) with
-   ``max_detour_ratio``, the planner's merge radius and its time budget per try.
+   ``max_detour_ratio``, the planner's merge radius and its time budget per try, weighted by
+   ``full_weight`` when there is traffic to check (1: exact).
 
 The first route found wins. An optional ``gate`` (e.g. :class:`app.domain.pads.PadGate`) is asked
 per slot before its search (``gate(departure, None)``) and on the found route's ETA band at the
@@ -72,14 +74,15 @@ def schedule(
     planner.check_endpoints(  # static impossibility: no shift helps
         (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
     )
-    passes: list[tuple[float, int | None, float]] = [
-        (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m),
-        (params.max_detour_ratio, None, params.merge_radius_m),
+    quick = (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m)
+    passes: list[tuple[float, int | None, float, float]] = [
+        (*quick, params.quick_weight),
+        (params.max_detour_ratio, None, params.merge_radius_m, params.full_weight),
     ]
     open_slots = list(slots)
     last_reason = ""
     tried = 0
-    for ratio, expansions, merge in passes:
+    for ratio, expansions, merge, weight in passes:
         still_open = []
         for dep in open_slots:
             now = time.thread_time()
@@ -106,6 +109,7 @@ def schedule(
                     max_detour_ratio=ratio,
                     max_expansions=expansions,
                     merge_radius_m=merge,
+                    weight=weight,
                 )
             except NoRoute as exc:
                 tried += 1
