@@ -93,6 +93,13 @@ class PlanningSettings(BaseSettings):
         le=10,
         description="re-plan searches without the airspace lock (each met by a commit) before one under it",
     )
+    submit_search_tries: int = Field(
+        1,
+        ge=0,
+        le=10,
+        description="searches of a new intent without the airspace lock (each met by a commit is tried"
+        " again) before one under it; 0: under the lock",
+    )
     reservation_width_m: float = Field(
         54.0, gt=0, description="half-width of the provisional corridor, and the planner's separation"
     )

@@ -19,7 +19,7 @@ from app.services.errors import InvalidInput
 from app.services.operations import pad_slots
 from app.services.operations.lifecycle import new_ovn
 from app.services.operations.monte_carlo import mc_defaults
-from app.services.operations.planning import PlanRequest, plan, reserve
+from app.services.operations.planning import PlanRequest, plan, reserve, still_clear
 from app.services.ports import UnitOfWork
 from app.services.records.operations import (
     CONTRACT_TASK,
@@ -146,18 +146,48 @@ def _search(ctx: ServiceContext, req: PlanRequest) -> Route | NoRoute:
 
 
 def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
-    """Plan and store one intent under the airspace lock. Returns the stored operation (Planned, or
-    Rejected when no route).
+    """Plan and store one intent. Returns the stored operation (Planned, or Rejected when no route).
 
-    The search runs under the lock, against the view synced to it. Searching without the lock and
-    checking under it (as the contract job's re-plans do) was measured in ``benchmarks/concurrency.py
-    --search-tries 0,3`` on the 2-core machine and lost: fewer acceptances when a stale "no route"
-    rejected, a slower POST when it searched again (README, "Who holds the airspace lock").
+    With ``PLANNING_SUBMIT_SEARCH_TRIES`` > 0 the search runs without the airspace lock (holding this
+    process's view, synced to the last committed sequence S), so that the contract workers' commits
+    and other writers are not held up by it; the lock is taken for the final check and the store only,
+    as the contract job's re-plans do. Under the lock, on the same airspace version:
+
+    * a route is stored only if it passes the planner's own check against everything committed since S
+      (:func:`app.services.operations.planning.still_clear`); if something met it, the search is tried
+      again, and after the last try it runs under the lock;
+    * no route: the intent is rejected, the serial outcome of planning it at S.
+
+    0 tries: the search runs under the lock (measured in ``benchmarks/concurrency.py --search-tries``;
+    README, "Who holds the airspace lock").
     """
     now = time.time()
-    with ctx.locked() as uow:
-        flight = _resolve(ctx, intent)
-        rec = _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+    rec: OperationRecord | None = None
+    with ctx.view.mutex:  # one search at a time in this process, and the view stays as it was searched
+        for _ in range(ctx.settings.planning.submit_search_tries):
+            ctx.presync()
+            version = ctx.view.airspace_version
+            if version is None:  # no airspace yet: the locked path says so (409)
+                break
+            flight = _resolve(ctx, intent)
+            try:
+                found = _search(ctx, flight.request)
+            except BaseException:
+                ctx.view.invalidate()
+                raise
+            ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
+            ctx.view.planner()
+            with ctx.locked() as uow:
+                if ctx.view.airspace_version == version and (
+                    isinstance(found, NoRoute) or still_clear(ctx, flight.request, found)
+                ):
+                    rec = _store(uow, ctx, intent, flight, found, now)
+                    break
+            log.info("a commit met the new intent's route; planning again")
+        if rec is None:
+            with ctx.locked() as uow:
+                flight = _resolve(ctx, intent)
+                rec = _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
     bind_operation(rec.id)  # the rest of this request's log lines name it
     log.info("operation %s %s (contract job %s)", rec.id, rec.state.value, rec.job_id)
     return rec
