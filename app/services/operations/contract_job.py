@@ -187,7 +187,10 @@ def generate_contract(
     max_attempts = ctx.settings.worker.max_attempts
     failed: tuple[int, str] | None = None  # (route version, why) of a contract the commit refused
     while True:
-        with ctx.uow() as uow:
+        # the view's mutex before a connection, the order of ctx.locked() and ctx.presync(): taken the
+        # other way round, job threads holding connections while waiting for the mutex starved the one
+        # holding it of a connection (the pool's time-out failed every job of a busy worker)
+        with ctx.view.mutex, ctx.uow() as uow:
             op = uow.operations.get(operation_id)
             if not commit.pending(op):
                 return None
