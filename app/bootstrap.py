@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -88,6 +89,18 @@ def maintain_partitions(engine: Engine, settings: Settings, now: float | None = 
     )
 
 
+def lower_priority(level: int) -> int:
+    """Run this process (and the children it starts later) at nice ``level`` at least; returns the level.
+
+    A worker shares its machine with the API: at a higher nice level its CPU-bound simulations take
+    what the API's answers leave. A process never raises its own priority here (a level below the
+    current one is left alone)."""
+    current = os.nice(0)
+    if level > current:
+        current = os.nice(level - current)
+    return current
+
+
 def run_worker(settings: Settings | None = None) -> None:
     """One contract worker process until SIGINT/SIGTERM: one BlueSky simulator reused for every job
     (shared by ``WORKER_BATCH_SIZE`` concurrent jobs per run through a
@@ -109,6 +122,7 @@ def run_worker(settings: Settings | None = None) -> None:
 
     container = build(settings, role="worker")
     conf, ctx = container.settings, container.ctx
+    lower_priority(conf.worker.nice)  # before BlueSky starts: its processes inherit the level
     obs = conf.observability
     target_file = None
     if obs.metrics_enabled:  # WORKER_METRICS_PORT (0: a free one, logged, and in METRICS_SD_DIR)

@@ -53,6 +53,13 @@ class ApiSettings(BaseSettings):
     max_wait_s: float = Field(600.0, gt=0, description="upper bound of ?timeout for ?wait=true")
     default_wait_s: float = Field(120.0, gt=0)
     worker_alive_s: float = Field(60.0, gt=0, description="a worker heartbeat younger than this is alive")
+    planning_threads: int = Field(
+        2,
+        ge=1,
+        le=32,
+        description="threads that plan new intents at once (POST /operations); more requests wait without a"
+        " thread, so reads are never queued behind plans",
+    )
 
 
 class PlanningSettings(BaseSettings):
@@ -125,6 +132,13 @@ class WorkerSettings(BaseSettings):
 
     queue: str = "contracts"
     bluesky_processes: int = Field(1, ge=1)
+    nice: int = Field(
+        10,
+        ge=0,
+        le=19,
+        description="the worker and its BlueSky processes run at this nice level (0: unchanged), so that on"
+        " a shared machine the API's answers get the CPU first and the contracts use what is left",
+    )
     batch_size: int = Field(
         32,
         ge=1,

@@ -6,6 +6,7 @@ import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio
 from fastapi import Depends, FastAPI
 
 from app.api import routes_uss
@@ -35,6 +36,9 @@ def create_app(settings: Settings | None = None, container: Container | None = N
         own = container is None
         start_auth(app)  # refuse to start without a key in production; warn loudly in dev modes
         app.state.container = container or build(conf)
+        # new intents are planned on at most API_PLANNING_THREADS threads; more POSTs wait here without
+        # holding one of the threads the reads run on (the view's mutex lets one search run at a time)
+        app.state.planning = anyio.CapacityLimiter(conf.api.planning_threads)
         # Everything loaded so far (libraries, settings, the container) lives as long as the process:
         # move it out of the collector's reach, so a full collection scans only what requests leave
         # behind (about 150 ms -> a few ms a gen-2 pass on the telemetry ingest benchmark).

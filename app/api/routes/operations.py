@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import Annotated, Any
 from uuid import UUID
 
-from fastapi import APIRouter, Depends, Query, Response
+import anyio
+from fastapi import APIRouter, Depends, Query, Request, Response
 
 from app.api.auth import Caller, ensure_owner
 from app.api.deps import Ctx
@@ -51,8 +52,9 @@ WaitFor = Annotated[float | None, Depends(wait_seconds)]
     responses={201: {"model": OperationOut, "description": "decided (with ?wait=true, or rejected at once)"}},
     summary="Submit an intent: plan it, reserve its corridor, enqueue its contract",
 )
-def post_operation(
+async def post_operation(
     body: IntentIn,
+    request: Request,
     response: Response,
     ctx: Ctx,
     principal: Caller,
@@ -71,9 +73,11 @@ def post_operation(
         altitude_upper_m=body.altitude_upper_m,
         monte_carlo={} if body.monte_carlo is None else body.monte_carlo.model_dump(exclude_none=True),
     )
-    op = submit_operation(ctx, intent)
+    # planned on the API's planning threads (API_PLANNING_THREADS): a burst of POSTs queues here, not in
+    # the thread pool that answers reads and polls
+    op = await anyio.to_thread.run_sync(submit_operation, ctx, intent, limiter=request.app.state.planning)
     if wait_s is not None:
-        op = wait_decided(ctx, op, wait_s)
+        op = await anyio.to_thread.run_sync(wait_decided, ctx, op, wait_s)
     response.headers["Location"] = f"/operations/{op.id}"
     if not op.contract_pending:
         response.status_code = 201

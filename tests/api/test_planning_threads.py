@@ -1,0 +1,65 @@
+"""POSTs waiting to be planned do not hold the threads reads need (API_PLANNING_THREADS).
+
+A real uvicorn server in this process, so that the test can hold the view's mutex (what a long search
+holds) while more POSTs arrive than the server has threads (anyio's default pool: 40).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import httpx
+import uvicorn
+
+from tests.api.test_api import INTENT, T0
+from tests.conftest import free_port
+from tests.timeutil import iso
+
+POSTS = 44  # more than the 40 threads of the default pool
+
+
+def _intent(k: int) -> dict:
+    """The test intent an hour later per k: each plans in an empty sky (quickly)."""
+    t = T0 + 3600 * k
+    return {**INTENT, "earliest_departure": iso(t), "latest_departure": iso(t + 300)}
+
+
+def test_reads_answer_while_posts_wait_for_the_planner(container):
+    from app.api.app import create_app
+
+    port = free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(container=container), host="127.0.0.1", port=port, log_level="warning")
+    )
+    serving = threading.Thread(target=server.run, daemon=True)
+    serving.start()
+    base = f"http://127.0.0.1:{port}"
+    while not server.started:
+        time.sleep(0.05)
+    view = container.ctx.view
+    view.mutex.acquire()  # every POST now waits for the planner, as behind one long search
+    released = False
+    try:
+        with ThreadPoolExecutor(POSTS) as pool, httpx.Client(base_url=base, timeout=60) as http:
+            posts = [
+                pool.submit(httpx.post, f"{base}/operations", json=_intent(k), timeout=120)
+                for k in range(POSTS)
+            ]
+            time.sleep(2.0)  # the POSTs are in: on the planning threads or queued before them
+            assert not any(f.done() for f in posts)
+            t0 = time.perf_counter()
+            r = http.get("/operations", params={"limit": 1})
+            waited = time.perf_counter() - t0
+            assert r.status_code == 200, r.text
+            assert waited < 10.0, f"a read waited {waited:.1f} s behind the queued POSTs"
+            view.mutex.release()
+            released = True
+            answers = [f.result(timeout=120) for f in posts]
+        assert [a.status_code for a in answers] == [202] * POSTS  # every queued POST planned and stored
+    finally:
+        if not released:
+            view.mutex.release()
+        server.should_exit = True
+        serving.join(timeout=20)
