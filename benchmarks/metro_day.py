@@ -9,9 +9,11 @@ minutes ahead in a 5-minute window, cruise 18-30 m/s (``POST /operations`` from 
 each intent sent at its offer time). Every ``--row-minutes`` (default 5) it prints a row:
 
 * offered, posted (answered 201/202) and decided counts (cumulative);
-* POST latency p50 / p95 and decision latency (created to decided, server clock) p50 / p95 of the row;
+* POST latency p50 / p95 and decision latency (created to decided, server clock, read from the service's
+  database so that the benchmark's own polling does not load the API) p50 / p95 of the row;
 * plan time p50 / p95 of the row: the API's own ``plan_ms`` log lines (the scheduler's whole search);
-* live operations (Planned, or Accepted and not yet landed), each process's RSS and CPU share;
+* live operations (Planned, or Accepted and not yet landed), each process's RSS and CPU share (with its
+  children: a worker's BlueSky processes);
 * accepted, and rejected by reason, in the row.
 
 At the end (after waiting up to ``--drain-s`` for the last decisions) it fetches every accepted
@@ -43,8 +45,10 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import httpx
+import psycopg
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -89,12 +93,13 @@ class Service:
             "/"
         )[0]
         self.db = db
+        self.url = f"{self.admin}/{db}"
         with psycopg.connect(f"{self.admin}/postgres", autocommit=True) as conn:
             conn.execute(sql.SQL("DROP DATABASE IF EXISTS {} WITH (FORCE)").format(sql.Identifier(db)))
             conn.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(db)))
         self.env = {
             **os.environ,
-            "DATABASE_URL": f"{self.admin}/{db}",
+            "DATABASE_URL": self.url,
             "AUTH_MODE": "none",
             "PYTHONPATH": str(REPO),
         }
@@ -158,18 +163,39 @@ class Service:
 
 
 class ProcStats:
-    """RSS (MB) and CPU share (% of one core) of a process since the last call, from /proc."""
+    """RSS (MB) and CPU share (% of one core) of a process and its descendants (a worker's BlueSky
+    processes) since the last call, from /proc."""
 
     def __init__(self) -> None:
         self.last: dict[int, tuple[float, float]] = {}
 
+    @staticmethod
+    def _tree(pid: int) -> list[int]:
+        parents: dict[int, list[int]] = {}
+        for d in Path("/proc").iterdir():
+            if d.name.isdigit():
+                with contextlib.suppress(OSError, IndexError, ValueError):
+                    ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                    parents.setdefault(ppid, []).append(int(d.name))
+        out, todo = [], [pid]
+        while todo:
+            p = todo.pop()
+            out.append(p)
+            todo.extend(parents.get(p, []))
+        return out
+
     def sample(self, pid: int) -> tuple[float, float]:
-        try:
-            stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            rss = int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
-        except (OSError, IndexError):
+        rss = cpu = 0.0
+        page, tck = os.sysconf("SC_PAGE_SIZE"), os.sysconf("SC_CLK_TCK")
+        for p in self._tree(pid):
+            try:
+                stat = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+                rss += int(Path(f"/proc/{p}/statm").read_text().split()[1]) * page / 1e6
+            except (OSError, IndexError):
+                continue
+            cpu += (int(stat[11]) + int(stat[12])) / tck
+        if rss == 0.0:
             return math.nan, math.nan
-        cpu = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
         now = time.monotonic()
         prev = self.last.get(pid)
         self.last[pid] = (now, cpu)
@@ -204,31 +230,28 @@ class Run:
             rec.update(post_s=time.perf_counter() - t0, back=time.monotonic(), http=0, error=str(exc)[:100])
 
 
-def poll(http: httpx.Client, run: Run) -> None:
-    """Mark the operations no longer Planned as decided (their final state and server-side latency)."""
+def poll(conn: Any, run: Run) -> None:
+    """Mark the operations no longer Planned as decided (final state, server-side latency), read from
+    the service's database: the benchmark's own polling must not load the API it measures."""
     with run.lock:
         pending = {r["id"]: r for r in run.ops.values() if r.get("state") == "Planned"}
     if not pending:
         return
-    planned: set[str] = set()
-    offset = 0
-    while True:
-        page = http.get("/operations", params={"state": "Planned", "limit": 1000, "offset": offset}).json()
-        ops = page["operations"]
-        planned.update(o["id"] for o in ops)
-        if len(ops) < 1000:
-            break
-        offset += len(ops)
-    for i, rec in pending.items():
-        if i in planned:
-            continue
-        op = http.get(f"/operations/{i}").json()
-        if op["state"] == "Planned":
-            continue
-        rec.update(state=op["state"], reason=op.get("rejection_reason"), decided=time.monotonic())
-        if op.get("decided_at"):
-            rec["decision_s"] = parse_t(op["decided_at"]) - parse_t(op["created_at"])
-        rec["arrival"] = parse_t(op["arrival"]) if op.get("arrival") else rec.get("arrival")
+    rows = conn.execute(
+        "SELECT id::text, state, rejection_reason, extract(epoch FROM decided_at),"
+        " extract(epoch FROM created_at), extract(epoch FROM arrival)"
+        " FROM operations WHERE id = ANY(%s::uuid[]) AND state <> 'Planned'",
+        (list(pending),),
+    ).fetchall()
+    now = time.monotonic()
+    with run.lock:
+        for i, state, reason, decided_at, created_at, arrival in rows:
+            rec = pending[i]
+            rec.update(state=state, reason=reason, decided=now)
+            if decided_at is not None:
+                rec["decision_s"] = float(decided_at) - float(created_at)
+            if arrival is not None:
+                rec["arrival"] = float(arrival)
 
 
 def plan_times(svc: Service, offset: int) -> tuple[list[float], int]:
@@ -252,6 +275,8 @@ def main() -> int:
     ap.add_argument("--db", default=f"uam_metro_day_{os.getpid()}")
     args = ap.parse_args()
     scenario = json.loads(METRO.read_text())
+    # a SIGTERM (e.g. from `timeout`) stops the service's processes too, as Ctrl-C does
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     svc = Service(args.db, args.workers)
     print(f"service at {svc.base}, database {args.db}, logs {svc.logs}", flush=True)
     try:
@@ -304,11 +329,12 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
     stop = threading.Event()
 
     def poller() -> None:  # its own thread: a slow API must not delay the offers
-        with httpx.Client(base_url=svc.base, timeout=120) as h:
-            while not stop.is_set():
-                with contextlib.suppress(httpx.HTTPError, ValueError):
-                    poll(h, run)
-                stop.wait(3.0)
+        while not stop.is_set():
+            with contextlib.suppress(psycopg.Error), psycopg.connect(svc.url, autocommit=True) as conn:
+                while not stop.is_set():
+                    poll(conn, run)
+                    stop.wait(3.0)
+            stop.wait(1.0)  # the database restarted (--faults): connect again
 
     polling = threading.Thread(target=poller, daemon=True)
     polling.start()
@@ -351,8 +377,8 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
         time.sleep(2.0)
     stop.set()
     polling.join(timeout=130)
-    with contextlib.suppress(httpx.HTTPError, ValueError):
-        poll(http, run)
+    with contextlib.suppress(psycopg.Error), psycopg.connect(svc.url, autocommit=True) as conn:
+        poll(conn, run)
     plans, log_off = plan_times(svc, log_off)
     print(row(run, svc, stats, plans, last_row_t, time.monotonic(), start) + "  (drain)", flush=True)
     return summary(args, http, run, scenario, plane, fault_log)
