@@ -52,6 +52,9 @@ services:
   worker:
     <<: *service
     command: ["python", "-m", "app", "worker"]
+    # on one host the API's answers come first: the workers' simulations take the CPU it leaves
+    # (WORKER_NICE acts only inside the container; the weight below acts between containers)
+    cpu_shares: 256
     depends_on:
       migrate:
         condition: service_completed_successfully
