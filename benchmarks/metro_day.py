@@ -6,7 +6,8 @@ Starts its own service on a throwaway database (one API process, ``--workers`` c
 ``benchmarks/local_service.py`` does), loads ``scenarios/metro.geojson`` and offers intents at
 ``--rate`` a second for ``--minutes``: random vertiport pairs more than 3 km apart, departures 3-12
 minutes ahead in a 5-minute window, cruise 18-30 m/s (``POST /operations`` from a pool of client threads,
-each intent sent at its offer time). Every ``--row-minutes`` (default 5) it prints a row:
+each intent sent at its offer time; a 503 is retried after its Retry-After for up to a minute, as a
+client would). Every ``--row-minutes`` (default 5) it prints a row:
 
 * offered, posted (answered 201/202) and decided counts (cumulative);
 * POST latency p50 / p95 and decision latency (created to decided, server clock, read from the service's
@@ -58,6 +59,7 @@ from benchmarks.local_service import _free_port  # noqa: E402
 
 METRO = REPO / "scenarios" / "metro.geojson"
 PLAN_RE = re.compile(r"plan_ms=([0-9.]+)")
+RETRY_FOR_S = 60.0  # a 503 (database unavailable) is retried after its Retry-After for up to this long
 
 
 def rfc(t: float) -> str:
@@ -217,6 +219,10 @@ class Run:
         t0 = time.perf_counter()
         try:
             r = http.post("/operations", json=body)
+            while r.status_code == 503 and time.perf_counter() - t0 < RETRY_FOR_S:  # as a client would
+                rec["retries"] = rec.get("retries", 0) + 1
+                time.sleep(float(r.headers.get("Retry-After", "1")))
+                r = http.post("/operations", json=body)
             rec["post_s"] = time.perf_counter() - t0
             rec["back"] = time.monotonic()
             rec["http"] = r.status_code
@@ -480,6 +486,14 @@ def summary(
     )
     print(f"  offered {len(ops)}, answered 201/202 {len(posted)}, other answers {len(ops) - len(posted)}")
     print(f"  sent late by p95 {pct(late, 95):.2f} s, max {max(late, default=0):.2f} s")
+    retried = [r for r in ops if r.get("retries")]
+    print(
+        f"  POSTs answered 503 and retried (after Retry-After, for up to {RETRY_FOR_S:g} s): {len(retried)}, "
+        f"{sum(1 for r in retried if r.get('http') in (201, 202))} of them then answered 201/202"
+    )
+    other = Counter(r.get("http") for r in ops if r.get("http") not in (201, 202))
+    if other:
+        print(f"  other answers by status (0: no answer): {dict(other)}")
     print(f"  states: {dict(states)}; still Planned (undecided) {states.get('Planned', 0)}")
     print(
         f"  POST p50 {pct(post, 50):.0f} ms, p95 {pct(post, 95):.0f} ms; "
