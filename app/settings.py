@@ -109,6 +109,20 @@ class PlanningSettings(BaseSettings):
     )
     altitude_lower_m: float = Field(60.0, description="default altitude band, metres W84")
     altitude_upper_m: float = Field(120.0)
+    altitude_layers: int = Field(
+        1,
+        ge=1,
+        le=12,
+        description="altitude layers by course: an intent without its own band flies in one of this many"
+        " equal layers of the default band, chosen by its course (360/L-degree sectors from north); 1: the"
+        " whole band for every flight",
+    )
+    vicinity_m: float = Field(
+        1000.0,
+        ge=0,
+        description="with altitude layers: within this distance (metres) of its origin or destination a"
+        " flight may use the default band's bottom up to its layer's top (climb and descent)",
+    )
     max_replans: int = Field(3, ge=0, description="re-plans of one operation after contract conflicts")
     pads: bool = Field(
         True, description="schedule vertiport pads (take-off and landing slots); false: airspace alone"

@@ -27,6 +27,7 @@ from app.domain.occupancy_grid import SpaceTimeGrid
 from app.domain.volumes import Contract
 
 if TYPE_CHECKING:  # (the planner imports this module: no import at run time)
+    from app.domain.layers import FlightBands
     from app.domain.planning.route import Route
 
 MAX_BINS_PER_OBSTACLE = 10_000  # longer (or unbounded) obstacles are kept in an always-checked list
@@ -341,6 +342,7 @@ def reservation_obstacles(
     window_s: float = 60.0,
     margin_s: float = 0.0,
     arrival_tail_s: float = 0.0,
+    layers: FlightBands | None = None,
 ) -> list[Obstacle4D]:
     """The provisional corridor of a planned route (a :class:`~app.domain.planning.Route`).
 
@@ -351,6 +353,11 @@ def reservation_obstacles(
     ``arrival_tail_s`` after the latest arrival. ``altitude_band`` None means all altitudes.
     This is the corridor the planner's windowed check (:mod:`app.domain.planning.timing`) keeps clear
     of other volumes.
+
+    With ``layers`` (:mod:`app.domain.layers`) a window's route part is cut at the waypoints into the
+    sub-legs the windowed check checked one by one, and each run of consecutive sub-legs of one kind
+    (vicinity or cruise, by :meth:`FlightBands.segments_near` with ``width_m``) is one piece in its
+    band: exactly the band each sub-leg was kept clear in.
     """
     if not width_m > 0 or not window_s > 0:
         raise ValueError("width_m and window_s must be > 0")
@@ -363,17 +370,25 @@ def reservation_obstacles(
     end = float(route.eta_late[-1])
     lo_alt, hi_alt = altitude_band if altitude_band is not None else (-math.inf, math.inf)
 
-    def piece(t0: float, t1: float, s_min: float, s_max: float) -> Obstacle4D:
-        s_min, s_max = max(0.0, min(s_min, total)), max(0.0, min(s_max, total))
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(wp, axis=0).T))]) if len(wp) > 1 else None
+
+    def one(t0: float, t1: float, s_min: float, s_max: float, band: tuple[float, float]) -> Obstacle4D:
         geom = substring(line, s_min, s_max) if s_max > s_min else line.interpolate(s_min)
         return Obstacle4D(
             owner=owner,
             footprint=geom.buffer(width_m),
             time_start=t0,
             time_end=t1,
-            altitude_lower_m=lo_alt,
-            altitude_upper_m=hi_alt,
+            altitude_lower_m=band[0],
+            altitude_upper_m=band[1],
         )
+
+    def piece(t0: float, t1: float, s_min: float, s_max: float) -> list[Obstacle4D]:
+        s_min, s_max = max(0.0, min(s_min, total)), max(0.0, min(s_max, total))
+        if layers is None:
+            return [one(t0, t1, s_min, s_max, (lo_alt, hi_alt))]
+        runs = _layer_runs(line, cum, s_min, s_max, layers, width_m)
+        return [one(t0, t1, a, b, layers.band_for(near)) for a, b, near in runs]
 
     out: list[Obstacle4D] = []
     t = dep
@@ -382,8 +397,33 @@ def reservation_obstacles(
         t_end = min(t + window_s, stop) if stop > dep else dep + window_s
         s_min = float(route.progress_bounds(t - margin_s)[0]) if len(wp) > 1 else 0.0  # least, at the start
         s_max = float(route.progress_bounds(t_end + margin_s)[1]) if len(wp) > 1 else 0.0  # most, at the end
-        out.append(piece(t - margin_s, t_end + margin_s, s_min, s_max))
+        out.extend(piece(t - margin_s, t_end + margin_s, s_min, s_max))
         t += window_s
         if t >= stop:
             break
     return out
+
+
+def _layer_runs(
+    line: LineString,
+    cum: np.ndarray | None,
+    s_min: float,
+    s_max: float,
+    layers: FlightBands,
+    width_m: float,
+) -> list[tuple[float, float, bool]]:
+    """(start, end, vicinity?) route distances (metres) of the runs of consecutive sub-legs of one kind
+    in [s_min, s_max]; the sub-legs are the legs' parts in that range (the windowed check's pieces)."""
+    if cum is None or s_max <= s_min:
+        pt = np.array(line.interpolate(s_min).coords[0], dtype=float)[None]
+        return [(s_min, s_max, bool(layers.segments_near(pt, pt, width_m)[0]))]
+    cuts = [s_min, *[float(c) for c in cum[1:-1] if s_min < c < s_max], s_max]
+    a = np.array([line.interpolate(c).coords[0] for c in cuts], dtype=float)
+    near = layers.segments_near(a[:-1], a[1:], width_m)
+    runs: list[tuple[float, float, bool]] = []
+    for i, n in enumerate(near.tolist()):
+        if runs and runs[-1][2] == n:
+            runs[-1] = (runs[-1][0], cuts[i + 1], n)
+        else:
+            runs.append((cuts[i], cuts[i + 1], n))
+    return runs

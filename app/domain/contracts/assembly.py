@@ -33,6 +33,7 @@ from app.domain.contracts.simulation import (
 )
 from app.domain.flight.model import FlightModel
 from app.domain.geo import LocalFrame
+from app.domain.layers import FlightBands
 from app.domain.occupancy import Obstacle4D
 from app.domain.volumes import Contract
 
@@ -172,6 +173,22 @@ def clip_altitude(contract: Contract, band: tuple[float, float], margin_m: float
     return replace(contract, ovs=tuple(ovs), flight_model=model)
 
 
+def layer_altitudes(contract: Contract, layers: FlightBands, margin_m: float) -> Contract:
+    """Every OV's altitude band by the layers' rule on its footprint (:meth:`FlightBands.band_of`): the
+    vicinity band (climb and descent) near the endpoints, the cruise layer elsewhere (metres W84).
+
+    As :func:`clip_altitude`: an OV gets its band only where its sampled range (its band shrunk by
+    ``margin_m``) lies inside it; an OV whose fleet left it keeps its band, so that the commit check
+    reports it. Apply after :func:`clip_to_corridor` (a clipped footprint is the one the rule sees).
+    """
+    ovs = []
+    for ov in contract.ovs:
+        lo, hi = layers.band_of(ov.footprint)
+        inside = ov.altitude_lower_m + margin_m >= lo - 1e-9 and ov.altitude_upper_m - margin_m <= hi + 1e-9
+        ovs.append(replace(ov, altitude_lower_m=lo, altitude_upper_m=hi) if inside and lo < hi else ov)
+    return replace(contract, ovs=tuple(ovs))
+
+
 def _jobs(
     routes: Sequence[RouteLike],
     frame: LocalFrame,
@@ -204,6 +221,7 @@ def generate_contracts(
     altitude_band: tuple[float, float] | None = None,
     until: float | None = None,
     corridor: Sequence[Obstacle4D] | None = None,
+    layers: FlightBands | None = None,
 ) -> list[ContractResult]:
     """Contracts for several routes from one batched simulator call (one BlueSky run per worker).
 
@@ -221,7 +239,9 @@ def generate_contracts(
     reservation corridor's end) drops the samples after ``until - time_margin_s`` (:func:`trim_traces`),
     so no OV outlasts the corridor (a fleet still flying then is behind the promised schedule).
     ``corridor`` (the reservation pieces, local metres) clips each OV's footprint to it where the fleet
-    lies inside (:func:`clip_to_corridor`); a single route's, so only with one route.
+    lies inside (:func:`clip_to_corridor`); a single route's, so only with one route. ``layers`` (one
+    route's altitude layers) then sets each OV's band by the rule on its footprint
+    (:func:`layer_altitudes`).
     """
     fs = fit_settings if fit_settings is not None else FitSettings(inclusion=inclusion)
     t0 = time.perf_counter()
@@ -272,6 +292,8 @@ def generate_contracts(
             contract = clip_altitude(contract, altitude_band, fs.altitude_margin_m)
         if corridor is not None:
             contract = clip_to_corridor(contract, tr, dep, corridor)
+        if layers is not None:
+            contract = layer_altitudes(contract, layers, fs.altitude_margin_m)
         fit_s = time.perf_counter() - t1
         built[k] = (contract, fits, {"simulate": sim_s, "fit": fit_s, "total": sim_s + fit_s})
     results = []

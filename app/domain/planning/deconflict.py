@@ -22,6 +22,7 @@ import numpy as np
 import shapely
 
 from app.domain.airspace import NoFlyZone
+from app.domain.layers import FlightBands
 from app.domain.occupancy import Obstacle4D, ObstacleArrays, OccupancyIndex
 from app.domain.occupancy_grid import SpaceTimeGrid
 
@@ -37,11 +38,13 @@ class TimeChecker:
         clearance_m: float,
         altitude_band: tuple[float, float] | None,
         with_delta: bool,
+        layers: FlightBands | None = None,
     ) -> None:
         self.occupancy = occupancy if occupancy is not None and len(occupancy) else None
         self.sep = float(separation_m)
         self.clear = float(clearance_m)
-        self.alt = altitude_band
+        self.layers = layers  # per connection: the vicinity band near the endpoints, else the cruise one
+        self.alt = layers.envelope if layers is not None else altitude_band
         self.with_delta = with_delta
         fixed: list[tuple[ObstacleArrays, float]] = []
         if nfz_obstacles:
@@ -82,10 +85,13 @@ class TimeChecker:
             return valid, delta
         lo = np.minimum(p, q)
         hi = np.maximum(p, q)
+        bands = self._bands(p, q)
         for arr, req, who in self._fixed:
             if not len(arr):
                 continue
             ii, jj = np.nonzero((arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]))
+            if bands is not None:
+                ii, jj = _in_bands(ii, jj, arr.alt_lo, arr.alt_hi, bands)
             _screen(p, q, lo, hi, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
         if self.occupancy is not None and len(self.occupancy.grid):
             grid = self.occupancy.grid
@@ -94,10 +100,35 @@ class TimeChecker:
             if self.alt is not None:
                 keep &= (grid.alt_lo[rr] <= self.alt[1]) & (self.alt[0] <= grid.alt_hi[rr])
             ii, rr = ii[keep], rr[keep]
+            if bands is not None:
+                ii, rr = _in_bands(ii, rr, grid.alt_lo, grid.alt_hi, bands)
             sep = self.sep
             wd = self.with_delta
             _screen(p, q, lo, hi, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
         return valid, delta
+
+    def _bands(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lower (m,), upper (m,)) altitude band of each connection by the layers' vicinity rule
+        (a connection within vicinity + slack + separation of an endpoint: the vicinity band), or None
+        without layers (every connection has ``self.alt``)."""
+        if self.layers is None:
+            return None
+        near = self.layers.segments_near(p, q, pad_m=self.sep)
+        (vlo, vhi), (clo, chi) = self.layers.vicinity, self.layers.cruise
+        return np.where(near, vlo, clo), np.where(near, vhi, chi)
+
+
+def _in_bands(
+    ii: np.ndarray,
+    jj: np.ndarray,
+    alt_lo: np.ndarray,
+    alt_hi: np.ndarray,
+    bands: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The (connection ii[k], obstacle jj[k]) pairs whose altitude bands overlap as open intervals
+    (adjacent layers touch and do not overlap)."""
+    keep = (alt_lo[jj] < bands[1][ii]) & (bands[0][ii] < alt_hi[jj])
+    return ii[keep], jj[keep]
 
 
 def _screen(

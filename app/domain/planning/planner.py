@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from app.domain.airspace import Airspace
+from app.domain.layers import FlightBands
 from app.domain.occupancy import Obstacle4D, OccupancyIndex, reservation_obstacles
 from app.domain.planning.astar import SearchProblem, search
 from app.domain.planning.deconflict import TimeChecker, is_full_static, nfz_obstacles
@@ -118,7 +119,10 @@ class Planner:
 
     # ------------------------------------------------------------------ planning
     def _checker(
-        self, occupancy: OccupancyIndex | None, altitude_band: tuple[float, float] | None
+        self,
+        occupancy: OccupancyIndex | None,
+        altitude_band: tuple[float, float] | None,
+        layers: FlightBands | None = None,
     ) -> TimeChecker | None:
         checker = TimeChecker(
             occupancy,
@@ -127,6 +131,7 @@ class Planner:
             self.params.clearance_m,
             altitude_band,
             with_delta=self.params.beta > 0,
+            layers=layers,
         )
         return None if checker.empty else checker
 
@@ -143,6 +148,7 @@ class Planner:
         max_expansions: int | None = None,
         merge_radius_m: float | None = None,
         weight: float | None = None,
+        layers: FlightBands | None = None,
     ) -> Route:
         """A conflict-free route departing at ``departure`` (POSIX s); raises NoRoute with the reason.
 
@@ -151,6 +157,8 @@ class Planner:
         the params' detour limit, ``merge_radius_m`` their node merging and ``weight`` their weighted-A*
         factor when there is something to check in time (occupancy or time-windowed NFZs; a static
         search keeps the params' weight); ``max_expansions`` caps the A* expansions (NoRoute beyond).
+        ``layers`` (altitude layers, :mod:`app.domain.layers`): each leg is checked in its own band
+        (the vicinity band near the endpoints, the cruise layer elsewhere) instead of ``altitude_band``.
         """
         t_start = time.perf_counter()
         p = self.params
@@ -172,7 +180,7 @@ class Planner:
         self.check_endpoints(o, d)
         if deadline is None:
             deadline = time.thread_time() + p.time_budget_s
-        checker = self._checker(occupancy, altitude_band)
+        checker = self._checker(occupancy, altitude_band, layers)
         band = EtaBand(v, p.speed_uncertainty_mps, p.along_track_tolerance_m)
         timing = (
             FlightTiming(
@@ -251,19 +259,35 @@ class Planner:
         )
 
     def corridor(
-        self, owner: str, route: Route, altitude_band: tuple[float, float] | None
+        self,
+        owner: str,
+        route: Route,
+        altitude_band: tuple[float, float] | None,
+        layers: FlightBands | None = None,
     ) -> list[Obstacle4D]:
         """The provisional corridor ``route`` holds: the pieces the windowed check kept clear, buffered by
-        the separation (local metres, POSIX seconds). Needs windowed params (``window_s`` set)."""
+        the separation (local metres, POSIX seconds), each in the band its legs were checked in (with
+        ``layers``). Needs windowed params (``window_s`` set)."""
         p = self.params
         if p.window_s is None:
             raise ValueError("a corridor needs windowed planner params (window_s)")
         return reservation_obstacles(
-            owner, route, p.separation_m, altitude_band, p.window_s, p.window_margin_s, p.arrival_tail_s
+            owner,
+            route,
+            p.separation_m,
+            altitude_band,
+            p.window_s,
+            p.window_margin_s,
+            p.arrival_tail_s,
+            layers=layers,
         )
 
     def still_clear(
-        self, route: Route, occupancy: OccupancyIndex | None, altitude_band: tuple[float, float] | None
+        self,
+        route: Route,
+        occupancy: OccupancyIndex | None,
+        altitude_band: tuple[float, float] | None,
+        layers: FlightBands | None = None,
     ) -> bool:
         """True when ``route`` (planned by a planner of this airspace, perhaps against an older
         occupancy) passes the check :meth:`plan` ends with against this planner's airspace and
@@ -275,7 +299,7 @@ class Planner:
             self.check_endpoints(_xy(path[0], "origin"), _xy(path[-1], "destination"))
         except NoRoute:
             return False
-        checker = self._checker(occupancy, altitude_band)
+        checker = self._checker(occupancy, altitude_band, layers)
         band = route.band or EtaBand(
             route.cruise_speed_mps, p.speed_uncertainty_mps, p.along_track_tolerance_m
         )

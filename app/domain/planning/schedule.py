@@ -31,6 +31,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 
+from app.domain.layers import FlightBands
 from app.domain.occupancy import OccupancyIndex
 from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
@@ -63,8 +64,10 @@ def schedule(
     step_s: float = 30.0,
     budget_s: float | None = None,
     gate: SlotGate | None = None,
+    layers: FlightBands | None = None,
 ) -> Route:
-    """The route at the earliest feasible slot; NoRoute with the reason when no slot works."""
+    """The route at the earliest feasible slot; NoRoute with the reason when no slot works. ``layers``:
+    the flight's altitude layers (:meth:`Planner.plan`)."""
     t0 = time.perf_counter()
     slots = departure_slots(float(earliest), float(latest), float(step_s))
     params = planner.params
@@ -110,6 +113,7 @@ def schedule(
                     max_expansions=expansions,
                     merge_radius_m=merge,
                     weight=weight,
+                    layers=layers,
                 )
             except NoRoute as exc:
                 tried += 1

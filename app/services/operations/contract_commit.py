@@ -24,6 +24,7 @@ from app.services.context import ServiceContext
 from app.services.conversions import contract_records, obstacles, route_record
 from app.services.operations import pad_slots
 from app.services.operations.events import record_event
+from app.services.operations.layers import op_bands
 from app.services.operations.lifecycle import accept_operation, end_operation, new_ovn
 from app.services.operations.planning import PlanRequest, plan, reserve
 from app.services.ports import UnitOfWork
@@ -81,7 +82,8 @@ def store_route(
     band = (op.altitude_lower_m, op.altitude_upper_m)
     if "altitude_lower_m" in changes or "altitude_upper_m" in changes:
         band = (changes.get("altitude_lower_m", band[0]), changes.get("altitude_upper_m", band[1]))
-    volumes = reserve(ctx, op.id, route, band)
+    changed = {k: changes[k] for k in ("intent", "altitude_lower_m", "altitude_upper_m") if k in changes}
+    volumes = reserve(ctx, op.id, route, band, op_bands(ctx, replace(op, **changed)))
     if op.state is OperationState.ACCEPTED:
         volumes = uow.volumes.of(op.id, VolumeKind.CONTRACT) + volumes
     uow.volumes.replace(op.id, volumes, seq)
@@ -116,6 +118,7 @@ def replan_request(op: OperationRecord, ctx: ServiceContext, now: float | None =
         exclude=str(op.id),
         origin_ref=op.origin_ref,
         destination_ref=op.destination_ref,
+        layers=op_bands(ctx, op),
     )
 
 

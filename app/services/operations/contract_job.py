@@ -39,6 +39,7 @@ from app.services.conversions import (
     route_domain,
 )
 from app.services.operations import contract_commit as commit
+from app.services.operations.layers import op_bands
 from app.services.operations.monte_carlo import contract_mode, monte_carlo_settings
 from app.services.operations.planning import restore_own, still_clear
 from app.services.ports import UnitOfWork
@@ -106,7 +107,8 @@ def _simulated(
     frame = ctx.view.base_airspace.frame
     assert op.route is not None
     route = route_domain(op.route, frame)
-    mode = contract_mode(ctx.settings, monte_carlo_settings(op))
+    layers = op_bands(ctx, op)
+    mode = contract_mode(ctx.settings, monte_carlo_settings(op, None if layers is None else layers.cruise))
     ctx.metrics.aircraft_simulated(mode.settings.aircraft)
     return fit_contract(
         route,
@@ -119,6 +121,7 @@ def _simulated(
         until=max(p.time_end for p in corridor),
         corridor=corridor,
         along_track_tolerance_m=mode.along_track_tolerance_m,  # the promise the contract states
+        layers=layers,  # each OV's band by the layers' rule on its footprint
     )
 
 

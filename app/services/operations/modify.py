@@ -15,7 +15,7 @@ intent, route and contract again, and an event for the operator (:func:`contract
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from uuid import UUID
 
 from app.domain.planning.route import NoRoute
@@ -23,6 +23,7 @@ from app.services.context import ServiceContext
 from app.services.errors import Conflict, InvalidInput, NotFound
 from app.services.operations.contract_commit import DEPARTURE_LEAD_S, snapshot, store_route
 from app.services.operations.events import record_event
+from app.services.operations.layers import op_bands
 from app.services.operations.lifecycle import new_ovn
 from app.services.operations.planning import PlanRequest, plan
 from app.services.records.operations import (
@@ -107,6 +108,15 @@ def modify_operation(
             exclude=str(op.id),
             origin_ref=op.origin_ref,
             destination_ref=op.destination_ref,
+            layers=op_bands(
+                ctx,
+                replace(
+                    op,
+                    intent={**op.intent, **given},
+                    altitude_lower_m=new["altitude_lower_m"],
+                    altitude_upper_m=new["altitude_upper_m"],
+                ),
+            ),
         )
         try:
             route = plan(ctx, req)

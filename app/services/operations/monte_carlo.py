@@ -47,11 +47,13 @@ def monte_carlo_of(
     return MonteCarloSettings(**kwargs)
 
 
-def monte_carlo_settings(op: OperationRecord) -> MonteCarloSettings:
-    """The Monte-Carlo the contract job flies for ``op`` (its stored keys, band and re-plan count)."""
-    return monte_carlo_of(
-        op.monte_carlo, op.aircraft_type, (op.altitude_lower_m, op.altitude_upper_m), op.replans
-    )
+def monte_carlo_settings(
+    op: OperationRecord, cruise: tuple[float, float] | None = None
+) -> MonteCarloSettings:
+    """The Monte-Carlo the contract job flies for ``op`` (its stored keys, band and re-plan count);
+    ``cruise``: its altitude layer's band (metres W84), flown mid-layer instead of mid-band."""
+    band = (op.altitude_lower_m, op.altitude_upper_m) if cruise is None else cruise
+    return monte_carlo_of(op.monte_carlo, op.aircraft_type, band, op.replans)
 
 
 def contract_mode(settings: Settings, mc: MonteCarloSettings) -> ContractMode:

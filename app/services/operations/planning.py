@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass
 from uuid import UUID
 
+from app.domain.layers import FlightBands
 from app.domain.planning.route import NoRoute, Route
 from app.domain.planning.schedule import schedule
 from app.services.context import ServiceContext
@@ -28,7 +29,8 @@ class PlanRequest:
     altitude band metres W84. ``exclude`` is the occupancy owner to ignore (the operation being
     re-planned, whose own corridor and pad slots must not block it). ``origin_ref`` /
     ``destination_ref``: the vertiport ids of the endpoints (None: a lon/lat point), whose pads the
-    flight must find free (:mod:`app.services.operations.pad_slots`)."""
+    flight must find free (:mod:`app.services.operations.pad_slots`). ``layers``: the flight's altitude
+    layers (:mod:`app.domain.layers`; ``altitude_band`` is then their envelope), None: one band."""
 
     origin_xy: tuple[float, float]
     destination_xy: tuple[float, float]
@@ -39,9 +41,10 @@ class PlanRequest:
     exclude: str | None = None
     origin_ref: str | None = None
     destination_ref: str | None = None
+    layers: FlightBands | None = None
 
     @classmethod
-    def replan_of(cls, op: OperationRecord, route: Route) -> PlanRequest:
+    def replan_of(cls, op: OperationRecord, route: Route, layers: FlightBands | None = None) -> PlanRequest:
         """The same flight as a stored operation, from its current route's endpoints."""
         xy = route.waypoints
         return cls(
@@ -54,6 +57,7 @@ class PlanRequest:
             exclude=str(op.id),
             origin_ref=op.origin_ref,
             destination_ref=op.destination_ref,
+            layers=layers,
         )
 
 
@@ -79,6 +83,7 @@ def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
             altitude_band=req.altitude_band,
             step_s=ctx.settings.planning.step_s,
             gate=pad_slots.gate(ctx, req.origin_ref, req.destination_ref, req.exclude),
+            layers=req.layers,
         )
     except NoRoute as exc:
         ctx.metrics.planned(time.perf_counter() - t0, exc.expanded, found=False)
@@ -98,7 +103,7 @@ def still_clear(ctx: ServiceContext, req: PlanRequest, route: Route) -> bool:
         pads(route.departure, None) or pads(route.departure, pad_slots.arrival_band(route))
     ):
         return False
-    return ctx.view.planner().still_clear(route, index, req.altitude_band)
+    return ctx.view.planner().still_clear(route, index, req.altitude_band, req.layers)
 
 
 def restore_own(ctx: ServiceContext, uow: UnitOfWork, operation_id: UUID) -> None:
@@ -113,8 +118,13 @@ def restore_own(ctx: ServiceContext, uow: UnitOfWork, operation_id: UUID) -> Non
 
 
 def reserve(
-    ctx: ServiceContext, operation_id: UUID, route: Route, band: tuple[float, float]
+    ctx: ServiceContext,
+    operation_id: UUID,
+    route: Route,
+    band: tuple[float, float],
+    layers: FlightBands | None = None,
 ) -> list[VolumeRecord]:
-    """The route's provisional corridor as records: exactly what the planner's windowed check kept clear."""
-    obs = ctx.view.planner().corridor(str(operation_id), route, band)
+    """The route's provisional corridor as records: exactly what the planner's windowed check kept clear
+    (with ``layers``, each piece in the band its legs were checked in)."""
+    obs = ctx.view.planner().corridor(str(operation_id), route, band, layers)
     return reservation_records(operation_id, obs, ctx.view.base_airspace.frame)

@@ -17,6 +17,7 @@ from app.services.context import ServiceContext
 from app.services.conversions import route_record
 from app.services.errors import InvalidInput
 from app.services.operations import pad_slots
+from app.services.operations.layers import flight_bands
 from app.services.operations.lifecycle import new_ovn
 from app.services.operations.monte_carlo import mc_defaults
 from app.services.operations.planning import PlanRequest, plan, reserve, still_clear
@@ -112,7 +113,10 @@ def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
         problems.append("destination: the same place as the origin (a trip needs two distinct endpoints)")
     if problems or origin is None or dest is None:
         raise InvalidInput("invalid intent", problems)
-    band = altitude_band(intent, ctx)
+    own = intent.altitude_lower_m is not None or intent.altitude_upper_m is not None
+    frame = airspace.frame  # the layer by the course between the endpoints' lon/lat (as re-plans see it)
+    layers = flight_bands(ctx.settings, own, frame.point_to_local(*origin[2]), frame.point_to_local(*dest[2]))
+    band = altitude_band(intent, ctx) if layers is None else layers.envelope
     mc = {**mc_defaults(ctx.settings), **intent.monte_carlo}
     aircraft_type = intent.aircraft_type or mc.get("aircraft_type") or ctx.settings.monte_carlo.aircraft_type
     req = PlanRequest(
@@ -124,6 +128,7 @@ def _resolve(ctx: ServiceContext, intent: Intent) -> _Flight:
         altitude_band=band,
         origin_ref=origin[0],
         destination_ref=dest[0],
+        layers=layers,
     )
     return _Flight(origin, dest, mc, str(aircraft_type), req)
 
@@ -234,7 +239,7 @@ def _store(
     uow.operations.add(rec)
     if route is None:
         return rec
-    uow.volumes.replace(op_id, reserve(ctx, op_id, route, band), seq)
+    uow.volumes.replace(op_id, reserve(ctx, op_id, route, band, flight.request.layers), seq)
     pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
     job_id = uow.jobs.defer(
         CONTRACT_TASK,
