@@ -24,6 +24,11 @@ states instead of loading traffic (so that two checkouts probe identical airspac
 ``--code OTHER_CHECKOUT`` to import ``app`` from there). ``--profile N`` prints the cProfile top N of
 the probes at the last checkpoint. ``--set FIELD=VALUE`` overrides a planner setting (e.g.
 ``--set quick_weight=1.5``).
+
+``--layers 1,4`` runs once per altitude-layer count (``PLANNING_ALTITUDE_LAYERS``: each flight, loaded
+or probed, in its layer by course, the climb band within ``--vicinity`` metres of its vertiports, as
+:mod:`app.domain.layers`; 1: the whole band) with the same seed and probes, and prints them side by
+side. With several counts, ``--save`` / ``--states`` use DIR/layers-L.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ ROOT = Path(__file__).resolve().parents[1]
 METRO = ROOT / "scenarios" / "metro.geojson"
 T0 = 1_767_261_600.0  # 2026-01-01T10:00:00Z, a simulated clock (the planner never reads the wall clock)
 BAND = (60.0, 120.0)
+FOOTPRINT_MARGIN_M = 3.0  # the service's PLANNING_FOOTPRINT_MARGIN_M (the layers' slack)
 
 
 def pct(xs: list[float], q: float) -> float:
@@ -65,7 +71,10 @@ def main() -> int:
     ap.add_argument(
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PlannerParams field"
     )
+    ap.add_argument("--layers", default="1", help="altitude-layer counts to run, e.g. 1,4")
+    ap.add_argument("--vicinity", type=float, default=1000.0, help="layers' vertiport vicinity, metres")
     args = ap.parse_args()
+    layer_counts = [int(x) for x in args.layers.split(",")]
     sys.path.insert(0, str(Path(args.code).resolve() if args.code else ROOT))
 
     from app.domain.airspace import load_scenario
@@ -83,9 +92,16 @@ def main() -> int:
     )
     planner = Planner(airspace, params)
     vp = airspace.vertiports
+
+    def bands_of(a: str, b: str, layers: int):  # None: one band (and no import from an older checkout)
+        if layers <= 1:
+            return None
+        from app.domain.layers import flight_bands
+
+        return flight_bands(BAND, layers, vp[a].xy, vp[b].xy, args.vicinity, slack_m=FOOTPRINT_MARGIN_M)
+
     ids = sorted(vp)
     far = [(a, b) for a in ids for b in ids if a != b and math.dist(vp[a].xy, vp[b].xy) > 3000.0]
-    rng = np.random.default_rng(args.seed)
 
     def request(r: np.random.Generator) -> tuple[str, str, float, float]:
         a, b = far[int(r.integers(len(far)))]
@@ -107,16 +123,18 @@ def main() -> int:
             )  # fmt: skip
         return out
 
-    def run_probes(index: OccupancyIndex, now: float) -> dict:
+    def run_probes(index: OccupancyIndex, now: float, layers: int) -> dict:
         times, cpu, found, routes = [], [], 0, []
         for a, b, lead, v in probes:
             dep = now + lead
+            extra = {"layers": bands_of(a, b, layers)} if layers > 1 else {}
             c = time.process_time()
             t = time.perf_counter()
             try:
                 r = schedule(
-                    planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
-                )
+                    planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v,
+                    occupancy=index, altitude_band=BAND, **extra,
+                )  # fmt: skip
                 found += 1
                 routes.append(f"{r.departure - now:.0f}s/{r.length_m:.1f}m")
             except NoRoute:
@@ -137,111 +155,153 @@ def main() -> int:
     for a, b, _, _ in probes:  # warm the per-goal tables, so that every checkpoint compares like with like
         planner.plan(vp[a].xy, vp[b].xy, T0, 20.0)
 
-    results: dict[int, dict] = {}
-    load_stats = {"intents": 0, "planned": 0, "sched_s": []}
+    results: dict[int, dict[int, dict]] = {}  # layer count -> checkpoint -> figures
+    loads: dict[int, dict] = {}
 
-    def checkpoint(n: int, index: OccupancyIndex, now: float, live: int) -> None:
+    def checkpoint(
+        n: int, index: OccupancyIndex, now: float, live: int, layers: int, save: str | None
+    ) -> None:
         prof = cProfile.Profile() if args.profile and n == checkpoints[-1] else None
         if prof:
             prof.enable()
-        r = run_probes(index, now)
+        r = run_probes(index, now, layers)
         if prof:
             prof.disable()
         r.update(live=live, obstacles=len(index))
-        results[n] = r
+        results.setdefault(layers, {})[n] = r
         print(
-            f"  {live:5d} live, {len(index):7d} obstacles: p50 {r['p50'] * 1e3:7.1f} ms, "
+            f"  L={layers} {live:5d} live, {len(index):7d} obstacles: p50 {r['p50'] * 1e3:7.1f} ms, "
             f"p95 {r['p95'] * 1e3:7.1f} ms (CPU p50 {r['cpu50'] * 1e3:.1f}, p95 {r['cpu95'] * 1e3:.1f} ms), "
             f"{r['found']}/{len(probes)} found",
             flush=True,
         )
         if prof:
             pstats.Stats(prof).sort_stats("cumulative").print_stats(args.profile)
-        if args.save:
-            Path(args.save).mkdir(parents=True, exist_ok=True)
-            with open(Path(args.save) / f"state-{n}.pkl", "wb") as f:
+        if save:
+            Path(save).mkdir(parents=True, exist_ok=True)
+            with open(Path(save) / f"state-{n}.pkl", "wb") as f:
                 pickle.dump({"now": now, "live": live, "obstacles": index.obstacles()}, f)
 
-    if args.states:
-        for n in checkpoints:
-            with open(Path(args.states) / f"state-{n}.pkl", "rb") as f:
-                st = pickle.load(f)
+    def run(layers: int) -> None:
+        """Load (or read) each checkpoint's state for this layer count and probe it."""
+        sub = f"layers-{layers}" if len(layer_counts) > 1 else ""
+        states = str(Path(args.states) / sub) if args.states else None
+        save = str(Path(args.save) / sub) if args.save else None
+        rng = np.random.default_rng(args.seed)
+        load_stats = loads.setdefault(layers, {"intents": 0, "planned": 0, "sched_s": []})
+        if states:
+            for n in checkpoints:
+                with open(Path(states) / f"state-{n}.pkl", "rb") as f:
+                    st = pickle.load(f)
+                index = OccupancyIndex(bin_s=60.0)
+                by_owner: dict[str, list] = {}
+                for o in st["obstacles"]:
+                    by_owner.setdefault(o.owner, []).append(o)
+                for owner, obs in by_owner.items():
+                    index.add(owner, obs)
+                checkpoint(n, index, st["now"], st["live"], layers, None)
+        else:
             index = OccupancyIndex(bin_s=60.0)
-            by_owner: dict[str, list] = {}
-            for o in st["obstacles"]:
-                by_owner.setdefault(o.owner, []).append(o)
-            for owner, obs in by_owner.items():
-                index.add(owner, obs)
-            checkpoint(n, index, st["now"], st["live"])
-    else:
-        index = OccupancyIndex(bin_s=60.0)
-        ends: dict[str, float] = {}
-        now = T0
-        k = 0
-        pending = list(checkpoints)
-        wall = time.perf_counter()
-        while pending:
-            for owner in [o for o, e in ends.items() if e < now]:
-                index.remove(owner)
-                del ends[owner]
-            while pending and len(ends) >= pending[0]:
-                checkpoint(pending.pop(0), index, now, len(ends))
-            if not pending:
-                break
-            a, b, lead, v = request(rng)
-            dep = now + lead
-            load_stats["intents"] += 1
-            t = time.perf_counter()
-            try:
-                if args.static_load:
-                    route = planner.plan(vp[a].xy, vp[b].xy, dep, v)
-                else:
-                    route = schedule(
-                        planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND
+            ends: dict[str, float] = {}
+            now = T0
+            k = 0
+            pending = list(checkpoints)
+            wall = time.perf_counter()
+            while pending:
+                for owner in [o for o, e in ends.items() if e < now]:
+                    index.remove(owner)
+                    del ends[owner]
+                while pending and len(ends) >= pending[0]:
+                    checkpoint(pending.pop(0), index, now, len(ends), layers, save)
+                if not pending:
+                    break
+                a, b, lead, v = request(rng)
+                dep = now + lead
+                extra = {"layers": bands_of(a, b, layers)} if layers > 1 else {}
+                load_stats["intents"] += 1
+                t = time.perf_counter()
+                try:
+                    if args.static_load:
+                        route = planner.plan(vp[a].xy, vp[b].xy, dep, v)
+                    else:
+                        route = schedule(
+                            planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v,
+                            occupancy=index, altitude_band=BAND, **extra,
+                        )  # fmt: skip
+                    owner = f"op-{k}"
+                    k += 1
+                    index.add(owner, with_gauss(planner.corridor(owner, route, BAND, *extra.values())))
+                    ends[owner] = float(route.eta_late[-1]) + params.arrival_tail_s
+                    load_stats["planned"] += 1
+                except NoRoute:
+                    pass
+                load_stats["sched_s"].append(time.perf_counter() - t)
+                now += 1.0 / args.rate
+                if load_stats["intents"] % 500 == 0:
+                    s = load_stats["sched_s"][-500:]
+                    print(
+                        f"    loading: {load_stats['intents']} intents, {len(ends)} live, last 500 p50 "
+                        f"{pct(s, 50) * 1e3:.0f} ms p95 {pct(s, 95) * 1e3:.0f} ms, "
+                        f"{time.perf_counter() - wall:.0f} s wall",
+                        flush=True,
                     )
-                owner = f"op-{k}"
-                k += 1
-                index.add(owner, with_gauss(planner.corridor(owner, route, BAND)))
-                ends[owner] = float(route.eta_late[-1]) + params.arrival_tail_s
-                load_stats["planned"] += 1
-            except NoRoute:
-                pass
-            load_stats["sched_s"].append(time.perf_counter() - t)
-            now += 1.0 / args.rate
-            if load_stats["intents"] % 500 == 0:
-                s = load_stats["sched_s"][-500:]
-                print(
-                    f"    loading: {load_stats['intents']} intents, {len(ends)} live, last 500 p50 "
-                    f"{pct(s, 50) * 1e3:.0f} ms p95 {pct(s, 95) * 1e3:.0f} ms, "
-                    f"{time.perf_counter() - wall:.0f} s wall",
-                    flush=True,
-                )
+
+    for layers in layer_counts:
+        run(layers)
 
     print()
     print(
         f"Metro plan load ({airspace.name}: {len(vp)} vertiports, {len(airspace.nfzs)} NFZs), code "
         f"{args.code or ROOT}, load average {os.getloadavg()[0]:.2f} (shared machine)"
     )
-    if not args.states:
-        s = load_stats["sched_s"]
+    for layers in layer_counts:
+        tag = f"L={layers} " if len(layer_counts) > 1 else ""
+        if not args.states:
+            st = loads[layers]
+            s = st["sched_s"]
+            print(
+                f"{tag}loading{' (static routes, not deconflicted)' if args.static_load else ''}: "
+                f"{st['intents']} intents, {st['planned']} planned, schedule() p50 "
+                f"{pct(s, 50) * 1e3:.1f} ms p95 {pct(s, 95) * 1e3:.1f} ms"
+            )
+    for layers in layer_counts:
+        if len(layer_counts) > 1:
+            print(f"altitude layers {layers}" + (f" (vicinity {args.vicinity:g} m)" if layers > 1 else ""))
         print(
-            f"loading{' (static routes, not deconflicted)' if args.static_load else ''}: "
-            f"{load_stats['intents']} intents, {load_stats['planned']} planned, schedule() p50 "
-            f"{pct(s, 50) * 1e3:.1f} ms p95 {pct(s, 95) * 1e3:.1f} ms"
+            f"{'live':>6} {'obstacles':>9} {'p50 ms':>8} {'p95 ms':>8} {'max ms':>8} {'CPU p50':>8} "
+            f"{'CPU p95':>8} {'found':>7}"
         )
-    print(
-        f"{'live':>6} {'obstacles':>9} {'p50 ms':>8} {'p95 ms':>8} {'max ms':>8} {'CPU p50':>8} "
-        f"{'CPU p95':>8} {'found':>7}"
-    )
-    for n in sorted(results):
-        r = results[n]
-        print(
-            f"{r['live']:6d} {r['obstacles']:9d} {r['p50'] * 1e3:8.1f} {r['p95'] * 1e3:8.1f} "
-            f"{r['max'] * 1e3:8.1f} {r['cpu50'] * 1e3:8.1f} {r['cpu95'] * 1e3:8.1f} "
-            f"{r['found']:3d}/{len(probes)}"
-        )
+        for n in sorted(results[layers]):
+            r = results[layers][n]
+            print(
+                f"{r['live']:6d} {r['obstacles']:9d} {r['p50'] * 1e3:8.1f} {r['p95'] * 1e3:8.1f} "
+                f"{r['max'] * 1e3:8.1f} {r['cpu50'] * 1e3:8.1f} {r['cpu95'] * 1e3:8.1f} "
+                f"{r['found']:3d}/{len(probes)}"
+            )
+    if len(layer_counts) > 1:
+        print_side_by_side(results, layer_counts, len(probes))
     print("(schedule() per probe: wall ms, and CPU ms of this process)")
     return 0
+
+
+def print_side_by_side(results: dict[int, dict[int, dict]], counts: list[int], probes: int) -> None:
+    """Per checkpoint: each layer count's live, CPU p50/p95 (ms) and found, and the CPU p50 ratio to the
+    first count."""
+    base = counts[0]
+    cols = " | ".join(f"L={c}: live  obst CPU p50/p95 found" for c in counts)
+    print(f"side by side (ratio = CPU p50 / L={base}'s)\n  {cols} | ratios")
+    for n in sorted(results[base]):
+        row, ratios = [], []
+        for c in counts:
+            r = results[c].get(n)
+            if r is None:
+                row.append(f"{'-':>34}")
+                continue
+            cpu = f"{r['cpu50'] * 1e3:.0f}/{r['cpu95'] * 1e3:.0f}"
+            row.append(f"{r['live']:9d} {r['obstacles']:5d} {cpu:>11} {r['found']:2d}/{probes:<2d}")
+            if c != base:
+                ratios.append(f"{r['cpu50'] / results[base][n]['cpu50']:.2f}")
+        print("  " + " | ".join(row) + " | " + " ".join(ratios))
 
 
 if __name__ == "__main__":
