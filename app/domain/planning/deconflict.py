@@ -11,6 +11,12 @@ a Gaussian (mean m, covariance S) of exp(-0.5 * min_t d_M(p + t (q - p), m)^2), 
 connection normalised by its peak value. So delta is in [0, 1] (1 when the connection passes through
 the mean) and beta * delta is in metres. Normalising by the peak (instead of using the raw pdf, whose
 scale depends on the covariance's determinant) makes beta independent of the volume size.
+
+With altitude layers (``layers``, :mod:`app.domain.layers`) each connection has its own band: the
+vicinity band when it passes within vicinity + slack + separation of the flight's origin or destination
+(so the zero-length checks at the endpoints, origin occupied at departure and the destination's arrival
+windows, use it too), else the cruise layer; these bands compare with the obstacles' as open intervals
+(adjacent layers touch and do not overlap).
 """
 
 from __future__ import annotations
