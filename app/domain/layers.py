@@ -91,16 +91,13 @@ class FlightBands:
         p = np.asarray(p, dtype=float).reshape(-1, 2)
         q = np.asarray(q, dtype=float).reshape(-1, 2)
         reach = self.vicinity_m + self.slack_m + pad_m
-        near = np.zeros(len(p), dtype=bool)
-        d = q - p
-        dd = np.einsum("ij,ij->i", d, d)
-        safe = np.where(dd > 0, dd, 1.0)
-        for e in self._ends():
-            t = np.clip(np.einsum("ij,ij->i", e - p, d) / safe, 0.0, 1.0)
-            t = np.where(dd > 0, t, 0.0)
-            c = p + t[:, None] * d
-            near |= np.hypot(c[:, 0] - e[0], c[:, 1] - e[1]) < reach
-        return near
+        e = self._ends()[None]  # (1, 2 endpoints, 2)
+        d = (q - p)[:, None]  # (n, 1, 2)
+        a = e - p[:, None]  # (n, 2, 2): each endpoint from the segment's start
+        dd = (d * d).sum(axis=2)  # (n, 1)
+        t = np.clip((a * d).sum(axis=2) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)  # (n, 2)
+        off = a - t[..., None] * d  # endpoint minus its closest point on the segment
+        return ((off * off).sum(axis=2) < reach * reach).any(axis=1)
 
 
 def flight_bands(

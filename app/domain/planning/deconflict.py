@@ -91,12 +91,13 @@ class TimeChecker:
             return valid, delta
         lo = np.minimum(p, q)
         hi = np.maximum(p, q)
-        bands = self._bands(p, q)
+        bands: tuple[np.ndarray, np.ndarray] | None = None  # computed when first needed
         for arr, req, who in self._fixed:
             if not len(arr):
                 continue
             ii, jj = np.nonzero((arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]))
-            if bands is not None:
+            if self.layers is not None and len(ii):
+                bands = self._bands(p, q) if bands is None else bands
                 ii, jj = _in_bands(ii, jj, arr.alt_lo, arr.alt_hi, bands)
             _screen(p, q, lo, hi, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
         if self.occupancy is not None and len(self.occupancy.grid):
@@ -106,19 +107,18 @@ class TimeChecker:
             if self.alt is not None:
                 keep &= (grid.alt_lo[rr] <= self.alt[1]) & (self.alt[0] <= grid.alt_hi[rr])
             ii, rr = ii[keep], rr[keep]
-            if bands is not None:
+            if self.layers is not None and len(ii):
+                bands = self._bands(p, q) if bands is None else bands
                 ii, rr = _in_bands(ii, rr, grid.alt_lo, grid.alt_hi, bands)
             sep = self.sep
             wd = self.with_delta
             _screen(p, q, lo, hi, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
         return valid, delta
 
-    def _bands(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    def _bands(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lower (m,), upper (m,)) altitude band of each connection by the layers' vicinity rule
-        (a connection within vicinity + slack + separation of an endpoint: the vicinity band), or None
-        without layers (every connection has ``self.alt``)."""
-        if self.layers is None:
-            return None
+        (a connection within vicinity + slack + separation of an endpoint: the vicinity band)."""
+        assert self.layers is not None
         near = self.layers.segments_near(p, q, pad_m=self.sep)
         (vlo, vhi), (clo, chi) = self.layers.vicinity, self.layers.cruise
         return np.where(near, vlo, clo), np.where(near, vhi, chi)
