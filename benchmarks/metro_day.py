@@ -87,7 +87,7 @@ def reason_of(text: str | None) -> str:
 class Service:
     """The processes of a throwaway service (API and workers), restartable one by one."""
 
-    def __init__(self, db: str, workers: int) -> None:
+    def __init__(self, db: str, workers: int, settings: dict[str, str]) -> None:
         import psycopg
         from psycopg import sql
 
@@ -104,6 +104,7 @@ class Service:
             "DATABASE_URL": self.url,
             "AUTH_MODE": "none",
             "PYTHONPATH": str(REPO),
+            **settings,
         }
         self.logs = Path(tempfile.mkdtemp(prefix=f"{db}-"))
         subprocess.run(
@@ -278,12 +279,15 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=22)
     ap.add_argument("--drain-s", type=float, default=180.0, help="wait this long for the last decisions")
     ap.add_argument("--faults", action="store_true")
+    ap.add_argument(
+        "--layers", type=int, default=4, help="the service's PLANNING_ALTITUDE_LAYERS (1: one band)"
+    )
     ap.add_argument("--db", default=f"uam_metro_day_{os.getpid()}")
     args = ap.parse_args()
     scenario = json.loads(METRO.read_text())
     # a SIGTERM (e.g. from `timeout`) stops the service's processes too, as Ctrl-C does
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
-    svc = Service(args.db, args.workers)
+    svc = Service(args.db, args.workers, {"PLANNING_ALTITUDE_LAYERS": str(args.layers)})
     print(f"service at {svc.base}, database {args.db}, logs {svc.logs}", flush=True)
     try:
         return drive(args, svc, scenario)
@@ -321,7 +325,8 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
     last_row_t = start
     print(
         f"metro day: {n} intents at {args.rate:g}/s for {args.minutes:g} min, 1 API + {args.workers} "
-        f"worker(s), {len(vps)} vertiports{', faults' if args.faults else ''}",
+        f"worker(s), {len(vps)} vertiports, {args.layers} altitude layer(s)"
+        f"{', faults' if args.faults else ''}",
         flush=True,
     )
     head = (
@@ -482,6 +487,7 @@ def summary(
     print()
     print(
         f"Metro day, {args.minutes:g} min at {args.rate:g}/s, {args.workers} worker(s), "
+        f"{args.layers} altitude layer(s), "
         f"load average {os.getloadavg()[0]:.1f} (shared 2-core machine)"
     )
     print(f"  offered {len(ops)}, answered 201/202 {len(posted)}, other answers {len(ops) - len(posted)}")
