@@ -41,11 +41,17 @@ def _remainders_ok(
     """For each candidate j: the legs j -> j+1 -> ... -> end conflict-free when flown after the shortcut
     i -> j (from ``dist_i`` + |i j| metres into the route). One batched check for all candidates."""
     steps = np.hypot(*np.diff(pts, axis=0).T)
-    p_rows, q_rows, d0_rows, d1_rows, first = [], [], [], [], []
+    p_rows: list[np.ndarray] = []
+    q_rows: list[np.ndarray] = []
+    d0_rows: list[np.ndarray] = []
+    d1_rows: list[np.ndarray] = []
+    first: list[int] = []  # each candidate's first row in the batch
+    rows = 0
     for j in cands:
         start = dist_i + float(np.hypot(*(pts[j] - pts[i])))
         cum = start + np.concatenate([[0.0], np.cumsum(steps[j:])])
-        first.append(sum(len(r) for r in p_rows))
+        first.append(rows)
+        rows += len(pts) - 1 - j
         p_rows.append(pts[j:-1])
         q_rows.append(pts[j + 1 :])
         d0_rows.append(cum[:-1])
