@@ -15,19 +15,23 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
 from uuid import UUID
+
+import shapely
 
 from app.domain.airspace import Airspace, parse_scenario
 from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
-from app.domain.pads import PadBook, PadSpec
+from app.domain.pads import PadBook, PadSlot, PadSpec
 from app.domain.planning import Planner, PlannerParams
 from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles_by_owner
 from app.services.errors import NoAirspace
 from app.services.ports import UnitOfWork
 from app.services.process_ports import Metrics
 from app.services.records.airspace import AirspaceState, ConstraintRecord
+from app.services.records.operations import VolumeRecord
 from app.settings import PlanningSettings
 
 
@@ -130,6 +134,36 @@ class AirspaceView:
         self._sync_foreign(uow, index, frame, self._seq)
         self._seq = state.seq
 
+    def apply_own(
+        self, seq: int, operation_id: UUID, volumes: list[VolumeRecord], slots: list[PadSlot]
+    ) -> bool:
+        """After this process committed change ``seq`` under the airspace lock, with the view synced to
+        ``seq - 1`` under that lock (so it was the only change): put the operation's volumes and pad
+        slots in the view as a sync would read them back, and stand at ``seq``. The next sync then reads
+        only what others committed since, not this process's own write again. Returns whether it was
+        applied (False: the view is elsewhere, and the next sync reads the change from the database).
+        The stored form is mimicked: footprints through WKT (how they are written), times in whole
+        microseconds (``timestamptz``)."""
+        with self.mutex:
+            if self._seq != seq - 1 or self._loaded is None or self._index is None or self._pads is None:
+                return False
+            stored = [
+                replace(
+                    v,
+                    footprint=shapely.from_wkt(v.footprint.wkt),
+                    time_start=_as_stored(v.time_start),
+                    time_end=_as_stored(v.time_end),
+                )
+                for v in volumes
+            ]
+            owner = str(operation_id)
+            self._pads.remove(owner)
+            for who, obs in obstacles_by_owner({operation_id: stored}, self._loaded.base.frame):
+                self._index.add(who, obs)
+            self._pads.add([replace(s, start=_as_stored(s.start), end=_as_stored(s.end)) for s in slots])
+            self._seq = seq
+            return True
+
     @staticmethod
     def _sync_foreign(
         uow: UnitOfWork, index: OccupancyIndex, frame: LocalFrame, since_seq: int | None
@@ -208,3 +242,8 @@ class AirspaceView:
             self._planner = Planner(self.airspace, params)
             self._planner_key = key
         return self._planner
+
+
+def _as_stored(t: float) -> float:
+    """POSIX seconds as a ``timestamptz`` column gives them back: whole microseconds."""
+    return datetime.fromtimestamp(float(t), UTC).timestamp()

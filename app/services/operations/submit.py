@@ -11,6 +11,7 @@ from typing import Any
 from shapely.geometry import Point
 
 from app.domain.airspace import Airspace
+from app.domain.pads import PadSlot
 from app.domain.planning.route import NoRoute, Route
 from app.observability.context import bind_operation
 from app.services.context import ServiceContext
@@ -29,6 +30,7 @@ from app.services.records.operations import (
     JobStage,
     OperationRecord,
     OperationState,
+    VolumeRecord,
 )
 
 Resolved = tuple[str | None, tuple[float, float], tuple[float, float]]
@@ -182,25 +184,45 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
                 raise
             ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
             ctx.view.planner()
+            stored: _Stored | None = None
             with ctx.locked() as uow:
                 if ctx.view.airspace_version == version and (
                     isinstance(found, NoRoute) or still_clear(ctx, flight.request, found)
                 ):
-                    rec = _store(uow, ctx, intent, flight, found, now)
-                    break
+                    stored = _store(uow, ctx, intent, flight, found, now)
+            if stored is not None:  # committed
+                rec = stored.applied_to(ctx)
+                break
             log.info("a commit met the new intent's route; planning again")
         if rec is None:
             with ctx.locked() as uow:
                 flight = _resolve(ctx, intent)
-                rec = _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+                stored = _store(uow, ctx, intent, flight, _search(ctx, flight.request), now)
+            rec = stored.applied_to(ctx)
     bind_operation(rec.id)  # the rest of this request's log lines name it
     log.info("operation %s %s (contract job %s)", rec.id, rec.state.value, rec.job_id)
     return rec
 
 
+@dataclass(frozen=True)
+class _Stored:
+    """What :func:`_store` wrote in change ``seq``: the operation, its reservation volumes and pad slots."""
+
+    rec: OperationRecord
+    seq: int
+    volumes: list[VolumeRecord]
+    slots: list[PadSlot]
+
+    def applied_to(self, ctx: ServiceContext) -> OperationRecord:
+        """Once committed: the write put in this process's view (:meth:`AirspaceView.apply_own`), so its
+        next sync does not read it back; returns the operation."""
+        ctx.view.apply_own(self.seq, self.rec.id, self.volumes, self.slots)
+        return self.rec
+
+
 def _store(
     uow: UnitOfWork, ctx: ServiceContext, intent: Intent, flight: _Flight, found: Route | NoRoute, now: float
-) -> OperationRecord:
+) -> _Stored:
     """Store the operation (Planned with its corridor and queued contract job, or Rejected)."""
     route = found if isinstance(found, Route) else None
     airspace = ctx.view.base_airspace
@@ -238,9 +260,10 @@ def _store(
     )
     uow.operations.add(rec)
     if route is None:
-        return rec
-    uow.volumes.replace(op_id, reserve(ctx, op_id, route, band, flight.request.layers), seq)
-    pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
+        return _Stored(rec, seq, [], [])
+    volumes = reserve(ctx, op_id, route, band, flight.request.layers)
+    uow.volumes.replace(op_id, volumes, seq)
+    slots = pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
     job_id = uow.jobs.defer(
         CONTRACT_TASK,
         ctx.settings.worker.queue,
@@ -249,7 +272,7 @@ def _store(
         priority=intent.priority,
     )
     uow.operations.set_job(op_id, job_id)
-    return replace(rec, job_id=job_id, job_stage=JobStage.QUEUED)
+    return _Stored(replace(rec, job_id=job_id, job_stage=JobStage.QUEUED), seq, volumes, slots)
 
 
 MIN_TRIP_M = 1.0  # endpoints closer than this (local metres) are one place
