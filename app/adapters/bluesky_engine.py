@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from app.adapters import bluesky_lean
 from app.adapters.bluesky_fleet import Fleet, Recorder, build_routes
 from app.adapters.fast_local import FastLocal
 from app.domain.contracts.reinjection import initial_fleet, job_rng, reinject, schedule_speeds
@@ -90,6 +91,7 @@ class Engine:
         # Our runs never modify the navigation database (only lat/lon waypoints), so the reset that
         # bs.sim.reset() triggers, a 0.4-s reload of the nav pickles, is skipped.
         bs.navdb.reset = _no_op
+        bluesky_lean.install_geo()
         self.bs = bs
         self.geo = geo
         self.aero = aero
@@ -151,6 +153,9 @@ class Engine:
         # every reset, which may rebuild these objects). Identical traces.
         for part in (bs.traf.trails, bs.traf.cond):
             part.update = _no_op_any
+        # The same autopilot, performance limits and geodesy with the work our fleets mask away skipped
+        # (identical traces; app.adapters.bluesky_lean).
+        bluesky_lean.install(bs)
         # ADS-B reports (copies of 8 state arrays every step) are read only by conflict detection, which
         # is BlueSky's base class here (no detection, no resolution): skipped, identical traces. The
         # ADS-B model is a replaceable entity: its proxy holds the method that traf.update() calls.

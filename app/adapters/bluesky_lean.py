@@ -1,0 +1,230 @@
+"""Leaner equivalents of BlueSky 1.1.1's hottest per-step functions, bit for bit the same results.
+
+A step of a run of many contracts is numpy work on every aircraft; much of it computes values that
+our fleets (lat/lon waypoints, no speed/altitude constraints, no RTA, no special turns, VNAV off,
+rotorcraft, no hemisphere crossing) mask away. The replacements skip only such work and evaluate what
+is kept with the same numpy operations in the same order, so every trace stays identical:
+
+* :func:`qdrdist` (``bluesky.tools.geo.qdrdist``, Python version): each sine/cosine once, and the
+  cross-hemisphere radius only where a pair crosses the equator (``sw * res1 + (1 - sw) * res2`` is
+  ``res1`` exactly where every pair shares a hemisphere);
+* :func:`autopilot_update` (``Autopilot.update``): the turn-speed and next-speed-constraint look-ahead
+  (two speed conversions, two acceleration distances and a bearing/distance to the next turn) only
+  when some aircraft can use them (VNAV speed, VNAV and LNAV on, and a turn waypoint or speed
+  constraint ahead); otherwise their masks are all False and the selected speed is unchanged;
+* :func:`rotor_limits` (``OpenAP.limits``): when every aircraft is a rotorcraft, BlueSky overwrites the
+  fixed-wing CAS/Mach envelope of every aircraft with the rotor clipping, so only the latter is done.
+
+:func:`install` puts them in place (per process, after ``bs.init``; the method ones after every
+``bs.sim.reset()``) only on the BlueSky version they mirror.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+MIRRORED_VERSION = "1.1.1"
+_NM = 1852.0  # metres per nautical mile, as bluesky.tools.geo
+
+
+def bluesky_version() -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("bluesky-simulator")
+    except PackageNotFoundError:  # pragma: no cover - BlueSky installed otherwise
+        return None
+
+
+def supported() -> bool:
+    """Whether the installed BlueSky is the version these functions mirror."""
+    return bluesky_version() == MIRRORED_VERSION
+
+
+def _rwgs84(latd: Any) -> Any:
+    """``bluesky.tools.geo.rwgs84``: the WGS84 radius (metres) at latitude ``latd`` (degrees)."""
+    lat = np.radians(latd)
+    a = 6378137.0
+    b = 6356752.314245
+    coslat = np.cos(lat)
+    sinlat = np.sin(lat)
+    an = a * a * coslat
+    bn = b * b * sinlat
+    ad = a * coslat
+    bd = b * sinlat
+    return np.sqrt((an * an + bn * bn) / (ad * ad + bd * bd))
+
+
+def qdrdist(latd1: Any, lond1: Any, latd2: Any, lond2: Any) -> tuple[Any, Any]:
+    """Bearing (degrees) and distance (nautical miles) from 1 to 2, WGS84: BlueSky's Python
+    ``qdrdist`` with its repeated terms computed once (identical results)."""
+    res1 = _rwgs84(0.5 * (latd1 + latd2))
+    sw = latd1 * latd2 >= 0.0
+    if np.all(sw):
+        r = res1  # == sw * res1 + (1 - sw) * res2 bit for bit (res2 finite, so 0 * res2 == 0.0)
+    else:
+        a = 6378137.0
+        r1 = _rwgs84(latd1)
+        r2 = _rwgs84(latd2)
+        den = np.maximum(0.000001, abs(latd1) + abs(latd2))
+        res2 = 0.5 * (abs(latd1) * (r1 + a) + abs(latd2) * (r2 + a)) / (den)
+        r = sw * res1 + (1 - sw) * res2
+    lat1 = np.radians(latd1)
+    lon1 = np.radians(lond1)
+    lat2 = np.radians(latd2)
+    lon2 = np.radians(lond2)
+    coslat1 = np.cos(lat1)
+    coslat2 = np.cos(lat2)
+    sinlat1 = np.sin(lat1)
+    sinlat2 = np.sin(lat2)
+    dlon = lon2 - lon1
+    cosdlon = np.cos(dlon)
+    d = r * np.arccos(coslat1 * coslat2 * cosdlon + sinlat1 * sinlat2)
+    qdr = np.degrees(np.arctan2(np.sin(dlon) * coslat2, coslat1 * sinlat2 - sinlat1 * coslat2 * cosdlon))
+    return qdr, d / _NM
+
+
+def autopilot_update(ap: Any, bs: Any) -> None:
+    """``Autopilot.update`` of BlueSky 1.1.1 (LNAV, VNAV guidance, speed selection) on autopilot
+    ``ap``, skipping the look-ahead whose masks are all False (module docstring)."""
+    from bluesky.tools import geo
+    from bluesky.tools.aero import nm, vcas2tas, vcasormach2tas
+    from bluesky.tools.misc import degto180
+    from bluesky.traffic.autopilot import distaccel
+
+    traf = bs.traf
+    actwp = traf.actwp
+    qdr, distinnm = geo.qdrdist(traf.lat, traf.lon, actwp.lat, actwp.lon)
+    ap.qdr2wp = qdr
+    ap.dist2wp = distinnm * nm
+    ap.wppassingcheck(qdr, ap.dist2wp)
+
+    startdescorclimb = (actwp.nextaltco >= -0.1) * np.logical_or(
+        (traf.alt > actwp.nextaltco)
+        * np.logical_or((ap.dist2wp < ap.dist2vs + actwp.turndist), (np.logical_not(ap.swtod))),
+        traf.alt < actwp.nextaltco,
+    )
+    ap.swvnavvs = traf.swvnav * np.where(
+        traf.swlnav, startdescorclimb, ap.dist2wp <= np.maximum(0.1 * nm, actwp.turndist)
+    )
+    ap.vnavvs = np.where(ap.swvnavvs, actwp.vs, ap.vnavvs)
+    selvs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
+    ap.vs = np.where(ap.swvnavvs, ap.vnavvs, selvs)
+    ap.alt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
+    traf.selalt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
+    ap.trk = np.where(traf.swlnav, ap.qdr2wp, ap.trk)
+
+    vnav_on = traf.swvnavspd * traf.swvnav * traf.swlnav
+    swturnspd = actwp.nextturnidx >= 0
+    turn_gate = swturnspd * vnav_on
+    spd_gate = (actwp.nextspd > -990.0) * vnav_on
+    if turn_gate.any():
+        turntas = np.where(
+            actwp.nextturnspd > 0.0, vcas2tas(actwp.nextturnspd, traf.alt), -1.0 + 0.0 * traf.tas
+        )
+        dxturnspdchg = distaccel(turntas, traf.tas, traf.perf.axmax)
+    if spd_gate.any():
+        nexttas = vcasormach2tas(actwp.nextspd, traf.alt)
+        dxspdconchg = distaccel(traf.tas, nexttas, traf.perf.axmax)
+    if swturnspd.any() or turn_gate.any():
+        qdrturn, dist2turn = geo.qdrdist(traf.lat, traf.lon, actwp.nextturnlat, actwp.nextturnlon)
+        ap.qdrturn = qdrturn
+        dist2turn = dist2turn * nm
+        ap.dist2turn = np.where(actwp.nextturnidx >= 0, dist2turn, 40075000)
+    else:  # only read below, where every aircraft has no turn ahead: BlueSky's "no turn" distance
+        ap.dist2turn = np.full(traf.ntraf, 40075000.0)
+    if spd_gate.any():
+        usenextspdcon = (ap.dist2wp < dxspdconchg) * (actwp.nextspd > -990.0) * vnav_on
+    else:
+        usenextspdcon = np.zeros(traf.ntraf, dtype=bool)
+    if turn_gate.any():
+        useturnspd = (
+            np.logical_or(
+                actwp.turntonextwp,
+                (ap.dist2turn < (dxturnspdchg * 1.1 + np.maximum(actwp.turndist, actwp.nextturnrad))),
+            )
+            * swturnspd
+            * traf.swvnavspd
+            * traf.swvnav
+            * traf.swlnav
+        )
+    else:
+        useturnspd = np.zeros(traf.ntraf, dtype=bool)
+    actwp.turntonextwp = traf.swlnav * np.logical_or(actwp.turntonextwp, useturnspd)
+
+    oncurrentleg = abs(degto180(traf.trk - qdr)) < 2.0
+    inoldturn = (actwp.oldturnspd > 0.0) * np.logical_not(oncurrentleg)
+    actwp.oldturnspd = np.where(oncurrentleg * (actwp.oldturnspd > 0.0), -998.0, actwp.oldturnspd)
+    actwp.turnfromlastwp = np.logical_and(actwp.turnfromlastwp, inoldturn)
+    traf.selspd = np.where(
+        useturnspd,
+        actwp.nextturnspd,
+        np.where(
+            usenextspdcon,
+            actwp.nextspd,
+            np.where((actwp.spdcon >= 0) * traf.swvnavspd, actwp.spd, traf.selspd),
+        ),
+    )
+    traf.selspd = np.where(
+        np.logical_and(
+            inoldturn * (actwp.oldturnspd > 0.0) * traf.swvnavspd * traf.swvnav * traf.swlnav,
+            np.logical_not(useturnspd),
+        ),
+        actwp.oldturnspd,
+        traf.selspd,
+    )
+    oldinturn = ap.inturn
+    ap.inturn = np.logical_or(useturnspd, inoldturn)
+    justexitedturn = np.logical_and(oldinturn, np.logical_not(ap.inturn))
+    usecruisespd = np.logical_and.reduce(
+        (ap.cruisespd > 0, actwp.spd < 0, np.logical_not(usenextspdcon), justexitedturn)
+    )
+    traf.selspd = np.where(usecruisespd, ap.cruisespd, traf.selspd)
+    ap.tas = vcasormach2tas(traf.selspd, traf.alt)
+
+
+def rotor_limits(perf: Any, original: Any, intent_v_tas: Any, intent_vs: Any, intent_h: Any, ax: Any) -> Any:
+    """``OpenAP.limits``: allowed TAS (m/s), vertical speed (m/s) and altitude (m); for an all-rotorcraft
+    traffic only the rotor clipping BlueSky applies last to every aircraft, else ``original``."""
+    from bluesky.traffic.performance.openap import coeff
+
+    if not len(perf.lifttype) or not np.all(perf.lifttype == coeff.LIFT_ROTOR):
+        return original(intent_v_tas, intent_vs, intent_h, ax)
+    allow_h = np.where(intent_h > perf.hmax, perf.hmax, intent_h)
+    allow_v_tas = np.where((intent_v_tas < perf.vmin), perf.vmin, intent_v_tas)
+    allow_v_tas = np.where((intent_v_tas > perf.vmax), perf.vmax, allow_v_tas)
+    allow_vs = np.where((intent_vs < perf.vsmin), perf.vsmin, intent_vs)
+    allow_vs = np.where((intent_vs > perf.vsmax), perf.vsmax, allow_vs)
+    return allow_v_tas, allow_vs, allow_h
+
+
+def install_geo() -> bool:
+    """Replace BlueSky's Python ``qdrdist`` in this process (once, after ``bs.init``)."""
+    if not supported():
+        return False
+    from bluesky.tools import geo
+    from bluesky.tools.geo import _geo
+
+    if geo.qdrdist is _geo.qdrdist:
+        geo.qdrdist = qdrdist
+    return True
+
+
+def install(bs: Any) -> bool:
+    """Put the lean autopilot and limits in place on this process's traffic (after every reset)."""
+    if not supported():
+        return False
+    from bluesky.core.entity import getproxied
+    from bluesky.traffic.autopilot import Autopilot
+    from bluesky.traffic.performance.openap.perfoap import OpenAP
+
+    ap = getproxied(bs.traf.ap)
+    if type(ap) is Autopilot:
+        bs.traf.ap.__dict__["update"] = partial(autopilot_update, ap, bs)
+    perf = getproxied(bs.traf.perf)
+    if type(perf) is OpenAP:
+        bs.traf.perf.__dict__["limits"] = partial(rotor_limits, perf, perf.limits)
+    return True
