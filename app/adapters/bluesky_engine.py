@@ -91,7 +91,6 @@ class Engine:
         # Our runs never modify the navigation database (only lat/lon waypoints), so the reset that
         # bs.sim.reset() triggers, a 0.4-s reload of the nav pickles, is skipped.
         bs.navdb.reset = _no_op
-        bluesky_lean.install_geo()
         self.bs = bs
         self.geo = geo
         self.aero = aero
@@ -153,7 +152,7 @@ class Engine:
         # every reset, which may rebuild these objects). Identical traces.
         for part in (bs.traf.trails, bs.traf.cond):
             part.update = _no_op_any
-        # The same autopilot, performance limits and geodesy with the work our fleets mask away skipped
+        # The same autopilot and performance limits with the work our fleets mask away skipped
         # (identical traces; app.adapters.bluesky_lean).
         bluesky_lean.install(bs)
         # ADS-B reports (copies of 8 state arrays every step) are read only by conflict detection, which

@@ -2,12 +2,9 @@
 
 A step of a run of many contracts is numpy work on every aircraft; much of it computes values that
 our fleets (lat/lon waypoints, no speed/altitude constraints, no RTA, no special turns, VNAV off,
-rotorcraft, no hemisphere crossing) mask away. The replacements skip only such work and evaluate what
+rotorcraft) mask away. The replacements skip only such work and evaluate what
 is kept with the same numpy operations in the same order, so every trace stays identical:
 
-* :func:`qdrdist` (``bluesky.tools.geo.qdrdist``, Python version): each sine/cosine once, and the
-  cross-hemisphere radius only where a pair crosses the equator (``sw * res1 + (1 - sw) * res2`` is
-  ``res1`` exactly where every pair shares a hemisphere);
 * :func:`autopilot_update` (``Autopilot.update``): the turn-speed and next-speed-constraint look-ahead
   (two speed conversions, two acceleration distances and a bearing/distance to the next turn) only
   when some aircraft can use them (VNAV speed, VNAV and LNAV on, and a turn waypoint or speed
@@ -15,8 +12,7 @@ is kept with the same numpy operations in the same order, so every trace stays i
 * :func:`rotor_limits` (``OpenAP.limits``): when every aircraft is a rotorcraft, BlueSky overwrites the
   fixed-wing CAS/Mach envelope of every aircraft with the rotor clipping, so only the latter is done.
 
-:func:`install` puts them in place (per process, after ``bs.init``; the method ones after every
-``bs.sim.reset()``) only on the BlueSky version they mirror.
+:func:`install` puts them in place (after every ``bs.sim.reset()``) only on the BlueSky version they mirror.
 """
 
 from __future__ import annotations
@@ -27,7 +23,6 @@ from typing import Any
 import numpy as np
 
 MIRRORED_VERSION = "1.1.1"
-_NM = 1852.0  # metres per nautical mile, as bluesky.tools.geo
 
 
 def bluesky_version() -> str | None:
@@ -42,49 +37,6 @@ def bluesky_version() -> str | None:
 def supported() -> bool:
     """Whether the installed BlueSky is the version these functions mirror."""
     return bluesky_version() == MIRRORED_VERSION
-
-
-def _rwgs84(latd: Any) -> Any:
-    """``bluesky.tools.geo.rwgs84``: the WGS84 radius (metres) at latitude ``latd`` (degrees)."""
-    lat = np.radians(latd)
-    a = 6378137.0
-    b = 6356752.314245
-    coslat = np.cos(lat)
-    sinlat = np.sin(lat)
-    an = a * a * coslat
-    bn = b * b * sinlat
-    ad = a * coslat
-    bd = b * sinlat
-    return np.sqrt((an * an + bn * bn) / (ad * ad + bd * bd))
-
-
-def qdrdist(latd1: Any, lond1: Any, latd2: Any, lond2: Any) -> tuple[Any, Any]:
-    """Bearing (degrees) and distance (nautical miles) from 1 to 2, WGS84: BlueSky's Python
-    ``qdrdist`` with its repeated terms computed once (identical results)."""
-    res1 = _rwgs84(0.5 * (latd1 + latd2))
-    sw = latd1 * latd2 >= 0.0
-    if np.all(sw):
-        r = res1  # == sw * res1 + (1 - sw) * res2 bit for bit (res2 finite, so 0 * res2 == 0.0)
-    else:
-        a = 6378137.0
-        r1 = _rwgs84(latd1)
-        r2 = _rwgs84(latd2)
-        den = np.maximum(0.000001, abs(latd1) + abs(latd2))
-        res2 = 0.5 * (abs(latd1) * (r1 + a) + abs(latd2) * (r2 + a)) / (den)
-        r = sw * res1 + (1 - sw) * res2
-    lat1 = np.radians(latd1)
-    lon1 = np.radians(lond1)
-    lat2 = np.radians(latd2)
-    lon2 = np.radians(lond2)
-    coslat1 = np.cos(lat1)
-    coslat2 = np.cos(lat2)
-    sinlat1 = np.sin(lat1)
-    sinlat2 = np.sin(lat2)
-    dlon = lon2 - lon1
-    cosdlon = np.cos(dlon)
-    d = r * np.arccos(coslat1 * coslat2 * cosdlon + sinlat1 * sinlat2)
-    qdr = np.degrees(np.arctan2(np.sin(dlon) * coslat2, coslat1 * sinlat2 - sinlat1 * coslat2 * cosdlon))
-    return qdr, d / _NM
 
 
 def autopilot_update(ap: Any, bs: Any) -> None:
@@ -199,18 +151,6 @@ def rotor_limits(perf: Any, original: Any, intent_v_tas: Any, intent_vs: Any, in
     allow_vs = np.where((intent_vs < perf.vsmin), perf.vsmin, intent_vs)
     allow_vs = np.where((intent_vs > perf.vsmax), perf.vsmax, allow_vs)
     return allow_v_tas, allow_vs, allow_h
-
-
-def install_geo() -> bool:
-    """Replace BlueSky's Python ``qdrdist`` in this process (once, after ``bs.init``)."""
-    if not supported():
-        return False
-    from bluesky.tools import geo
-    from bluesky.tools.geo import _geo
-
-    if geo.qdrdist is _geo.qdrdist:
-        geo.qdrdist = qdrdist
-    return True
 
 
 def install(bs: Any) -> bool:
