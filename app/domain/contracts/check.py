@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
+import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
@@ -146,6 +147,8 @@ def _overlap_m2(footprint: BaseGeometry, polygon: BaseGeometry) -> float:
 def _outside_by(footprint: BaseGeometry, cover: BaseGeometry, tolerance_m: float) -> float:
     """0 when ``footprint`` lies in ``cover`` (within ``tolerance_m``), else the largest distance (m)
     from a vertex of the uncovered part to ``cover``."""
+    if shapely.covers(cover, footprint):  # the usual case, one predicate: nothing can be left over
+        return 0.0
     rest = footprint.difference(cover.buffer(tolerance_m, quad_segs=2))
     if rest.is_empty or rest.area <= 0:
         return 0.0
@@ -174,12 +177,11 @@ def corridor_violations(
     if not corridor:
         return [Violation(ViolationKind.CORRIDOR_TIME, None, "the operation holds no reservation corridor")]
     c0, c1 = corridor_span(corridor)
+    starts = np.array([p.time_start for p in corridor], dtype=float)
+    ends = np.array([p.time_end for p in corridor], dtype=float)
     for k, ov in enumerate(contract.ovs):
-        cover = [
-            p
-            for p in corridor
-            if p.time_start <= ov.time_start + tolerance_s and p.time_end >= ov.time_end - tolerance_s
-        ]
+        ids = np.flatnonzero((starts <= ov.time_start + tolerance_s) & (ends >= ov.time_end - tolerance_s))
+        cover = [corridor[i] for i in ids]
         if not cover:
             late = max(0.0, ov.time_end - c1)
             early = max(0.0, c0 - ov.time_start)
@@ -200,7 +202,8 @@ def corridor_violations(
                 )
             )
             continue
-        union = shapely.union_all([p.footprint for p in cover])
+        # One piece: itself (its union is the same polygon, vertex for vertex).
+        union = cover[0].footprint if len(cover) == 1 else shapely.union_all([p.footprint for p in cover])
         d = _outside_by(ov.footprint, union, tolerance_m + margin_m)
         if d > 0:
             out.append(
