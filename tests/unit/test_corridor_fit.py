@@ -66,6 +66,17 @@ def test_a_fleet_outside_the_corridor_keeps_its_footprint_for_the_check_to_refus
     assert corridor_violations(same, CORRIDOR) != []
 
 
+def test_a_footprint_the_corridor_covers_is_kept_vertex_for_vertex() -> None:
+    # Footprints like the assembly's (a hull grown by a margin) well inside the corridor, fleet inside:
+    # nothing to clip, so each is kept as it is, not replaced by its re-noded intersection (for some
+    # of these, an area smaller by ~1e-13 m2 of rounding).
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        pts = np.column_stack([rng.uniform(45.0, 155.0, 40), rng.uniform(30.3, 49.7, 40)])
+        fp = shapely.convex_hull(shapely.multipoints(pts)).buffer(1.0, quad_segs=4)
+        assert clip_to_corridor(ov(fp), traces(40.0), 0.0, CORRIDOR).ovs[0].footprint is fp
+
+
 def test_an_ov_no_corridor_piece_spans_is_left_alone() -> None:
     late = [Obstacle4D("op", CORRIDOR[0].footprint, 5.0, 100.0)]
     wide = shapely.box(40.0, 20.0, 160.0, 62.0)

@@ -119,13 +119,15 @@ def clip_to_corridor(
     """
     times = departure + traces.t
     flying = traces.flying
+    starts = np.array([p.time_start for p in corridor], dtype=float)
+    ends = np.array([p.time_end for p in corridor], dtype=float)
     unions: dict[tuple[int, ...], shapely.Geometry] = {}  # covering pieces -> their (prepared) union
     ovs = []
     for ov in contract.ovs:
         cover = tuple(
-            i
-            for i, p in enumerate(corridor)
-            if p.time_start <= ov.time_start + TOLERANCE_S and p.time_end >= ov.time_end - TOLERANCE_S
+            np.flatnonzero(
+                (starts <= ov.time_start + TOLERANCE_S) & (ends >= ov.time_end - TOLERANCE_S)
+            ).tolist()
         )
         rows = np.flatnonzero((times >= ov.time_start - 1e-9) & (times <= ov.time_end + 1e-9))
         if not cover or not len(rows):
@@ -136,6 +138,9 @@ def clip_to_corridor(
             unions[cover] = pieces[0] if len(pieces) == 1 else shapely.union_all(pieces)
             shapely.prepare(unions[cover])
         union = unions[cover]
+        if shapely.covers(union, ov.footprint):  # nothing to clip (most OVs: one prepared predicate)
+            ovs.append(ov)
+            continue
         fly = flying[rows]
         x, y = traces.x[rows][fly], traces.y[rows][fly]
         # Every point is inside when their convex hull is (one cheap test), else each point is tested.
