@@ -237,7 +237,7 @@ def fit_ellipses(
     step = settings.alpha_step
     if d_val.shape[1]:
         k = math.ceil(x * d_val.shape[1] - 1e-9)
-        need = np.sort(d_val, axis=1)[:, k - 1]
+        need = np.partition(d_val, k - 1, axis=1)[:, k - 1]  # the k-th smallest, as sorted
         alpha = np.where(need <= radius, 0.0, np.ceil((need - radius) / step - 1e-12) * step)
         while np.any(radius + alpha < need):
             alpha = np.where(radius + alpha < need, alpha + step, alpha)
@@ -248,29 +248,29 @@ def fit_ellipses(
         inc = None
     z = radius + alpha
     ev2, vec2 = np.linalg.eigh(cov)
+    # Python floats of every sample at once (the same values as float() of each element).
+    t_l, z_l, alpha_l, thr_l = (np.asarray(a, dtype=float).tolist() for a in (times, z, alpha, threshold))
+    mean_l, cov_l, ev_l = mean.tolist(), cov.tolist(), ev2.tolist()
+    rot_l = np.column_stack([vec2[:, 1, 1], vec2[:, 0, 1]]).tolist()
+    inc_l = None if inc is None else inc.tolist()
+    deg_l = (floored | (inc is None)).tolist()
     out = []
     for k in range(n_t):
-        c = cov[k]
-        zk = float(z[k])
-        ell = Ellipse(
-            t=float(times[k]),
-            mean=(float(mean[k, 0]), float(mean[k, 1])),
-            cov=((float(c[0, 0]), float(c[0, 1])), (float(c[1, 0]), float(c[1, 1]))),
-            z=zk,
-        )
-        axes = (2 * zk * math.sqrt(ev2[k, 1]), 2 * zk * math.sqrt(ev2[k, 0]))
-        rotation = float(math.atan2(vec2[k, 1, 1], vec2[k, 0, 1]))
+        (c00, c01), (c10, c11) = cov_l[k]
+        zk = z_l[k]
+        ell = Ellipse(t=t_l[k], mean=(mean_l[k][0], mean_l[k][1]), cov=((c00, c01), (c10, c11)), z=zk)
+        axes = (2 * zk * math.sqrt(ev_l[k][1]), 2 * zk * math.sqrt(ev_l[k][0]))
         out.append(
             EllipseFit(
                 ell,
-                float(alpha[k]),
-                float(threshold[k]),
-                None if inc is None else float(inc[k]),
+                alpha_l[k],
+                thr_l[k],
+                None if inc_l is None else inc_l[k],
                 m,
                 n - m,
-                bool(floored[k]) or inc is None,
+                deg_l[k],
                 axes,
-                rotation,
+                math.atan2(*rot_l[k]),
             )
         )
     return out
