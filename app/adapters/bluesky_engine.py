@@ -91,6 +91,9 @@ class Engine:
         # Our runs never modify the navigation database (only lat/lon waypoints), so the reset that
         # bs.sim.reset() triggers, a 0.4-s reload of the nav pickles, is skipped.
         bs.navdb.reset = _no_op
+        # The atmosphere of an altitude array, computed again only when the altitudes change (identical
+        # values; app.adapters.bluesky_lean).
+        bluesky_lean.install_atmosphere()
         self.bs = bs
         self.geo = geo
         self.aero = aero

@@ -9,10 +9,14 @@ is kept with the same numpy operations in the same order, so every trace stays i
   (two speed conversions, two acceleration distances and a bearing/distance to the next turn) only
   when some aircraft can use them (VNAV speed, VNAV and LNAV on, and a turn waypoint or speed
   constraint ahead); otherwise their masks are all False and the selected speed is unchanged;
+* :func:`memo_by_altitude` (``vatmos``, ``vvsound``: pressure, density, temperature and speed of sound
+  of an altitude array): the last result is reused while the altitudes are the same bit for bit (our
+  fleets fly level, so after the first step every call is a hit), returned as fresh copies;
 * :func:`rotor_limits` (``OpenAP.limits``): when every aircraft is a rotorcraft, BlueSky overwrites the
   fixed-wing CAS/Mach envelope of every aircraft with the rotor clipping, so only the latter is done.
 
-:func:`install` puts them in place (after every ``bs.sim.reset()``) only on the BlueSky version they mirror.
+:func:`install` puts them in place (after every ``bs.sim.reset()``; :func:`install_atmosphere` once per
+process) only on the BlueSky version they mirror.
 """
 
 from __future__ import annotations
@@ -37,6 +41,48 @@ def bluesky_version() -> str | None:
 def supported() -> bool:
     """Whether the installed BlueSky is the version these functions mirror."""
     return bluesky_version() == MIRRORED_VERSION
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    """``a``'s elements as unsigned integers of the same size (their bit patterns)."""
+    if a.dtype.itemsize in (1, 2, 4, 8):
+        return a.view(f"u{a.dtype.itemsize}")
+    return np.ascontiguousarray(a).view(np.uint8)  # pragma: no cover - not a BlueSky state array
+
+
+def _same(a: Any, b: Any) -> bool:
+    """``a`` and ``b`` are the same values bit for bit (arrays: shape, dtype and bits; NaN and -0.0 safe)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            isinstance(a, np.ndarray)
+            and isinstance(b, np.ndarray)
+            and a.shape == b.shape
+            and a.dtype == b.dtype
+            and bool(np.array_equal(_bits(a), _bits(b)))
+        )
+    return type(a) is type(b) and np.asarray(a).tobytes() == np.asarray(b).tobytes()
+
+
+def _fresh(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return tuple(_fresh(v) for v in value)
+    return value.copy() if isinstance(value, np.ndarray) else value
+
+
+def memo_by_altitude(fn: Any) -> Any:
+    """``fn(h)`` (a pure function of an altitude array, metres) reusing its last result while ``h`` is the
+    same bit for bit; every result is a fresh copy (callers may write into it)."""
+    last: list[Any] = []
+
+    def memo(h: Any) -> Any:
+        if last and _same(last[0], h):
+            return _fresh(last[1])
+        out = fn(h)
+        last[:] = [_fresh(h), _fresh(out)]
+        return out
+
+    memo.__wrapped__ = fn  # type: ignore[attr-defined]
+    return memo
 
 
 def autopilot_update(ap: Any, bs: Any) -> None:
@@ -151,6 +197,24 @@ def rotor_limits(perf: Any, original: Any, intent_v_tas: Any, intent_vs: Any, in
     allow_vs = np.where((intent_vs < perf.vsmin), perf.vsmin, intent_vs)
     allow_vs = np.where((intent_vs > perf.vsmax), perf.vsmax, allow_vs)
     return allow_v_tas, allow_vs, allow_h
+
+
+def install_atmosphere() -> bool:
+    """Memoise BlueSky's ``vatmos`` and ``vvsound`` (module docstring) in every module that calls them."""
+    if not supported():
+        return False
+    import bluesky.traffic.traffic as traffic_module
+    from bluesky.tools import aero
+
+    for name in ("vatmos", "vvsound"):
+        fn = getattr(aero, name)
+        if hasattr(fn, "__wrapped__"):
+            continue
+        memo = memo_by_altitude(fn)
+        setattr(aero, name, memo)
+        if getattr(traffic_module, name, None) is fn:
+            setattr(traffic_module, name, memo)
+    return True
 
 
 def install(bs: Any) -> bool:
