@@ -91,8 +91,8 @@ class Engine:
         # Our runs never modify the navigation database (only lat/lon waypoints), so the reset that
         # bs.sim.reset() triggers, a 0.4-s reload of the nav pickles, is skipped.
         bs.navdb.reset = _no_op
-        # The atmosphere of an altitude array, computed again only when the altitudes change (identical
-        # values; app.adapters.bluesky_lean).
+        # The atmosphere and airspeed conversions, computed again only when their altitude and speed
+        # arrays change (identical values; app.adapters.bluesky_lean).
         bluesky_lean.install_atmosphere()
         self.bs = bs
         self.geo = geo

@@ -9,9 +9,9 @@ is kept with the same numpy operations in the same order, so every trace stays i
   (two speed conversions, two acceleration distances and a bearing/distance to the next turn) only
   when some aircraft can use them (VNAV speed, VNAV and LNAV on, and a turn waypoint or speed
   constraint ahead); otherwise their masks are all False and the selected speed is unchanged;
-* :func:`memo_by_altitude` (``vatmos``, ``vvsound``: pressure, density, temperature and speed of sound
-  of an altitude array): the last result is reused while the altitudes are the same bit for bit (our
-  fleets fly level, so after the first step every call is a hit), returned as fresh copies;
+* :func:`memo_last` (the atmosphere and airspeed conversions of :data:`MEMOISED`, pure functions of
+  altitude and speed arrays): the last result is reused while the arguments are the same bit for bit
+  (our fleets fly level at steady speeds: ~90 % of the calls), returned as fresh copies;
 * :func:`rotor_limits` (``OpenAP.limits``): when every aircraft is a rotorcraft, BlueSky overwrites the
   fixed-wing CAS/Mach envelope of every aircraft with the rotor clipping, so only the latter is done.
 
@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 MIRRORED_VERSION = "1.1.1"
+MEMOISED = ("vatmos", "vvsound", "vtas2cas", "vtas2mach", "vcas2tas", "vcasormach2tas")
 
 
 def bluesky_version() -> str | None:
@@ -69,16 +70,16 @@ def _fresh(value: Any) -> Any:
     return value.copy() if isinstance(value, np.ndarray) else value
 
 
-def memo_by_altitude(fn: Any) -> Any:
-    """``fn(h)`` (a pure function of an altitude array, metres) reusing its last result while ``h`` is the
-    same bit for bit; every result is a fresh copy (callers may write into it)."""
+def memo_last(fn: Any) -> Any:
+    """``fn(*args)`` (a pure function of arrays and numbers) reusing its last result while the arguments
+    are the same bit for bit; every result is a fresh copy (callers may write into it)."""
     last: list[Any] = []
 
-    def memo(h: Any) -> Any:
-        if last and _same(last[0], h):
+    def memo(*args: Any) -> Any:
+        if last and len(last[0]) == len(args) and all(map(_same, last[0], args)):
             return _fresh(last[1])
-        out = fn(h)
-        last[:] = [_fresh(h), _fresh(out)]
+        out = fn(*args)
+        last[:] = [tuple(_fresh(a) for a in args), _fresh(out)]
         return out
 
     memo.__wrapped__ = fn  # type: ignore[attr-defined]
@@ -200,17 +201,17 @@ def rotor_limits(perf: Any, original: Any, intent_v_tas: Any, intent_vs: Any, in
 
 
 def install_atmosphere() -> bool:
-    """Memoise BlueSky's ``vatmos`` and ``vvsound`` (module docstring) in every module that calls them."""
+    """Memoise BlueSky's :data:`MEMOISED` functions (module docstring) in the modules that call them."""
     if not supported():
         return False
     import bluesky.traffic.traffic as traffic_module
     from bluesky.tools import aero
 
-    for name in ("vatmos", "vvsound"):
+    for name in MEMOISED:
         fn = getattr(aero, name)
         if hasattr(fn, "__wrapped__"):
             continue
-        memo = memo_by_altitude(fn)
+        memo = memo_last(fn)
         setattr(aero, name, memo)
         if getattr(traffic_module, name, None) is fn:
             setattr(traffic_module, name, memo)
