@@ -44,24 +44,22 @@ def supported() -> bool:
     return bluesky_version() == MIRRORED_VERSION
 
 
-def _bits(a: np.ndarray) -> np.ndarray:
-    """``a``'s elements as unsigned integers of the same size (their bit patterns)."""
-    if a.dtype.itemsize in (1, 2, 4, 8):
-        return a.view(f"u{a.dtype.itemsize}")
-    return np.ascontiguousarray(a).view(np.uint8)  # pragma: no cover - not a BlueSky state array
+def _key(value: Any) -> Any:
+    """A bit-for-bit key of an argument: an array's dtype and bits (as unsigned integers: NaN and -0.0
+    safe), or a number's type and bytes."""
+    if type(value) is np.ndarray and value.dtype.itemsize in (1, 2, 4, 8):
+        return value.dtype, value.view(f"u{value.dtype.itemsize}")
+    return type(value), np.asarray(value).tobytes()
 
 
-def _same(a: Any, b: Any) -> bool:
-    """``a`` and ``b`` are the same values bit for bit (arrays: shape, dtype and bits; NaN and -0.0 safe)."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return (
-            isinstance(a, np.ndarray)
-            and isinstance(b, np.ndarray)
-            and a.shape == b.shape
-            and a.dtype == b.dtype
-            and bool(np.array_equal(_bits(a), _bits(b)))
-        )
-    return type(a) is type(b) and np.asarray(a).tobytes() == np.asarray(b).tobytes()
+def _same(key: Any, value: Any) -> bool:
+    """``value`` has the bit-for-bit key ``key`` (:func:`_key`)."""
+    kind, bits = key
+    if type(bits) is np.ndarray:
+        if type(value) is not np.ndarray or value.dtype != kind or value.shape != bits.shape:
+            return False
+        return bool((bits == value.view(bits.dtype)).all())
+    return type(value) is not np.ndarray and key == _key(value)
 
 
 def _fresh(value: Any) -> Any:
@@ -71,15 +69,15 @@ def _fresh(value: Any) -> Any:
 
 
 def memo_last(fn: Any) -> Any:
-    """``fn(*args)`` (a pure function of arrays and numbers) reusing its last result while the arguments
-    are the same bit for bit; every result is a fresh copy (callers may write into it)."""
+    """``fn(*args)`` (a pure function of arrays and numbers) reusing its last result while the
+    arguments are the same bit for bit; every result is a fresh copy (callers may write into it)."""
     last: list[Any] = []
 
     def memo(*args: Any) -> Any:
         if last and len(last[0]) == len(args) and all(map(_same, last[0], args)):
             return _fresh(last[1])
         out = fn(*args)
-        last[:] = [tuple(_fresh(a) for a in args), _fresh(out)]
+        last[:] = [tuple(_key(_fresh(a)) for a in args), _fresh(out)]
         return out
 
     memo.__wrapped__ = fn  # type: ignore[attr-defined]
