@@ -181,7 +181,7 @@ def corridor_violations(
     ends = np.array([p.time_end for p in corridor], dtype=float)
     for k, ov in enumerate(contract.ovs):
         ids = np.flatnonzero((starts <= ov.time_start + tolerance_s) & (ends >= ov.time_end - tolerance_s))
-        cover = [corridor[i] for i in ids]
+        cover = [corridor[i] for i in ids.tolist()]
         if not cover:
             late = max(0.0, ov.time_end - c1)
             early = max(0.0, c0 - ov.time_start)
