@@ -5,9 +5,10 @@ Run: ``python benchmarks/metro_day.py [--minutes 30] [--rate 2.78] [--workers 1]
 Starts its own service on a throwaway database (one API process, ``--workers`` contract workers, as
 ``benchmarks/local_service.py`` does), loads ``scenarios/metro.geojson`` and offers intents at
 ``--rate`` a second for ``--minutes``: random vertiport pairs more than 3 km apart, departures 3-12
-minutes ahead in a 5-minute window, cruise 18-30 m/s (``POST /operations`` from a pool of client threads,
-each intent sent at its offer time; a 503 is retried after its Retry-After for up to a minute, as a
-client would). Every ``--row-minutes`` (default 5) it prints a row:
+minutes ahead in a 5-minute window, cruise 18-30 m/s (``POST /operations``, each intent on its own client
+thread at its offer time, up to ``--clients`` in flight; a client gives up after 120 s; a 503 is retried
+after its Retry-After for up to a minute, as a client would).
+Every ``--row-minutes`` (default 5) it prints a row:
 
 * offered, posted (answered 201/202) and decided counts (cumulative);
 * POST latency p50 / p95 and decision latency (created to decided, server clock, read from the service's
@@ -57,6 +58,7 @@ from benchmarks.metro_processes import ProcStats, Service, inject  # noqa: E402
 
 METRO = REPO / "scenarios" / "metro.geojson"
 PLAN_RE = re.compile(r"plan_ms=([0-9.]+)")
+POST_TIMEOUT_S = 120.0  # a client gives up on a POST after this long (an answer of 0 in the summary)
 RETRY_FOR_S = 60.0  # a 503 (database unavailable) is retried after its Retry-After for up to this long
 
 
@@ -159,6 +161,7 @@ def main() -> int:
     ap.add_argument(
         "--layers", type=int, default=4, help="the service's PLANNING_ALTITUDE_LAYERS (1: one band)"
     )
+    ap.add_argument("--clients", type=int, default=1024, help="POSTs in flight at most (client threads)")
     ap.add_argument("--db", default=f"uam_metro_day_{os.getpid()}")
     args = ap.parse_args()
     scenario = json.loads(METRO.read_text())
@@ -191,8 +194,11 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
     stats = ProcStats()
     n = int(args.minutes * 60 * args.rate)
     start = time.monotonic() + 2.0
-    pool = ThreadPoolExecutor(max_workers=48)
-    clients = [httpx.Client(base_url=svc.base, timeout=120) for _ in range(48)]
+    # every offer is sent at its time on its own thread (up to --clients in flight): operators are
+    # independent, so a slow service makes them wait, not the ones behind them
+    pool = ThreadPoolExecutor(max_workers=args.clients)
+    limits = httpx.Limits(max_connections=args.clients, max_keepalive_connections=args.clients)
+    shared = httpx.Client(base_url=svc.base, timeout=POST_TIMEOUT_S, limits=limits)
     faults = (
         [(0.25, "worker"), (0.5, "api"), (0.75, "postgres")] if args.faults else []
     )  # (fraction of the run, what)
@@ -238,7 +244,7 @@ def drive(args: argparse.Namespace, svc: Service, scenario: dict) -> int:
                 "latest_departure": rfc(dep + 300.0),
                 "cruise_speed_mps": round(rng.uniform(18.0, 30.0), 2),
             }
-            pool.submit(run.offer, clients[k % len(clients)], k, body, start + k / args.rate)
+            pool.submit(run.offer, shared, k, body, start + k / args.rate)
             k += 1
         if faults and now - start >= faults[0][0] * args.minutes * 60:
             _, what = faults.pop(0)
