@@ -63,3 +63,45 @@ def test_reads_answer_while_posts_wait_for_the_planner(container):
             view.mutex.release()
         server.should_exit = True
         serving.join(timeout=20)
+
+
+def test_a_post_whose_client_left_while_queued_is_not_planned(container):
+    """POSTs time out on the client while the planner is busy: once it is free, only those already on a
+    planning thread are stored; the others are dropped unplanned (their clients are gone)."""
+    from app.api.app import create_app
+    from app.services.operations.queries import list_operations
+
+    server = uvicorn.Server(
+        uvicorn.Config(
+            create_app(container=container), host="127.0.0.1", port=free_port(), log_level="warning"
+        )
+    )
+    serving = threading.Thread(target=server.run, daemon=True)
+    serving.start()
+    while not server.started:
+        time.sleep(0.05)
+    base = f"http://127.0.0.1:{server.config.port}"
+    view = container.ctx.view
+    threads = container.settings.api.planning_threads
+    view.mutex.acquire()
+    try:
+        with ThreadPoolExecutor(8) as pool:
+            posts = [pool.submit(_post_giving_up, base, _intent(k)) for k in range(8)]
+            assert [f.result(timeout=60) for f in posts] == ["gave up"] * 8
+        view.mutex.release()
+        time.sleep(3.0)  # the queued requests get their turn, and see their clients gone
+        stored = list_operations(container.ctx, None, None, 100, 0)
+        assert len(stored) <= threads, f"{len(stored)} of 8 abandoned POSTs were planned and stored"
+    finally:
+        if view.mutex._is_owned():  # type: ignore[attr-defined]
+            view.mutex.release()
+        server.should_exit = True
+        serving.join(timeout=20)
+
+
+def _post_giving_up(base: str, body: dict) -> str:
+    try:
+        httpx.post(f"{base}/operations", json=body, timeout=1.0)
+    except httpx.TimeoutException:
+        return "gave up"
+    return "answered"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Annotated, Any
 from uuid import UUID
 
@@ -21,6 +22,7 @@ from app.services.operations.submit import submit_operation
 from app.services.records.operations import Endpoint, Intent, OperationState
 
 router = APIRouter(tags=["operations"], responses=PROBLEM_RESPONSES)
+log = logging.getLogger(__name__)
 
 
 def _endpoint(value: str | int | LonLat) -> Endpoint:
@@ -75,7 +77,11 @@ async def post_operation(
     )
     # planned on the API's planning threads (API_PLANNING_THREADS): a burst of POSTs queues here, not in
     # the thread pool that answers reads and polls
-    op = await anyio.to_thread.run_sync(submit_operation, ctx, intent, limiter=request.app.state.planning)
+    async with request.app.state.planning:
+        if await request.is_disconnected():  # the client gave up while queued: nothing is planned or stored
+            log.info("POST /operations: the client left before its turn to be planned; nothing stored")
+            return Response(status_code=499)
+        op = await anyio.to_thread.run_sync(submit_operation, ctx, intent)
     if wait_s is not None:
         op = await anyio.to_thread.run_sync(wait_decided, ctx, op, wait_s)
     response.headers["Location"] = f"/operations/{op.id}"
