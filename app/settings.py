@@ -60,6 +60,13 @@ class ApiSettings(BaseSettings):
         description="threads that plan new intents at once (POST /operations); more requests wait without a"
         " thread, so reads are never queued behind plans",
     )
+    planning_queue_s: float = Field(
+        30.0,
+        gt=0,
+        le=600,
+        description="a POST /operations that waits longer than this for a planning thread is answered 503"
+        " with Retry-After (an overloaded API sheds load instead of planning for clients that gave up)",
+    )
 
 
 class PlanningSettings(BaseSettings):

@@ -96,7 +96,9 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        title = {404: "Not found", 405: "Method not allowed"}.get(exc.status_code, "HTTP error")
+        title = {404: "Not found", 405: "Method not allowed", 503: "Unavailable"}.get(
+            exc.status_code, "HTTP error"
+        )
         return problem(
             exc.status_code, title, str(exc.detail), request.url.path, headers=getattr(exc, "headers", None)
         )

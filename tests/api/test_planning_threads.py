@@ -105,3 +105,52 @@ def _post_giving_up(base: str, body: dict) -> str:
     except httpx.TimeoutException:
         return "gave up"
     return "answered"
+
+
+def test_a_post_that_waits_too_long_for_the_planner_is_answered_503_with_retry_after(fresh_db):
+    """API_PLANNING_QUEUE_S: while the planner is busy, POSTs queued beyond it are shed (503, Retry-After,
+    problem+json) instead of waiting for clients that will have given up; the ones on a thread are planned."""
+    from app.api.app import create_app
+    from app.bootstrap import build
+    from app.settings import ApiSettings, DatabaseSettings, Settings
+
+    container = build(
+        Settings(database=DatabaseSettings(url=fresh_db), api=ApiSettings(planning_queue_s=1.0))
+    )
+    server = uvicorn.Server(
+        uvicorn.Config(
+            create_app(container=container), host="127.0.0.1", port=free_port(), log_level="warning"
+        )
+    )
+    serving = threading.Thread(target=server.run, daemon=True)
+    serving.start()
+    while not server.started:
+        time.sleep(0.05)
+    base = f"http://127.0.0.1:{server.config.port}"
+    threads = container.settings.api.planning_threads
+    view = container.ctx.view
+    view.mutex.acquire()
+    released = False
+    try:
+        with ThreadPoolExecutor(threads + 2) as pool:
+            posts = [
+                pool.submit(httpx.post, f"{base}/operations", json=_intent(k), timeout=60)
+                for k in range(threads + 2)
+            ]
+            time.sleep(3.0)  # past the queue bound: the two without a thread are answered
+            shed = [f.result() for f in posts if f.done()]
+            view.mutex.release()
+            released = True
+            answers = [f.result(timeout=60) for f in posts]
+        assert [r.status_code for r in shed] == [503, 503]
+        for r in shed:
+            assert r.headers["Retry-After"] == "5"
+            assert r.headers["content-type"].startswith("application/problem+json")
+            assert "API_PLANNING_QUEUE_S" in r.json()["detail"]
+        assert sorted(r.status_code for r in answers) == [202] * threads + [503, 503]
+    finally:
+        if not released:
+            view.mutex.release()
+        server.should_exit = True
+        serving.join(timeout=20)
+        container.close()

@@ -8,6 +8,7 @@ from uuid import UUID
 
 import anyio
 from fastapi import APIRouter, Depends, Query, Request, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.api.auth import Caller, ensure_owner
 from app.api.deps import Ctx
@@ -23,6 +24,7 @@ from app.services.records.operations import Endpoint, Intent, OperationState
 
 router = APIRouter(tags=["operations"], responses=PROBLEM_RESPONSES)
 log = logging.getLogger(__name__)
+RETRY_AFTER_S = 5  # seconds a POST shed by a busy planner is told to wait (Retry-After)
 
 
 def _endpoint(value: str | int | LonLat) -> Endpoint:
@@ -77,11 +79,26 @@ async def post_operation(
     )
     # planned on the API's planning threads (API_PLANNING_THREADS): a burst of POSTs queues here, not in
     # the thread pool that answers reads and polls
-    async with request.app.state.planning:
+    limiter: anyio.CapacityLimiter = request.app.state.planning
+    queue_s = ctx.settings.api.planning_queue_s
+    acquired = False
+    with anyio.move_on_after(queue_s):
+        await limiter.acquire()
+        acquired = True  # (no await between: a cancellation cannot land after the token is taken)
+    if not acquired:
+        raise StarletteHTTPException(
+            503,
+            f"the planner is busy: no planning thread within {queue_s:g} s (API_PLANNING_QUEUE_S); "
+            "retry later",
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
+    try:
         if await request.is_disconnected():  # the client gave up while queued: nothing is planned or stored
             log.info("POST /operations: the client left before its turn to be planned; nothing stored")
             return Response(status_code=499)
         op = await anyio.to_thread.run_sync(submit_operation, ctx, intent)
+    finally:
+        limiter.release()
     if wait_s is not None:
         op = await anyio.to_thread.run_sync(wait_decided, ctx, op, wait_s)
     response.headers["Location"] = f"/operations/{op.id}"
