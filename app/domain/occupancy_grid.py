@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from app.domain.footprint_edges import EdgeStore
+
 if TYPE_CHECKING:  # (occupancy imports this module)
     from app.domain.occupancy import ObstacleArrays
 
@@ -73,6 +75,7 @@ class SpaceTimeGrid:
         self.owners = np.empty(cap, dtype=object)
         for name, shape, dtype in _COLUMNS:
             setattr(self, name, np.zeros((cap, *shape), dtype=dtype))
+        self.edge_store = EdgeStore(cap)  # each row's footprint as edges (the compiled screen's)
 
     def __len__(self) -> int:
         return self._size - len(self._free)
@@ -90,6 +93,7 @@ class SpaceTimeGrid:
                 for name, shape, dtype in _COLUMNS:
                     old = getattr(self, name)
                     setattr(self, name, np.concatenate([old, np.zeros((new - cap, *shape), dtype=dtype)]))
+                self.edge_store.grow_rows(new)
             rows.extend(range(self._size, self._size + need))
             self._size += need
         return rows
@@ -118,6 +122,7 @@ class SpaceTimeGrid:
         self.owners[idx] = [o.owner for o in arr.obstacles]
         for name, _, _ in _COLUMNS:
             getattr(self, name)[idx] = getattr(arr, name)
+        self.edge_store.put(idx, arr.geoms)
         boxes = reach_boxes(arr.bounds, arr.gauss, arr.mean, arr.reach)
         for k, row in enumerate(rows):
             keys = self._box_keys(boxes[k], float(arr.t0[k]), float(arr.t1[k]))
@@ -147,6 +152,7 @@ class SpaceTimeGrid:
             self.geoms[row] = None
             self.owners[row] = None
             self._free.append(row)
+        self.edge_store.drop(rows)
 
     # ------------------------------------------------------------------ queries
     def _members(self, key: int) -> np.ndarray | None:

@@ -25,12 +25,13 @@ import math
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-import shapely
 
 from app.domain.airspace import NoFlyZone
+from app.domain.footprint_edges import ring_edges
 from app.domain.layers import FlightBands
 from app.domain.occupancy import Obstacle4D, ObstacleArrays, OccupancyIndex
 from app.domain.occupancy_grid import SpaceTimeGrid
+from app.domain.planning.leg_screen import screen_pairs
 
 
 class TimeChecker:
@@ -57,10 +58,20 @@ class TimeChecker:
             fixed.append((ObstacleArrays.build(nfz_obstacles), self.clear))
         if self.occupancy is not None and self.occupancy.long_obstacles():
             fixed.append((ObstacleArrays.build(self.occupancy.long_obstacles()), self.sep))
-        self._fixed = []  # (columns, required distance, owners by row)
+        self._fixed = []  # (columns, required distance, owners by row, edges)
         for arr, d in fixed:
             kept = arr.take(np.nonzero(self._alt_ok(arr))[0])
-            self._fixed.append((kept, d, np.array([o.owner for o in kept.obstacles], dtype=object)))
+            who = np.array([o.owner for o in kept.obstacles], dtype=object)
+            self._fixed.append((kept, d, who, ring_edges(kept.geoms)))
+        # the compiled screen's arguments: envelope, the layers' rule (endpoints, squared reach, bands)
+        self._env = np.array(self.alt if self.alt is not None else (-math.inf, math.inf), dtype=float)
+        if layers is not None:
+            self._ends = np.array([layers.origin, layers.destination], dtype=float)
+            reach = float(layers.vicinity_m + layers.slack_m + self.sep)
+            self._near_r2 = reach * reach
+            self._band_table = np.array([*layers.vicinity, *layers.cruise], dtype=float)
+        else:
+            self._ends, self._near_r2, self._band_table = np.zeros((2, 2)), 0.0, np.zeros(4)
 
     @property
     def empty(self) -> bool:
@@ -78,116 +89,65 @@ class TimeChecker:
 
         With ``owners`` a list, the owners of blocking obstacles are appended to it. The few fixed
         obstacles (time-windowed NFZs, unbinned ones) are screened against every connection; the binned
-        occupancy only in the pairs its space-time grid returns (the same screens, fewer candidates).
+        occupancy only in the pairs its space-time grid returns. Both screens are one compiled pass
+        over the pairs (:func:`~app.domain.planning.leg_screen.screen_pairs`).
         """
-        p = np.asarray(p, dtype=float).reshape(-1, 2)
-        q = np.asarray(q, dtype=float).reshape(-1, 2)
+        p = np.ascontiguousarray(np.asarray(p, dtype=float).reshape(-1, 2))
+        q = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, 2))
         m = len(p)
-        w0 = np.broadcast_to(np.asarray(w0, dtype=float), (m,))
-        w1 = np.broadcast_to(np.asarray(w1, dtype=float), (m,))
+        w0 = np.ascontiguousarray(np.broadcast_to(np.asarray(w0, dtype=float), (m,)))
+        w1 = np.ascontiguousarray(np.broadcast_to(np.asarray(w1, dtype=float), (m,)))
         valid = np.ones(m, dtype=bool)
         delta = np.zeros(m)
         if m == 0:
             return valid, delta
-        lo = np.minimum(p, q)
-        hi = np.maximum(p, q)
-        bands: tuple[np.ndarray, np.ndarray] | None = None  # computed when first needed
-        for arr, req, who in self._fixed:
+        near = np.full(m, -1, dtype=np.int8)  # the layers' rule per connection, once known
+        for arr, req, who, edges in self._fixed:
             if not len(arr):
                 continue
-            ii, jj = np.nonzero((arr.t0[None] <= w1[:, None]) & (w0[:, None] <= arr.t1[None]))
-            if self.layers is not None and len(ii):
-                bands = self._bands(p, q) if bands is None else bands
-                ii, jj = _in_bands(ii, jj, arr.alt_lo, arr.alt_hi, bands)
-            _screen(p, q, lo, hi, ii, jj, arr, who, req, valid, delta, owners, self.with_delta)
+            ii = np.repeat(np.arange(m, dtype=np.int64), len(arr))
+            jj = np.tile(np.arange(len(arr), dtype=np.int64), m)
+            self._screen(p, q, w0, w1, ii, jj, arr, edges, req, False, near, valid, delta, who, owners)
         if self.occupancy is not None and len(self.occupancy.grid):
             grid = self.occupancy.grid
-            ii, rr = grid.pairs(lo, hi, w0, w1, self.sep)
-            keep = (grid.t0[rr] <= w1[ii]) & (w0[ii] <= grid.t1[rr])
-            if self.alt is not None:
-                keep &= (grid.alt_lo[rr] <= self.alt[1]) & (self.alt[0] <= grid.alt_hi[rr])
-            ii, rr = ii[keep], rr[keep]
-            if self.layers is not None and len(ii):
-                bands = self._bands(p, q) if bands is None else bands
-                ii, rr = _in_bands(ii, rr, grid.alt_lo, grid.alt_hi, bands)
-            sep = self.sep
-            wd = self.with_delta
-            _screen(p, q, lo, hi, ii, rr, grid, grid.owners, sep, valid, delta, owners, wd)
+            ii, rr = grid.pairs(np.minimum(p, q), np.maximum(p, q), w0, w1, self.sep)
+            if len(ii):
+                e = grid.edge_store
+                self._screen(
+                    p, q, w0, w1, ii, rr, grid, (e.start, e.count, e.edges), self.sep,
+                    self.alt is not None, near, valid, delta, grid.owners, owners,
+                )  # fmt: skip
         return valid, delta
 
-    def _bands(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lower (m,), upper (m,)) altitude band of each connection by the layers' vicinity rule
-        (a connection within vicinity + slack + separation of an endpoint: the vicinity band)."""
-        assert self.layers is not None
-        near = self.layers.segments_near(p, q, pad_m=self.sep)
-        (vlo, vhi), (clo, chi) = self.layers.vicinity, self.layers.cruise
-        return np.where(near, vlo, clo), np.where(near, vhi, chi)
-
-
-def _in_bands(
-    ii: np.ndarray,
-    jj: np.ndarray,
-    alt_lo: np.ndarray,
-    alt_hi: np.ndarray,
-    bands: tuple[np.ndarray, np.ndarray],
-) -> tuple[np.ndarray, np.ndarray]:
-    """The (connection ii[k], obstacle jj[k]) pairs whose altitude bands overlap as open intervals
-    (adjacent layers touch and do not overlap)."""
-    keep = (alt_lo[jj] < bands[1][ii]) & (bands[0][ii] < alt_hi[jj])
-    return ii[keep], jj[keep]
-
-
-def _screen(
-    p: np.ndarray,
-    q: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    ii: np.ndarray,
-    jj: np.ndarray,
-    cols: ObstacleArrays | SpaceTimeGrid,
-    who: np.ndarray,
-    req: float,
-    valid: np.ndarray,
-    delta: np.ndarray,
-    owners: list | None,
-    with_delta: bool,
-) -> None:
-    """Screen the (connection ii[k], obstacle jj[k]) pairs that overlap in time and altitude: a
-    connection is invalid when it passes within ``req`` metres of the footprint (bounding boxes first,
-    then the exact distance); ``delta`` is raised to the peak-normalised density of the Gaussians within
-    their 6-sigma reach. ``cols``: the obstacles' columns, ``who`` their owners (by row)."""
-    if not len(ii):
-        return
-    b = cols.bounds[jj]
-    near = (
-        (lo[ii, 0] - req <= b[:, 2])
-        & (hi[ii, 0] + req >= b[:, 0])
-        & (lo[ii, 1] - req <= b[:, 3])
-        & (hi[ii, 1] + req >= b[:, 1])
-    )
-    ni, nj = ii[near], jj[near]
-    if len(ni):
-        d = shapely.distance(shapely.linestrings(np.stack([p[ni], q[ni]], axis=1)), cols.geoms[nj])
-        bad = (d < req) | (d <= 0.0)
-        if bad.any():
-            valid[ni[bad]] = False
-            if owners is not None:
-                owners.extend(who[nj[bad]].tolist())
-    if with_delta:
-        g = cols.gauss[jj]
-        if g.any():
-            gi, gj = ii[g], jj[g]
-            r, mu = cols.reach[gj], cols.mean[gj]
-            g2 = (
-                (lo[gi, 0] - r <= mu[:, 0])
-                & (hi[gi, 0] + r >= mu[:, 0])
-                & (lo[gi, 1] - r <= mu[:, 1])
-                & (hi[gi, 1] + r >= mu[:, 1])
-            )
-            gi, gj = gi[g2], gj[g2]
-            if len(gi):
-                dens = peak_normalised_density(p[gi], q[gi], cols.mean[gj], cols.icov[gj])
-                np.maximum.at(delta, gi, dens)
+    def _screen(
+        self,
+        p: np.ndarray,
+        q: np.ndarray,
+        w0: np.ndarray,
+        w1: np.ndarray,
+        ii: np.ndarray,
+        jj: np.ndarray,
+        cols: ObstacleArrays | SpaceTimeGrid,
+        edges: tuple[np.ndarray, np.ndarray, np.ndarray],
+        req: float,
+        use_env: bool,
+        near: np.ndarray,
+        valid: np.ndarray,
+        delta: np.ndarray,
+        who: np.ndarray,
+        owners: list | None,
+    ) -> None:
+        """The pairs (connection ii[k], obstacle jj[k] of ``cols``) through the compiled screen."""
+        bad = np.zeros(len(ii), dtype=bool)
+        n_bad = screen_pairs(
+            p, q, w0, w1, ii, jj,
+            cols.t0, cols.t1, cols.alt_lo, cols.alt_hi, cols.bounds, edges[0], edges[1], edges[2],
+            cols.gauss, cols.mean, cols.icov, cols.reach,
+            float(req), self._env, use_env, self.layers is not None, near, self._ends, self._near_r2,
+            self._band_table, self.with_delta, valid, delta, bad,
+        )  # fmt: skip
+        if n_bad and owners is not None:
+            owners.extend(who[jj[bad]].tolist())
 
 
 def peak_normalised_density(p: np.ndarray, q: np.ndarray, mean: np.ndarray, icov: np.ndarray) -> np.ndarray:
