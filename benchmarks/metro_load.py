@@ -125,6 +125,7 @@ def main() -> int:
 
     def run_probes(index: OccupancyIndex, now: float, layers: int) -> dict:
         times, cpu, found, routes = [], [], 0, []
+        reasons: list[str] = []
         for a, b, lead, v in probes:
             dep = now + lead
             extra = {"layers": bands_of(a, b, layers)} if layers > 1 else {}
@@ -137,12 +138,15 @@ def main() -> int:
                 )  # fmt: skip
                 found += 1
                 routes.append(f"{r.departure - now:.0f}s/{r.length_m:.1f}m")
-            except NoRoute:
+            except NoRoute as exc:
                 routes.append("none")
+                reasons.append(exc.reason)
             times.append(time.perf_counter() - t)
             cpu.append(time.process_time() - c)
         if args.routes:
             print("    routes (departure after now / length):", " ".join(routes))
+            for why in reasons:
+                print("    no route:", why)
         return {
             "p50": pct(times, 50),
             "p95": pct(times, 95),

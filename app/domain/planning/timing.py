@@ -21,11 +21,13 @@ Two ways to check a leg (the part of the route from distance d0 to d1):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from app.domain.planning.deconflict import TimeChecker
+from app.domain.planning.leg_pieces import leg_pieces, legs_from_pieces
 from app.domain.planning.route import EtaBand
 
 
@@ -62,44 +64,22 @@ class FlightTiming:
             )
         pp, qq, t0, t1, leg = self._pieces(p, q, s0, s1, float(self.window_s))
         ok_piece, delta_piece = self.checker.check(pp, qq, t0, t1, owners=owners)
-        valid = np.ones(n, dtype=bool)
-        np.logical_and.at(valid, leg, ok_piece)
-        delta = np.zeros(n)
-        np.maximum.at(delta, leg, delta_piece)
-        return valid, delta
+        return legs_from_pieces(n, leg, ok_piece, delta_piece)
 
     def _pieces(
         self, p: np.ndarray, q: np.ndarray, d0: np.ndarray, d1: np.ndarray, w: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Sub-legs per corridor window of ``w`` s: points, time ranges and the index of the leg they
-        belong to."""
-        m = float(self.margin_s)
+        belong to (:func:`~app.domain.planning.leg_pieces.leg_pieces`)."""
         band = self.band
-        t_first, t_last = band.earliest(d0), band.latest(d1)  # s after departure
-        k_lo = np.maximum(0, np.ceil((t_first - m) / w - 1.0 - 1e-9)).astype(int)
-        k_hi = np.maximum(k_lo, np.floor((t_last + m) / w + 1e-9).astype(int))
-        if self.goal is not None and self.arrival_tail_s > 0:  # the corridor runs on after the arrival
-            ends = (q[:, 0] == self.goal[0]) & (q[:, 1] == self.goal[1])
-            k_tail = np.ceil((t_last + self.arrival_tail_s) / w - 1e-9).astype(int) - 1
-            k_hi = np.where(ends, np.maximum(k_hi, k_tail), k_hi)
-        counts = k_hi - k_lo + 1
-        leg = np.repeat(np.arange(len(p)), counts)
-        first = np.repeat(np.cumsum(counts) - counts, counts)  # position of each leg's first piece
-        k = np.repeat(k_lo, counts) + (np.arange(int(counts.sum())) - first)
-        s_lo = np.maximum(d0[leg], band.progress_low(k * w - m))
-        s_hi = np.minimum(d1[leg], band.progress_high((k + 1) * w + m))
-        keep = s_hi >= s_lo - 1e-9
-        leg, k, s_lo, s_hi = leg[keep], k[keep], s_lo[keep], np.maximum(s_lo[keep], s_hi[keep])
-        span = d1[leg] - d0[leg]
-        safe = np.where(span > 1e-12, span, 1.0)
-        f0 = np.where(span > 1e-12, (s_lo - d0[leg]) / safe, 0.0)[:, None]
-        f1 = np.where(span > 1e-12, (s_hi - d0[leg]) / safe, 0.0)[:, None]
-        a, b = p[leg], q[leg]
-        pp = a + f0 * (b - a)
-        qq = a + f1 * (b - a)
-        t0 = self.departure + k * w - m
-        t1 = self.departure + (k + 1) * w + m
-        return pp, qq, t0, t1, leg
+        gx, gy = self.goal if self.goal is not None else (math.nan, math.nan)
+        c = np.ascontiguousarray
+        return leg_pieces(
+            c(p), c(q), c(d0), c(d1),
+            w, float(self.margin_s), float(self.departure),
+            float(band.cruise_mps), float(band.uncertainty_mps), float(band.tolerance_m),
+            self.goal is not None, float(gx), float(gy), float(self.arrival_tail_s),
+        )  # fmt: skip
 
     def occupied_at_departure(self, start: tuple[float, float], owners: list | None = None) -> bool:
         """Whether the origin is held by someone else when this flight leaves it."""
