@@ -47,6 +47,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 METRO = ROOT / "scenarios" / "metro.geojson"
+PADS_NOTE = ", pads scheduled (90-s movements, at the places the scenario spreads them)"
 T0 = 1_767_261_600.0  # 2026-01-01T10:00:00Z, a simulated clock (the planner never reads the wall clock)
 BAND = (60.0, 120.0)
 FOOTPRINT_MARGIN_M = 3.0  # the service's PLANNING_FOOTPRINT_MARGIN_M (the layers' slack)
@@ -72,6 +73,7 @@ def main() -> int:
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PlannerParams field"
     )
     ap.add_argument("--layers", default="1", help="altitude-layer counts to run, e.g. 1,4")
+    ap.add_argument("--pads", action="store_true", help="schedule vertiport pads (their places if spread)")
     ap.add_argument("--vicinity", type=float, default=1000.0, help="layers' vertiport vicinity, metres")
     args = ap.parse_args()
     layer_counts = [int(x) for x in args.layers.split(",")]
@@ -111,6 +113,47 @@ def main() -> int:
     probes = [request(prng) for _ in range(args.probes)]
     checkpoints = sorted(int(c) for c in args.checkpoints.split(","))
 
+    book = None
+    if args.pads:
+        from app.domain.pads import PadBook, PadSpec
+
+        book = PadBook({v.id: PadSpec(v.pads, 90.0, v.pad_positions) for v in vp.values()})
+
+    def plan_one(a: str, b: str, dep: float, v: float, index: OccupancyIndex, extra: dict):
+        """schedule() as POST /operations calls it: with the pad gate and chooser under --pads."""
+        pad_args: dict = {}
+        if book is not None:
+            from app.domain.pads import PadChooser, PadGate
+
+            p = planner.params
+            from app.domain.planning.route import EtaBand
+
+            eta_band = EtaBand(v, p.speed_uncertainty_mps, p.along_track_tolerance_m)
+
+            def eta(origin):
+                length = planner.shortest_length(origin, vp[b].xy)
+                return float(eta_band.earliest(length)), float(eta_band.latest(length))
+
+            free = planner.place_test(index, BAND, extra.get("layers"))
+            pad_args = {
+                "gate": PadGate(book, a, b),
+                "endpoints": PadChooser(
+                    book, a, b, (vp[a].xy, vp[b].xy), free, eta, p.window_s + p.window_margin_s
+                ),
+            }
+        return schedule(
+            planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v, occupancy=index, altitude_band=BAND,
+            **extra, **pad_args,
+        )  # fmt: skip
+
+    def book_slots(owner: str, a: str, b: str, route) -> None:
+        if book is not None:
+            ends = (tuple(route.waypoints[0]), tuple(route.waypoints[-1]))
+            band = (float(route.eta_early[-1]), float(route.eta_late[-1]))
+            slots = book.assign(owner, a, b, route.departure, band, None, ends)
+            assert not isinstance(slots, str), slots  # the gate saw the same book
+            book.add(slots)
+
     def with_gauss(obs: list[Obstacle4D]) -> list[Obstacle4D]:
         out = []
         for o in obs:
@@ -132,10 +175,7 @@ def main() -> int:
             c = time.process_time()
             t = time.perf_counter()
             try:
-                r = schedule(
-                    planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v,
-                    occupancy=index, altitude_band=BAND, **extra,
-                )  # fmt: skip
+                r = plan_one(a, b, dep, v, index, extra)
                 found += 1
                 routes.append(f"{r.departure - now:.0f}s/{r.length_m:.1f}m")
             except NoRoute as exc:
@@ -184,7 +224,8 @@ def main() -> int:
         if save:
             Path(save).mkdir(parents=True, exist_ok=True)
             with open(Path(save) / f"state-{n}.pkl", "wb") as f:
-                pickle.dump({"now": now, "live": live, "obstacles": index.obstacles()}, f)
+                slots = [sl for o in index.owners() for sl in book.of(o)] if book is not None else []
+                pickle.dump({"now": now, "live": live, "obstacles": index.obstacles(), "slots": slots}, f)
 
     def run(layers: int) -> None:
         """Load (or read) each checkpoint's state for this layer count and probe it."""
@@ -198,6 +239,10 @@ def main() -> int:
                 with open(Path(states) / f"state-{n}.pkl", "rb") as f:
                     st = pickle.load(f)
                 index = OccupancyIndex(bin_s=60.0)
+                if book is not None:
+                    for owner in {sl.owner for sl in st.get("slots", [])}:
+                        book.remove(owner)
+                    book.add(st.get("slots", []))
                 by_owner: dict[str, list] = {}
                 for o in st["obstacles"]:
                     by_owner.setdefault(o.owner, []).append(o)
@@ -214,6 +259,8 @@ def main() -> int:
             while pending:
                 for owner in [o for o, e in ends.items() if e < now]:
                     index.remove(owner)
+                    if book is not None:
+                        book.remove(owner)
                     del ends[owner]
                 while pending and len(ends) >= pending[0]:
                     checkpoint(pending.pop(0), index, now, len(ends), layers, save)
@@ -228,12 +275,10 @@ def main() -> int:
                     if args.static_load:
                         route = planner.plan(vp[a].xy, vp[b].xy, dep, v)
                     else:
-                        route = schedule(
-                            planner, vp[a].xy, vp[b].xy, dep, dep + 300.0, v,
-                            occupancy=index, altitude_band=BAND, **extra,
-                        )  # fmt: skip
+                        route = plan_one(a, b, dep, v, index, extra)
                     owner = f"op-{k}"
                     k += 1
+                    book_slots(owner, a, b, route)
                     index.add(owner, with_gauss(planner.corridor(owner, route, BAND, *extra.values())))
                     ends[owner] = float(route.eta_late[-1]) + params.arrival_tail_s
                     load_stats["planned"] += 1
@@ -255,7 +300,8 @@ def main() -> int:
 
     print()
     print(
-        f"Metro plan load ({airspace.name}: {len(vp)} vertiports, {len(airspace.nfzs)} NFZs), code "
+        f"Metro plan load ({airspace.name}: {len(vp)} vertiports, {len(airspace.nfzs)} NFZs"
+        f"{PADS_NOTE if args.pads else ''}), code "
         f"{args.code or ROOT}, load average {os.getloadavg()[0]:.2f} (shared machine)"
     )
     for layers in layer_counts:

@@ -6,8 +6,11 @@ A scenario is a GeoJSON FeatureCollection whose features carry ``properties.kind
 * ``nfz``: a Polygon no-fly zone with ``id`` and ``name``; optionally ``altitude_lower_m`` /
   ``altitude_upper_m`` (metres) and ``time_start`` / ``time_end`` (RFC 3339) for a temporary restriction;
 * ``vertiport``: a Point with ``id`` and ``name``; optionally ``pads`` (an integer >= 1, default 1: how
-  many take-offs and landings it handles at once) and ``movement_s`` (seconds one take-off or landing
-  holds a pad; absent: the service's default, see :mod:`app.domain.pads`).
+  many take-offs and landings it handles at once), ``movement_s`` (seconds one take-off or landing
+  holds a pad; absent: the service's default, see :mod:`app.domain.pads`), ``pad_spacing_m`` (metres,
+  default 0: every pad at the point; > 0: the pads on a grid of that spacing centred on it, each of
+  whose places must keep the clearance from the bounds and the NFZs) and ``pad_columns`` (pads a row
+  of that grid, east-west; default: a square).
 
 Coordinates are WGS84 lon/lat. Parsing validates everything at once and raises :class:`ScenarioError`
 listing every problem.
@@ -27,6 +30,7 @@ from shapely.geometry import Point, Polygon, mapping, shape
 from shapely.validation import explain_validity
 
 from app.domain.geo import LocalFrame, frame_for
+from app.domain.pads import pad_layout
 
 DEFAULT_CLEARANCE_M = 50.0
 
@@ -51,6 +55,13 @@ class Vertiport:
     xy: tuple[float, float]
     pads: int = 1
     movement_s: float | None = None
+    pad_spacing_m: float = 0.0
+    pad_columns: int | None = None
+
+    @property
+    def pad_positions(self) -> tuple[tuple[float, float], ...]:
+        """The places of pads 1..pads (local metres, :func:`~app.domain.pads.pad_layout`)."""
+        return pad_layout(self.xy, self.pads, self.pad_spacing_m, self.pad_columns)
 
 
 @dataclass(frozen=True)
@@ -136,6 +147,10 @@ class Airspace:
                 vprops["pads"] = v.pads
             if v.movement_s is not None:
                 vprops["movement_s"] = v.movement_s
+            if v.pad_spacing_m > 0:
+                vprops["pad_spacing_m"] = v.pad_spacing_m
+            if v.pad_columns is not None:
+                vprops["pad_columns"] = v.pad_columns
             features.append(
                 {
                     "type": "Feature",
@@ -197,11 +212,32 @@ def _polygon(feature_name: str, geom: Any, problems: list[str]) -> Polygon | Non
 _NOT_A_NUMBER = "{where}: {key} must be a number, got {value!r}"
 MAX_PADS = 1000
 MAX_MOVEMENT_S = 3600.0
+MAX_PAD_SPACING_M = 1000.0
 
 
-def _pad_props(props: Mapping[str, Any], where: str, problems: list[str]) -> tuple[int, float | None]:
-    """A vertiport's ``pads`` (default 1) and ``movement_s`` (default None); problems name the feature."""
+def _pad_props(
+    props: Mapping[str, Any], where: str, problems: list[str]
+) -> tuple[int, float | None, float, int | None]:
+    """A vertiport's ``pads`` (default 1), ``movement_s`` (default None), ``pad_spacing_m`` (default
+    0) and ``pad_columns`` (default None); problems name the feature."""
+    columns = props.get("pad_columns")
+    if columns is not None and (isinstance(columns, bool) or not isinstance(columns, int) or columns < 1):
+        problems.append(f"{where}: pad_columns must be an integer >= 1, got {columns!r}")
+        columns = None
     pads, movement = props.get("pads", 1), props.get("movement_s")
+    spacing = props.get("pad_spacing_m", 0.0)
+    if spacing is None:
+        spacing = 0.0
+    if (
+        isinstance(spacing, bool)
+        or not isinstance(spacing, int | float)
+        or not 0 <= float(spacing) <= MAX_PAD_SPACING_M
+    ):
+        problems.append(
+            f"{where}: pad_spacing_m must be a number of metres in [0, {MAX_PAD_SPACING_M:g}], "
+            f"got {spacing!r}"
+        )
+        spacing = 0.0
     if pads is None:
         pads = 1
     if isinstance(pads, bool) or not isinstance(pads, int) or not 1 <= pads <= MAX_PADS:
@@ -217,7 +253,7 @@ def _pad_props(props: Mapping[str, Any], where: str, problems: list[str]) -> tup
             movement = None
         else:
             movement = float(movement)
-    return int(pads), movement
+    return int(pads), movement, float(spacing), columns
 
 
 _NOT_A_TIME = "{where}: {key}: {exc}"
@@ -259,7 +295,7 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
 
     bounds_wgs: list[Polygon] = []
     raw_nfz: list[tuple[str, str, Polygon, Mapping[str, Any]]] = []
-    raw_vp: list[tuple[str, str, float, float, int, float | None]] = []
+    raw_vp: list[tuple[str, str, float, float, int, float | None, float, int | None]] = []
     seen_ids: dict[str, str] = {}
 
     for i, feat in enumerate(features):
@@ -337,29 +373,15 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
     vertiports: dict[str, Vertiport] = {}
     static = [z for z in nfzs if z.is_static]
     static_tree = shapely.STRtree([z.polygon for z in static]) if static else None
-    for fid, name, lon, lat, pads, movement in raw_vp:
-        where = f"vertiport {fid!r}"
+    for fid, name, lon, lat, pads, movement, spacing, columns in raw_vp:
         x, y = frame.point_to_local(lon, lat)
-        pt = Point(x, y)
-        if not bounds.contains(pt):
-            problems.append(f"{where}: outside the operational bounds")
-        elif bounds.exterior.distance(pt) < clearance_m:
-            problems.append(
-                f"{where}: {bounds.exterior.distance(pt):.1f} m from the bounds, closer than the "
-                f"clearance {clearance_m:g} m"
-            )
-        if static_tree is not None:
-            for idx in static_tree.query(pt, predicate="dwithin", distance=clearance_m):
-                zone = static[int(idx)]
-                d = zone.polygon.distance(pt)
-                if d == 0:
-                    problems.append(f"{where}: inside no-fly zone {zone.id!r}")
-                else:
-                    problems.append(
-                        f"{where}: {d:.1f} m from no-fly zone {zone.id!r}, closer than the clearance "
-                        f"{clearance_m:g} m"
-                    )
-        vertiports[fid] = Vertiport(fid, name, lon, lat, (x, y), pads, movement)
+        vertiport = Vertiport(fid, name, lon, lat, (x, y), pads, movement, spacing, columns)
+        places = [(f"vertiport {fid!r}", (x, y))]  # its point, and its pads' places when they are spread
+        if spacing > 0:
+            places += [(f"vertiport {fid!r} pad {k + 1}", p) for k, p in enumerate(vertiport.pad_positions)]
+        for where, place in places:
+            problems.extend(_place_problems(Point(place), where, bounds, static, static_tree, clearance_m))
+        vertiports[fid] = vertiport
 
     if problems:
         raise ScenarioError(problems)
@@ -372,6 +394,38 @@ def parse_scenario(doc: Mapping[str, Any], clearance_m: float = DEFAULT_CLEARANC
         vertiports=vertiports,
         description=str(doc.get("description") or ""),
     )
+
+
+def _place_problems(
+    pt: Point,
+    where: str,
+    bounds: Polygon,
+    static: list[NoFlyZone],
+    static_tree: shapely.STRtree | None,
+    clearance_m: float,
+) -> list[str]:
+    """Why a vertiport's (or pad's) place may not be used: outside the bounds, or closer than the
+    clearance to them or to a static NFZ."""
+    problems = []
+    if not bounds.contains(pt):
+        problems.append(f"{where}: outside the operational bounds")
+    elif bounds.exterior.distance(pt) < clearance_m:
+        problems.append(
+            f"{where}: {bounds.exterior.distance(pt):.1f} m from the bounds, closer than the "
+            f"clearance {clearance_m:g} m"
+        )
+    if static_tree is not None:
+        for idx in static_tree.query(pt, predicate="dwithin", distance=clearance_m):
+            zone = static[int(idx)]
+            d = zone.polygon.distance(pt)
+            if d == 0:
+                problems.append(f"{where}: inside no-fly zone {zone.id!r}")
+            else:
+                problems.append(
+                    f"{where}: {d:.1f} m from no-fly zone {zone.id!r}, closer than the clearance "
+                    f"{clearance_m:g} m"
+                )
+    return problems
 
 
 def load_scenario(path: str | Path, clearance_m: float = DEFAULT_CLEARANCE_M) -> Airspace:

@@ -209,7 +209,7 @@ class AirspaceView:
             return {}
         default = self.settings.pad_movement_s
         return {
-            v.id: PadSpec(v.pads, default if v.movement_s is None else v.movement_s)
+            v.id: PadSpec(v.pads, default if v.movement_s is None else v.movement_s, v.pad_positions)
             for v in airspace.vertiports.values()
         }
 

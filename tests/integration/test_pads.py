@@ -215,3 +215,34 @@ def test_the_commit_re_checks_the_slots(ctx, fresh_db):
     with ctx.uow() as uow:
         assert uow.operations.get(op.id).replans == 1
     assert {s.movement for s in slots(ctx, op.id, SlotKind.CONTRACT)} == {"departure", "arrival"}
+
+
+def test_spread_pads_take_simultaneous_departures_each_from_its_own_pad(ctx, dc_doc):
+    doc = with_pads(dc_doc, {"0": 4, "2": 4})
+    for f in doc["features"]:
+        if f["properties"]["kind"] == "vertiport" and str(f["properties"]["id"]) in ("0", "2"):
+            f["properties"]["pad_spacing_m"] = 150.0
+    import_airspace(ctx, doc)
+    ops = [submit_operation(ctx, intent(window_s=0.0)) for _ in range(2)]  # one slot: T0 only
+    assert [o.state for o in ops] == [OperationState.PLANNED] * 2, [o.rejection_reason for o in ops]
+    ctx.presync()
+    air = ctx.view.base_airspace
+    places = {"0": air.vertiport("0").pad_positions, "2": air.vertiport("2").pad_positions}
+    take_off_pads = []
+    for o in ops:
+        first, last = o.route.waypoints_wgs84[0], o.route.waypoints_wgs84[-1]
+        ends = (air.frame.point_to_local(*first), air.frame.point_to_local(*last))
+        for s in slots(ctx, o.id):  # each slot is on the pad at the route's own end point
+            place = places[s.vertiport_id][s.pad - 1]
+            end = ends[0] if s.movement == "departure" else ends[1]
+            assert abs(place[0] - end[0]) < 0.5 and abs(place[1] - end[1]) < 0.5, (s, end)
+        take_off_pads += [s.pad for s in slots(ctx, o.id) if s.movement == "departure"]
+    assert len(set(take_off_pads)) == 2  # two pads at once: from one point the second could not go
+    for o in ops:  # and each contract commits on its pads
+        decided = generate_contract(ctx, ScriptedSimulator(), o.id)
+        with ctx.uow() as uow:
+            assert decided is OperationState.ACCEPTED, uow.operations.get(o.id).rejection_reason
+        assert {s.movement for s in slots(ctx, o.id, SlotKind.CONTRACT)} == {"departure", "arrival"}
+    import_airspace(ctx, with_pads(dc_doc, {"0": 4, "2": 4}))  # the same pads, all at the point
+    single = [submit_operation(ctx, intent(t0=T0 + 3600.0, window_s=0.0)) for _ in range(2)]
+    assert [o.state for o in single] == [OperationState.PLANNED, OperationState.REJECTED]

@@ -179,7 +179,7 @@ def _budget_request(clocks: _Clocks, cpu_step: float, wall_step: float):
     occ = OccupancyIndex(bin_s=60.0)  # something to check in time: a volume far from the route
     occ.add("far", [Obstacle4D("far", Point(0.0, 1800.0).buffer(20.0), 0.0, 10.0)])
 
-    def gate(dep: float, band: tuple[float, float] | None) -> str | None:
+    def gate(dep: float, band: tuple[float, float] | None, ends: object) -> str | None:
         clocks.cpu += cpu_step
         clocks.wall += wall_step
         return "pad busy"  # every slot closed: the call runs until its budget ends it

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -116,6 +116,26 @@ class Planner:
         if not math.isfinite(hv[0]):
             raise NoRoute("the destination is unreachable from the origin")
         return float(hv[0])
+
+    def place_test(
+        self,
+        occupancy: OccupancyIndex | None,
+        altitude_band: tuple[float, float] | None,
+        layers: FlightBands | None = None,
+    ) -> Callable[[tuple[float, float], float, float], bool]:
+        """``free(place, t0, t1)``: whether a flight may stand at ``place`` (local metres) over [t0, t1]
+        (POSIX s), by the planner's own test of a zero-length leg there against ``occupancy`` and the
+        time-windowed NFZs (in the band of ``layers`` near its endpoints, else ``altitude_band``)."""
+        checker = self._checker(occupancy, altitude_band, layers)
+
+        def free(place: tuple[float, float], t0: float, t1: float) -> bool:
+            if checker is None:
+                return True
+            here = np.array([place], dtype=float)
+            ok, _ = checker.check(here, here, np.array([t0]), np.array([t1]))
+            return bool(ok[0])
+
+        return free
 
     # ------------------------------------------------------------------ planning
     def _checker(

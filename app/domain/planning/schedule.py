@@ -15,8 +15,10 @@ Times are POSIX seconds. Each try is one time-aware A* at departure ``earliest +
    ``full_weight`` when there is traffic to check (1: exact).
 
 The first route found wins. An optional ``gate`` (e.g. :class:`app.domain.pads.PadGate`) is asked
-per slot before its search (``gate(departure, None)``) and on the found route's ETA band at the
-destination (``gate(departure, (early, late))``); a reason from it closes the slot for both passes.
+per slot before its search (``gate(departure, None, ends)``) and on the found route's ETA band at the
+destination (``gate(departure, (early, late), ends)``); a reason from it closes the slot for both
+passes. An optional ``endpoints`` (e.g. :class:`app.domain.pads.PadChooser`) gives each slot's end
+points ``ends`` (the pads' places when a vertiport's pads are spread), or the reason it is closed.
 A statically impossible request (endpoint in an NFZ, destination walled in)
 fails at once, since no shift can help. The whole call is bounded by ``budget_s`` seconds of CPU time of
 the planning thread (default three planner time budgets): on a shared machine a wall-time budget ends
@@ -37,7 +39,11 @@ from app.domain.planning.planner import Planner
 from app.domain.planning.route import NoRoute, Route
 
 WALL_CAP = 5.0  # the call also ends after this many times its CPU budget of wall time (between tries)
-SlotGate = Callable[[float, tuple[float, float] | None], str | None]  # (departure, ETA band) -> reason
+Point = tuple[float, float]
+#: (departure, ETA band at the destination or None, (origin, destination)) -> reason the slot is closed
+SlotGate = Callable[[float, tuple[float, float] | None, tuple[Point, Point]], str | None]
+#: departure -> the slot's (origin, destination) in local metres, or the reason the slot is closed
+SlotEndpoints = Callable[[float], tuple[Point, Point] | str]
 
 
 def departure_slots(earliest: float, latest: float, step_s: float) -> list[float]:
@@ -65,6 +71,7 @@ def schedule(
     budget_s: float | None = None,
     gate: SlotGate | None = None,
     layers: FlightBands | None = None,
+    endpoints: SlotEndpoints | None = None,
 ) -> Route:
     """The route at the earliest feasible slot; NoRoute with the reason when no slot works. ``layers``:
     the flight's altitude layers (:meth:`Planner.plan`)."""
@@ -74,9 +81,8 @@ def schedule(
     total = 3.0 * params.time_budget_s if budget_s is None else float(budget_s)
     end = time.thread_time() + total
     wall_end = t0 + WALL_CAP * total  # an overloaded machine still ends the call (it may hold a lock)
-    planner.check_endpoints(  # static impossibility: no shift helps
-        (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
-    )
+    default_ends = (float(origin_xy[0]), float(origin_xy[1])), (float(dest_xy[0]), float(dest_xy[1]))
+    planner.check_endpoints(*default_ends)  # static impossibility: no shift helps
     quick = (params.quick_detour_ratio, params.quick_expansions, params.quick_merge_radius_m)
     passes: list[tuple[float, int | None, float, float]] = [
         (*quick, params.quick_weight),
@@ -96,14 +102,18 @@ def schedule(
                     f"departure slots (last: {last_reason})",
                     seconds=time.perf_counter() - t0,
                 )
-            closed = gate(dep, None) if gate is not None else None
+            ends = endpoints(dep) if endpoints is not None else default_ends
+            if isinstance(ends, str):
+                tried, last_reason = tried + 1, ends
+                continue
+            closed = gate(dep, None, ends) if gate is not None else None
             if closed is not None:
                 tried, last_reason = tried + 1, closed
                 continue
             try:
                 route = planner.plan(
-                    origin_xy,
-                    dest_xy,
+                    ends[0],
+                    ends[1],
                     dep,
                     cruise_speed_mps,
                     occupancy,
@@ -121,7 +131,8 @@ def schedule(
                 if not exc.departure_blocked:
                     still_open.append(dep)
                 continue
-            closed = gate(dep, (float(route.eta_early[-1]), float(route.eta_late[-1]))) if gate else None
+            band = (float(route.eta_early[-1]), float(route.eta_late[-1]))
+            closed = gate(dep, band, ends) if gate is not None else None
             if closed is None:
                 return route
             tried, last_reason = tried + 1, closed

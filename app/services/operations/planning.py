@@ -71,9 +71,12 @@ def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
     if req.exclude is not None:
         index.remove(req.exclude)
     t0 = time.perf_counter()
+    planner = ctx.view.planner()
+    refs = (req.origin_ref, req.destination_ref)
+    ends = (req.origin_xy, req.destination_xy)
     try:
         route = schedule(
-            ctx.view.planner(),
+            planner,
             req.origin_xy,
             req.destination_xy,
             req.earliest_departure,
@@ -84,6 +87,17 @@ def plan(ctx: ServiceContext, req: PlanRequest) -> Route:
             step_s=ctx.settings.planning.step_s,
             gate=pad_slots.gate(ctx, req.origin_ref, req.destination_ref, req.exclude),
             layers=req.layers,
+            endpoints=pad_slots.chooser(
+                ctx,
+                planner,
+                index,
+                refs,
+                ends,
+                req.cruise_speed_mps,
+                req.altitude_band,
+                req.layers,
+                req.exclude,
+            ),
         )
     except NoRoute as exc:
         ctx.metrics.planned(time.perf_counter() - t0, exc.expanded, found=False)
@@ -99,8 +113,9 @@ def still_clear(ctx: ServiceContext, req: PlanRequest, route: Route) -> bool:
     if req.exclude is not None:
         index.remove(req.exclude)
     pads = pad_slots.gate(ctx, req.origin_ref, req.destination_ref, req.exclude)
+    ends = pad_slots.route_ends(route)
     if pads is not None and (
-        pads(route.departure, None) or pads(route.departure, pad_slots.arrival_band(route))
+        pads(route.departure, None, ends) or pads(route.departure, pad_slots.arrival_band(route), ends)
     ):
         return False
     return ctx.view.planner().still_clear(route, index, req.altitude_band, req.layers)
