@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from app.domain.footprint_edges import EdgeStore
+from app.domain.occupancy_dedupe import unique_pairs, unique_rows
 
 if TYPE_CHECKING:  # (occupancy imports this module)
     from app.domain.occupancy import ObstacleArrays
@@ -76,6 +77,8 @@ class SpaceTimeGrid:
         for name, shape, dtype in _COLUMNS:
             setattr(self, name, np.zeros((cap, *shape), dtype=dtype))
         self.edge_store = EdgeStore(cap)  # each row's footprint as edges (the compiled screen's)
+        self._stamp = np.full(cap, -1, dtype=np.int64)  # de-duplication marks (occupancy_dedupe)
+        self._token = 0
 
     def __len__(self) -> int:
         return self._size - len(self._free)
@@ -94,6 +97,7 @@ class SpaceTimeGrid:
                     old = getattr(self, name)
                     setattr(self, name, np.concatenate([old, np.zeros((new - cap, *shape), dtype=dtype)]))
                 self.edge_store.grow_rows(new)
+                self._stamp = np.concatenate([self._stamp, np.full(new - cap, -1, dtype=np.int64)])
             rows.extend(range(self._size, self._size + need))
             self._size += need
         return rows
@@ -211,8 +215,9 @@ class SpaceTimeGrid:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty
         bi, ri = np.concatenate(parts_box), np.concatenate(parts_row)
-        code = np.unique(bi * len(self.t0) + ri)
-        return code // len(self.t0), code % len(self.t0)
+        if len(parts_box) == 1:  # cell rows only: de-duplicate each box's (box non-decreasing)
+            return unique_pairs(bi, ri, self._stamp, self._next_tokens(m))
+        return unique_pairs(*_by_box(bi, ri), self._stamp, self._next_tokens(m))
 
     def _pairs_in_union(
         self, lo: np.ndarray, hi: np.ndarray, w0: np.ndarray, w1: np.ndarray, pad: float
@@ -240,8 +245,24 @@ class SpaceTimeGrid:
         if not found:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty
-        rows = np.unique(np.concatenate(found)) if len(found) > 1 else found[0]
+        rows = (
+            unique_rows(np.concatenate(found), self._stamp, self._next_tokens(1))
+            if len(found) > 1
+            else found[0]
+        )
         return np.repeat(np.arange(m), len(rows)), np.tile(rows, m)
+
+    def _next_tokens(self, k: int) -> int:
+        """The first of ``k`` fresh de-duplication tokens."""
+        first = self._token
+        self._token += k
+        return first
+
+
+def _by_box(bi: np.ndarray, ri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs ordered by box (stable), for :func:`unique_pairs`."""
+    order = np.argsort(bi, kind="stable")
+    return bi[order], ri[order]
 
 
 def reach_boxes(bounds: np.ndarray, gauss: np.ndarray, mean: np.ndarray, reach: np.ndarray) -> np.ndarray:

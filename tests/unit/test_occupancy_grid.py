@@ -131,3 +131,18 @@ def test_wide_obstacles_pair_with_every_query():
     assert not index.grid.wide
     valid, _ = checker.check(p, p + [100.0, 0.0], np.zeros(3), np.full(3, 10.0))
     assert valid.tolist() == [True, False, True]
+
+
+def test_candidates_are_deduplicated_per_box_without_losing_any():
+    from app.domain.occupancy_dedupe import unique_pairs, unique_rows
+
+    rng = np.random.default_rng(9)
+    stamp = np.full(50, -1, dtype=np.int64)
+    rows = rng.integers(0, 50, size=400)
+    got = unique_rows(rows, stamp, 7)
+    assert sorted(got.tolist()) == sorted(set(rows.tolist()))
+    box = np.sort(rng.integers(0, 6, size=400))
+    b, r = unique_pairs(box, rows, stamp, 100)  # tokens 100..105 (fresh: above the 7 used before)
+    assert sorted(zip(b.tolist(), r.tolist(), strict=True)) == sorted(
+        set(zip(box.tolist(), rows.tolist(), strict=True))
+    )
