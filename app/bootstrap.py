@@ -115,6 +115,7 @@ def run_worker(settings: Settings | None = None) -> None:
     from app.adapters.batching import BatchingSimulator
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
+    from app.domain.planning.warmup import warm_kernels
     from app.services.flight.gap_monitor import check_silent
     from app.services.flight.past_end import end_past_their_end
     from app.services.operations.contract_job import generate_contract
@@ -123,6 +124,7 @@ def run_worker(settings: Settings | None = None) -> None:
     container = build(settings, role="worker")
     conf, ctx = container.settings, container.ctx
     lower_priority(conf.worker.nice)  # before BlueSky starts: its processes inherit the level
+    warm_kernels()  # the planner's compiled kernels (the contract job's re-plans)
     obs = conf.observability
     target_file = None
     if obs.metrics_enabled:  # WORKER_METRICS_PORT (0: a free one, logged, and in METRICS_SD_DIR)

@@ -20,6 +20,7 @@ from app.api.routes import events as event_routes
 from app.api.routes import flight as flight_routes
 from app.api.routes import uss_telemetry as uss_telemetry_routes
 from app.bootstrap import Container, build
+from app.domain.planning.warmup import warm_kernels
 from app.settings import Settings, load_settings
 
 DESCRIPTION = """Strategic deconfliction for urban air mobility: one-shot A* routes through a shared
@@ -39,6 +40,7 @@ def create_app(settings: Settings | None = None, container: Container | None = N
         # new intents are planned on at most API_PLANNING_THREADS threads; more POSTs wait here without
         # holding one of the threads the reads run on (the view's mutex lets one search run at a time)
         app.state.planning = anyio.CapacityLimiter(conf.api.planning_threads)
+        warm_kernels()  # the planner's compiled kernels, before the first plan needs them
         # Everything loaded so far (libraries, settings, the container) lives as long as the process:
         # move it out of the collector's reach, so a full collection scans only what requests leave
         # behind (about 150 ms -> a few ms a gen-2 pass on the telemetry ingest benchmark).
