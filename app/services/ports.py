@@ -187,6 +187,7 @@ class AirspaceChangeRepository(Protocol):
         areas: Sequence[tuple[str, float, float, float, float]],
         kinds: Sequence[str],
         exclude_operation: UUID | None = None,
+        after_seq: int | None = None,
     ) -> list[tuple[int, VolumeRecord]]: ...
     def log(
         self,

@@ -77,14 +77,15 @@ class AirspaceChangeRepository:
         areas: Sequence[tuple[str, float, float, float, float]],
         kinds: Sequence[str],
         exclude_operation: UUID | None = None,
+        after_seq: int | None = None,
     ) -> list[tuple[int, VolumeRecord]]:
         """(area index, volume without ellipses) for every stored volume of ``kinds`` meeting one of
         ``areas`` = (WGS84 WKT, time start, time end, altitude lower, upper; POSIX s, metres) in 4D:
         one statement for them all (the commit's candidates for a whole contract), each area joined
-        through the volumes' 4D GiST."""
+        through the volumes' 4D GiST. ``after_seq``: only volumes written after that change."""
         if not areas:
             return []
-        params: dict[str, Any] = {"kinds": list(kinds), "exclude": exclude_operation}
+        params: dict[str, Any] = {"kinds": list(kinds), "exclude": exclude_operation, "after": after_seq}
         rows = []
         for i, (wkt, t0, t1, lo, hi) in enumerate(areas):
             rows.append(
@@ -102,6 +103,7 @@ class AirspaceChangeRepository:
             "AND v.altitude_lower_m < a.hi AND v.altitude_upper_m > a.lo "
             "WHERE v.kind = ANY(:kinds) "
             "AND (CAST(:exclude AS uuid) IS NULL OR v.operation_id <> CAST(:exclude AS uuid)) "
+            "AND (CAST(:after AS bigint) IS NULL OR v.seq > CAST(:after AS bigint)) "
             "ORDER BY a.k, v.id"
         )
         out = []

@@ -77,21 +77,27 @@ def find_conflicts(
     op_id: UUID,
     contract: Contract,
     query: tuple[Areas, BaseGeometry] | None = None,
+    after_seq: int | None = None,
+    foreign: bool = True,
 ) -> list[str]:
     """Ids of other operations whose committed contract (or off-nominal) volumes intersect ours in 4D:
     one PostGIS statement for every OV's candidates (GiST, WGS84 prefilter ``query``, from
-    :func:`conflict_query` when not given), then the domain's exact 4D test in the local frame; and
-    other USSs' intents under the F3548 priority rule."""
+    :func:`conflict_query` when not given), then the domain's exact 4D test in the local frame; and,
+    with ``foreign``, other USSs' intents under the F3548 priority rule. ``after_seq``: only the
+    volumes written after that change (the rest were checked before the lock)."""
     frame = ctx.view.base_airspace.frame
     areas, area = conflict_query(ctx, contract) if query is None else query
     kinds = [VolumeKind.CONTRACT.value, VolumeKind.OFF_NOMINAL.value]
     found: set[str] = set()
-    for k, rec in uow.airspace_changes.volumes_meeting_each(areas, kinds, exclude_operation=op_id):
+    meeting = uow.airspace_changes.volumes_meeting_each(
+        areas, kinds, exclude_operation=op_id, after_seq=after_seq
+    )
+    for k, rec in meeting:
         if str(rec.operation_id) not in found and contract.ovs[k].intersects(
             operational_volume(rec, frame, with_ellipses=False)
         ):
             found.add(str(rec.operation_id))
-    if uow.foreign_intents.overlapping(area, contract.time_start, contract.time_end):  # one query first
+    if foreign and uow.foreign_intents.overlapping(area, contract.time_start, contract.time_end):
         op = uow.operations.get(op_id)  # other USSs' intents, under the F3548 priority rule (issue 5)
         priority = op.priority if op is not None else 0
         allow_same = ctx.settings.uss.allow_same_priority_conflicts
@@ -226,6 +232,9 @@ def generate_contract(
         frame = ctx.view.base_airspace.frame  # the contract's local frame: its records and query, unlocked
         query = conflict_query(ctx, result.contract)
         records = contract_records(operation_id, result.contract, frame)
+        with ctx.uow() as uow:  # the committed volumes up to change ``seen``, before the lock
+            seen = uow.state.peek().seq
+            early = find_conflicts(uow, ctx, operation_id, result.contract, query, foreign=False)
         with ctx.locked() as uow:
             op = uow.operations.get(operation_id, for_update=True)
             if not commit.pending(op):
@@ -242,7 +251,9 @@ def generate_contract(
                 continue  # simulate the stored route (or re-plan a stale one)
             uow.operations.set_stage(operation_id, JobStage.COMMITTING, 90)
             t0 = time.perf_counter()
-            conflicts = find_conflicts(uow, ctx, operation_id, result.contract, query)
+            # under the lock only what was written since ``seen`` (sequence numbers grow in commit order)
+            late = find_conflicts(uow, ctx, operation_id, result.contract, query, after_seq=seen)
+            conflicts = sorted(set(early) | set(late))
             violations = commit.prove(uow, ctx, op, result.contract, version)
             ctx.metrics.job_stage(JobStage.COMMITTING.value, time.perf_counter() - t0)
             if not conflicts and not violations:
