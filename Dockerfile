@@ -7,6 +7,8 @@ WORKDIR /srv/uam
 COPY pyproject.toml ./
 COPY app ./app
 RUN pip install --no-cache-dir -e .
+# compile the planner's numba kernels into the image's cache, so that no container compiles them at start
+RUN python -c "from app.domain.planning.warmup import warm_kernels; assert warm_kernels()"
 COPY alembic.ini ./
 COPY migrations ./migrations
 COPY scenarios ./scenarios
