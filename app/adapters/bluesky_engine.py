@@ -199,6 +199,7 @@ class Engine:
         rngs = [job_rng(j.settings) for j in jobs]
         legs = [build_routes(self, job, int(offsets[j]), sizes[j]) for j, job in enumerate(jobs)]
         fleet = Fleet(jobs, legs, sizes)
+        bluesky_lean.use_fleet(bs, fleet)  # waypoint switching from the fleet's route tables
         states = [initial_fleet(job, rng) for job, rng in zip(jobs, rngs, strict=True)]
         fleet.teleport(
             self, [(job, j, np.arange(offsets[j], offsets[j + 1]), states[j]) for j, job in enumerate(jobs)]

@@ -17,13 +17,16 @@ from typing import Any
 
 import numpy as np
 
+from app.adapters.bluesky_passing import PASSING_KEYS, plain_route
 from app.domain.contracts.simulation import ARRIVED, FleetState, SimulationJob
 
-LEG_KEYS = ("lat", "lon", "leg_qdr", "next_qdr", "xtoalt", "toalt", "torta", "xtorta")
+ROUTE_KEYS = ("lat", "lon", "leg_qdr", "next_qdr", "xtoalt", "toalt", "torta", "xtorta", *PASSING_KEYS)
 
 
 def build_routes(engine: Any, job: SimulationJob, first: int, n: int) -> dict[str, np.ndarray]:
-    """Route waypoints 1..n-1 of the job on aircraft ``first .. first + n - 1``; per-leg guidance data.
+    """Route waypoints 1..n-1 of the job on aircraft ``first .. first + n - 1``; per-leg guidance data
+    (:data:`ROUTE_KEYS`, one row per route waypoint) and whether the route is plain
+    (:func:`~app.adapters.bluesky_passing.plain_route`).
 
     Built once on the first aircraft with ``Route.addwpt`` (~0.17 ms per waypoint) and copied to the
     others.
@@ -58,6 +61,8 @@ def build_routes(engine: Any, job: SimulationJob, first: int, n: int) -> dict[st
         "toalt": np.asarray(tmpl.wptoalt, dtype=float),
         "torta": np.asarray(tmpl.wptorta, dtype=float),
         "xtorta": np.asarray(tmpl.wpxtorta, dtype=float),
+        **{key: np.asarray(getattr(tmpl, "wp" + key)) for key in PASSING_KEYS},
+        "plain": np.array(plain_route(tmpl)),
     }
 
 
@@ -78,10 +83,10 @@ class Fleet:
     ):
         nwp = np.array([len(leg["lat"]) for leg in legs], dtype=np.int64)
         for leg in legs:
-            if any(len(leg[k]) != len(leg["lat"]) for k in LEG_KEYS):  # pragma: no cover - BlueSky contract
+            if any(len(leg[k]) != len(leg["lat"]) for k in ROUTE_KEYS):  # pragma: no cover - BlueSky contract
                 raise ValueError("route tables of unequal lengths")
         self.legs = legs
-        self.w = {k: np.concatenate([leg[k] for leg in legs]) for k in LEG_KEYS}
+        self.w = {k: np.concatenate([leg[k] for leg in legs]) for k in ROUTE_KEYS}
         wbase = np.concatenate([[0], np.cumsum(nwp)[:-1]]).astype(np.int64)
         self.first = np.concatenate([first_index(leg["lat"], leg["lon"]) for leg in legs])
         job = np.repeat(np.arange(len(jobs)), sizes)
@@ -92,10 +97,11 @@ class Fleet:
         end = np.array([j.waypoints_lonlat[-1] for j in jobs], dtype=float).reshape(-1, 2)
         self.end_lon, self.end_lat = end[job, 0], end[job, 1]
         self.cohort = np.ones(len(job), dtype=np.int64)
+        self.plain = np.array([bool(leg["plain"]) for leg in legs], dtype=bool)[job]  # per aircraft
 
     def drop(self, idx: np.ndarray) -> None:
         """Forget aircraft ``idx`` (deleted from BlueSky)."""
-        for name in ("job", "wbase", "nwp", "k", "end_lon", "end_lat", "cohort"):
+        for name in ("job", "wbase", "nwp", "k", "end_lon", "end_lat", "cohort", "plain"):
             setattr(self, name, np.delete(getattr(self, name), idx))
 
     def active(self, traf: Any, offsets: np.ndarray) -> np.ndarray:

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from app.adapters.bluesky_passing import passing_check
+
 MIRRORED_VERSION = "1.1.1"
 MEMOISED = ("vatmos", "vvsound", "vtas2cas", "vtas2mach", "vcas2tas", "vcasormach2tas")
 
@@ -84,9 +86,11 @@ def memo_last(fn: Any) -> Any:
     return memo
 
 
-def autopilot_update(ap: Any, bs: Any) -> None:
+def autopilot_update(ap: Any, bs: Any, fleet: Any = None) -> None:
     """``Autopilot.update`` of BlueSky 1.1.1 (LNAV, VNAV guidance, speed selection) on autopilot
-    ``ap``, skipping the look-ahead whose masks are all False (module docstring)."""
+    ``ap``, skipping the look-ahead whose masks are all False (module docstring); with the run's
+    ``fleet`` (:class:`~app.adapters.bluesky_fleet.Fleet`), its waypoint switching is vectorised
+    (:func:`~app.adapters.bluesky_passing.passing_check`)."""
     from bluesky.tools import geo
     from bluesky.tools.aero import nm, vcas2tas, vcasormach2tas
     from bluesky.tools.misc import degto180
@@ -97,7 +101,10 @@ def autopilot_update(ap: Any, bs: Any) -> None:
     qdr, distinnm = geo.qdrdist(traf.lat, traf.lon, actwp.lat, actwp.lon)
     ap.qdr2wp = qdr
     ap.dist2wp = distinnm * nm
-    ap.wppassingcheck(qdr, ap.dist2wp)
+    if fleet is None:
+        ap.wppassingcheck(qdr, ap.dist2wp)
+    else:
+        passing_check(ap, bs, fleet, qdr, ap.dist2wp)
 
     startdescorclimb = (actwp.nextaltco >= -0.1) * np.logical_or(
         (traf.alt > actwp.nextaltco)
@@ -230,4 +237,16 @@ def install(bs: Any) -> bool:
     perf = getproxied(bs.traf.perf)
     if type(perf) is OpenAP:
         bs.traf.perf.__dict__["limits"] = partial(rotor_limits, perf, perf.limits)
+    return True
+
+
+def use_fleet(bs: Any, fleet: Any) -> bool:
+    """Vectorise the lean autopilot's waypoint switching with the run's route tables (``fleet``, a
+    :class:`~app.adapters.bluesky_fleet.Fleet` aligned with the traffic; after :func:`install`)."""
+    from bluesky.core.entity import getproxied
+
+    update = bs.traf.ap.__dict__.get("update")
+    if not isinstance(update, partial) or update.func is not autopilot_update:
+        return False
+    bs.traf.ap.__dict__["update"] = partial(autopilot_update, getproxied(bs.traf.ap), bs, fleet)
     return True
