@@ -106,19 +106,26 @@ def autopilot_update(ap: Any, bs: Any, fleet: Any = None) -> None:
     else:
         passing_check(ap, bs, fleet, qdr, ap.dist2wp)
 
-    startdescorclimb = (actwp.nextaltco >= -0.1) * np.logical_or(
-        (traf.alt > actwp.nextaltco)
-        * np.logical_or((ap.dist2wp < ap.dist2vs + actwp.turndist), (np.logical_not(ap.swtod))),
-        traf.alt < actwp.nextaltco,
-    )
-    ap.swvnavvs = traf.swvnav * np.where(
-        traf.swlnav, startdescorclimb, ap.dist2wp <= np.maximum(0.1 * nm, actwp.turndist)
-    )
-    ap.vnavvs = np.where(ap.swvnavvs, actwp.vs, ap.vnavvs)
-    selvs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
-    ap.vs = np.where(ap.swvnavvs, ap.vnavvs, selvs)
-    ap.alt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
-    traf.selalt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
+    if _vnav_off(traf, ap):  # no VNAV anywhere: every mask below is False, the selections unchanged
+        ap.swvnavvs = np.zeros(traf.ntraf, dtype=bool)
+        ap.vnavvs = ap.vnavvs.copy()
+        ap.vs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
+        ap.alt = traf.selalt.copy()
+        traf.selalt = traf.selalt.copy()
+    else:
+        startdescorclimb = (actwp.nextaltco >= -0.1) * np.logical_or(
+            (traf.alt > actwp.nextaltco)
+            * np.logical_or((ap.dist2wp < ap.dist2vs + actwp.turndist), (np.logical_not(ap.swtod))),
+            traf.alt < actwp.nextaltco,
+        )
+        ap.swvnavvs = traf.swvnav * np.where(
+            traf.swlnav, startdescorclimb, ap.dist2wp <= np.maximum(0.1 * nm, actwp.turndist)
+        )
+        ap.vnavvs = np.where(ap.swvnavvs, actwp.vs, ap.vnavvs)
+        selvs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
+        ap.vs = np.where(ap.swvnavvs, ap.vnavvs, selvs)
+        ap.alt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
+        traf.selalt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
     ap.trk = np.where(traf.swlnav, ap.qdr2wp, ap.trk)
 
     vnav_on = traf.swvnavspd * traf.swvnav * traf.swlnav
@@ -159,35 +166,57 @@ def autopilot_update(ap: Any, bs: Any, fleet: Any = None) -> None:
         useturnspd = np.zeros(traf.ntraf, dtype=bool)
     actwp.turntonextwp = traf.swlnav * np.logical_or(actwp.turntonextwp, useturnspd)
 
-    oncurrentleg = abs(degto180(traf.trk - qdr)) < 2.0
-    inoldturn = (actwp.oldturnspd > 0.0) * np.logical_not(oncurrentleg)
-    actwp.oldturnspd = np.where(oncurrentleg * (actwp.oldturnspd > 0.0), -998.0, actwp.oldturnspd)
+    # Old-turn speeds: the on-leg test only where an old turn speed is set (elsewhere it is masked).
+    old = actwp.oldturnspd > 0.0
+    io = np.flatnonzero(old)
+    oncurrentleg_io = abs(degto180(traf.trk[io] - qdr[io])) < 2.0
+    inoldturn = np.zeros(traf.ntraf, dtype=bool)
+    inoldturn[io] = np.logical_not(oncurrentleg_io)
+    oldturnspd = actwp.oldturnspd.copy()
+    oldturnspd[io[oncurrentleg_io]] = -998.0
+    actwp.oldturnspd = oldturnspd
     actwp.turnfromlastwp = np.logical_and(actwp.turnfromlastwp, inoldturn)
-    traf.selspd = np.where(
-        useturnspd,
-        actwp.nextturnspd,
-        np.where(
-            usenextspdcon,
-            actwp.nextspd,
-            np.where((actwp.spdcon >= 0) * traf.swvnavspd, actwp.spd, traf.selspd),
-        ),
-    )
-    traf.selspd = np.where(
-        np.logical_and(
-            inoldturn * (actwp.oldturnspd > 0.0) * traf.swvnavspd * traf.swvnav * traf.swlnav,
-            np.logical_not(useturnspd),
-        ),
-        actwp.oldturnspd,
-        traf.selspd,
-    )
+    if traf.swvnavspd.any() or useturnspd.any() or usenextspdcon.any():
+        traf.selspd = np.where(
+            useturnspd,
+            actwp.nextturnspd,
+            np.where(
+                usenextspdcon,
+                actwp.nextspd,
+                np.where((actwp.spdcon >= 0) * traf.swvnavspd, actwp.spd, traf.selspd),
+            ),
+        )
+        traf.selspd = np.where(
+            np.logical_and(
+                inoldturn * (actwp.oldturnspd > 0.0) * traf.swvnavspd * traf.swvnav * traf.swlnav,
+                np.logical_not(useturnspd),
+            ),
+            actwp.oldturnspd,
+            traf.selspd,
+        )
+    else:  # no VNAV speed, no turn or constraint speed: every mask above is False
+        traf.selspd = traf.selspd.copy()
     oldinturn = ap.inturn
     ap.inturn = np.logical_or(useturnspd, inoldturn)
-    justexitedturn = np.logical_and(oldinturn, np.logical_not(ap.inturn))
-    usecruisespd = np.logical_and.reduce(
-        (ap.cruisespd > 0, actwp.spd < 0, np.logical_not(usenextspdcon), justexitedturn)
-    )
-    traf.selspd = np.where(usecruisespd, ap.cruisespd, traf.selspd)
+    if (ap.cruisespd > 0).any():  # else no aircraft has a cruise speed to resume
+        justexitedturn = np.logical_and(oldinturn, np.logical_not(ap.inturn))
+        usecruisespd = np.logical_and.reduce(
+            (ap.cruisespd > 0, actwp.spd < 0, np.logical_not(usenextspdcon), justexitedturn)
+        )
+        traf.selspd = np.where(usecruisespd, ap.cruisespd, traf.selspd)
     ap.tas = vcasormach2tas(traf.selspd, traf.alt)
+
+
+def _vnav_off(traf: Any, ap: Any) -> bool:
+    """No aircraft in VNAV (BlueSky's masks of the VNAV profile all False) and the arrays that
+    ``np.where`` would combine of one float dtype (so a copy is the same array)."""
+    return (
+        traf.swvnav.dtype == bool
+        and not traf.swvnav.any()
+        and ap.vnavvs.dtype == traf.actwp.vs.dtype == np.float64
+        and traf.selalt.dtype == traf.actwp.nextaltco.dtype == np.float64
+        and traf.selvs.dtype == ap.vsdef.dtype == np.float64
+    )
 
 
 def rotor_limits(perf: Any, original: Any, intent_v_tas: Any, intent_vs: Any, intent_h: Any, ax: Any) -> Any:

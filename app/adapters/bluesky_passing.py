@@ -1,7 +1,8 @@
 """BlueSky 1.1.1's waypoint switching (``Autopilot.wppassingcheck``) for all aircraft at once, bit for bit.
 
 BlueSky finds the aircraft that reached their active waypoint with a vectorised test
-(``ActiveWaypoint.reached``) and then, in a Python loop, one aircraft at a time, fetches the next
+(``ActiveWaypoint.reached``, here :func:`reached_waypoint`: the same with one bearing test only where it
+is not masked) and then, in a Python loop, one aircraft at a time, fetches the next
 waypoint from the aircraft's route (``Route.getnextwp`` and ``getnextturnwp``), computes the bearing and
 distance to it (``geo.qdrdist`` on scalars), its fly-by turn (``ActiveWaypoint.calcturn``) and the VNAV
 profile (``Autopilot.ComputeVNAV``): ~0.1 ms per switching aircraft, ~8 % of a run of 32 metro contracts.
@@ -54,7 +55,7 @@ def passing_check(ap: Any, bs: Any, fleet: Any, qdr: np.ndarray, dist: np.ndarra
 
     traf = bs.traf
     actwp = traf.actwp
-    reached = actwp.reached(qdr, dist)
+    reached = reached_waypoint(bs, qdr, dist, degto180)
     ap.idxreached = reached
     if len(reached):
         routes = ap.route
@@ -88,6 +89,21 @@ def passing_check(ap: Any, bs: Any, fleet: Any, qdr: np.ndarray, dist: np.ndarra
                 + ap.route[iac].wpxtorta[iwp]
             )
             ap.setspeedforRTA(iac, actwp.torta[iac], dist2go4rta)
+
+
+def reached_waypoint(bs: Any, qdr: np.ndarray, dist: np.ndarray, degto180: Any) -> np.ndarray:
+    """``ActiveWaypoint.reached(qdr, dist)`` of BlueSky 1.1.1: the indices of the aircraft that reached
+    their active waypoint. The "flying away within 4 s of it" bearing test only where the aircraft is
+    within 4 s of it (BlueSky masks it elsewhere)."""
+    traf = bs.traf
+    actwp = traf.actwp
+    actwp.turndist = np.logical_or(actwp.flyby, actwp.flyturn) * actwp.turndist
+    close2wp = dist / (np.maximum(0.0001, np.abs(traf.gs))) < 4.0
+    near = np.flatnonzero(close2wp)
+    tooclose2turn = np.zeros(len(close2wp), dtype=bool)
+    tooclose2turn[near] = np.abs(degto180(traf.trk[near] % 360.0 - qdr[near] % 360.0)) > 90.0
+    awayorpassed = np.logical_or(tooclose2turn, np.abs(degto180(qdr - actwp.curlegdir)) > 90.0)
+    return np.where(traf.swlnav * np.logical_or(awayorpassed, dist < actwp.turndist))[0]
 
 
 def _switch(
