@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from app.adapters import bluesky_lean
+from app.adapters import bluesky_kinematics, bluesky_lean
 from app.adapters.bluesky_fleet import Fleet, Recorder, build_routes
 from app.adapters.fast_local import FastLocal
 from app.domain.contracts.reinjection import initial_fleet, job_rng, reinject, schedule_speeds
@@ -158,6 +158,7 @@ class Engine:
         # The same autopilot and performance limits with the work our fleets mask away skipped
         # (identical traces; app.adapters.bluesky_lean).
         bluesky_lean.install(bs)
+        bluesky_kinematics.install(bs)  # level flight's vertical work skipped (identical traces)
         # ADS-B reports (copies of 8 state arrays every step) are read only by conflict detection, which
         # is BlueSky's base class here (no detection, no resolution): skipped, identical traces. The
         # ADS-B model is a replaceable entity: its proxy holds the method that traf.update() calls.

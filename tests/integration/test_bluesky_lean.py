@@ -13,7 +13,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from app.adapters import bluesky_lean, bluesky_passing
+from app.adapters import bluesky_kinematics, bluesky_lean, bluesky_passing
 from app.adapters.bluesky import default_cache_dir
 from app.adapters.bluesky_engine import Engine, Payload
 from app.domain.contracts.simulation import MonteCarloSettings, SimulationJob
@@ -47,6 +47,7 @@ def test_lean_steps_fly_the_same_traces_as_bluesky(monkeypatch: pytest.MonkeyPat
     lean = engine.simulate(_jobs())
     assert isinstance(engine.bs.traf.ap.update, bluesky_lean.partial)  # they were in place
     assert isinstance(engine.bs.traf.perf.limits, bluesky_lean.partial)
+    assert isinstance(engine.bs.traf.update_airspeed, bluesky_kinematics.partial)
     assert bluesky_passing.STATS["vectorised"] > before["vectorised"]
     assert bluesky_passing.STATS["fallback"] == before["fallback"]  # every step switched by the lean code
     assert sum(switched) > 0  # aircraft did switch waypoints there
@@ -66,6 +67,9 @@ def test_lean_steps_fly_the_same_traces_as_bluesky(monkeypatch: pytest.MonkeyPat
             if fn is not None and hasattr(fn, "__wrapped__"):
                 monkeypatch.setattr(module, name, fn.__wrapped__)
     monkeypatch.setattr(bluesky_lean, "install", lambda bs: False)
+    monkeypatch.setattr(bluesky_kinematics, "install", lambda bs: False)
+    for name in ("update_airspeed", "update_groundspeed", "update_pos"):
+        monkeypatch.delitem(engine.bs.traf.__dict__, name)
     from bluesky.core.entity import getproxied
 
     bs = engine.bs
@@ -74,6 +78,7 @@ def test_lean_steps_fly_the_same_traces_as_bluesky(monkeypatch: pytest.MonkeyPat
     plain = engine.simulate(_jobs())
     assert not isinstance(bs.traf.ap.update, bluesky_lean.partial)
     assert not isinstance(bs.traf.perf.limits, bluesky_lean.partial)
+    assert not isinstance(bs.traf.update_airspeed, bluesky_kinematics.partial)
 
     assert len(lean) == len(plain) == len(handed) == 4
     for a, b, c in zip(lean, plain, handed, strict=True):
