@@ -36,13 +36,13 @@ def build_routes(engine: Any, job: SimulationJob, first: int, n: int) -> dict[st
     name = engine.bs.traf.id[first]
     for lon, lat in job.waypoints_lonlat[1:]:
         tmpl.addwpt(first, name, engine.Route.wplatlon, float(lat), float(lon), -999.0, -999.0)
-    skip = {"acid"}
-    for i in range(first + 1, first + n):
-        r = routes[i]
-        for key, val in vars(tmpl).items():
-            if key in skip:
-                continue
-            setattr(r, key, list(val) if isinstance(val, list) else val)
+    shared = {key: val for key, val in vars(tmpl).items() if key != "acid"}
+    lists = [key for key, val in shared.items() if isinstance(val, list)]
+    for i in range(first + 1, first + n):  # its own lists, the template's other values
+        own = dict(shared)
+        for key in lists:
+            own[key] = list(shared[key])
+        routes[i].__dict__.update(own)
     wlat = np.asarray(tmpl.wplat, dtype=float)
     wlon = np.asarray(tmpl.wplon, dtype=float)
     nwp = len(wlat)

@@ -105,8 +105,7 @@ def reinject(
     if s.reinjection == "resample":
         return resample(job, state, rng, n_new)
     delta = schedule_shift(job, state, time_s)
-    groups = np.unique(state.active)
-    counts = np.array([(state.active == g).sum() for g in groups])
+    groups, counts = np.unique(state.active, return_counts=True)
     alloc = allocate(counts, n_new)
     xy_out, act_out = [], []
     last = job.waypoints_xy[-1]
