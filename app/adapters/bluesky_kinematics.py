@@ -9,7 +9,8 @@ speeds and the vertical acceleration are zero, and the new altitude is the autop
 test that (four array comparisons) and set those arrays directly; otherwise, and for every horizontal
 quantity, they evaluate BlueSky's expressions unchanged. :func:`update_groundspeed` is BlueSky's without
 the accumulated propulsive work (``Traffic.work``, an energy tally nothing in a run reads: it is not in
-any trace; like the display trails, left unupdated).
+any trace; like the display trails, left unupdated). :func:`aporasas_update` hands the autopilot's
+commands on when no conflict resolution is active (BlueSky's masks all False).
 
 :func:`install` puts them on the traffic object after every reset, only on the BlueSky version they
 mirror. Units: BlueSky's (m, m/s, degrees, s).
@@ -100,9 +101,33 @@ def update_pos(traf: Any, bs: Any) -> None:
     traf.distflown += traf.gs * simdt
 
 
+def aporasas_update(pilot: Any, bs: Any, original: Any) -> None:
+    """``APorASAS.update`` (the commands to follow: autopilot's or conflict resolution's): without wind
+    and with no resolution channel active anywhere, the autopilot's (BlueSky's ``np.where`` of all-False
+    masks: the same values), else ``original``."""
+    traf = bs.traf
+    cr, ap = traf.cr, traf.ap
+    if (
+        traf.wind.winddim > 0
+        or cr.hdgactive.any()
+        or cr.tasactive.any()
+        or cr.altactive.any()
+        or cr.vsactive.any()
+        or any(getattr(cr, k).dtype != getattr(ap, k).dtype for k in ("trk", "tas", "alt", "vs"))
+    ):
+        original()
+        return
+    pilot.trk = ap.trk.copy()
+    pilot.tas = ap.tas.copy()
+    pilot.alt = ap.alt.copy()
+    pilot.vs = np.abs(ap.vs)
+    pilot.hdg = pilot.trk % 360.0
+
+
 def install(bs: Any) -> bool:
     """Put the kinematics in place on this process's traffic (after every reset; BlueSky 1.1.1 only)."""
     from bluesky.core.entity import getproxied
+    from bluesky.traffic.aporasas import APorASAS
     from bluesky.traffic.traffic import Traffic
 
     from app.adapters.bluesky_lean import supported
@@ -114,4 +139,7 @@ def install(bs: Any) -> bool:
     original = partial(Traffic.update_groundspeed, traf)
     traf.__dict__["update_groundspeed"] = partial(update_groundspeed, traf, bs, original)
     traf.__dict__["update_pos"] = partial(update_pos, traf, bs)
+    pilot = traf.aporasas
+    if type(pilot) is APorASAS:
+        pilot.__dict__["update"] = partial(aporasas_update, pilot, bs, partial(APorASAS.update, pilot))
     return True

@@ -48,6 +48,7 @@ def test_lean_steps_fly_the_same_traces_as_bluesky(monkeypatch: pytest.MonkeyPat
     assert isinstance(engine.bs.traf.ap.update, bluesky_lean.partial)  # they were in place
     assert isinstance(engine.bs.traf.perf.limits, bluesky_lean.partial)
     assert isinstance(engine.bs.traf.update_airspeed, bluesky_kinematics.partial)
+    assert isinstance(engine.bs.traf.aporasas.update, bluesky_kinematics.partial)
     assert bluesky_passing.STATS["vectorised"] > before["vectorised"]
     assert bluesky_passing.STATS["fallback"] == before["fallback"]  # every step switched by the lean code
     assert sum(switched) > 0  # aircraft did switch waypoints there
@@ -70,6 +71,7 @@ def test_lean_steps_fly_the_same_traces_as_bluesky(monkeypatch: pytest.MonkeyPat
     monkeypatch.setattr(bluesky_kinematics, "install", lambda bs: False)
     for name in ("update_airspeed", "update_groundspeed", "update_pos"):
         monkeypatch.delitem(engine.bs.traf.__dict__, name)
+    monkeypatch.delitem(engine.bs.traf.aporasas.__dict__, "update")
     from bluesky.core.entity import getproxied
 
     bs = engine.bs
@@ -79,6 +81,7 @@ def test_lean_steps_fly_the_same_traces_as_bluesky(monkeypatch: pytest.MonkeyPat
     assert not isinstance(bs.traf.ap.update, bluesky_lean.partial)
     assert not isinstance(bs.traf.perf.limits, bluesky_lean.partial)
     assert not isinstance(bs.traf.update_airspeed, bluesky_kinematics.partial)
+    assert not isinstance(bs.traf.aporasas.update, bluesky_kinematics.partial)
 
     assert len(lean) == len(plain) == len(handed) == 4
     for a, b, c in zip(lean, plain, handed, strict=True):
