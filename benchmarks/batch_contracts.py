@@ -11,7 +11,10 @@ their corridors; then the service's contract of each (``MC_*`` / ``PLANNING_*`` 
 
 * **unbatched**: one contract after another, each flown alone (the worker with ``WORKER_BATCH_SIZE=1``);
 * **batched**, for each ``--batch`` B: ``2 x B`` threads (the worker's concurrency) through the worker's
-  :class:`~app.adapters.batching.BatchingSimulator` (B contracts per BlueSky run).
+  :class:`~app.adapters.batching.BatchingSimulator` (B contracts per BlueSky run). The threads are
+  warmed first (one frame conversion each way on each, as the worker's long-lived job threads are:
+  pyproj builds its transformers per thread on first use, ~11 ms each way); ``--cold-threads``
+  measures fresh threads instead.
 
 Each row gives wall time and contracts/s (simulation and fitting, no database: one worker, its
 BlueSky process beside it), the CPU seconds of the BlueSky process and of this one (fitting, clipping,
@@ -113,6 +116,20 @@ def plan_flights(airspace, st, contracts: int, seed: int):
     return flights, band
 
 
+def warm_threads(pool: ThreadPoolExecutor, threads: int, frame) -> None:
+    """Run one frame conversion each way on every thread of ``pool`` (``threads`` of them), as the
+    worker's long-lived job threads have: pyproj builds a transformer per thread on first use (~11 ms
+    each way), which a fresh pool would otherwise pay inside the measurement (~1.4 s for 64 threads)."""
+    gate = threading.Barrier(threads)
+
+    def warm(_: int) -> None:
+        gate.wait()
+        frame.to_local(frame.lon0, frame.lat0)
+        frame.to_wgs84(0.0, 0.0)
+
+    list(pool.map(warm, range(threads)))
+
+
 def measure(args) -> dict:
     """Every row of the table (module docstring) for this process's ``app``, as plain data."""
     from app.adapters.batching import BatchingSimulator
@@ -166,10 +183,12 @@ def measure(args) -> dict:
         )
         for b in args.batch:
             batching = BatchingSimulator(bluesky, max_batch=b, window_s=st.worker.batch_window_s)
-            t0, c0 = time.perf_counter(), time.process_time()
             with ThreadPoolExecutor(2 * b) as pool:
+                if not args.cold_threads:
+                    warm_threads(pool, 2 * b, airspace.frame)
+                t0, c0 = time.perf_counter(), time.process_time()
                 batched = list(pool.map(lambda k, sim=batching: make(sim, k), range(n)))
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             batching.close()
             runs.append(
                 (
@@ -321,6 +340,11 @@ def main() -> int:
     )
     ap.add_argument("--code", type=Path, default=None, help="also measure the app package of this checkout")
     ap.add_argument("--json", action="store_true", help="print the measurement as JSON (for --code)")
+    ap.add_argument(
+        "--cold-threads",
+        action="store_true",
+        help="batched rows on fresh threads (each pays its pyproj transformers inside the measurement)",
+    )
     args = ap.parse_args()
     results = [measure(args)]
     if args.json:
@@ -339,6 +363,7 @@ def main() -> int:
             str(airspace_path(args.airspace)),
             "--batch",
             *map(str, args.batch),
+            *(["--cold-threads"] if args.cold_threads else []),
         ]
         env = {
             **os.environ,
