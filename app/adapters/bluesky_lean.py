@@ -8,7 +8,11 @@ is kept with the same numpy operations in the same order, so every trace stays i
 * :func:`autopilot_update` (``Autopilot.update``): the turn-speed and next-speed-constraint look-ahead
   (two speed conversions, two acceleration distances and a bearing/distance to the next turn) only
   when some aircraft can use them (VNAV speed, VNAV and LNAV on, and a turn waypoint or speed
-  constraint ahead); otherwise their masks are all False and the selected speed is unchanged;
+  constraint ahead); otherwise their masks are all False and the selected speed is unchanged. Likewise
+  the VNAV profile while no aircraft is in VNAV, the speed selections while no aircraft has a VNAV,
+  turn or constraint speed, the cruise-speed resumption while none has a cruise speed, and the
+  "back on the leg" test only for aircraft with an old turn speed. With the run's route tables
+  (:func:`use_fleet`) its waypoint switching is vectorised (:mod:`app.adapters.bluesky_passing`);
 * :func:`memo_last` (the atmosphere and airspeed conversions of :data:`MEMOISED`, pure functions of
   altitude and speed arrays): the last result is reused while the arguments are the same bit for bit
   (our fleets fly level at steady speeds: ~90 % of the calls), returned as fresh copies;
@@ -16,7 +20,8 @@ is kept with the same numpy operations in the same order, so every trace stays i
   fixed-wing CAS/Mach envelope of every aircraft with the rotor clipping, so only the latter is done.
 
 :func:`install` puts them in place (after every ``bs.sim.reset()``; :func:`install_atmosphere` once per
-process) only on the BlueSky version they mirror.
+process) only on the BlueSky version they mirror. The kinematics and the command selection have their
+own module (:mod:`app.adapters.bluesky_kinematics`).
 """
 
 from __future__ import annotations
