@@ -8,7 +8,11 @@ is kept with the same numpy operations in the same order, so every trace stays i
 * :func:`autopilot_update` (``Autopilot.update``): the turn-speed and next-speed-constraint look-ahead
   (two speed conversions, two acceleration distances and a bearing/distance to the next turn) only
   when some aircraft can use them (VNAV speed, VNAV and LNAV on, and a turn waypoint or speed
-  constraint ahead); otherwise their masks are all False and the selected speed is unchanged;
+  constraint ahead); otherwise their masks are all False and the selected speed is unchanged. Likewise
+  the VNAV profile while no aircraft is in VNAV, the speed selections while no aircraft has a VNAV,
+  turn or constraint speed, the cruise-speed resumption while none has a cruise speed, and the
+  "back on the leg" test only for aircraft with an old turn speed. With the run's route tables
+  (:func:`use_fleet`) its waypoint switching is vectorised (:mod:`app.adapters.bluesky_passing`);
 * :func:`memo_last` (the atmosphere and airspeed conversions of :data:`MEMOISED`, pure functions of
   altitude and speed arrays): the last result is reused while the arguments are the same bit for bit
   (our fleets fly level at steady speeds: ~90 % of the calls), returned as fresh copies;
@@ -16,7 +20,8 @@ is kept with the same numpy operations in the same order, so every trace stays i
   fixed-wing CAS/Mach envelope of every aircraft with the rotor clipping, so only the latter is done.
 
 :func:`install` puts them in place (after every ``bs.sim.reset()``; :func:`install_atmosphere` once per
-process) only on the BlueSky version they mirror.
+process) only on the BlueSky version they mirror. The kinematics and the command selection have their
+own module (:mod:`app.adapters.bluesky_kinematics`).
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+
+from app.adapters.bluesky_passing import passing_check
 
 MIRRORED_VERSION = "1.1.1"
 MEMOISED = ("vatmos", "vvsound", "vtas2cas", "vtas2mach", "vcas2tas", "vcasormach2tas")
@@ -84,9 +91,11 @@ def memo_last(fn: Any) -> Any:
     return memo
 
 
-def autopilot_update(ap: Any, bs: Any) -> None:
+def autopilot_update(ap: Any, bs: Any, fleet: Any = None) -> None:
     """``Autopilot.update`` of BlueSky 1.1.1 (LNAV, VNAV guidance, speed selection) on autopilot
-    ``ap``, skipping the look-ahead whose masks are all False (module docstring)."""
+    ``ap``, skipping the look-ahead whose masks are all False (module docstring); with the run's
+    ``fleet`` (:class:`~app.adapters.bluesky_fleet.Fleet`), its waypoint switching is vectorised
+    (:func:`~app.adapters.bluesky_passing.passing_check`)."""
     from bluesky.tools import geo
     from bluesky.tools.aero import nm, vcas2tas, vcasormach2tas
     from bluesky.tools.misc import degto180
@@ -97,21 +106,31 @@ def autopilot_update(ap: Any, bs: Any) -> None:
     qdr, distinnm = geo.qdrdist(traf.lat, traf.lon, actwp.lat, actwp.lon)
     ap.qdr2wp = qdr
     ap.dist2wp = distinnm * nm
-    ap.wppassingcheck(qdr, ap.dist2wp)
+    if fleet is None:
+        ap.wppassingcheck(qdr, ap.dist2wp)
+    else:
+        passing_check(ap, bs, fleet, qdr, ap.dist2wp)
 
-    startdescorclimb = (actwp.nextaltco >= -0.1) * np.logical_or(
-        (traf.alt > actwp.nextaltco)
-        * np.logical_or((ap.dist2wp < ap.dist2vs + actwp.turndist), (np.logical_not(ap.swtod))),
-        traf.alt < actwp.nextaltco,
-    )
-    ap.swvnavvs = traf.swvnav * np.where(
-        traf.swlnav, startdescorclimb, ap.dist2wp <= np.maximum(0.1 * nm, actwp.turndist)
-    )
-    ap.vnavvs = np.where(ap.swvnavvs, actwp.vs, ap.vnavvs)
-    selvs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
-    ap.vs = np.where(ap.swvnavvs, ap.vnavvs, selvs)
-    ap.alt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
-    traf.selalt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
+    if _vnav_off(traf, ap):  # no VNAV anywhere: every mask below is False, the selections unchanged
+        ap.swvnavvs = np.zeros(traf.ntraf, dtype=bool)
+        ap.vnavvs = ap.vnavvs.copy()
+        ap.vs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
+        ap.alt = traf.selalt.copy()
+        traf.selalt = traf.selalt.copy()
+    else:
+        startdescorclimb = (actwp.nextaltco >= -0.1) * np.logical_or(
+            (traf.alt > actwp.nextaltco)
+            * np.logical_or((ap.dist2wp < ap.dist2vs + actwp.turndist), (np.logical_not(ap.swtod))),
+            traf.alt < actwp.nextaltco,
+        )
+        ap.swvnavvs = traf.swvnav * np.where(
+            traf.swlnav, startdescorclimb, ap.dist2wp <= np.maximum(0.1 * nm, actwp.turndist)
+        )
+        ap.vnavvs = np.where(ap.swvnavvs, actwp.vs, ap.vnavvs)
+        selvs = np.where(abs(traf.selvs) > 0.1, traf.selvs, ap.vsdef)
+        ap.vs = np.where(ap.swvnavvs, ap.vnavvs, selvs)
+        ap.alt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
+        traf.selalt = np.where(ap.swvnavvs, actwp.nextaltco, traf.selalt)
     ap.trk = np.where(traf.swlnav, ap.qdr2wp, ap.trk)
 
     vnav_on = traf.swvnavspd * traf.swvnav * traf.swlnav
@@ -152,35 +171,57 @@ def autopilot_update(ap: Any, bs: Any) -> None:
         useturnspd = np.zeros(traf.ntraf, dtype=bool)
     actwp.turntonextwp = traf.swlnav * np.logical_or(actwp.turntonextwp, useturnspd)
 
-    oncurrentleg = abs(degto180(traf.trk - qdr)) < 2.0
-    inoldturn = (actwp.oldturnspd > 0.0) * np.logical_not(oncurrentleg)
-    actwp.oldturnspd = np.where(oncurrentleg * (actwp.oldturnspd > 0.0), -998.0, actwp.oldturnspd)
+    # Old-turn speeds: the on-leg test only where an old turn speed is set (elsewhere it is masked).
+    old = actwp.oldturnspd > 0.0
+    io = np.flatnonzero(old)
+    oncurrentleg_io = abs(degto180(traf.trk[io] - qdr[io])) < 2.0
+    inoldturn = np.zeros(traf.ntraf, dtype=bool)
+    inoldturn[io] = np.logical_not(oncurrentleg_io)
+    oldturnspd = actwp.oldturnspd.copy()
+    oldturnspd[io[oncurrentleg_io]] = -998.0
+    actwp.oldturnspd = oldturnspd
     actwp.turnfromlastwp = np.logical_and(actwp.turnfromlastwp, inoldturn)
-    traf.selspd = np.where(
-        useturnspd,
-        actwp.nextturnspd,
-        np.where(
-            usenextspdcon,
-            actwp.nextspd,
-            np.where((actwp.spdcon >= 0) * traf.swvnavspd, actwp.spd, traf.selspd),
-        ),
-    )
-    traf.selspd = np.where(
-        np.logical_and(
-            inoldturn * (actwp.oldturnspd > 0.0) * traf.swvnavspd * traf.swvnav * traf.swlnav,
-            np.logical_not(useturnspd),
-        ),
-        actwp.oldturnspd,
-        traf.selspd,
-    )
+    if traf.swvnavspd.any() or useturnspd.any() or usenextspdcon.any():
+        traf.selspd = np.where(
+            useturnspd,
+            actwp.nextturnspd,
+            np.where(
+                usenextspdcon,
+                actwp.nextspd,
+                np.where((actwp.spdcon >= 0) * traf.swvnavspd, actwp.spd, traf.selspd),
+            ),
+        )
+        traf.selspd = np.where(
+            np.logical_and(
+                inoldturn * (actwp.oldturnspd > 0.0) * traf.swvnavspd * traf.swvnav * traf.swlnav,
+                np.logical_not(useturnspd),
+            ),
+            actwp.oldturnspd,
+            traf.selspd,
+        )
+    else:  # no VNAV speed, no turn or constraint speed: every mask above is False
+        traf.selspd = traf.selspd.copy()
     oldinturn = ap.inturn
     ap.inturn = np.logical_or(useturnspd, inoldturn)
-    justexitedturn = np.logical_and(oldinturn, np.logical_not(ap.inturn))
-    usecruisespd = np.logical_and.reduce(
-        (ap.cruisespd > 0, actwp.spd < 0, np.logical_not(usenextspdcon), justexitedturn)
-    )
-    traf.selspd = np.where(usecruisespd, ap.cruisespd, traf.selspd)
+    if (ap.cruisespd > 0).any():  # else no aircraft has a cruise speed to resume
+        justexitedturn = np.logical_and(oldinturn, np.logical_not(ap.inturn))
+        usecruisespd = np.logical_and.reduce(
+            (ap.cruisespd > 0, actwp.spd < 0, np.logical_not(usenextspdcon), justexitedturn)
+        )
+        traf.selspd = np.where(usecruisespd, ap.cruisespd, traf.selspd)
     ap.tas = vcasormach2tas(traf.selspd, traf.alt)
+
+
+def _vnav_off(traf: Any, ap: Any) -> bool:
+    """No aircraft in VNAV (BlueSky's masks of the VNAV profile all False) and the arrays that
+    ``np.where`` would combine of one float dtype (so a copy is the same array)."""
+    return (
+        traf.swvnav.dtype == bool
+        and not traf.swvnav.any()
+        and ap.vnavvs.dtype == traf.actwp.vs.dtype == np.float64
+        and traf.selalt.dtype == traf.actwp.nextaltco.dtype == np.float64
+        and traf.selvs.dtype == ap.vsdef.dtype == np.float64
+    )
 
 
 def rotor_limits(perf: Any, original: Any, intent_v_tas: Any, intent_vs: Any, intent_h: Any, ax: Any) -> Any:
@@ -230,4 +271,16 @@ def install(bs: Any) -> bool:
     perf = getproxied(bs.traf.perf)
     if type(perf) is OpenAP:
         bs.traf.perf.__dict__["limits"] = partial(rotor_limits, perf, perf.limits)
+    return True
+
+
+def use_fleet(bs: Any, fleet: Any) -> bool:
+    """Vectorise the lean autopilot's waypoint switching with the run's route tables (``fleet``, a
+    :class:`~app.adapters.bluesky_fleet.Fleet` aligned with the traffic; after :func:`install`)."""
+    from bluesky.core.entity import getproxied
+
+    update = bs.traf.ap.__dict__.get("update")
+    if not isinstance(update, partial) or update.func is not autopilot_update:
+        return False
+    bs.traf.ap.__dict__["update"] = partial(autopilot_update, getproxied(bs.traf.ap), bs, fleet)
     return True
