@@ -48,7 +48,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 METRO = ROOT / "scenarios" / "metro.geojson"
 PADS_NOTE = ", pads scheduled (90-s movements, at the places the scenario spreads them)"
-T0 = 1_767_261_600.0  # 2026-01-01T10:00:00Z, a simulated clock (the planner never reads the wall clock)
+# the simulated clock starts at the next whole hour from now (the planner never reads the wall clock)
+T0 = (math.floor(time.time() / 3600.0) + 1) * 3600.0
 BAND = (60.0, 120.0)
 FOOTPRINT_MARGIN_M = 3.0  # the service's PLANNING_FOOTPRINT_MARGIN_M (the layers' slack)
 
