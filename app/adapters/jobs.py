@@ -20,6 +20,8 @@ from typing import Any
 from uuid import UUID
 
 import procrastinate
+import psycopg
+import sqlalchemy.exc
 
 from app.observability.context import bound
 from app.services.records.operations import CONTRACT_TASK
@@ -28,6 +30,13 @@ from app.settings import Settings, WorkerSettings
 log = logging.getLogger(__name__)
 
 Decide = Callable[[UUID, int], str | None]  # (operation id, attempt) -> final state, None: nothing to do
+#: a job that failed on one of these (the database went away under it) is run again, not failed
+TRANSIENT_DB_ERRORS = (
+    sqlalchemy.exc.OperationalError,
+    sqlalchemy.exc.InterfaceError,
+    psycopg.OperationalError,
+)
+RETRY_WAIT_S = 5
 Background = Callable[[], Coroutine[Any, Any, None]]
 
 
@@ -35,7 +44,13 @@ def make_app(settings: Settings, decide: Decide) -> procrastinate.App:
     """The procrastinate app with the contract task, which calls ``decide`` for its operation."""
     app = procrastinate.App(connector=procrastinate.PsycopgConnector(conninfo=settings.database.url))
 
-    @app.task(name=CONTRACT_TASK, queue=settings.worker.queue, pass_context=True)
+    # A job the database dropped (a restart, a fail-over) is retried after RETRY_WAIT_S, up to
+    # WORKER_MAX_ATTEMPTS attempts in all; any other error fails it (and the janitor rejects its operation).
+    retry = procrastinate.RetryStrategy(
+        max_attempts=settings.worker.max_attempts, wait=RETRY_WAIT_S, retry_exceptions=TRANSIENT_DB_ERRORS
+    )
+
+    @app.task(name=CONTRACT_TASK, queue=settings.worker.queue, pass_context=True, retry=retry)
     def generate_contract(
         context: procrastinate.JobContext, operation_id: str, request_id: str | None = None
     ) -> str | None:
