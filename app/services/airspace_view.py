@@ -57,7 +57,8 @@ class AirspaceView:
         self.mutex = threading.RLock()
         self._loaded: _Loaded | None = None
         self._constraints: dict[UUID, ConstraintRecord] = {}
-        self._seq = -1
+        self._seq = -1  # the change sequence the occupancy and pads stand at
+        self._zones_seq = -1  # the one the constraints stand at (>= _seq: a zones-only sync moves it alone)
         self._index: OccupancyIndex | None = None
         self._pads: PadBook | None = None
         self._planner: Planner | None = None
@@ -69,13 +70,19 @@ class AirspaceView:
         with self.mutex:
             self._loaded = None
             self._seq = -1
+            self._zones_seq = -1
             self._index = None
             self._pads = None
             self._planner = None
             self._planner_key = None
 
-    def sync(self, uow: UnitOfWork, state: AirspaceState) -> None:
-        """Bring the view up to ``state`` (the caller holds the airspace lock, or accepts a snapshot)."""
+    def sync(self, uow: UnitOfWork, state: AirspaceState, occupancy: bool = True) -> None:
+        """Bring the view up to ``state`` (the caller holds the airspace lock, or accepts a snapshot).
+
+        ``occupancy=False``: only the airspace version and the active constraints (what a contract
+        commit proves against), not the others' volumes and pad slots, which only planning reads (a
+        contract worker that plans only on a re-plan skips reading back every change twice a job); the
+        next full sync applies what it skipped."""
         if state.airspace_id is None:
             raise NoAirspace()
         with self.mutex:
@@ -83,13 +90,25 @@ class AirspaceView:
             if self._loaded is None or self._loaded.version != state.airspace_version:
                 self._rebuild(uow, state)
                 kind = "rebuild"
-            elif state.seq != self._seq:
+            elif occupancy and state.seq != self._seq:
                 self._apply_changes(uow, state)
                 kind = "changes"
+            elif not occupancy and state.seq != self._zones_seq:
+                self._apply_constraints(uow, self._zones_seq)
+                self._zones_seq = state.seq
+                kind = "constraints"
             else:
                 return
             if self.metrics is not None:
                 self.metrics.view_synced(kind, time.perf_counter() - t0)
+
+    def _apply_constraints(self, uow: UnitOfWork, since_seq: int) -> None:
+        """The constraints added or deleted since ``since_seq`` (idempotent: each row as it is now)."""
+        for c in uow.constraints.changed_since(since_seq):
+            if c.deleted_at is None:
+                self._constraints[c.id] = c
+            else:
+                self._constraints.pop(c.id, None)
 
     def _rebuild(self, uow: UnitOfWork, state: AirspaceState) -> None:
         assert state.airspace_id is not None
@@ -110,17 +129,13 @@ class AirspaceView:
             book.add(slots)
         self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
         self._planner = None
-        self._seq = state.seq
+        self._seq = self._zones_seq = state.seq
 
     def _apply_changes(self, uow: UnitOfWork, state: AirspaceState) -> None:
         assert self._loaded is not None and self._index is not None and self._pads is not None
         frame = self._loaded.base.frame
         index, book = self._index, self._pads
-        for c in uow.constraints.changed_since(self._seq):
-            if c.deleted_at is None:
-                self._constraints[c.id] = c
-            else:
-                self._constraints.pop(c.id, None)
+        self._apply_constraints(uow, self._seq)  # _seq <= _zones_seq: covers both
         changed = uow.operations.changed_since(self._seq)
         live = [op_id for op_id, st in changed if st.live]
         for op_id, st in changed:
@@ -132,7 +147,7 @@ class AirspaceView:
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)
         self._sync_foreign(uow, index, frame, self._seq)
-        self._seq = state.seq
+        self._seq = self._zones_seq = state.seq
 
     def apply_own(
         self, seq: int, operation_id: UUID, volumes: list[VolumeRecord], slots: list[PadSlot]
@@ -162,6 +177,7 @@ class AirspaceView:
                 self._index.add(who, obs)
             self._pads.add([replace(s, start=_as_stored(s.start), end=_as_stored(s.end)) for s in slots])
             self._seq = seq
+            self._zones_seq = max(self._zones_seq, seq)  # the change touched no constraint
             return True
 
     @staticmethod

@@ -70,7 +70,9 @@ class ServiceContext:
     metrics: Metrics = field(default_factory=NoMetrics)
 
     @contextlib.contextmanager
-    def locked(self, index: bool = True, use_case: str | None = None) -> Iterator[UnitOfWork]:
+    def locked(
+        self, index: bool = True, use_case: str | None = None, constraints: bool = False
+    ) -> Iterator[UnitOfWork]:
         """A unit of work holding the airspace lock, with the view synced to it.
 
         The view is first brought up to the last committed sequence number without the lock (a
@@ -78,7 +80,9 @@ class ServiceContext:
         committed since is applied and the lock is held no longer than the use case needs.
         ``index=False`` is for use cases that read only the base airspace (frame, bounds) from the view,
         never the occupancy or the constraints (``POST /constraints``): the view is synced only when its
-        airspace version is not the locked one, and later syncs apply what they skipped.
+        airspace version is not the locked one, and later syncs apply what they skipped. With
+        ``constraints`` as well, the active constraints are brought up to the lock too (a contract
+        commit proves against them, while the others' volumes it checks in the database).
 
         The view's mutex is held for the whole transaction. When the transaction fails for any reason
         but a use-case error (bad input, not found: raised before the view is touched), the view is
@@ -103,6 +107,8 @@ class ServiceContext:
                     version = self.view.airspace_version
                     if index or state.airspace_id is None or version != state.airspace_version:
                         self.view.sync(uow, state)
+                    elif constraints:
+                        self.view.sync(uow, state, occupancy=False)
                     yield uow
             except ServiceError:
                 raise

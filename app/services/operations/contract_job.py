@@ -205,7 +205,8 @@ def generate_contract(
                 return None
             if attempt >= max_attempts:
                 break
-            ctx.view.sync(uow, uow.state.peek())  # plan and simulate against the last committed picture
+            # simulate against the last committed airspace; the occupancy is read only to re-plan
+            ctx.view.sync(uow, uow.state.peek(), occupancy=False)
             if failed is not None and failed[0] != op.route_version:
                 failed = None  # that route was replaced meanwhile: its failure no longer asks for a re-plan
             if not op.route_stale and failed is None:
@@ -235,7 +236,7 @@ def generate_contract(
         with ctx.uow() as uow:  # the committed volumes up to change ``seen``, before the lock
             seen = uow.state.peek().seq
             early = find_conflicts(uow, ctx, operation_id, result.contract, query, foreign=False)
-        with ctx.locked() as uow:
+        with ctx.locked(index=False, constraints=True) as uow:  # the others' volumes: in PostGIS
             op = uow.operations.get(operation_id, for_update=True)
             if not commit.pending(op):
                 return None
@@ -267,7 +268,7 @@ def generate_contract(
                 return commit.fail(uow, ctx, op, f"{why} after {op.replans} re-plan(s)")
         log.info("operation %s: %s; re-planning", operation_id, why)
         failed = (version, why)
-    with ctx.locked() as uow:
+    with ctx.locked(index=False, constraints=True) as uow:
         op = uow.operations.get(operation_id, for_update=True)
         if not commit.pending(op):
             return None

@@ -184,12 +184,13 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
                 raise
             ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
             ctx.view.planner()
+            corridor = _Corridor.of(ctx, flight, found)  # pure: built before the lock, for this version
             stored: _Stored | None = None
             with ctx.locked() as uow:
                 if ctx.view.airspace_version == version and (
                     isinstance(found, NoRoute) or still_clear(ctx, flight.request, found)
                 ):
-                    stored = _store(uow, ctx, intent, flight, found, now)
+                    stored = _store(uow, ctx, intent, flight, found, now, corridor)
             if stored is not None:  # committed
                 rec = stored.applied_to(ctx)
                 break
@@ -202,6 +203,24 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
     bind_operation(rec.id)  # the rest of this request's log lines name it
     log.info("operation %s %s (contract job %s)", rec.id, rec.state.value, rec.job_id)
     return rec
+
+
+@dataclass(frozen=True)
+class _Corridor:
+    """The new operation's id and its route's reservation records, computed without the lock: they
+    depend only on the route, the planner's parameters and the frame of the airspace version searched
+    (the store checks that version under the lock)."""
+
+    op_id: uuid.UUID
+    volumes: list[VolumeRecord]
+
+    @classmethod
+    def of(cls, ctx: ServiceContext, flight: _Flight, found: Route | NoRoute) -> _Corridor:
+        op_id = uuid.uuid4()
+        if isinstance(found, NoRoute):
+            return cls(op_id, [])
+        req = flight.request
+        return cls(op_id, reserve(ctx, op_id, found, req.altitude_band, req.layers))
 
 
 @dataclass(frozen=True)
@@ -221,13 +240,21 @@ class _Stored:
 
 
 def _store(
-    uow: UnitOfWork, ctx: ServiceContext, intent: Intent, flight: _Flight, found: Route | NoRoute, now: float
+    uow: UnitOfWork,
+    ctx: ServiceContext,
+    intent: Intent,
+    flight: _Flight,
+    found: Route | NoRoute,
+    now: float,
+    corridor: _Corridor | None = None,
 ) -> _Stored:
-    """Store the operation (Planned with its corridor and queued contract job, or Rejected)."""
+    """Store the operation (Planned with its corridor and queued contract job, or Rejected);
+    ``corridor``: its id and reservation as built before the lock (None: built here)."""
     route = found if isinstance(found, Route) else None
     airspace = ctx.view.base_airspace
     band = flight.request.altitude_band
-    op_id = uuid.uuid4()
+    corridor = corridor or _Corridor.of(ctx, flight, found)
+    op_id = corridor.op_id
     seq = uow.next_seq()
     rec = OperationRecord(
         id=op_id,
@@ -261,7 +288,7 @@ def _store(
     uow.operations.add(rec)
     if route is None:
         return _Stored(rec, seq, [], [])
-    volumes = reserve(ctx, op_id, route, band, flight.request.layers)
+    volumes = corridor.volumes
     uow.volumes.replace(op_id, volumes, seq)
     slots = pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
     job_id = uow.jobs.defer(

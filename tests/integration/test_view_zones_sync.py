@@ -1,0 +1,83 @@
+"""A zones-only sync (AirspaceView.sync(occupancy=False)): what a contract worker's commit needs.
+
+The commit proves a contract against the active constraints and checks the others' volumes in
+PostGIS, so the worker brings only the constraints up to the lock, not the occupancy index. The
+constraints must then be exactly current, the occupancy left where it stood (its sequence too, so no
+change is ever skipped), and the next full sync must apply every change it skipped.
+"""
+
+from __future__ import annotations
+
+from shapely.geometry import box
+
+from app.services.airspace.constraints import add_constraint_and_propagate, delete_constraint
+from app.services.airspace_view import AirspaceView
+from app.services.operations.submit import submit_operation
+from app.services.records.airspace import Extent4D
+from app.services.records.operations import Endpoint, Intent, OperationState
+from tests.timeutil import at
+
+
+def _intent(k: int) -> Intent:
+    t = at(hours=24) + 60 * k
+    return Intent(
+        origin=Endpoint(vertiport="0"),
+        destination=Endpoint(vertiport="2"),
+        earliest_departure=t,
+        latest_departure=t + 300,
+        cruise_speed_mps=15.0,
+        owner="alice",
+    )
+
+
+def _sync(container, view: AirspaceView, occupancy: bool) -> None:
+    with container.ctx.uow() as uow:
+        view.sync(uow, uow.state.peek(), occupancy=occupancy)
+
+
+def _constraint_ids(view: AirspaceView) -> set[str]:
+    return {z.id for z in view.airspace.nfzs if z.id.startswith("constraint-")}
+
+
+def test_a_zones_only_sync_brings_the_constraints_and_leaves_the_occupancy(container):
+    ctx = container.ctx
+    first = submit_operation(ctx, _intent(0))
+    worker = AirspaceView(container.settings.planning)
+    _sync(container, worker, occupancy=True)
+    stood = worker.seq
+    assert first.state is OperationState.PLANNED and worker.index.obstacles(str(first.id))
+
+    second = submit_operation(ctx, _intent(5))
+    frame = worker.base_airspace.frame
+    c = worker.base_airspace.bounds.centroid
+    area = frame.geometry_to_wgs84(box(c.x - 300, c.y - 300, c.x + 300, c.y + 300))
+    rec, _ = add_constraint_and_propagate(ctx, "closure", Extent4D(area, at(hours=1), at(hours=2)))
+
+    _sync(container, worker, occupancy=False)
+    assert _constraint_ids(worker) == {f"constraint-{rec.id}"}  # the constraint is current
+    assert worker.seq == stood  # the occupancy did not move: its next full sync reads what it skipped
+    assert not worker.index.obstacles(str(second.id))
+
+    delete_constraint(ctx, rec.id)
+    _sync(container, worker, occupancy=False)
+    assert _constraint_ids(worker) == set()
+
+    _sync(container, worker, occupancy=True)  # the full sync applies everything it skipped
+    with ctx.uow() as uow:
+        assert worker.seq == uow.state.peek().seq
+    assert worker.index.obstacles(str(second.id)) and worker.index.obstacles(str(first.id))
+    assert _constraint_ids(worker) == set()
+
+
+def test_a_full_sync_after_zones_only_ones_sees_a_constraint_added_in_between(container):
+    ctx = container.ctx
+    worker = AirspaceView(container.settings.planning)
+    _sync(container, worker, occupancy=True)
+    frame = worker.base_airspace.frame
+    c = worker.base_airspace.bounds.centroid
+    area = frame.geometry_to_wgs84(box(c.x - 300, c.y - 300, c.x + 300, c.y + 300))
+    _sync(container, worker, occupancy=False)
+    rec, _ = add_constraint_and_propagate(ctx, "closure", Extent4D(area, at(hours=1), at(hours=2)))
+    submit_operation(ctx, _intent(1))
+    _sync(container, worker, occupancy=True)  # never zones-synced past the constraint: the full sync reads it
+    assert _constraint_ids(worker) == {f"constraint-{rec.id}"}
