@@ -62,7 +62,7 @@ class AirspaceView:
         self._index: OccupancyIndex | None = None
         self._pads: PadBook | None = None
         self._planner: Planner | None = None
-        self._planner_key: tuple[int, frozenset[UUID]] | None = None
+        self._planner_key: tuple[int, frozenset[tuple[UUID, int]]] | None = None
 
     # -- coherence ---------------------------------------------------------------------------------
     def invalidate(self) -> None:
@@ -241,7 +241,8 @@ class AirspaceView:
     def planner(self) -> Planner:
         """The planner for the current airspace and constraints (rebuilt only when they change)."""
         assert self._loaded is not None
-        key = (self._loaded.version, frozenset(self._constraints))
+        # each constraint by id and change: one changed in place (same id, PUT) is a new planner
+        key = (self._loaded.version, frozenset((c.id, c.seq) for c in self._constraints.values()))
         if self._planner is None or self._planner_key != key:
             st = self.settings
             params = PlannerParams(

@@ -10,7 +10,11 @@ from __future__ import annotations
 
 from shapely.geometry import box
 
-from app.services.airspace.constraints import add_constraint_and_propagate, delete_constraint
+from app.services.airspace.constraints import (
+    add_constraint_and_propagate,
+    change_constraint,
+    delete_constraint,
+)
 from app.services.airspace_view import AirspaceView
 from app.services.operations.submit import submit_operation
 from app.services.records.airspace import Extent4D
@@ -81,3 +85,22 @@ def test_a_full_sync_after_zones_only_ones_sees_a_constraint_added_in_between(co
     submit_operation(ctx, _intent(1))
     _sync(container, worker, occupancy=True)  # never zones-synced past the constraint: the full sync reads it
     assert _constraint_ids(worker) == {f"constraint-{rec.id}"}
+
+
+def test_a_constraint_changed_in_place_gives_the_planner_its_new_shape(container):
+    ctx = container.ctx
+    worker = AirspaceView(container.settings.planning)
+    _sync(container, worker, occupancy=True)
+    frame = worker.base_airspace.frame
+    c = worker.base_airspace.bounds.centroid
+    first = frame.geometry_to_wgs84(box(c.x - 300, c.y - 300, c.x + 300, c.y + 300))
+    rec, _ = add_constraint_and_propagate(ctx, "closure", Extent4D(first, at(hours=1), at(hours=2)))
+    _sync(container, worker, occupancy=True)
+    before = worker.planner()
+    moved = frame.geometry_to_wgs84(box(c.x + 1000, c.y - 300, c.x + 1600, c.y + 300))
+    change_constraint(ctx, rec.id, "closure", Extent4D(moved, at(hours=1), at(hours=2)))  # same id
+    _sync(container, worker, occupancy=True)
+    after = worker.planner()
+    assert after is not before
+    (zone,) = [z for z in after.airspace.nfzs if z.id == f"constraint-{rec.id}"]
+    assert zone.polygon.centroid.x > c.x + 1000  # the new place, not the old one
