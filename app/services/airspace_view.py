@@ -238,11 +238,17 @@ class AirspaceView:
         """The airspace version loaded (None: nothing loaded yet, or invalidated)."""
         return None if self._loaded is None else self._loaded.version
 
+    @property
+    def zones_key(self) -> tuple[int, frozenset[tuple[UUID, int]]]:
+        """What the airspace's zones depend on: its version and each active constraint by id and change
+        (one changed in place keeps its id, not its sequence number)."""
+        assert self._loaded is not None, "sync() first"
+        return (self._loaded.version, frozenset((c.id, c.seq) for c in self._constraints.values()))
+
     def planner(self) -> Planner:
         """The planner for the current airspace and constraints (rebuilt only when they change)."""
+        key = self.zones_key
         assert self._loaded is not None
-        # each constraint by id and change: one changed in place (same id, PUT) is a new planner
-        key = (self._loaded.version, frozenset((c.id, c.seq) for c in self._constraints.values()))
         if self._planner is None or self._planner_key != key:
             st = self.settings
             params = PlannerParams(

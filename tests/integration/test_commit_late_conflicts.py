@@ -64,3 +64,68 @@ def test_a_volume_committed_after_the_early_check_still_refuses_the_contract(con
     with ctx.uow() as uow:
         op = uow.operations.get(mine.id)
         assert op.replans >= 1 or op.state is OperationState.REJECTED  # that contract was not accepted
+
+
+def test_a_constraint_added_after_the_early_proof_is_proven_against_under_the_lock(container, monkeypatch):
+    """The contract is proven against the zones before the lock; a constraint stored between that
+    proof and the lock changes the zones, so the proof is run again under the lock and refuses it.
+    The constraint is stored without its propagation (which would also replace the route version, a
+    second guard): the proof under the lock must not rely on it."""
+    import time
+    import uuid
+
+    from app.domain.contracts.check import ViolationKind
+    from app.services.operations import contract_commit
+    from app.services.records.airspace import ConstraintRecord
+
+    ctx = container.ctx
+    mine = submit_operation(ctx, _intent("0", "2", at(hours=4)))
+    assert mine.state is OperationState.PLANNED
+    original_proof, original_prove = contract_commit.proof, contract_commit.prove
+    locked_proofs: list[list] = []
+    closures: list = []
+
+    def spy_proof(uow, ctx_, op, contract, version, zones=None, corridor_obstacles=None):
+        found = original_proof(uow, ctx_, op, contract, version, zones, corridor_obstacles)
+        if zones is not None and not closures:  # the early proof: now a closure over the first OV
+            ov = contract.ovs[0]
+            area = ctx_.view.base_airspace.frame.geometry_to_wgs84(ov.footprint)
+            with ctx_.locked(index=False) as w:
+                rec = ConstraintRecord(
+                    id=uuid.uuid4(),
+                    name="closure",
+                    owner="test",
+                    polygon=area,
+                    time_start=ov.time_start,
+                    time_end=ov.time_end,
+                    altitude_lower_m=None,
+                    altitude_upper_m=None,
+                    created_at=time.time(),
+                    deleted_at=None,
+                    seq=w.next_seq(),
+                )
+                w.constraints.add(rec)
+            closures.append(rec)
+        return found
+
+    def spy_prove(uow, ctx_, op, contract, version):
+        found = original_prove(uow, ctx_, op, contract, version)
+        locked_proofs.append(found)
+        return found
+
+    monkeypatch.setattr(contract_commit, "proof", spy_proof)
+    monkeypatch.setattr(contract_commit, "prove", spy_prove)
+    contract_job.generate_contract(ctx, ScriptedSimulator(), mine.id)
+    assert closures, "the early proof ran"
+    assert locked_proofs and any(v.kind is ViolationKind.CONSTRAINT for v in locked_proofs[0])
+    with ctx.uow() as uow:
+        op = uow.operations.get(mine.id)
+        contract = uow.volumes.of(mine.id, VolumeKind.CONTRACT)
+    closure = closures[0].polygon
+    if op.state is OperationState.ACCEPTED:  # only with a contract clear of the closure in time
+        assert not any(
+            v.footprint.intersects(closure)
+            and v.time_start < closures[0].time_end
+            and v.time_end > closures[0].time_start
+            for v in contract
+        )

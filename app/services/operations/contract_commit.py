@@ -13,9 +13,11 @@ a retried twin overtook never accepts the contract of a replaced route.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, replace
 from typing import Any, TypeGuard
 
+from app.domain.airspace import NoFlyZone
 from app.domain.contracts.check import CommitFacts, Violation, ViolationKind, check_contract
 from app.domain.occupancy import Obstacle4D
 from app.domain.planning.route import NoRoute, Route
@@ -57,20 +59,40 @@ def prove(
     uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord, contract: Contract, simulated_version: int
 ) -> list[Violation]:
     """Every violation of ``contract`` (empty: proven): NFZs and active constraints, the corridor, the
-    intent's altitude band and the route version (``op`` read under the lock)."""
+    intent's altitude band and the route version (``op`` read under the lock), and its pad slots."""
+    return proof(uow, ctx, op, contract, simulated_version) + pad_violations(uow, ctx, op)
+
+
+def proof(
+    uow: UnitOfWork,
+    ctx: ServiceContext,
+    op: OperationRecord,
+    contract: Contract,
+    simulated_version: int,
+    zones: Sequence[NoFlyZone] | None = None,
+    corridor_obstacles: list[Obstacle4D] | None = None,
+) -> list[Violation]:
+    """:func:`prove` without the pad slots: pure given the route version's corridor
+    (``corridor_obstacles``, read when not given) and the ``zones`` (the view's NFZs and constraints
+    when not given), so the contract job may run it before the lock and, under the lock, only check
+    that the route version and the zones are still the ones it was run against."""
     facts = CommitFacts(
-        corridor=corridor(uow, ctx, op),
-        zones=list(ctx.view.airspace.nfzs),  # the airspace's NFZs and the constraints, as NFZs
+        corridor=corridor(uow, ctx, op) if corridor_obstacles is None else corridor_obstacles,
+        zones=list(ctx.view.airspace.nfzs) if zones is None else list(zones),
         intent_band=(op.altitude_lower_m, op.altitude_upper_m),
         simulated_version=simulated_version,
         stored_version=op.route_version,
         footprint_margin_m=ctx.settings.planning.footprint_margin_m,
     )
-    pads = [
+    return check_contract(contract, facts)
+
+
+def pad_violations(uow: UnitOfWork, ctx: ServiceContext, op: OperationRecord) -> list[Violation]:
+    """The operation's pad slots as the database holds them (call under the lock)."""
+    return [
         Violation(ViolationKind.PAD, None, f"pad slot: {why}")
         for why in pad_slots.commit_problems(uow, ctx, op)
     ]
-    return check_contract(contract, facts) + pads
 
 
 def store_route(

@@ -233,9 +233,14 @@ def generate_contract(
         frame = ctx.view.base_airspace.frame  # the contract's local frame: its records and query, unlocked
         query = conflict_query(ctx, result.contract)
         records = contract_records(operation_id, result.contract, frame)
+        with ctx.view.mutex:  # the zones the proof before the lock is run against
+            zones_key, zones = ctx.view.zones_key, list(ctx.view.airspace.nfzs)
         with ctx.uow() as uow:  # the committed volumes up to change ``seen``, before the lock
             seen = uow.state.peek().seq
             early = find_conflicts(uow, ctx, operation_id, result.contract, query, foreign=False)
+            # against the route version's corridor and the zones as of now: under the lock, the same
+            # version and zones give the same proof
+            early_proof = commit.proof(uow, ctx, op, result.contract, version, zones, corridor)
         with ctx.locked(index=False, constraints=True) as uow:  # the others' volumes: in PostGIS
             op = uow.operations.get(operation_id, for_update=True)
             if not commit.pending(op):
@@ -255,7 +260,10 @@ def generate_contract(
             # under the lock only what was written since ``seen`` (sequence numbers grow in commit order)
             late = find_conflicts(uow, ctx, operation_id, result.contract, query, after_seq=seen)
             conflicts = sorted(set(early) | set(late))
-            violations = commit.prove(uow, ctx, op, result.contract, version)
+            if ctx.view.zones_key == zones_key:
+                violations = early_proof + commit.pad_violations(uow, ctx, op)
+            else:  # a constraint changed meanwhile
+                violations = commit.prove(uow, ctx, op, result.contract, version)
             ctx.metrics.job_stage(JobStage.COMMITTING.value, time.perf_counter() - t0)
             if not conflicts and not violations:
                 commit.accept(uow, ctx, op, result.contract, version, records)
