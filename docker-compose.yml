@@ -55,6 +55,7 @@ services:
     # on one host the API's answers come first: the workers' simulations take the CPU it leaves
     # (WORKER_NICE acts only inside the container; the weight below acts between containers)
     cpu_shares: 256
+    cap_add: [SYS_NICE]  # WORKER_LOCK_NICE: the thread holding the airspace lock runs at nice 0
     depends_on:
       migrate:
         condition: service_completed_successfully

@@ -115,6 +115,7 @@ def run_worker(settings: Settings | None = None) -> None:
     from app.adapters.batching import BatchingSimulator
     from app.adapters.bluesky import BlueSkySimulator
     from app.adapters.outbox_worker import run_outbox
+    from app.adapters.thread_priority import ThreadPriority
     from app.domain.planning.warmup import warm_kernels
     from app.services.flight.gap_monitor import check_silent
     from app.services.flight.past_end import end_past_their_end
@@ -124,6 +125,7 @@ def run_worker(settings: Settings | None = None) -> None:
     container = build(settings, role="worker")
     conf, ctx = container.settings, container.ctx
     lower_priority(conf.worker.nice)  # before BlueSky starts: its processes inherit the level
+    ctx.lock_priority = ThreadPriority(conf.worker.lock_nice)  # the lock holder at the API's priority
     warm_kernels()  # the planner's compiled kernels (the contract job's re-plans)
     obs = conf.observability
     target_file = None

@@ -160,6 +160,14 @@ class WorkerSettings(BaseSettings):
         description="the worker and its BlueSky processes run at this nice level (0: unchanged), so that on"
         " a shared machine the API's answers get the CPU first and the contracts use what is left",
     )
+    lock_nice: int = Field(
+        0,
+        ge=-20,
+        le=19,
+        description="a worker thread runs at this nice level while it holds the airspace lock (its commit),"
+        " not at WORKER_NICE: else the API waits for the lock while the holder waits for the CPU behind"
+        " the worker's simulations (needs root or CAP_SYS_NICE; without it the thread keeps its level)",
+    )
     batch_size: int = Field(
         32,
         ge=1,

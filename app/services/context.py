@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from app.services.airspace_view import AirspaceView
@@ -68,6 +68,8 @@ class ServiceContext:
     wait_decided: DecisionWaiter
     foreign_intent_observers: tuple[ForeignIntentObserver, ...] = ()
     metrics: Metrics = field(default_factory=NoMetrics)
+    # entered around every locked() (lock wait and hold): a worker raises its thread's CPU priority
+    lock_priority: Callable[[], contextlib.AbstractContextManager[None]] = contextlib.nullcontext
 
     @contextlib.contextmanager
     def locked(
@@ -88,12 +90,14 @@ class ServiceContext:
         but a use-case error (bad input, not found: raised before the view is touched), the view is
         invalidated, so the in-memory index never runs ahead of the database.
 
-        ``metrics`` gets the lock's wait (the view's mutex, then the database lock) and hold (until the
-        commit or roll-back ends), in seconds, labelled ``use_case`` (default: the caller's module).
+        ``lock_priority`` is entered first and left last (a worker's thread holds the lock at the
+        API's CPU priority, not at its own lower one). ``metrics`` gets the lock's wait (the view's
+        mutex, then the database lock) and hold (until the commit or roll-back ends), in seconds,
+        labelled ``use_case`` (default: the caller's module).
         """
         use_case = use_case or caller_use_case(2)  # 2: contextlib's __enter__, then the caller
         t0 = time.perf_counter()
-        with self.view.mutex:
+        with self.lock_priority(), self.view.mutex:
             waited = time.perf_counter() - t0
             held_from: float | None = None
             try:
