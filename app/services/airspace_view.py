@@ -121,7 +121,7 @@ class AirspaceView:
         live = uow.operations.live_ids()
         # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
         # past are not read, so a rebuild's time does not grow with the history stored
-        volumes = uow.volumes.for_operations(live, ending_after=self.clock())
+        volumes = uow.volumes.for_operations(live, ending_after=self.clock(), middle_ellipse=True)
         for owner, obs in obstacles_by_owner(volumes, base.frame):
             index.add(owner, obs)
         book = self._pads = PadBook(self.pad_specs(base))
@@ -142,7 +142,7 @@ class AirspaceView:
             book.remove(str(op_id))
             if not st.live:
                 index.remove(str(op_id))
-        for owner, obs in obstacles_by_owner(uow.volumes.for_operations(live), frame):
+        for owner, obs in obstacles_by_owner(uow.volumes.for_operations(live, middle_ellipse=True), frame):
             index.add(owner, obs)
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)

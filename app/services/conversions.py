@@ -7,6 +7,7 @@ so a later airspace with another local frame can still rebuild the ellipses.
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 from uuid import UUID
 
@@ -92,6 +93,30 @@ def ellipses_from_json(items: list[dict[str, Any]], frame: LocalFrame) -> tuple[
     return tuple(out)
 
 
+def ellipses_of_many(items: Sequence[list[dict[str, Any]]], frame: LocalFrame) -> list[tuple[Ellipse, ...]]:
+    """:func:`ellipses_from_json` of many volumes, their means projected in one call (the same floats)."""
+    flat = [d for one in items for d in one]
+    if not flat:
+        return [() for _ in items]
+    lonlat = np.array([d["mean"] for d in flat], dtype=float)
+    x, y = frame.to_local(lonlat[:, 0], lonlat[:, 1])
+    every = [
+        Ellipse(
+            t=float(d["t"]),
+            mean=(float(xi), float(yi)),
+            cov=((float(c[0][0]), float(c[0][1])), (float(c[1][0]), float(c[1][1]))),
+            z=float(d["z"]),
+        )
+        for d, xi, yi in zip(flat, np.atleast_1d(x), np.atleast_1d(y), strict=True)
+        for c in (d["cov"],)
+    ]
+    out, k = [], 0
+    for one in items:
+        out.append(tuple(every[k : k + len(one)]))
+        k += len(one)
+    return out
+
+
 def volume_records(
     operation_id: UUID,
     kind: VolumeKind,
@@ -157,7 +182,11 @@ def obstacles(
     out: list[Obstacle4D] = []
     if contract:
         contract.sort(key=lambda rf: rf[0].ordinal)
-        ovs = tuple(operational_volume(r, frame, local_footprint=f) for r, f in contract)
+        ellipses = ellipses_of_many([r.ellipses for r, _ in contract], frame)
+        ovs = tuple(
+            replace(operational_volume(r, frame, with_ellipses=False, local_footprint=f), ellipses=e)
+            for (r, f), e in zip(contract, ellipses, strict=True)
+        )
         out.extend(obstacles_from_contract(owner, Contract(ovs)))
     for r, foot in zip(records, feet, strict=True):
         if r.kind in (VolumeKind.RESERVATION, VolumeKind.OFF_NOMINAL):

@@ -19,6 +19,7 @@ from sqlalchemy import (
     func,
     insert,
     literal,
+    literal_column,
     select,
     type_coerce,
     update,
@@ -106,21 +107,26 @@ class VolumeRepository(Repository):
         self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
 
     def for_operations(
-        self, operation_ids: Iterable[UUID], ending_after: float | None = None
+        self, operation_ids: Iterable[UUID], ending_after: float | None = None, middle_ellipse: bool = False
     ) -> dict[UUID, list[VolumeRecord]]:
         """The operations' volumes by operation; ``ending_after`` (POSIX s): only those that end after
-        it (the partitions that ended before are not read)."""
+        it (the partitions that ended before are not read). ``middle_ellipse``: of each volume's
+        ellipses only the one sampled nearest the middle of its window, the one an occupancy obstacle
+        keeps (:func:`app.domain.occupancy.obstacles_from_contract`: the same one, ties to the first),
+        picked in the database instead of parsing ten or more per volume in Python."""
         ids = list(operation_ids)
         out: dict[UUID, list[VolumeRecord]] = {i: [] for i in ids}
         if not ids:
             return out
         v = t.volumes.c
+        skipped = ("during", "footprint", "ellipses") if middle_ellipse else ("during", "footprint")
         # the time range's bounds as epoch seconds (parsing tens of thousands of range texts is slow)
         q = select(
-            *(c for c in t.volumes.c if c.name not in ("during", "footprint")),
+            *(c for c in t.volumes.c if c.name not in skipped),
             type_coerce(v.footprint, Text).label("footprint"),  # hex EWKB, parsed in one call below
             func.extract("epoch", func.lower(v.during)).label("start_s"),
             func.extract("epoch", func.upper(v.during)).label("end_s"),
+            *([MIDDLE_ELLIPSE] if middle_ellipse else []),
         ).where(in_uuids(v.operation_id, ids))
         if ending_after is not None:
             q = q.where(v.ends_at > to_dt(ending_after))
@@ -155,6 +161,17 @@ def volume_record(row: Row) -> VolumeRecord:
 def _wkb(data: Any) -> bytes | str:
     """WKB as the driver gives it (hex text or bytes), for :func:`shapely.from_wkb`."""
     return data if isinstance(data, str | bytes) else bytes(data)
+
+
+# the ellipse nearest the middle of the volume's window, as a one-element array (NULL: none); the same
+# float8 arithmetic as Python's 0.5 * (start + end) and abs(t - mid) on the same epoch seconds, and the
+# first in the array on a tie, as Python's min()
+MIDDLE_ELLIPSE: ColumnElement[Any] = literal_column(
+    "(SELECT jsonb_agg(m.e) FROM (SELECT a.e FROM jsonb_array_elements(volumes.ellipses)"
+    " WITH ORDINALITY AS a(e, k) ORDER BY abs((a.e->>'t')::float8"
+    " - 0.5 * (extract(epoch from lower(volumes.during))::float8"
+    " + extract(epoch from upper(volumes.during))::float8)), a.k LIMIT 1) AS m)"
+).label("ellipses")
 
 
 def volume_records(rows: Sequence[Row]) -> list[VolumeRecord]:
