@@ -34,6 +34,11 @@ from app.services.records.airspace import AirspaceState, ConstraintRecord
 from app.services.records.operations import VolumeRecord
 from app.settings import PlanningSettings
 
+# a view this many changes behind reads the live occupancy afresh instead of change by change: each
+# change costs a query and the removal of its owner's old obstacles, a reload one pass over what is live
+# (on the metro at ~800 live, 5 catch-up syncs of a contract worker took 13.8 s each, a reload 0.7 s)
+RELOAD_AFTER_CHANGES = 64
+
 
 @dataclass
 class _Loaded:
@@ -90,6 +95,9 @@ class AirspaceView:
             if self._loaded is None or self._loaded.version != state.airspace_version:
                 self._rebuild(uow, state)
                 kind = "rebuild"
+            elif occupancy and state.seq - self._seq > RELOAD_AFTER_CHANGES:
+                self._reload(uow, state)  # far behind (a contract worker that re-plans now and then)
+                kind = "reload"
             elif occupancy and state.seq != self._seq:
                 self._apply_changes(uow, state)
                 kind = "changes"
@@ -116,6 +124,13 @@ class AirspaceView:
         assert stored is not None, "airspace_state names a stored airspace"
         base = parse_scenario(stored.scenario, stored.clearance_m)
         self._loaded = _Loaded(state.airspace_version, base, stored.clearance_m)
+        self._reload(uow, state)
+        self._planner = None
+
+    def _reload(self, uow: UnitOfWork, state: AirspaceState) -> None:
+        """The constraints, occupancy and pad book read afresh for the loaded airspace version."""
+        assert self._loaded is not None
+        base = self._loaded.base
         self._constraints = {c.id: c for c in uow.constraints.active()}
         index = self._index = OccupancyIndex(bin_s=self.settings.bin_s)
         live = uow.operations.live_ids()
@@ -128,7 +143,6 @@ class AirspaceView:
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)
         self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
-        self._planner = None
         self._seq = self._zones_seq = state.seq
 
     def _apply_changes(self, uow: UnitOfWork, state: AirspaceState) -> None:

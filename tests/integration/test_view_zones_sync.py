@@ -104,3 +104,37 @@ def test_a_constraint_changed_in_place_gives_the_planner_its_new_shape(container
     assert after is not before
     (zone,) = [z for z in after.airspace.nfzs if z.id == f"constraint-{rec.id}"]
     assert zone.polygon.centroid.x > c.x + 1000  # the new place, not the old one
+
+
+def test_a_view_far_behind_reloads_to_what_a_rebuild_holds(container, monkeypatch):
+    """Beyond RELOAD_AFTER_CHANGES changes behind, a sync reads the live occupancy afresh (keeping its
+    planner): the same obstacles, pad slots and sequence as a view rebuilt from scratch."""
+    import app.services.airspace_view as view_module
+
+    ctx = container.ctx
+    worker = AirspaceView(container.settings.planning)
+    _sync(container, worker, occupancy=True)
+    planner = worker.planner()
+    first = submit_operation(ctx, _intent(0))
+    monkeypatch.setattr(view_module, "RELOAD_AFTER_CHANGES", 2)
+    ops = [submit_operation(ctx, _intent(k)) for k in (3, 6, 9)]
+    kinds: list[str] = []
+
+    class Seen:
+        def view_synced(self, kind: str, seconds: float) -> None:
+            kinds.append(kind)
+
+    worker.metrics = Seen()
+    _sync(container, worker, occupancy=True)
+    assert kinds == ["reload"]
+    fresh = AirspaceView(container.settings.planning)
+    _sync(container, fresh, occupancy=True)
+    assert worker.seq == fresh.seq
+    assert worker.planner() is planner  # same airspace and constraints: the planner is kept
+    for op in [first, *ops]:
+        mine, theirs = worker.index.obstacles(str(op.id)), fresh.index.obstacles(str(op.id))
+        assert len(mine) == len(theirs) > 0
+        assert sorted(o.time_start for o in mine) == sorted(o.time_start for o in theirs)
+        assert sorted((s.pad, s.start) for s in worker.pads.of(str(op.id))) == sorted(
+            (s.pad, s.start) for s in fresh.pads.of(str(op.id))
+        )
