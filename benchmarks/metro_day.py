@@ -163,11 +163,13 @@ def main() -> int:
     )
     ap.add_argument("--clients", type=int, default=1024, help="POSTs in flight at most (client threads)")
     ap.add_argument("--db", default=f"uam_metro_day_{os.getpid()}")
+    ap.add_argument("--keep-db", action="store_true", help="leave the database for a look afterwards")
     args = ap.parse_args()
     scenario = json.loads(METRO.read_text())
     # a SIGTERM (e.g. from `timeout`) stops the service's processes too, as Ctrl-C does
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     svc = Service(args.db, args.workers, {"PLANNING_ALTITUDE_LAYERS": str(args.layers)})
+    svc.keep_db = args.keep_db
     print(f"service at {svc.base}, database {args.db}, logs {svc.logs}", flush=True)
     try:
         return drive(args, svc, scenario)

@@ -92,6 +92,9 @@ class Service:
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+        if getattr(self, "keep_db", False):
+            print(f"database {self.db} kept")
+            return
         try:
             with psycopg.connect(f"{self.admin}/postgres", autocommit=True) as conn:
                 conn.execute(
