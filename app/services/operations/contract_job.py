@@ -266,7 +266,9 @@ def generate_contract(
                 violations = commit.prove(uow, ctx, op, result.contract, version)
             ctx.metrics.job_stage(JobStage.COMMITTING.value, time.perf_counter() - t0)
             if not conflicts and not violations:
+                t0 = time.perf_counter()
                 commit.accept(uow, ctx, op, result.contract, version, records)
+                ctx.metrics.job_stage("storing", time.perf_counter() - t0)  # its writes, under the lock
                 return OperationState.ACCEPTED
             why = "; ".join(
                 ([f"contract conflicts with operation(s) {', '.join(conflicts)}"] if conflicts else [])
