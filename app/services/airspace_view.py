@@ -21,7 +21,7 @@ from uuid import UUID
 
 import shapely
 
-from app.domain.airspace import Airspace, parse_scenario
+from app.domain.airspace import Airspace, NoFlyZone, parse_scenario
 from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
 from app.domain.pads import PadBook, PadSlot, PadSpec
@@ -60,6 +60,10 @@ class AirspaceView:
         self.metrics = metrics  # told each rebuild's and sync's seconds
         self.clock = clock  # POSIX s: "now" for the rebuild (a benchmark simulates it)
         self.mutex = threading.RLock()
+        # the constraints alone (a zones-only sync takes only this one, so that a contract commit never
+        # waits for a search or a catch-up that holds the mutex); order: mutex, then zones_mutex. The
+        # constraints dict is replaced, never changed in place: a reader iterates the one it took.
+        self.zones_mutex = threading.RLock()
         self._loaded: _Loaded | None = None
         self._constraints: dict[UUID, ConstraintRecord] = {}
         self._seq = -1  # the change sequence the occupancy and pads stand at
@@ -72,7 +76,7 @@ class AirspaceView:
     # -- coherence ---------------------------------------------------------------------------------
     def invalidate(self) -> None:
         """Forget everything (after a failed transaction that may have touched the index)."""
-        with self.mutex:
+        with self.mutex, self.zones_mutex:
             self._loaded = None
             self._seq = -1
             self._zones_seq = -1
@@ -84,39 +88,54 @@ class AirspaceView:
     def sync(self, uow: UnitOfWork, state: AirspaceState, occupancy: bool = True) -> None:
         """Bring the view up to ``state`` (the caller holds the airspace lock, or accepts a snapshot).
 
-        ``occupancy=False``: only the airspace version and the active constraints (what a contract
-        commit proves against), not the others' volumes and pad slots, which only planning reads (a
-        contract worker that plans only on a re-plan skips reading back every change twice a job); the
-        next full sync applies what it skipped."""
+        ``occupancy=False``: only the active constraints (what a contract commit proves against), not
+        the others' volumes and pad slots, which only planning reads (a contract worker plans only to
+        re-plan); the next full sync applies what it skipped. It takes only ``zones_mutex``, and when
+        the loaded airspace version is not the state's it leaves the view alone: the caller compares
+        :attr:`airspace_version` and syncs in full (:meth:`ServiceContext.sync_zones`)."""
         if state.airspace_id is None:
             raise NoAirspace()
+        if not occupancy:
+            with self.zones_mutex:
+                t0 = time.perf_counter()
+                loaded = self._loaded
+                if loaded is None or loaded.version != state.airspace_version or state.seq <= self._zones_seq:
+                    return
+                self._apply_constraints(uow, self._zones_seq)
+                self._zones_seq = state.seq
+            if self.metrics is not None:
+                self.metrics.view_synced("constraints", time.perf_counter() - t0)
+            return
         with self.mutex:
             t0 = time.perf_counter()
             if self._loaded is None or self._loaded.version != state.airspace_version:
                 self._rebuild(uow, state)
                 kind = "rebuild"
-            elif occupancy and state.seq - self._seq > RELOAD_AFTER_CHANGES:
+            elif state.seq - self._seq > RELOAD_AFTER_CHANGES:
                 self._reload(uow, state)  # far behind (a contract worker that re-plans now and then)
                 kind = "reload"
-            elif occupancy and state.seq != self._seq:
+            elif state.seq != self._seq:
                 self._apply_changes(uow, state)
                 kind = "changes"
-            elif not occupancy and state.seq != self._zones_seq:
-                self._apply_constraints(uow, self._zones_seq)
-                self._zones_seq = state.seq
-                kind = "constraints"
             else:
                 return
             if self.metrics is not None:
                 self.metrics.view_synced(kind, time.perf_counter() - t0)
 
     def _apply_constraints(self, uow: UnitOfWork, since_seq: int) -> None:
-        """The constraints added or deleted since ``since_seq`` (idempotent: each row as it is now)."""
-        for c in uow.constraints.changed_since(since_seq):
-            if c.deleted_at is None:
-                self._constraints[c.id] = c
-            else:
-                self._constraints.pop(c.id, None)
+        """The constraints added or deleted since ``since_seq`` (idempotent: each row as it is now), into
+        a new dict."""
+        with self.zones_mutex:
+            changed = uow.constraints.changed_since(since_seq)
+            if not changed:
+                return
+            constraints = dict(self._constraints)
+            for c in changed:
+                if c.deleted_at is None:
+                    constraints[c.id] = c
+                else:
+                    constraints.pop(c.id, None)
+            self._constraints = constraints
 
     def _rebuild(self, uow: UnitOfWork, state: AirspaceState) -> None:
         assert state.airspace_id is not None
@@ -131,7 +150,9 @@ class AirspaceView:
         """The constraints, occupancy and pad book read afresh for the loaded airspace version."""
         assert self._loaded is not None
         base = self._loaded.base
-        self._constraints = {c.id: c for c in uow.constraints.active()}
+        with self.zones_mutex:
+            self._constraints = {c.id: c for c in uow.constraints.active()}
+            self._zones_seq = max(self._zones_seq, state.seq)
         index = self._index = OccupancyIndex(bin_s=self.settings.bin_s)
         live = uow.operations.live_ids()
         # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
@@ -143,13 +164,15 @@ class AirspaceView:
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)
         self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
-        self._seq = self._zones_seq = state.seq
+        self._seq = state.seq
 
     def _apply_changes(self, uow: UnitOfWork, state: AirspaceState) -> None:
         assert self._loaded is not None and self._index is not None and self._pads is not None
         frame = self._loaded.base.frame
         index, book = self._index, self._pads
-        self._apply_constraints(uow, self._seq)  # _seq <= _zones_seq: covers both
+        with self.zones_mutex:
+            self._apply_constraints(uow, self._seq)  # _seq <= _zones_seq: covers both
+            self._zones_seq = max(self._zones_seq, state.seq)
         changed = uow.operations.changed_since(self._seq)
         live = [op_id for op_id, st in changed if st.live]
         for op_id, st in changed:
@@ -161,7 +184,7 @@ class AirspaceView:
         for slots in uow.pads.for_operations(live).values():
             book.add(slots)
         self._sync_foreign(uow, index, frame, self._seq)
-        self._seq = self._zones_seq = state.seq
+        self._seq = state.seq
 
     def apply_own(
         self, seq: int, operation_id: UUID, volumes: list[VolumeRecord], slots: list[PadSlot]
@@ -191,7 +214,8 @@ class AirspaceView:
                 self._index.add(who, obs)
             self._pads.add([replace(s, start=_as_stored(s.start), end=_as_stored(s.end)) for s in slots])
             self._seq = seq
-            self._zones_seq = max(self._zones_seq, seq)  # the change touched no constraint
+            with self.zones_mutex:
+                self._zones_seq = max(self._zones_seq, seq)  # the change touched no constraint
             return True
 
     @staticmethod
@@ -219,7 +243,8 @@ class AirspaceView:
         """The airspace with the active constraints as time-windowed NFZs."""
         base = self.base_airspace
         frame = base.frame
-        return base.with_nfzs(constraint_nfz(c, frame) for c in self._constraints.values())
+        constraints = self._constraints  # (replaced, never changed in place)
+        return base.with_nfzs(constraint_nfz(c, frame) for c in constraints.values())
 
     @property
     def index(self) -> OccupancyIndex:
@@ -257,7 +282,18 @@ class AirspaceView:
         """What the airspace's zones depend on: its version and each active constraint by id and change
         (one changed in place keeps its id, not its sequence number)."""
         assert self._loaded is not None, "sync() first"
-        return (self._loaded.version, frozenset((c.id, c.seq) for c in self._constraints.values()))
+        constraints = self._constraints  # (replaced, never changed in place)
+        return (self._loaded.version, frozenset((c.id, c.seq) for c in constraints.values()))
+
+    def zones_at(
+        self, version: int | None
+    ) -> tuple[tuple[int, frozenset[tuple[UUID, int]]], list[NoFlyZone]] | None:
+        """(:attr:`zones_key`, the airspace's NFZs and constraints as NFZs) while airspace ``version``
+        is loaded, else None; under ``zones_mutex`` only."""
+        with self.zones_mutex:
+            if version is None or self._loaded is None or self._loaded.version != version:
+                return None
+            return self.zones_key, list(self.airspace.nfzs)
 
     def planner(self) -> Planner:
         """The planner for the current airspace and constraints (rebuilt only when they change)."""

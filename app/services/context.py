@@ -9,7 +9,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from app.services.airspace_view import AirspaceView
-from app.services.errors import ServiceError
+from app.services.errors import NoAirspace, ServiceError
 from app.services.ports import UnitOfWork, UnitOfWorkFactory
 from app.services.process_ports import DecisionWaiter, ForeignIntentObserver, Metrics
 from app.settings import Settings
@@ -83,8 +83,11 @@ class ServiceContext:
         ``index=False`` is for use cases that read only the base airspace (frame, bounds) from the view,
         never the occupancy or the constraints (``POST /constraints``): the view is synced only when its
         airspace version is not the locked one, and later syncs apply what they skipped. With
-        ``constraints`` as well, the active constraints are brought up to the lock too (a contract
-        commit proves against them, while the others' volumes it checks in the database).
+        ``constraints`` as well (a contract commit: it proves against the constraints and checks the
+        others' volumes in the database), only the active constraints are brought up to the lock, under
+        the view's ``zones_mutex`` alone, not its mutex: a commit never waits for a search or a
+        catch-up sync in the same process. A new airspace version is then left to the caller, who
+        compares :attr:`AirspaceView.airspace_version` with the one it worked on.
 
         The view's mutex is held for the whole transaction. When the transaction fails for any reason
         but a use-case error (bad input, not found: raised before the view is touched), the view is
@@ -97,7 +100,8 @@ class ServiceContext:
         """
         use_case = use_case or caller_use_case(2)  # 2: contextlib's __enter__, then the caller
         t0 = time.perf_counter()
-        with self.lock_priority(), self.view.mutex:
+        zones_only = constraints and not index  # a contract commit: never waits for the view's mutex
+        with self.lock_priority(), contextlib.nullcontext() if zones_only else self.view.mutex:
             waited = time.perf_counter() - t0
             held_from: float | None = None
             try:
@@ -109,10 +113,11 @@ class ServiceContext:
                     held_from = time.perf_counter()
                     self.metrics.lock_waited(use_case, waited + held_from - t1)
                     version = self.view.airspace_version
-                    if index or state.airspace_id is None or version != state.airspace_version:
+                    if zones_only:  # (a new airspace version is left alone: the caller sees it)
+                        if state.airspace_id is not None:
+                            self.view.sync(uow, state, occupancy=False)
+                    elif index or state.airspace_id is None or version != state.airspace_version:
                         self.view.sync(uow, state)
-                    elif constraints:
-                        self.view.sync(uow, state, occupancy=False)
                     yield uow
             except ServiceError:
                 raise
@@ -122,6 +127,19 @@ class ServiceContext:
             finally:
                 if held_from is not None:
                     self.metrics.lock_held(use_case, time.perf_counter() - held_from)
+
+    def sync_zones(self) -> None:
+        """The view's constraints up to the last committed state without the lock (a contract job
+        before it simulates); a new airspace version is loaded in full, the view's mutex taken before
+        a connection as :meth:`presync` does (raises NoAirspace before any import)."""
+        with self.uow() as uow:
+            state = uow.state.peek()
+            if state.airspace_id is not None and self.view.airspace_version == state.airspace_version:
+                self.view.sync(uow, state, occupancy=False)
+                return
+        self.presync()
+        if self.view.airspace_version is None:
+            raise NoAirspace()
 
     def presync(self) -> None:
         """Sync the view to the last committed state without the lock (nothing when no airspace yet)."""

@@ -138,3 +138,35 @@ def test_a_view_far_behind_reloads_to_what_a_rebuild_holds(container, monkeypatc
         assert sorted((s.pad, s.start) for s in worker.pads.of(str(op.id))) == sorted(
             (s.pad, s.start) for s in fresh.pads.of(str(op.id))
         )
+
+
+def test_a_contract_commits_while_another_thread_holds_the_views_mutex(container):
+    """A contract job syncs only the constraints, under the view's zones_mutex: it is decided while
+    another thread of the process holds the view's mutex (a re-plan's search or catch-up can hold it for
+    seconds), instead of waiting for it."""
+    import threading
+
+    from app.services.operations.contract_job import generate_contract
+    from tests.scripted_sim import ScriptedSimulator
+
+    ctx = container.ctx
+    op = submit_operation(ctx, _intent(0))
+    held, release = threading.Event(), threading.Event()
+
+    def holder() -> None:
+        with ctx.view.mutex:
+            held.set()
+            release.wait(60)
+
+    threading.Thread(target=holder, daemon=True).start()
+    assert held.wait(5)
+    decided: dict[str, object] = {}
+    job = threading.Thread(
+        target=lambda: decided.update(state=generate_contract(ctx, ScriptedSimulator(), op.id)), daemon=True
+    )
+    job.start()
+    job.join(30)
+    done_while_held = decided.get("state")
+    release.set()
+    job.join(30)
+    assert done_while_held is OperationState.ACCEPTED  # decided while the mutex was held

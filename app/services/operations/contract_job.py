@@ -196,17 +196,17 @@ def generate_contract(
     max_attempts = ctx.settings.worker.max_attempts
     failed: tuple[int, str] | None = None  # (route version, why) of a contract the commit refused
     while True:
-        # the view's mutex before a connection, the order of ctx.locked() and ctx.presync(): taken the
-        # other way round, job threads holding connections while waiting for the mutex starved the one
-        # holding it of a connection (the pool's time-out failed every job of a busy worker)
-        with ctx.view.mutex, ctx.uow() as uow:
+        # simulate against the last committed airspace and constraints; the occupancy is read only to
+        # re-plan. Not under the view's mutex (a re-plan's search or catch-up may hold it for seconds):
+        # a new airspace version is loaded with the mutex taken before a connection, as ctx.presync()
+        # does (job threads holding connections while waiting for the mutex starved its holder of one)
+        ctx.sync_zones()
+        with ctx.uow() as uow:
             op = uow.operations.get(operation_id)
             if not commit.pending(op):
                 return None
             if attempt >= max_attempts:
                 break
-            # simulate against the last committed airspace; the occupancy is read only to re-plan
-            ctx.view.sync(uow, uow.state.peek(), occupancy=False)
             if failed is not None and failed[0] != op.route_version:
                 failed = None  # that route was replaced meanwhile: its failure no longer asks for a re-plan
             if not op.route_stale and failed is None:
@@ -233,8 +233,10 @@ def generate_contract(
         frame = ctx.view.base_airspace.frame  # the contract's local frame: its records and query, unlocked
         query = conflict_query(ctx, result.contract)
         records = contract_records(operation_id, result.contract, frame)
-        with ctx.view.mutex:  # the zones the proof before the lock is run against
-            zones_key, zones = ctx.view.zones_key, list(ctx.view.airspace.nfzs)
+        zoned = ctx.view.zones_at(airspace)  # the zones the proof before the lock is run against
+        if zoned is None:
+            continue  # a new airspace version (or an invalidated view) meanwhile: from the top
+        zones_key, zones = zoned
         with ctx.uow() as uow:  # the committed volumes up to change ``seen``, before the lock
             seen = uow.state.peek().seq
             early = find_conflicts(uow, ctx, operation_id, result.contract, query, foreign=False)
