@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -70,6 +71,9 @@ class ServiceContext:
     metrics: Metrics = field(default_factory=NoMetrics)
     # entered around every locked() (lock wait and hold): a worker raises its thread's CPU priority
     lock_priority: Callable[[], contextlib.AbstractContextManager[None]] = contextlib.nullcontext
+    # one zones-only locked() of this process at a time (the contract commits): the others wait here,
+    # not in the database's queue for the airspace lock, where an API request would wait behind them all
+    turnstile: threading.Lock = field(default_factory=threading.Lock)
 
     @contextlib.contextmanager
     def locked(
@@ -86,8 +90,10 @@ class ServiceContext:
         ``constraints`` as well (a contract commit: it proves against the constraints and checks the
         others' volumes in the database), only the active constraints are brought up to the lock, under
         the view's ``zones_mutex`` alone, not its mutex: a commit never waits for a search or a
-        catch-up sync in the same process. A new airspace version is then left to the caller, who
-        compares :attr:`AirspaceView.airspace_version` with the one it worked on.
+        catch-up sync in the same process. Such commits of one process take the ``turnstile`` one at a
+        time (as the mutex made them do), so that only one of them queues for the database lock. A
+        new airspace version is then left to the caller, who compares
+        :attr:`AirspaceView.airspace_version` with the one it worked on.
 
         The view's mutex is held for the whole transaction. When the transaction fails for any reason
         but a use-case error (bad input, not found: raised before the view is touched), the view is
@@ -101,7 +107,7 @@ class ServiceContext:
         use_case = use_case or caller_use_case(2)  # 2: contextlib's __enter__, then the caller
         t0 = time.perf_counter()
         zones_only = constraints and not index  # a contract commit: never waits for the view's mutex
-        with self.lock_priority(), contextlib.nullcontext() if zones_only else self.view.mutex:
+        with self.lock_priority(), self.turnstile if zones_only else self.view.mutex:
             waited = time.perf_counter() - t0
             held_from: float | None = None
             try:

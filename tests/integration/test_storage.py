@@ -136,3 +136,45 @@ def test_unknown_operation_ids_are_not_found(container):
         assert "not found" in exc.detail
     else:
         raise AssertionError("expected NotFound")
+
+
+def test_volumes_prepared_before_the_write_are_stored_as_converted_at_it(container):
+    """uow.volumes.prepare converts a contract's rows before the airspace lock; replace() with them
+    stores exactly what it stores converting them itself (and the change sequence given at the write)."""
+    from shapely.geometry import Polygon
+
+    op = submit_operation(container.ctx, intent())
+    vols = [
+        VolumeRecord(
+            operation_id=op.id,
+            kind=VolumeKind.CONTRACT,
+            ordinal=k,
+            footprint=Polygon([(-77.0 + 0.001 * k, 38.9), (-76.99, 38.9 + 0.0005 * k), (-76.995, 38.91)]),
+            time_start=T + 10.123456 * k,
+            time_end=T + 10.123456 * k + 31.5,
+            altitude_lower_m=30.0 + k,
+            altitude_upper_m=120.0,
+            ellipses=[{"t": T + k, "z": 2.0, "cov": [[1.0, 0.0], [0.0, 2.0]], "mean": [-77.0, 38.9]}],
+        )
+        for k in range(1, 6)
+    ]
+
+    def stored(prepared: bool) -> list[tuple]:
+        with UnitOfWork(container.engine) as uow:
+            rows = uow.volumes.prepare(vols) if prepared else None
+            seq = uow.next_seq()
+            uow.volumes.replace(op.id, vols, seq, rows)
+        with UnitOfWork(container.engine) as uow:
+            got = uow.volumes.of(op.id)
+        with container.engine.connect() as conn:
+            seqs = {
+                r[0]
+                for r in conn.execute(text("SELECT seq FROM volumes WHERE operation_id = :o"), {"o": op.id})
+            }
+        assert seqs == {seq}
+        return [
+            (v.ordinal, v.footprint.wkb, v.time_start, v.time_end, v.altitude_lower_m, v.ellipses)
+            for v in got
+        ]
+
+    assert stored(prepared=True) == stored(prepared=False)

@@ -170,3 +170,43 @@ def test_a_contract_commits_while_another_thread_holds_the_views_mutex(container
     release.set()
     job.join(30)
     assert done_while_held is OperationState.ACCEPTED  # decided while the mutex was held
+
+
+def test_a_processs_contract_commits_queue_in_the_process_not_in_the_database(container):
+    """While one zones-only locked() (a contract commit) holds the airspace lock, a second one of the same
+    process waits at the process's turnstile: no backend of this database waits in PostgreSQL's lock
+    queue, where a POST of the API would wait behind every commit queued there."""
+    import threading
+    import time
+
+    from sqlalchemy import text
+
+    ctx = container.ctx
+    submit_operation(ctx, _intent(0))  # the view loaded
+    inside, release, second_in = threading.Event(), threading.Event(), threading.Event()
+
+    def commit(mark: threading.Event, wait: threading.Event | None) -> None:
+        with ctx.locked(index=False, constraints=True):
+            mark.set()
+            if wait is not None:
+                wait.wait(30)
+
+    a = threading.Thread(target=commit, args=(inside, release), daemon=True)
+    a.start()
+    assert inside.wait(10)
+    b = threading.Thread(target=commit, args=(second_in, None), daemon=True)
+    b.start()
+    time.sleep(1.0)
+    with container.engine.connect() as conn:
+        waiting = conn.execute(
+            text(
+                "SELECT count(*) FROM pg_stat_activity WHERE datname = current_database()"
+                " AND wait_event_type = 'Lock'"
+            )
+        ).scalar_one()
+    assert not second_in.is_set()
+    release.set()
+    a.join(10)
+    b.join(10)
+    assert second_in.is_set()
+    assert waiting == 0

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from typing import Any
 from uuid import UUID
 
@@ -62,11 +63,27 @@ class VolumeRepository(Repository):
     ``ends_at``, the end of its last nominal volume (contract or reservation), which the janitor's
     expiry query reads (:meth:`OperationRepository.past_end`)."""
 
-    def replace(self, operation_id: UUID, volumes: Sequence[VolumeRecord], seq: int) -> None:
-        """Delete the operation's volumes and store these instead."""
+    def prepare(self, volumes: Sequence[VolumeRecord]) -> PreparedVolumes:
+        """The rows of ``volumes`` for :meth:`replace`, converted now (footprints to WKT, times to
+        ranges): a contract commit prepares them before it takes the airspace lock."""
+        return PreparedVolumes(len(volumes), [_volume_values(v, 0) for v in volumes])
+
+    def replace(
+        self,
+        operation_id: UUID,
+        volumes: Sequence[VolumeRecord],
+        seq: int,
+        prepared: object | None = None,
+    ) -> None:
+        """Delete the operation's volumes and store these instead (``prepared``: their rows from
+        :meth:`prepare`)."""
         self.conn.execute(delete(t.volumes).where(t.volumes.c.operation_id == operation_id))
         if volumes:
-            self.conn.execute(insert(t.volumes), [_volume_values(v, seq) for v in volumes])
+            if isinstance(prepared, PreparedVolumes) and prepared.count == len(volumes):
+                rows = [{**r, "seq": seq} for r in prepared.rows]
+            else:
+                rows = [_volume_values(v, seq) for v in volumes]
+            self.conn.execute(insert(t.volumes), rows)
         self._set_end(operation_id)
 
     def _set_end(self, operation_id: UUID) -> None:
@@ -146,6 +163,14 @@ class VolumeRepository(Repository):
         return volume_records(self.conn.execute(q).all())
 
     query_4d_statement = staticmethod(query_4d_statement)  # (the statement itself, for EXPLAIN)
+
+
+@dataclass(frozen=True)
+class PreparedVolumes:
+    """Volume rows converted ahead of their write, without the change sequence (set at the write)."""
+
+    count: int
+    rows: list[dict[str, Any]]
 
 
 def _volume_values(v: VolumeRecord, seq: int) -> dict[str, Any]:

@@ -262,10 +262,12 @@ def accept(
     contract: Contract,
     version: int,
     records: list[VolumeRecord] | None = None,
+    prepared: object | None = None,
 ) -> OperationRecord:
     """Accepted with ``contract`` (of route ``version``; ``records``: its volume records, converted before
-    the lock when given): they replace every volume of the operation (the reservation and, after a
-    re-plan, the old contract); a re-planned one tells its operator."""
+    the lock when given; ``prepared``: their rows, from ``uow.volumes.prepare``): they replace every
+    volume of the operation (the reservation and, after a re-plan, the old contract); a re-planned one
+    tells its operator."""
     pending = op.replan
     cleared = replace(op, contract_route_version=version, route_stale=False, replan=None)  # decided
     seq = uow.next_seq()
@@ -273,7 +275,9 @@ def accept(
         records = contract_records(op.id, contract, ctx.view.base_airspace.frame)
     fm = None if contract.flight_model is None else contract.flight_model.to_json()  # its promise (issue 12)
     uow.pads.promote(op.id, seq)  # the committed route's pad slots become the contract's
-    accepted = accept_operation(uow, cleared, records, seq, ctx.settings.uss, flight_model=fm)
+    accepted = accept_operation(
+        uow, cleared, records, seq, ctx.settings.uss, flight_model=fm, prepared=prepared
+    )
     if pending is not None:
         payload = {"cause": pending.cause, "route_version": version, "ovn": accepted.ovn}
         if pending.constraint_id is not None:

@@ -243,6 +243,7 @@ def generate_contract(
             # against the route version's corridor and the zones as of now: under the lock, the same
             # version and zones give the same proof
             early_proof = commit.proof(uow, ctx, op, result.contract, version, zones, corridor)
+            prepared = uow.volumes.prepare(records)  # the rows to write, converted before the lock
         with ctx.locked(index=False, constraints=True) as uow:  # the others' volumes: in PostGIS
             op = uow.operations.get(operation_id, for_update=True)
             if not commit.pending(op):
@@ -269,7 +270,7 @@ def generate_contract(
             ctx.metrics.job_stage(JobStage.COMMITTING.value, time.perf_counter() - t0)
             if not conflicts and not violations:
                 t0 = time.perf_counter()
-                commit.accept(uow, ctx, op, result.contract, version, records)
+                commit.accept(uow, ctx, op, result.contract, version, records, prepared)
                 ctx.metrics.job_stage("storing", time.perf_counter() - t0)  # its writes, under the lock
                 return OperationState.ACCEPTED
             why = "; ".join(

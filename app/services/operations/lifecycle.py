@@ -91,13 +91,15 @@ def accept_operation(
     seq: int,
     uss: UssSettings,
     flight_model: dict | None = None,
+    prepared: object | None = None,
 ) -> OperationRecord:
     """Accepted: the contract's volumes replace the reservation; subscribers are notified.
 
     ``flight_model``: the contract's promise (:class:`app.domain.flight.model.FlightModel` JSON),
     stored with the operation (the conformance monitor checks it); None keeps the stored one.
+    ``prepared``: the volumes' rows from ``uow.volumes.prepare`` (converted before the lock).
     """
-    uow.volumes.replace(op.id, volumes, seq)
+    uow.volumes.replace(op.id, volumes, seq, prepared)
     now = time.time()
     accepted = replace(
         op,

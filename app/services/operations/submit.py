@@ -184,7 +184,7 @@ def submit_operation(ctx: ServiceContext, intent: Intent) -> OperationRecord:
                 raise
             ctx.presync()  # what committed meanwhile, and the planner for it, before the lock
             ctx.view.planner()
-            corridor = _Corridor.of(ctx, flight, found)  # pure: built before the lock, for this version
+            corridor = _Corridor.of(ctx, flight, found, rows=True)  # before the lock, for this version
             stored: _Stored | None = None
             with ctx.locked() as uow:
                 if ctx.view.airspace_version == version and (
@@ -213,14 +213,21 @@ class _Corridor:
 
     op_id: uuid.UUID
     volumes: list[VolumeRecord]
+    prepared: object | None = None  # their rows (uow.volumes.prepare), when built before the lock
 
     @classmethod
-    def of(cls, ctx: ServiceContext, flight: _Flight, found: Route | NoRoute) -> _Corridor:
+    def of(
+        cls, ctx: ServiceContext, flight: _Flight, found: Route | NoRoute, rows: bool = False
+    ) -> _Corridor:
         op_id = uuid.uuid4()
         if isinstance(found, NoRoute):
             return cls(op_id, [])
         req = flight.request
-        return cls(op_id, reserve(ctx, op_id, found, req.altitude_band, req.layers))
+        volumes = reserve(ctx, op_id, found, req.altitude_band, req.layers)
+        if not rows:
+            return cls(op_id, volumes)
+        with ctx.uow() as uow:  # (converting needs no statement)
+            return cls(op_id, volumes, uow.volumes.prepare(volumes))
 
 
 @dataclass(frozen=True)
@@ -289,7 +296,7 @@ def _store(
     if route is None:
         return _Stored(rec, seq, [], [])
     volumes = corridor.volumes
-    uow.volumes.replace(op_id, volumes, seq)
+    uow.volumes.replace(op_id, volumes, seq, corridor.prepared)
     slots = pad_slots.book(uow, ctx, op_id, route, flight.origin[0], flight.destination[0], seq)
     job_id = uow.jobs.defer(
         CONTRACT_TASK,
