@@ -22,16 +22,16 @@ from uuid import UUID
 import shapely
 
 from app.domain.airspace import Airspace, NoFlyZone, parse_scenario
-from app.domain.geo import LocalFrame
 from app.domain.occupancy import OccupancyIndex
 from app.domain.pads import PadBook, PadSlot, PadSpec
 from app.domain.planning import Planner, PlannerParams
-from app.services.conversions import FOREIGN_PREFIX, constraint_nfz, foreign_obstacles, obstacles_by_owner
+from app.services.conversions import constraint_nfz, obstacles_by_owner
 from app.services.errors import NoAirspace
 from app.services.ports import UnitOfWork
 from app.services.process_ports import Metrics
 from app.services.records.airspace import AirspaceState, ConstraintRecord
 from app.services.records.operations import VolumeRecord
+from app.services.view_reads import apply_operation_changes, live_occupancy
 from app.settings import PlanningSettings
 
 # a view this many changes behind reads the live occupancy afresh instead of change by change: each
@@ -153,17 +153,9 @@ class AirspaceView:
         with self.zones_mutex:
             self._constraints = {c.id: c for c in uow.constraints.active()}
             self._zones_seq = max(self._zones_seq, state.seq)
-        index = self._index = OccupancyIndex(bin_s=self.settings.bin_s)
-        live = uow.operations.live_ids()
-        # only volumes still to come: what ended can no longer meet a plan, and the partitions of the
-        # past are not read, so a rebuild's time does not grow with the history stored
-        volumes = uow.volumes.for_operations(live, ending_after=self.clock(), middle_ellipse=True)
-        for owner, obs in obstacles_by_owner(volumes, base.frame):
-            index.add(owner, obs)
-        book = self._pads = PadBook(self.pad_specs(base))
-        for slots in uow.pads.for_operations(live).values():
-            book.add(slots)
-        self._sync_foreign(uow, index, base.frame, None)  # other USSs' intents (issue 5)
+        self._index, self._pads = live_occupancy(
+            uow, base.frame, self.settings.bin_s, self.pad_specs(base), self.clock()
+        )
         self._seq = state.seq
 
     def _apply_changes(self, uow: UnitOfWork, state: AirspaceState) -> None:
@@ -173,17 +165,7 @@ class AirspaceView:
         with self.zones_mutex:
             self._apply_constraints(uow, self._seq)  # _seq <= _zones_seq: covers both
             self._zones_seq = max(self._zones_seq, state.seq)
-        changed = uow.operations.changed_since(self._seq)
-        live = [op_id for op_id, st in changed if st.live]
-        for op_id, st in changed:
-            book.remove(str(op_id))
-            if not st.live:
-                index.remove(str(op_id))
-        for owner, obs in obstacles_by_owner(uow.volumes.for_operations(live, middle_ellipse=True), frame):
-            index.add(owner, obs)
-        for slots in uow.pads.for_operations(live).values():
-            book.add(slots)
-        self._sync_foreign(uow, index, frame, self._seq)
+        apply_operation_changes(uow, index, book, frame, self._seq)
         self._seq = state.seq
 
     def apply_own(
@@ -217,20 +199,6 @@ class AirspaceView:
             with self.zones_mutex:
                 self._zones_seq = max(self._zones_seq, seq)  # the change touched no constraint
             return True
-
-    @staticmethod
-    def _sync_foreign(
-        uow: UnitOfWork, index: OccupancyIndex, frame: LocalFrame, since_seq: int | None
-    ) -> None:
-        """Other USSs' intents as obstacles ``foreign:<id>``: all live ones, or those changed since a seq."""
-        repo = uow.foreign_intents
-        records = repo.live() if since_seq is None or since_seq < 0 else repo.changed_since(since_seq)
-        for rec in records:
-            owner = FOREIGN_PREFIX + str(rec.id)
-            if rec.deleted:
-                index.remove(owner)
-            else:
-                index.add(owner, foreign_obstacles(rec, frame))
 
     # -- what planning uses ------------------------------------------------------------------------
     @property

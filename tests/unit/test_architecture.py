@@ -20,7 +20,7 @@ REPO = SERVICES.parents[1]
 MAX_MODULE_LINES = 500  # issue 21: no module in app/ or benchmarks/ over 500 lines
 LONG_ON_PURPOSE = "spec-defined table"  # the marker a longer generated or spec-defined module carries
 KERNEL = {"__init__.py", "context.py", "ports.py", "process_ports.py", "errors.py", "conversions.py"}
-KERNEL |= {"airspace_view.py"}
+KERNEL |= {"airspace_view.py", "view_reads.py"}  # the process's view of the airspace, and its reads
 
 
 def test_no_module_in_app_services_is_over_300_lines():
@@ -32,7 +32,7 @@ def test_no_module_in_app_services_is_over_300_lines():
 def test_only_the_shared_kernel_lies_directly_under_app_services():
     """The use cases live in capability packages (operations, flight, airspace, uss, flight_planning)."""
     direct = {p.name for p in SERVICES.glob("*.py")}
-    assert direct <= KERNEL and len(direct - {"__init__.py"}) <= 6
+    assert direct <= KERNEL and len(direct - {"__init__.py"}) <= 7
     packages = {p.parent.name for p in SERVICES.glob("*/__init__.py")}
     assert packages >= {"operations", "flight", "airspace", "uss", "flight_planning", "records"}
 
